@@ -1,0 +1,71 @@
+//! Compiles the C++ side of the TetGen and CGAL bridges against Debian's packages.
+//!
+//! The C++ code is always optimised: CGAL is 20-40x slower at -O0, and each CGAL
+//! translation unit is expensive to compile, so they are few and rarely change.
+
+use std::path::Path;
+
+const APT_FIX: &str =
+    "sudo apt-get install -y libtet1.5-dev libcgal-dev libgmp-dev libmpfr-dev libboost-dev";
+
+fn require_header(header: &str, package: &str) {
+    let found = [
+        "/usr/include",
+        "/usr/include/x86_64-linux-gnu",
+        "/usr/include/aarch64-linux-gnu",
+        "/usr/local/include",
+    ]
+    .iter()
+    .any(|dir| Path::new(dir).join(header).exists());
+    if !found {
+        eprintln!(
+            "\n\ntomomesh needs the header <{header}> from the Debian package `{package}`, \
+             which is not installed.\nFix: {APT_FIX}\n\n"
+        );
+        std::process::exit(1);
+    }
+}
+
+fn main() {
+    require_header("tetgen.h", "libtet1.5-dev");
+    require_header("CGAL/version.h", "libcgal-dev");
+    require_header("gmp.h", "libgmp-dev");
+    require_header("mpfr.h", "libmpfr-dev");
+    require_header("boost/version.hpp", "libboost-dev");
+
+    for path in [
+        "cpp/common/guard.h",
+        "cpp/tetgen/bridge.h",
+        "cpp/tetgen/bridge.cpp",
+        "cpp/cgal/bridge.h",
+        "cpp/cgal/bridge.cpp",
+        "src/mesh/tetgen/ffi.rs",
+        "src/repair/cgal/ffi.rs",
+    ] {
+        println!("cargo:rerun-if-changed={path}");
+    }
+
+    cxx_build::bridge("src/mesh/tetgen/ffi.rs")
+        .file("cpp/tetgen/bridge.cpp")
+        .include("cpp")
+        .std("c++17")
+        .define("TETLIBRARY", None)
+        .opt_level(2)
+        .debug(false)
+        .warnings(false)
+        .compile("tomomesh_tetgen");
+    println!("cargo:rustc-link-lib=dylib=tet");
+
+    cxx_build::bridge("src/repair/cgal/ffi.rs")
+        .file("cpp/cgal/bridge.cpp")
+        .include("cpp")
+        .std("c++17")
+        .define("CGAL_DISABLE_ROUNDING_MATH_CHECK", None)
+        .define("NDEBUG", None)
+        .opt_level(2)
+        .debug(false)
+        .warnings(false)
+        .compile("tomomesh_cgal");
+    println!("cargo:rustc-link-lib=dylib=gmp");
+    println!("cargo:rustc-link-lib=dylib=mpfr");
+}

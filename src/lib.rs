@@ -1,0 +1,12 @@
+//! tomomesh: from a tomography scan to a conformal multi-region tetrahedral mesh.
+//!
+//! Stages (each a module with one entry function) pass plain `model` types; only
+//! `pipeline` knows their order. See DESIGN.md in the repository for conventions.
+#![deny(unsafe_code)]
+
+pub mod error;
+pub mod mesh;
+pub mod model;
+pub mod repair;
+
+pub use error::{Error, Result};

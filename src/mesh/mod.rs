@@ -1,0 +1,140 @@
+//! Volume meshing of a surface complex, behind the [`TetMesher`] trait.
+
+mod quality;
+pub mod tetgen;
+
+pub use quality::{mesh_quality, MeshQuality};
+
+use crate::error::{Error, Result};
+use crate::model::{SurfaceComplex, TetMesh};
+
+/// Options common to the mesh backends.
+#[derive(Debug, Clone)]
+pub struct MeshOptions {
+    /// Upper bound on a tet's circumradius / shortest edge (TetGen `-q`), default 1.5.
+    pub max_radius_edge_ratio: f64,
+    /// Lower bound on dihedral angles TetGen aims for, degrees, default 10.
+    pub min_dihedral_deg: f64,
+    /// Upper bound on tet volume in mm^3 (TetGen `-a`); `None` for no bound.
+    pub max_tet_volume: Option<f64>,
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        MeshOptions {
+            max_radius_edge_ratio: 1.5,
+            min_dihedral_deg: 10.0,
+            max_tet_volume: None,
+        }
+    }
+}
+
+/// A volume mesher: from a closed, non-intersecting surface complex to a tet mesh
+/// with one region id per tet (the label of the region) and one tag per face.
+pub trait TetMesher {
+    fn name(&self) -> &'static str;
+    fn mesh(&self, complex: &SurfaceComplex, options: &MeshOptions) -> Result<TetMesh>;
+}
+
+/// Checks the complex (the backends do not validate input) and meshes it.
+pub fn mesh_complex(
+    complex: &SurfaceComplex,
+    options: &MeshOptions,
+    mesher: &dyn TetMesher,
+) -> Result<TetMesh> {
+    validate_plc(complex, options)?;
+    mesher.mesh(complex, options)
+}
+
+fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
+    let fix = "this is a bug in the surface stage; please report it with the input";
+    let n = complex.vertices.len();
+    if complex.triangles.is_empty() {
+        return Err(Error::stage(
+            "mesh",
+            "the surface complex has no triangles",
+            "check that the sample mask is not empty",
+        ));
+    }
+    if n > i32::MAX as usize || complex.triangles.len() > i32::MAX as usize {
+        return Err(Error::stage(
+            "mesh",
+            "the surface complex is too large for TetGen's 32-bit indices",
+            "downscale the labels or coarsen the surface",
+        ));
+    }
+    if let Some(p) = complex
+        .vertices
+        .iter()
+        .position(|p| p.iter().any(|c| !c.is_finite()))
+    {
+        return Err(Error::stage(
+            "mesh",
+            format!("vertex {p} has a non-finite coordinate"),
+            fix,
+        ));
+    }
+    for (i, t) in complex.triangles.iter().enumerate() {
+        if t.vertices.iter().any(|&v| v as usize >= n) {
+            return Err(Error::stage(
+                "mesh",
+                format!("triangle {i} refers to a vertex beyond the {n} vertices"),
+                fix,
+            ));
+        }
+        if t.vertices[0] == t.vertices[1]
+            || t.vertices[1] == t.vertices[2]
+            || t.vertices[0] == t.vertices[2]
+        {
+            return Err(Error::stage(
+                "mesh",
+                format!("triangle {i} repeats a vertex"),
+                fix,
+            ));
+        }
+    }
+    let mut labels: Vec<u32> = complex
+        .triangles
+        .iter()
+        .flat_map(|t| [t.inside, t.outside])
+        .filter(|&l| l != crate::model::OUTSIDE_LABEL)
+        .collect();
+    labels.sort_unstable();
+    labels.dedup();
+    for label in labels {
+        if !complex.region_seeds.iter().any(|(l, _)| *l == label) {
+            return Err(Error::stage(
+                "mesh",
+                format!("region {label} has no seed point"),
+                fix,
+            ));
+        }
+    }
+    if !(options.max_radius_edge_ratio >= 1.0) {
+        return Err(Error::parameter(
+            format!(
+                "radius-edge ratio {} is below 1, which TetGen cannot reach",
+                options.max_radius_edge_ratio
+            ),
+            "use a ratio of 1.2 or more (default 1.5)",
+        ));
+    }
+    if let Some(v) = options.max_tet_volume {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(Error::parameter(
+                format!("maximum tet volume {v} mm^3 is not positive"),
+                "give a positive volume in mm^3",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Reorders tets so that every signed volume is non-negative.
+pub(crate) fn orient_positive(mesh: &mut TetMesh) {
+    for t in 0..mesh.tets.len() {
+        if mesh.tet_volume(t) < 0.0 {
+            mesh.tets[t].swap(2, 3);
+        }
+    }
+}

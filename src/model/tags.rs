@@ -1,0 +1,113 @@
+use serde::Serialize;
+
+/// Label of voxels outside the sample.
+pub const OUTSIDE_LABEL: u32 = 0;
+/// Label of the matrix (mortar).
+pub const MATRIX_LABEL: u32 = 1;
+
+/// What a boundary or interface face separates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum FaceTag {
+    Top,
+    Bottom,
+    Lateral,
+    /// Matrix / particle `label`.
+    Interface(u32),
+    /// Particle `label` / outside: where the sample surface cuts a particle.
+    Cut(u32),
+    /// Particle / particle, with `a < b`.
+    Contact(u32, u32),
+}
+
+impl FaceTag {
+    pub fn name(&self) -> String {
+        match *self {
+            FaceTag::Top => "top".into(),
+            FaceTag::Bottom => "bottom".into(),
+            FaceTag::Lateral => "lateral".into(),
+            FaceTag::Interface(l) => format!("interface_{l}"),
+            FaceTag::Cut(l) => format!("particle_{l}_cut"),
+            FaceTag::Contact(a, b) => format!("contact_{a}_{b}"),
+        }
+    }
+}
+
+/// Region and face tag ids with their names, shared by every output format.
+///
+/// Region ids equal labels (`1` matrix, `l` particle). Face ids: `top` 1, `bottom` 2,
+/// `lateral` 3, then the other tags present, numbered from 4 in the order of
+/// [`FaceTag`] (interfaces by label, cut faces by label, contacts by label pair).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct TagTable {
+    pub regions: Vec<(u32, String)>,
+    pub faces: Vec<(u32, String)>,
+    #[serde(skip)]
+    face_tags: Vec<FaceTag>,
+}
+
+impl TagTable {
+    /// Builds the table from the region labels and face tags present.
+    pub fn new(region_labels: &[u32], face_tags: &[FaceTag]) -> Self {
+        let mut labels = region_labels.to_vec();
+        labels.sort_unstable();
+        labels.dedup();
+        let regions = labels
+            .iter()
+            .map(|&l| {
+                let name = if l == MATRIX_LABEL {
+                    "matrix".to_string()
+                } else {
+                    format!("particle_{l}")
+                };
+                (l, name)
+            })
+            .collect();
+        let mut tags: Vec<FaceTag> = vec![FaceTag::Top, FaceTag::Bottom, FaceTag::Lateral];
+        let mut rest: Vec<FaceTag> = face_tags
+            .iter()
+            .copied()
+            .filter(|t| !matches!(t, FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral))
+            .collect();
+        rest.sort_unstable();
+        rest.dedup();
+        tags.extend(rest);
+        let faces = tags
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (i as u32 + 1, t.name()))
+            .collect();
+        TagTable {
+            regions,
+            faces,
+            face_tags: tags,
+        }
+    }
+
+    /// The id of a face tag, if it is in the table.
+    pub fn face_id(&self, tag: FaceTag) -> Option<u32> {
+        self.face_tags
+            .binary_search_by(|t| {
+                // top/bottom/lateral lead in that order, then sorted tags
+                t.cmp(&tag)
+            })
+            .ok()
+            .map(|i| i as u32 + 1)
+    }
+
+    pub fn face_tag(&self, id: u32) -> Option<FaceTag> {
+        self.face_tags.get(id.checked_sub(1)? as usize).copied()
+    }
+
+    pub fn face_name(&self, id: u32) -> Option<&str> {
+        self.faces
+            .get(id.checked_sub(1)? as usize)
+            .map(|(_, n)| n.as_str())
+    }
+
+    pub fn region_name(&self, id: u32) -> Option<&str> {
+        self.regions
+            .iter()
+            .find(|(l, _)| *l == id)
+            .map(|(_, n)| n.as_str())
+    }
+}

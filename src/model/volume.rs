@@ -1,0 +1,112 @@
+use ndarray::Array3;
+use serde::Serialize;
+
+/// The voxel grid: shape `[z, y, x]`, spacing and origin in mm as `(x, y, z)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Grid {
+    pub shape: [usize; 3],
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+}
+
+impl Grid {
+    pub fn new(shape: [usize; 3], spacing: [f64; 3]) -> Self {
+        Grid {
+            shape,
+            spacing,
+            origin: [0.0; 3],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Volume of one voxel in mm^3.
+    pub fn voxel_volume(&self) -> f64 {
+        self.spacing.iter().product()
+    }
+
+    /// World position `(x, y, z)` of the centre of voxel `[z, y, x]`.
+    pub fn world(&self, index: [usize; 3]) -> [f64; 3] {
+        self.world_f([index[0] as f64, index[1] as f64, index[2] as f64])
+    }
+
+    /// World position of a fractional index `[z, y, x]`.
+    pub fn world_f(&self, index: [f64; 3]) -> [f64; 3] {
+        [
+            self.origin[0] + index[2] * self.spacing[0],
+            self.origin[1] + index[1] * self.spacing[1],
+            self.origin[2] + index[0] * self.spacing[2],
+        ]
+    }
+}
+
+/// A scalar field on a grid.
+#[derive(Debug, Clone)]
+pub struct Volume<T> {
+    pub grid: Grid,
+    pub data: Array3<T>,
+}
+
+impl<T> Volume<T> {
+    pub fn new(grid: Grid, data: Array3<T>) -> Self {
+        assert_eq!(
+            data.shape(),
+            &grid.shape[..],
+            "array shape must match the grid"
+        );
+        Volume { grid, data }
+    }
+}
+
+/// Labels: 0 outside the sample, 1 matrix, 2.. particles (see DESIGN.md).
+pub type LabelVolume = Volume<u32>;
+
+/// A grey volume of any supported sample type, as read from a file.
+#[derive(Debug, Clone)]
+pub enum AnyVolume {
+    U8(Array3<u8>),
+    U16(Array3<u16>),
+    F32(Array3<f32>),
+}
+
+impl AnyVolume {
+    pub fn shape(&self) -> [usize; 3] {
+        let s = match self {
+            AnyVolume::U8(a) => a.dim(),
+            AnyVolume::U16(a) => a.dim(),
+            AnyVolume::F32(a) => a.dim(),
+        };
+        [s.0, s.1, s.2]
+    }
+
+    pub fn dtype(&self) -> &'static str {
+        match self {
+            AnyVolume::U8(_) => "u8",
+            AnyVolume::U16(_) => "u16",
+            AnyVolume::F32(_) => "f32",
+        }
+    }
+
+    pub fn bytes_per_voxel(&self) -> usize {
+        match self {
+            AnyVolume::U8(_) => 1,
+            AnyVolume::U16(_) => 2,
+            AnyVolume::F32(_) => 4,
+        }
+    }
+
+    /// The values as f32 (exact for u8 and u16).
+    pub fn to_f32(&self) -> Array3<f32> {
+        match self {
+            AnyVolume::U8(a) => a.mapv(f32::from),
+            AnyVolume::U16(a) => a.mapv(f32::from),
+            AnyVolume::F32(a) => a.clone(),
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! Surface checks and repair. CGAL is reached through its bridge in `cgal`.
+
+pub mod cgal;
+mod check;
+
+pub use check::{check_complex, ComplexCheck};
