@@ -5,6 +5,7 @@
 #![deny(unsafe_code)]
 
 pub mod error;
+pub mod io;
 pub mod mesh;
 pub mod model;
 pub mod repair;

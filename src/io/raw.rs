@@ -1,0 +1,96 @@
+use std::io::Read;
+use std::path::Path;
+
+use ndarray::Array3;
+
+use super::{check_allocation, Scan};
+use crate::error::{Error, Result};
+use crate::model::AnyVolume;
+
+/// Byte order of a raw file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Endian {
+    Little,
+    Big,
+}
+
+/// How to interpret a raw file: `dims` as `[z, y, x]`, `dtype` one of u8, u16, f32.
+#[derive(Debug, Clone)]
+pub struct RawSpec {
+    pub dims: [usize; 3],
+    pub dtype: String,
+    pub endian: Endian,
+    /// Bytes to skip at the start of the file.
+    pub header_bytes: u64,
+}
+
+pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
+    let bytes_per_sample = match spec.dtype.as_str() {
+        "u8" => 1,
+        "u16" => 2,
+        "f32" => 4,
+        other => {
+            return Err(Error::input(
+                path,
+                format!("unsupported raw sample type '{other}'"),
+                "use --dtype u8, u16 or f32 (convert other types first)",
+            ))
+        }
+    };
+    let [nz, ny, nx] = spec.dims;
+    let count = (nz as u64)
+        .checked_mul(ny as u64)
+        .and_then(|n| n.checked_mul(nx as u64))
+        .filter(|&n| n > 0)
+        .ok_or_else(|| Error::input(path, format!("dimensions {nz},{ny},{nx} are empty or too large"), "give --dims Z,Y,X with positive sizes"))?;
+    let expected = count * bytes_per_sample + spec.header_bytes;
+    let actual = std::fs::metadata(path).map_err(|e| Error::input(path, format!("cannot read: {e}"), "check the file's permissions"))?.len();
+    if actual != expected {
+        return Err(Error::input(
+            path,
+            format!(
+                "file is {actual} bytes but --dims {nz},{ny},{nx} --dtype {} need {expected} bytes",
+                spec.dtype
+            ),
+            "check --dims (order Z,Y,X), --dtype and the header size",
+        ));
+    }
+    check_allocation(path, count * bytes_per_sample, "the volume")?;
+    let mut file = std::fs::File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the file's permissions"))?;
+    let mut skip = vec![0u8; spec.header_bytes as usize];
+    file.read_exact(&mut skip).map_err(|e| Error::input(path, format!("cannot read the header: {e}"), "check the header size"))?;
+    let mut buf = vec![0u8; (count * bytes_per_sample) as usize];
+    file.read_exact(&mut buf).map_err(|e| Error::input(path, format!("cannot read the data: {e}"), "check that the file is complete"))?;
+    let big = spec.endian == Endian::Big;
+    let shape = (nz, ny, nx);
+    let data = match bytes_per_sample {
+        1 => AnyVolume::U8(Array3::from_shape_vec(shape, buf).expect("size checked")),
+        2 => AnyVolume::U16(
+            Array3::from_shape_vec(
+                shape,
+                buf.chunks_exact(2)
+                    .map(|c| if big { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+                    .collect(),
+            )
+            .expect("size checked"),
+        ),
+        _ => AnyVolume::F32(
+            Array3::from_shape_vec(
+                shape,
+                buf.chunks_exact(4)
+                    .map(|c| {
+                        let b = [c[0], c[1], c[2], c[3]];
+                        if big { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
+                    })
+                    .collect(),
+            )
+            .expect("size checked"),
+        ),
+    };
+    Ok(Scan {
+        data,
+        voxel_size: None,
+        path: path.to_path_buf(),
+        format: "raw",
+    })
+}

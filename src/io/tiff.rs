@@ -1,0 +1,348 @@
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+use ndarray::{Array3, Axis};
+use tiff::decoder::{ifd::Value, Decoder, DecodingResult, Limits};
+use tiff::encoder::{colortype, Rational, TiffEncoder};
+use tiff::tags::{ResolutionUnit, Tag};
+
+use super::{check_allocation, Scan};
+use crate::error::{Error, Result};
+use crate::model::AnyVolume;
+
+const FIX_TYPE: &str = "convert the stack to 8-bit, 16-bit unsigned or 32-bit float greyscale (e.g. in Fiji: Image > Type)";
+
+/// One decoded page.
+enum Page {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    F32(Vec<f32>),
+}
+
+fn tiff_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::input(path, format!("cannot decode TIFF: {e}"), "check that the file is a complete, uncorrupted TIFF")
+}
+
+fn open_decoder(path: &Path) -> Result<Decoder<BufReader<File>>> {
+    let file = File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the path and its permissions"))?;
+    Decoder::new(BufReader::new(file))
+        .map(|d| d.with_limits(Limits::unlimited()))
+        .map_err(|e| tiff_error(path, e))
+}
+
+/// ImageJ metadata from the first page: `(images, spacing z, unit)`.
+struct ImageJInfo {
+    images: Option<usize>,
+    spacing: Option<f64>,
+    unit: Option<String>,
+}
+
+fn imagej_info(description: Option<&str>) -> ImageJInfo {
+    let mut info = ImageJInfo { images: None, spacing: None, unit: None };
+    let Some(text) = description.filter(|d| d.starts_with("ImageJ=")) else { return info };
+    for line in text.lines() {
+        if let Some((k, v)) = line.split_once('=') {
+            match k.trim() {
+                "images" => info.images = v.trim().parse().ok(),
+                "spacing" => info.spacing = v.trim().parse().ok(),
+                "unit" => info.unit = Some(v.trim().to_string()),
+                _ => {}
+            }
+        }
+    }
+    info
+}
+
+/// Millimetres per unit, for the units ImageJ writes.
+fn mm_per_unit(unit: &str) -> Option<f64> {
+    match unit.trim().trim_matches('\\') {
+        "mm" | "millimeter" | "millimetre" => Some(1.0),
+        "um" | "µm" | "u" | "micron" | "microns" | "micrometer" | "micrometre" | "\\u00B5m" => Some(1e-3),
+        "nm" => Some(1e-6),
+        "cm" => Some(10.0),
+        "m" | "meter" | "metre" => Some(1000.0),
+        "inch" | "in" => Some(25.4),
+        _ => None,
+    }
+}
+
+fn rational(v: Option<Value>) -> Option<f64> {
+    match v? {
+        Value::Rational(n, d) if d != 0 && n != 0 => Some(f64::from(n) / f64::from(d)),
+        _ => None,
+    }
+}
+
+fn ascii(v: Option<Value>) -> Option<String> {
+    match v? {
+        Value::Ascii(s) => Some(s),
+        _ => None,
+    }
+}
+
+/// Voxel size `(x, y, z)` in mm from the resolution tags and ImageJ's description.
+fn voxel_size(decoder: &mut Decoder<BufReader<File>>, info: &ImageJInfo) -> Option<[f64; 3]> {
+    let xres = rational(decoder.find_tag(Tag::XResolution).ok()?)?;
+    let yres = rational(decoder.find_tag(Tag::YResolution).ok().flatten()).unwrap_or(xres);
+    let unit_scale = match &info.unit {
+        Some(u) => mm_per_unit(u)?,
+        None => match decoder.find_tag_unsigned::<u16>(Tag::ResolutionUnit).ok().flatten() {
+            Some(3) => 10.0, // pixels per centimetre
+            Some(2) => 25.4, // pixels per inch
+            _ => return None, // no absolute unit: the default 72 dpi means nothing
+        },
+    };
+    let sx = unit_scale / xres;
+    let sy = unit_scale / yres;
+    let sz = info.spacing.map(|s| s * unit_scale).unwrap_or(sx);
+    Some([sx, sy, sz])
+}
+
+fn read_page(decoder: &mut Decoder<BufReader<File>>, path: &Path, index: usize) -> Result<Page> {
+    let color = decoder.colortype().map_err(|e| tiff_error(path, e))?;
+    let format = decoder.find_tag_unsigned::<u16>(Tag::SampleFormat).ok().flatten().unwrap_or(1);
+    match (color, format) {
+        (tiff::ColorType::Gray(8), 1) | (tiff::ColorType::Gray(16), 1) | (tiff::ColorType::Gray(32), 3) => {}
+        (c, f) => {
+            let kind = match f {
+                2 => "signed integer",
+                3 => "float",
+                _ => "unsigned",
+            };
+            return Err(Error::input(path, format!("page {index} has unsupported pixels: {c:?}, {kind}"), FIX_TYPE));
+        }
+    }
+    match decoder.read_image().map_err(|e| tiff_error(path, format!("page {index}: {e}")))? {
+        DecodingResult::U8(v) => Ok(Page::U8(v)),
+        DecodingResult::U16(v) => Ok(Page::U16(v)),
+        DecodingResult::F32(v) => Ok(Page::F32(v)),
+        _ => Err(Error::input(path, format!("page {index} decoded to an unsupported sample type"), FIX_TYPE)),
+    }
+}
+
+fn stack_pages(path: &Path, pages: Vec<Page>, ny: usize, nx: usize) -> Result<AnyVolume> {
+    let nz = pages.len();
+    let mixed = || Error::input(path, "pages have different sample types", FIX_TYPE);
+    macro_rules! collect {
+        ($variant:ident) => {{
+            let mut all = Vec::with_capacity(nz * ny * nx);
+            for p in pages {
+                match p {
+                    Page::$variant(v) => all.extend_from_slice(&v),
+                    _ => return Err(mixed()),
+                }
+            }
+            AnyVolume::$variant(Array3::from_shape_vec((nz, ny, nx), all).map_err(|_| mixed())?)
+        }};
+    }
+    Ok(match pages.first() {
+        Some(Page::U8(_)) => collect!(U8),
+        Some(Page::U16(_)) => collect!(U16),
+        Some(Page::F32(_)) => collect!(F32),
+        None => return Err(Error::input(path, "the file holds no image", "give a TIFF with at least one page")),
+    })
+}
+
+pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
+    let mut decoder = open_decoder(path)?;
+    let (w, h) = decoder.dimensions().map_err(|e| tiff_error(path, e))?;
+    let (nx, ny) = (w as usize, h as usize);
+    let description = ascii(decoder.find_tag(Tag::ImageDescription).ok().flatten());
+    let info = imagej_info(description.as_deref());
+    let voxel = voxel_size(&mut decoder, &info);
+    let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    if let Some(images) = info.images {
+        check_allocation(path, (images as u64) * (nx * ny) as u64 * 4, "the stack")?;
+    }
+    let mut pages = Vec::new();
+    loop {
+        let index = pages.len();
+        let (pw, ph) = decoder.dimensions().map_err(|e| tiff_error(path, e))?;
+        if (pw, ph) != (w, h) {
+            return Err(Error::input(path, format!("page {index} is {pw}x{ph} but page 0 is {w}x{h}"), "all pages of a stack must have the same size"));
+        }
+        pages.push(read_page(&mut decoder, path, index)?);
+        if !decoder.more_images() {
+            break;
+        }
+        decoder.next_image().map_err(|e| tiff_error(path, format!("after page {index}: {e}")))?;
+    }
+    // ImageJ writes stacks over 4 GB with one page header: the other pages follow the
+    // first contiguously, uncompressed.
+    if let Some(images) = info.images.filter(|&n| n > 1 && pages.len() == 1) {
+        pages = read_imagej_contiguous(path, images, nx, ny, &pages[0], file_len)?;
+    }
+    Ok(Scan {
+        data: stack_pages(path, pages, ny, nx)?,
+        voxel_size: voxel,
+        path: path.to_path_buf(),
+        format: "multi-page TIFF",
+    })
+}
+
+fn read_imagej_contiguous(path: &Path, images: usize, nx: usize, ny: usize, first: &Page, file_len: u64) -> Result<Vec<Page>> {
+    let mut decoder = open_decoder(path)?;
+    let compression = decoder.find_tag_unsigned::<u16>(Tag::Compression).ok().flatten().unwrap_or(1);
+    if compression != 1 {
+        return Err(Error::input(path, "ImageJ stack with one page header is compressed", "save the stack uncompressed from ImageJ"));
+    }
+    let offsets = decoder.get_tag_u64_vec(Tag::StripOffsets).map_err(|e| tiff_error(path, e))?;
+    let start = *offsets.first().ok_or_else(|| tiff_error(path, "no strip offsets"))?;
+    let bytes_per = match first {
+        Page::U8(_) => 1,
+        Page::U16(_) => 2,
+        Page::F32(_) => 4,
+    };
+    let page_bytes = (nx * ny * bytes_per) as u64;
+    let needed = start + page_bytes * images as u64;
+    if needed > file_len {
+        return Err(Error::input(
+            path,
+            format!("ImageJ header declares {images} images ({needed} bytes) but the file has {file_len} bytes: it is truncated"),
+            "copy the file again, or fix images= in its description",
+        ));
+    }
+    let big_endian = matches!(decoder.byte_order(), tiff::tags::ByteOrder::BigEndian);
+    let mut file = File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check permissions"))?;
+    file.seek(SeekFrom::Start(start)).map_err(|e| tiff_error(path, e))?;
+    let mut reader = BufReader::new(file);
+    let mut buf = vec![0u8; page_bytes as usize];
+    let mut pages = Vec::with_capacity(images);
+    for _ in 0..images {
+        reader.read_exact(&mut buf).map_err(|e| tiff_error(path, e))?;
+        pages.push(match bytes_per {
+            1 => Page::U8(buf.clone()),
+            2 => Page::U16(buf.chunks_exact(2).map(|c| if big_endian { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) }).collect()),
+            _ => Page::F32(
+                buf.chunks_exact(4)
+                    .map(|c| {
+                        let b = [c[0], c[1], c[2], c[3]];
+                        if big_endian { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
+                    })
+                    .collect(),
+            ),
+        });
+    }
+    Ok(pages)
+}
+
+/// Splits a file name into text and number runs, for natural ordering.
+fn natural_key(name: &str) -> Vec<(String, u64)> {
+    let mut key = Vec::new();
+    let mut text = String::new();
+    let mut chars = name.chars().peekable();
+    while let Some(&c) = chars.peek() {
+        if c.is_ascii_digit() {
+            let mut digits = String::new();
+            while let Some(&d) = chars.peek().filter(|d| d.is_ascii_digit()) {
+                digits.push(d);
+                chars.next();
+            }
+            key.push((std::mem::take(&mut text), digits.parse().unwrap_or(u64::MAX)));
+        } else {
+            text.push(c.to_ascii_lowercase());
+            chars.next();
+        }
+    }
+    key.push((text, 0));
+    key
+}
+
+pub(super) fn read_slice_folder(dir: &Path) -> Result<Scan> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::input(dir, format!("cannot list the folder: {e}"), "check its permissions"))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file())
+        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(), Some("tif" | "tiff")))
+        .collect();
+    if files.is_empty() {
+        return Err(Error::input(dir, "the folder holds no .tif or .tiff slices", "point to the folder of numbered TIFF slices"));
+    }
+    files.sort_by_cached_key(|p| natural_key(&p.file_name().unwrap_or_default().to_string_lossy()));
+    let mut pages = Vec::with_capacity(files.len());
+    let mut first_dims = None;
+    let mut voxel = None;
+    for (i, file) in files.iter().enumerate() {
+        let mut decoder = open_decoder(file)?;
+        let dims = decoder.dimensions().map_err(|e| tiff_error(file, e))?;
+        match first_dims {
+            None => {
+                first_dims = Some(dims);
+                check_allocation(dir, files.len() as u64 * u64::from(dims.0) * u64::from(dims.1) * 4, "the stack")?;
+                let description = ascii(decoder.find_tag(Tag::ImageDescription).ok().flatten());
+                voxel = voxel_size(&mut decoder, &imagej_info(description.as_deref()));
+            }
+            Some(d) if d != dims => {
+                return Err(Error::input(
+                    file,
+                    format!("slice {i} is {}x{} but the first slice ({}) is {}x{}", dims.0, dims.1, files[0].display(), d.0, d.1),
+                    "all slices of a folder must have the same size; remove stray files",
+                ))
+            }
+            _ => {}
+        }
+        pages.push(read_page(&mut decoder, file, 0)?);
+    }
+    let (w, h) = first_dims.expect("at least one slice");
+    let data = stack_pages(dir, pages, h as usize, w as usize)?;
+    Ok(Scan { data, voxel_size: voxel, path: dir.to_path_buf(), format: "folder of TIFF slices" })
+}
+
+/// Sample types tomomesh writes to TIFF.
+pub trait TiffSample: Copy + Send + Sync + 'static {
+    #[doc(hidden)]
+    fn write_page<W: std::io::Write + Seek>(enc: &mut TiffEncoder<W, tiff::encoder::TiffKindBig>, w: u32, h: u32, data: &[Self], description: &str, res: Rational) -> tiff::TiffResult<()>;
+}
+
+macro_rules! tiff_sample {
+    ($t:ty, $color:ty) => {
+        impl TiffSample for $t {
+            fn write_page<W: std::io::Write + Seek>(enc: &mut TiffEncoder<W, tiff::encoder::TiffKindBig>, w: u32, h: u32, data: &[Self], description: &str, res: Rational) -> tiff::TiffResult<()> {
+                let mut image = enc.new_image::<$color>(w, h)?;
+                image.resolution(ResolutionUnit::None, res);
+                if !description.is_empty() {
+                    image.encoder().write_tag(Tag::ImageDescription, description)?;
+                }
+                image.write_data(data)
+            }
+        }
+    };
+}
+tiff_sample!(u8, colortype::Gray8);
+tiff_sample!(u16, colortype::Gray16);
+tiff_sample!(u32, colortype::Gray32);
+tiff_sample!(f32, colortype::Gray32Float);
+
+/// Writes a multi-page (BigTIFF) stack with ImageJ metadata: voxel size in mm.
+pub fn write_tiff_stack<T: TiffSample>(path: &Path, data: &Array3<T>, spacing: [f64; 3]) -> Result<()> {
+    let (nz, ny, nx) = data.dim();
+    let description = format!(
+        "ImageJ=1.53t\nimages={nz}\nslices={nz}\nunit=mm\nspacing={}\nloop=false\n",
+        spacing[2]
+    );
+    // Pixels per mm as a rational with 1e-6 relative precision.
+    let den = 1_000_000u32;
+    let res = Rational { n: ((1.0 / spacing[0]) * f64::from(den)).round().max(1.0) as u32, d: den };
+    super::write_atomic(path, |out| {
+        let to_io = |e: tiff::TiffError| std::io::Error::other(e.to_string());
+        let mut enc = TiffEncoder::new_big(out).map_err(to_io)?;
+        for (z, slice) in data.axis_iter(Axis(0)).enumerate() {
+            let page: Vec<T> = slice.iter().copied().collect();
+            T::write_page(&mut enc, nx as u32, ny as u32, &page, if z == 0 { &description } else { "" }, Rational { n: res.n, d: res.d }).map_err(to_io)?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::natural_key;
+
+    #[test]
+    fn natural_order_puts_numbers_in_value_order() {
+        let mut names = vec!["s10.tif", "s2.tif", "s1.tif", "S3.tif"];
+        names.sort_by_key(|n| natural_key(n));
+        assert_eq!(names, vec!["s1.tif", "s2.tif", "S3.tif", "s10.tif"]);
+    }
+}
