@@ -5,9 +5,15 @@
 #![deny(unsafe_code)]
 
 pub mod error;
+pub mod export;
+pub mod imageops;
+pub mod labelling;
 pub mod io;
 pub mod mesh;
 pub mod model;
+pub mod phantom;
+pub mod pipeline;
+pub mod surface;
 pub mod repair;
 
 pub use error::{Error, Result};

@@ -1,1 +1,7 @@
-fn main() {}
+//! The `tomomesh` command line: parses, calls the library, maps errors to exit codes.
+
+mod cli;
+
+fn main() {
+    std::process::exit(cli::run());
+}

@@ -1,0 +1,329 @@
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use tomomesh::error::{Error, Result};
+use tomomesh::io::{read_volume, Endian, RawSpec, ReadOptions, Scan};
+use tomomesh::model::{AnyVolume, Volume};
+use tomomesh::phantom::{self, PhantomOptions};
+use tomomesh::pipeline::{self, MeshJob, MeshSummary, Polarity, Threshold};
+
+/// Tomography scan to conformal multi-region tetrahedral mesh.
+#[derive(Parser)]
+#[command(name = "tomomesh", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Shape, sample type, voxel size, statistics and a histogram of a volume.
+    Info {
+        /// A .tif/.tiff stack, a folder of TIFF slices, .npy, .npz or raw file.
+        file: PathBuf,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+    /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
+    Phantom {
+        /// Edge of the cubic volume in voxels.
+        #[arg(long, default_value_t = 128)]
+        size: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// X-ray contrast (aggregates brighter than mortar); default neutron-like.
+        #[arg(long)]
+        xray: bool,
+        /// Voxel edge in mm (default 48 / size, a sample about 40 mm across).
+        #[arg(long)]
+        voxel_size: Option<f64>,
+        /// Let the sample fill the whole height (no air above and below).
+        #[arg(long)]
+        no_air_caps: bool,
+    },
+    /// Phantom plus the whole pipeline with defaults; prints the summary.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "tomomesh-demo")]
+        out: PathBuf,
+        /// Phantom size in voxels.
+        #[arg(long, default_value_t = 128)]
+        size: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu and OUT.json.
+    Mesh {
+        scan: PathBuf,
+        /// Output mesh, e.g. sample.msh.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Voxel edge in mm; overrides the file's metadata.
+        #[arg(long)]
+        voxel_size: Option<f64>,
+        /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value.
+        #[arg(long, default_value = "auto")]
+        threshold: String,
+        /// Aggregates darker (neutrons) or brighter (x-rays) than mortar; inferred if omitted.
+        #[arg(long, value_enum)]
+        polarity: Option<PolarityArg>,
+        /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
+        #[arg(long)]
+        sieve_radius: Option<f64>,
+        /// Gaussian denoising sigma in voxels (0 for none).
+        #[arg(long, default_value_t = 1.0)]
+        denoise_sigma: f64,
+        /// Integer downscaling of the labels before meshing (majority vote).
+        #[arg(long, default_value_t = 1)]
+        downscale: usize,
+        /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
+        #[arg(long)]
+        max_tet_volume: Option<f64>,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PolarityArg {
+    Dark,
+    Bright,
+}
+
+#[derive(clap::Args)]
+struct RawArgs {
+    /// Raw files: dimensions Z,Y,X.
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    dims: Option<Vec<usize>>,
+    /// Raw files: sample type u8, u16 or f32.
+    #[arg(long)]
+    dtype: Option<String>,
+    /// Raw files: byte order little or big.
+    #[arg(long, default_value = "little")]
+    endian: String,
+    /// Raw files: bytes to skip before the data.
+    #[arg(long, default_value_t = 0)]
+    header_bytes: u64,
+}
+
+impl RawArgs {
+    fn read_options(&self) -> Result<ReadOptions> {
+        let raw = match (&self.dims, &self.dtype) {
+            (None, None) => None,
+            (Some(d), Some(t)) => Some(RawSpec {
+                dims: [d[0], d[1], d[2]],
+                dtype: t.clone(),
+                endian: match self.endian.as_str() {
+                    "little" => Endian::Little,
+                    "big" => Endian::Big,
+                    other => return Err(Error::parameter(format!("unknown byte order '{other}'"), "use --endian little or --endian big")),
+                },
+                header_bytes: self.header_bytes,
+            }),
+            _ => return Err(Error::parameter("raw input needs both --dims and --dtype", "pass --dims Z,Y,X --dtype u8|u16|f32")),
+        };
+        Ok(ReadOptions { raw })
+    }
+}
+
+/// Runs the CLI and returns the process exit code.
+pub fn run() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    match dispatch(cli.command) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+fn dispatch(command: Command) -> Result<()> {
+    match command {
+        Command::Info { file, raw } => info(&file, &raw.read_options()?),
+        Command::Phantom { size, seed, out, xray, voxel_size, no_air_caps } => {
+            let start = Instant::now();
+            let p = phantom::generate(&PhantomOptions { size, seed, xray, voxel_size, air_caps: !no_air_caps })?;
+            phantom::write(&p, &out)?;
+            let t = &p.truth;
+            println!(
+                "phantom {size}^3, seed {seed}, {} contrast, voxel {:.4} mm: {} aggregates ({} above the {} mm sieve radius), aggregate fraction {:.3}, {} near-touching pairs, {} pores -> {} ({:.1} s)",
+                t.contrast,
+                t.voxel_size_mm,
+                t.aggregates.len(),
+                t.aggregates.iter().filter(|a| a.above_sieve).count(),
+                t.sieve_radius_mm,
+                t.volume_fractions.aggregates,
+                t.near_touching_pairs.len(),
+                t.pores,
+                out.display(),
+                start.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        Command::Demo { out, size, seed } => demo(&out, size, seed),
+        Command::Mesh { scan, output, voxel_size, threshold, polarity, sieve_radius, denoise_sigma, downscale, max_tet_volume, raw } => {
+            let threshold = parse_threshold(&threshold)?;
+            let job = MeshJob {
+                threshold,
+                polarity: polarity.map(|p| match p {
+                    PolarityArg::Dark => Polarity::Dark,
+                    PolarityArg::Bright => Polarity::Bright,
+                }),
+                sieve_radius_mm: sieve_radius,
+                denoise_sigma_vox: denoise_sigma,
+                downscale,
+                max_tet_volume_mm3: max_tet_volume,
+                ..MeshJob::default()
+            };
+            let scan = read_volume(&scan, &raw.read_options()?)?;
+            mesh(&scan, voxel_size, &job, &output)
+        }
+    }
+}
+
+fn parse_threshold(text: &str) -> Result<Threshold> {
+    if text == "auto" {
+        return Ok(Threshold::Auto);
+    }
+    text.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .map(Threshold::Value)
+        .ok_or_else(|| Error::parameter(format!("threshold '{text}' is neither 'auto' nor a number"), "use --threshold auto or --threshold 21500"))
+}
+
+fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
+    if job.downscale == 0 {
+        return Err(Error::parameter("--downscale 0 is not a factor", "use --downscale 1 (none), 2, 3..."));
+    }
+    let grid = scan.grid(voxel_size)?;
+    let start = Instant::now();
+    let volume = Volume::new(grid, scan.data.to_f32());
+    let out = pipeline::run_mesh_job(&volume, job)?;
+    let mut summary = out.summary;
+    let write_start = Instant::now();
+    let vtu = output.with_extension("vtu");
+    let json_path = output.with_extension("json");
+    tomomesh::export::write_msh22(output, &out.mesh)?;
+    tomomesh::export::write_vtu(&vtu, &out.mesh)?;
+    summary.timings.push(pipeline::StageTime { stage: "export (msh, vtu)", seconds: write_start.elapsed().as_secs_f64() });
+    let json = serde_json::to_vec_pretty(&summary).expect("summary serialises");
+    tomomesh::io::write_atomic(&json_path, |w| std::io::Write::write_all(w, &json))?;
+    print_summary(&summary, start.elapsed().as_secs_f64());
+    println!("wrote {}, {}, {}", output.display(), vtu.display(), json_path.display());
+    Ok(())
+}
+
+fn print_summary(s: &MeshSummary, seconds: f64) {
+    println!(
+        "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
+        s.cylinder.radius,
+        s.cylinder.z_min,
+        s.cylinder.z_max,
+        s.polarity,
+        if s.polarity_inferred { " (inferred)" } else { "" },
+        s.air_threshold,
+        s.aggregate_threshold
+    );
+    println!(
+        "particles: {} labelled, {} removed by the {:.3} mm sieve, {} in, {} meshed",
+        s.particles_labelled, s.sieve.particles_removed, s.sieve.cutoff_radius_mm, s.particles_in, s.particles_meshed
+    );
+    println!(
+        "mesh: {} nodes, {} tets, {} boundary/interface faces, {} regions, {} face tags",
+        s.nodes,
+        s.tets,
+        s.boundary_faces,
+        s.regions,
+        s.face_tags.len()
+    );
+    println!(
+        "quality: dihedral {:.2}..{:.2} deg, min radius ratio {:.3}, {} tets below 5 deg, {} non-positive",
+        s.quality.min_dihedral_deg, s.quality.max_dihedral_deg, s.quality.min_radius_ratio, s.quality.tets_below_5_deg, s.quality.non_positive_tets
+    );
+    println!(
+        "volume: mesh {:.1} mm^3, fitted cylinder {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3}",
+        s.mesh_volume_mm3,
+        s.sample_volume_mm3,
+        100.0 * (s.mesh_volume_mm3 / s.sample_volume_mm3 - 1.0),
+        s.aggregate_volume_fraction
+    );
+    for r in s.region_volumes.iter().take(6) {
+        println!("  {:<14} {:>10.2} mm^3 (voxels {:.2})", r.name, r.mesh_volume_mm3, r.voxel_volume_mm3);
+    }
+    if s.region_volumes.len() > 6 {
+        println!("  ... {} more regions in the JSON summary", s.region_volumes.len() - 6);
+    }
+    let times: Vec<String> = s.timings.iter().map(|t| format!("{} {:.2} s", t.stage, t.seconds)).collect();
+    println!("time: {} (total {:.1} s)", times.join(", "), seconds);
+}
+
+fn demo(out: &Path, size: usize, seed: u64) -> Result<()> {
+    let start = Instant::now();
+    let p = phantom::generate(&PhantomOptions { size, seed, ..PhantomOptions::default() })?;
+    phantom::write(&p, out)?;
+    println!(
+        "phantom: {size}^3 voxels of {:.4} mm, {} aggregates ({} above the {} mm sieve radius) in {:.1} s -> {}",
+        p.truth.voxel_size_mm,
+        p.truth.aggregates.len(),
+        p.truth.aggregates.iter().filter(|a| a.above_sieve).count(),
+        p.truth.sieve_radius_mm,
+        start.elapsed().as_secs_f64(),
+        out.join("scan.tif").display()
+    );
+    let scan = read_volume(&out.join("scan.tif"), &ReadOptions::default())?;
+    let job = MeshJob { sieve_radius_mm: Some(p.truth.sieve_radius_mm), ..MeshJob::default() };
+    mesh(&scan, None, &job, &out.join("mesh.msh"))
+}
+
+fn info(path: &Path, options: &ReadOptions) -> Result<()> {
+    let scan = read_volume(path, options)?;
+    let [nz, ny, nx] = scan.data.shape();
+    println!("{}: {}", path.display(), scan.format);
+    println!("shape (z, y, x): {nz} x {ny} x {nx} = {} voxels, {}", nz * ny * nx, scan.data.dtype());
+    match scan.voxel_size {
+        Some(v) => println!("voxel size (x, y, z): {:.6} x {:.6} x {:.6} mm (from the file)", v[0], v[1], v[2]),
+        None => println!("voxel size: unknown (not in the file); pass --voxel-size MM to the other commands"),
+    }
+    let bytes = nz * ny * nx * scan.data.bytes_per_voxel();
+    println!("memory: {:.1} MB as stored, {:.1} MB as f32", bytes as f64 / 1e6, (nz * ny * nx * 4) as f64 / 1e6);
+    let values = scan.data.to_f32();
+    let h = tomomesh::imageops::histogram(&values, None, 64);
+    let n = values.len() as f64;
+    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+    println!("min {:.4}, max {:.4}, mean {:.4}", h.lo, h.hi, mean);
+    let pct: Vec<String> = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99]
+        .iter()
+        .map(|&q| format!("p{} {:.4}", (q * 100.0) as u32, h.quantile(q)))
+        .collect();
+    println!("percentiles (bin resolution): {}", pct.join(", "));
+    let max = *h.counts.iter().max().unwrap_or(&1) as f64;
+    let bins = 32;
+    let merged: Vec<u64> = h.counts.chunks(h.counts.len() / bins).map(|c| c.iter().sum()).collect();
+    let max_merged = *merged.iter().max().unwrap_or(&1) as f64;
+    let _ = max;
+    for (i, &c) in merged.iter().enumerate() {
+        let lo = h.lo + (h.hi - h.lo) * i as f64 / merged.len() as f64;
+        let bar = "#".repeat(((c as f64 / max_merged) * 50.0).round() as usize);
+        println!("{lo:>12.3} | {bar} {c}");
+    }
+    if let AnyVolume::F32(a) = &scan.data {
+        let bad = a.iter().filter(|v| !v.is_finite()).count();
+        if bad > 0 {
+            println!("warning: {bad} voxels are NaN or infinite");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,9 @@
+//! Image operations on grey volumes and masks: filters, thresholds, sample fitting.
+
+mod filter;
+mod sample;
+mod threshold;
+
+pub use filter::gaussian_blur;
+pub use sample::{fit_cylinder, Cylinder};
+pub use threshold::{histogram, multi_otsu3, otsu, Histogram};

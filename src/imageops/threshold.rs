@@ -1,0 +1,176 @@
+use ndarray::{Array3, Zip};
+
+/// A histogram of values with equal-width bins over `[lo, hi]`.
+#[derive(Debug, Clone)]
+pub struct Histogram {
+    pub lo: f64,
+    pub hi: f64,
+    pub counts: Vec<u64>,
+}
+
+impl Histogram {
+    /// The value at the upper edge of bin `i`.
+    pub fn bin_upper(&self, i: usize) -> f64 {
+        self.lo + (self.hi - self.lo) * (i as f64 + 1.0) / self.counts.len() as f64
+    }
+
+    /// The value below which a fraction `q` of the counts lie (bin resolution).
+    pub fn quantile(&self, q: f64) -> f64 {
+        let total: u64 = self.counts.iter().sum();
+        let target = (q * total as f64).ceil() as u64;
+        let mut acc = 0;
+        for (i, &c) in self.counts.iter().enumerate() {
+            acc += c;
+            if acc >= target.max(1) {
+                return self.bin_upper(i);
+            }
+        }
+        self.hi
+    }
+}
+
+/// Histogram of `values` where `mask` is true (all values when `mask` is None).
+pub fn histogram(values: &Array3<f32>, mask: Option<&Array3<bool>>, bins: usize) -> Histogram {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut visit = |v: f32| {
+        if v.is_finite() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    };
+    match mask {
+        Some(m) => Zip::from(values).and(m).for_each(|&v, &keep| if keep { visit(v) }),
+        None => values.iter().for_each(|&v| visit(v)),
+    }
+    if lo > hi {
+        return Histogram { lo: 0.0, hi: 1.0, counts: vec![0; bins] };
+    }
+    if hi <= lo {
+        hi = lo + 1.0;
+    }
+    let mut counts = vec![0u64; bins];
+    let scale = bins as f64 / (f64::from(hi) - f64::from(lo));
+    let mut add = |v: f32| {
+        if v.is_finite() {
+            let b = ((f64::from(v) - f64::from(lo)) * scale) as usize;
+            counts[b.min(bins - 1)] += 1;
+        }
+    };
+    match mask {
+        Some(m) => Zip::from(values).and(m).for_each(|&v, &keep| if keep { add(v) }),
+        None => values.iter().for_each(|&v| add(v)),
+    }
+    Histogram { lo: f64::from(lo), hi: f64::from(hi), counts }
+}
+
+/// Otsu's threshold: the bin edge maximising the between-class variance.
+pub fn otsu(h: &Histogram) -> f64 {
+    let (w, m) = prefix_sums(h);
+    let n = h.counts.len();
+    let (total_w, total_m) = (w[n], m[n]);
+    let mut best = (f64::NEG_INFINITY, 0);
+    for t in 1..n {
+        let (w0, w1) = (w[t], total_w - w[t]);
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (mu0, mu1) = (m[t] / w0, (total_m - m[t]) / w1);
+        let between = w0 * w1 * (mu0 - mu1).powi(2);
+        if between > best.0 {
+            best = (between, t);
+        }
+    }
+    h.bin_upper(best.1.max(1) - 1)
+}
+
+/// Three-class Otsu: the two thresholds `t1 < t2` maximising the between-class variance.
+pub fn multi_otsu3(h: &Histogram) -> (f64, f64) {
+    let (w, m) = prefix_sums(h);
+    let n = h.counts.len();
+    let (total_w, total_m) = (w[n], m[n]);
+    let mut best = (f64::NEG_INFINITY, 1, 2);
+    for t1 in 1..n - 1 {
+        for t2 in t1 + 1..n {
+            let ws = [w[t1], w[t2] - w[t1], total_w - w[t2]];
+            let ms = [m[t1], m[t2] - m[t1], total_m - m[t2]];
+            if ws.iter().any(|&x| x == 0.0) {
+                continue;
+            }
+            let score: f64 = ws.iter().zip(&ms).map(|(w, m)| m * m / w).sum();
+            if score > best.0 {
+                best = (score, t1, t2);
+            }
+        }
+    }
+    (h.bin_upper(best.1 - 1), h.bin_upper(best.2 - 1))
+}
+
+/// Cumulative weights and first moments (bin index as value) for bins `0..t`.
+fn prefix_sums(h: &Histogram) -> (Vec<f64>, Vec<f64>) {
+    let mut w = vec![0.0; h.counts.len() + 1];
+    let mut m = vec![0.0; h.counts.len() + 1];
+    for (i, &c) in h.counts.iter().enumerate() {
+        w[i + 1] = w[i] + c as f64;
+        m[i + 1] = m[i] + c as f64 * (i as f64 + 0.5);
+    }
+    (w, m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hist(counts: Vec<u64>) -> Histogram {
+        Histogram { lo: 0.0, hi: counts.len() as f64, counts }
+    }
+
+    #[test]
+    fn otsu_splits_two_separated_modes() {
+        let mut c = vec![0u64; 100];
+        for i in 10..20 {
+            c[i] = 50;
+        }
+        for i in 70..80 {
+            c[i] = 50;
+        }
+        let t = otsu(&hist(c));
+        assert!(t >= 20.0 && t <= 70.0, "{t}");
+    }
+
+    #[test]
+    fn otsu_matches_brute_force_reference() {
+        // Reference: exhaustive search of the within-class variance on raw values.
+        let c: Vec<u64> = (0..64u64).map(|i| (i * 37 % 11) + if (20..30).contains(&i) { 40 } else { 0 }).collect();
+        let h = hist(c.clone());
+        let t = otsu(&h);
+        let values: Vec<(f64, f64)> = c.iter().enumerate().map(|(i, &n)| (i as f64 + 0.5, n as f64)).collect();
+        let mut best = (f64::INFINITY, 0.0);
+        for k in 1..64 {
+            let (a, b) = values.split_at(k);
+            let var = |s: &[(f64, f64)]| {
+                let w: f64 = s.iter().map(|x| x.1).sum();
+                if w == 0.0 { return 0.0; }
+                let mu = s.iter().map(|x| x.0 * x.1).sum::<f64>() / w;
+                s.iter().map(|x| x.1 * (x.0 - mu).powi(2)).sum::<f64>()
+            };
+            let within = var(a) + var(b);
+            if within < best.0 - 1e-9 {
+                best = (within, k as f64);
+            }
+        }
+        assert_eq!(t, best.1);
+    }
+
+    #[test]
+    fn multi_otsu_finds_three_modes() {
+        let mut c = vec![0u64; 120];
+        for (lo, n) in [(5, 80), (50, 30), (95, 60)] {
+            for i in lo..lo + 10 {
+                c[i] = n;
+            }
+        }
+        let (t1, t2) = multi_otsu3(&hist(c));
+        assert!((15.0..=50.0).contains(&t1), "{t1}");
+        assert!((60.0..=95.0).contains(&t2), "{t2}");
+    }
+}

@@ -1,0 +1,233 @@
+use std::collections::BTreeMap;
+
+use ndarray::Array3;
+use serde::Serialize;
+
+use super::components::components_by;
+use crate::model::{Grid, LabelVolume, MATRIX_LABEL, OUTSIDE_LABEL};
+
+/// Measures of one particle label.
+#[derive(Debug, Clone, Serialize)]
+pub struct LabelMeasure {
+    pub label: u32,
+    pub voxels: u64,
+    pub volume_mm3: f64,
+    /// Radius of the sphere of the same volume.
+    pub equivalent_radius_mm: f64,
+    /// World `(x, y, z)` in mm.
+    pub centroid_mm: [f64; 3],
+    /// Inclusive index bounds `[z0, y0, x0, z1, y1, x1]`.
+    pub bbox: [usize; 6],
+    /// Raster index of the first voxel, for stable ordering.
+    #[serde(skip)]
+    pub first_voxel: usize,
+    /// Whether a voxel of the particle is 6-adjacent to the outside (label 0).
+    pub touches_outside: bool,
+}
+
+pub fn equivalent_radius(volume_mm3: f64) -> f64 {
+    (3.0 * volume_mm3 / (4.0 * std::f64::consts::PI)).cbrt()
+}
+
+/// Measures every particle (label >= 2), in label order.
+pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
+    struct Acc {
+        n: u64,
+        sum: [f64; 3],
+        bbox: [usize; 6],
+        first: usize,
+        outside: bool,
+    }
+    let (nz, ny, nx) = labels.data.dim();
+    let mut acc: BTreeMap<u32, Acc> = BTreeMap::new();
+    for ((z, y, x), &l) in labels.data.indexed_iter() {
+        if l <= MATRIX_LABEL {
+            continue;
+        }
+        let a = acc.entry(l).or_insert(Acc {
+            n: 0,
+            sum: [0.0; 3],
+            bbox: [z, y, x, z, y, x],
+            first: (z * ny + y) * nx + x,
+            outside: false,
+        });
+        a.n += 1;
+        a.sum[0] += z as f64;
+        a.sum[1] += y as f64;
+        a.sum[2] += x as f64;
+        let b = &mut a.bbox;
+        b[0] = b[0].min(z);
+        b[1] = b[1].min(y);
+        b[2] = b[2].min(x);
+        b[3] = b[3].max(z);
+        b[4] = b[4].max(y);
+        b[5] = b[5].max(x);
+        if !a.outside {
+            let at = |dz: i64, dy: i64, dx: i64| {
+                let (qz, qy, qx) = (z as i64 + dz, y as i64 + dy, x as i64 + dx);
+                qz < 0 || qy < 0 || qx < 0 || qz >= nz as i64 || qy >= ny as i64 || qx >= nx as i64
+                    || labels.data[[qz as usize, qy as usize, qx as usize]] == OUTSIDE_LABEL
+            };
+            a.outside = at(-1, 0, 0) || at(1, 0, 0) || at(0, -1, 0) || at(0, 1, 0) || at(0, 0, -1) || at(0, 0, 1);
+        }
+    }
+    let vv = labels.grid.voxel_volume();
+    acc.into_iter()
+        .map(|(label, a)| {
+            let c = [a.sum[0] / a.n as f64, a.sum[1] / a.n as f64, a.sum[2] / a.n as f64];
+            let volume = a.n as f64 * vv;
+            LabelMeasure {
+                label,
+                voxels: a.n,
+                volume_mm3: volume,
+                equivalent_radius_mm: equivalent_radius(volume),
+                centroid_mm: labels.grid.world_f(c),
+                bbox: a.bbox,
+                first_voxel: a.first,
+                touches_outside: a.outside,
+            }
+        })
+        .collect()
+}
+
+/// What sieving removed.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SieveReport {
+    pub cutoff_radius_mm: f64,
+    pub particles_before: usize,
+    pub particles_kept: usize,
+    pub particles_removed: usize,
+    pub volume_removed_mm3: f64,
+}
+
+/// Turns particles with an equivalent radius below `min_radius_mm` into matrix.
+pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64) -> SieveReport {
+    let measures = measure_labels(labels);
+    let removed: std::collections::HashSet<u32> = measures
+        .iter()
+        .filter(|m| m.equivalent_radius_mm < min_radius_mm)
+        .map(|m| m.label)
+        .collect();
+    let volume_removed = measures.iter().filter(|m| removed.contains(&m.label)).map(|m| m.volume_mm3).sum();
+    if !removed.is_empty() {
+        labels.data.mapv_inplace(|l| if removed.contains(&l) { MATRIX_LABEL } else { l });
+    }
+    SieveReport {
+        cutoff_radius_mm: min_radius_mm,
+        particles_before: measures.len(),
+        particles_kept: measures.len() - removed.len(),
+        particles_removed: removed.len(),
+        volume_removed_mm3: volume_removed,
+    }
+}
+
+/// Renumbers particles 2.. by decreasing volume, ties by first voxel in raster order.
+pub fn renumber_by_volume(labels: &mut LabelVolume) {
+    let mut measures = measure_labels(labels);
+    measures.sort_by(|a, b| b.voxels.cmp(&a.voxels).then(a.first_voxel.cmp(&b.first_voxel)));
+    let max = measures.iter().map(|m| m.label).max().unwrap_or(MATRIX_LABEL);
+    let mut map: Vec<u32> = (0..=max).collect();
+    for (i, m) in measures.iter().enumerate() {
+        map[m.label as usize] = i as u32 + 2;
+    }
+    labels.data.mapv_inplace(|l| map[l as usize]);
+}
+
+/// Gives matrix pockets enclosed by a single particle (holes from noise) to that
+/// particle. Returns the number of voxels filled.
+pub fn fill_enclosed_matrix(labels: &mut LabelVolume) -> u64 {
+    let comps = components_by(&labels.data, |l| l == MATRIX_LABEL, |_, _| true);
+    let (nz, ny, nx) = labels.data.dim();
+    // Per matrix component: the single neighbouring label, u32::MAX if several or the border.
+    let mut neighbour = vec![0u32; comps.count as usize + 1];
+    for ((z, y, x), &c) in comps.ids.indexed_iter() {
+        if c == 0 || neighbour[c as usize] == u32::MAX {
+            continue;
+        }
+        let on_border = z == 0 || y == 0 || x == 0 || z + 1 == nz || y + 1 == ny || x + 1 == nx;
+        if on_border {
+            neighbour[c as usize] = u32::MAX;
+            continue;
+        }
+        for q in [[z - 1, y, x], [z + 1, y, x], [z, y - 1, x], [z, y + 1, x], [z, y, x - 1], [z, y, x + 1]] {
+            let l = labels.data[q];
+            if l == MATRIX_LABEL {
+                continue;
+            }
+            let n = &mut neighbour[c as usize];
+            if l == OUTSIDE_LABEL || (*n != 0 && *n != l) {
+                *n = u32::MAX;
+                break;
+            }
+            *n = l;
+        }
+    }
+    let mut filled = 0;
+    ndarray::Zip::from(&mut labels.data).and(&comps.ids).for_each(|l, &c| {
+        let n = neighbour[c as usize];
+        if c != 0 && n != 0 && n != u32::MAX {
+            *l = n;
+            filled += 1;
+        }
+    });
+    filled
+}
+
+/// Downscales labels by an integer factor with a majority vote per block (ties to
+/// the smaller label). A particle that would vanish keeps the block where it has
+/// the most voxels, so no particle is lost.
+pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
+    if factor <= 1 {
+        return labels.clone();
+    }
+    let (nz, ny, nx) = labels.data.dim();
+    let shape = (nz.div_ceil(factor), ny.div_ceil(factor), nx.div_ceil(factor));
+    let mut out = Array3::<u32>::zeros(shape);
+    // Best block per label: (count, block index).
+    let mut best: BTreeMap<u32, (usize, [usize; 3])> = BTreeMap::new();
+    let mut counts: BTreeMap<u32, usize> = BTreeMap::new();
+    for bz in 0..shape.0 {
+        for by in 0..shape.1 {
+            for bx in 0..shape.2 {
+                counts.clear();
+                for z in bz * factor..((bz + 1) * factor).min(nz) {
+                    for y in by * factor..((by + 1) * factor).min(ny) {
+                        for x in bx * factor..((bx + 1) * factor).min(nx) {
+                            *counts.entry(labels.data[[z, y, x]]).or_insert(0) += 1;
+                        }
+                    }
+                }
+                let mut winner = (0usize, 0u32);
+                for (&l, &c) in &counts {
+                    if c > winner.0 {
+                        winner = (c, l);
+                    }
+                    if l > MATRIX_LABEL {
+                        let e = best.entry(l).or_insert((0, [bz, by, bx]));
+                        if c > e.0 {
+                            *e = (c, [bz, by, bx]);
+                        }
+                    }
+                }
+                out[[bz, by, bx]] = winner.1;
+            }
+        }
+    }
+    let mut present = std::collections::HashSet::new();
+    out.iter().for_each(|&l| {
+        present.insert(l);
+    });
+    for (&l, &(_, block)) in &best {
+        if !present.contains(&l) {
+            out[block] = l;
+        }
+    }
+    let f = factor as f64;
+    let grid = Grid {
+        shape: [shape.0, shape.1, shape.2],
+        spacing: labels.grid.spacing.map(|s| s * f),
+        // The centre of block 0 sits at the mean of its voxel centres.
+        origin: [0, 1, 2].map(|k| labels.grid.origin[k] + 0.5 * (f - 1.0) * labels.grid.spacing[k]),
+    };
+    LabelVolume::new(grid, out)
+}

@@ -1,0 +1,384 @@
+//! The order of stages, from a grey scan to a labelled tet mesh, with a report of
+//! what every stage changed and how long it took.
+
+use std::time::Instant;
+
+use ndarray::{Array3, Zip};
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::imageops::{fit_cylinder, gaussian_blur, histogram, multi_otsu3, otsu, Cylinder};
+use crate::labelling::{self, SieveReport};
+use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
+use crate::model::{Grid, LabelVolume, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::repair::{check_complex, ComplexCheck};
+use crate::surface::extract_voxel_faces;
+
+/// Which phase the aggregates are, relative to the mortar.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Polarity {
+    /// Aggregates darker than mortar (neutron imaging of concrete).
+    Dark,
+    /// Aggregates brighter than mortar (x-ray imaging).
+    Bright,
+}
+
+/// The aggregate/mortar threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Threshold {
+    /// Otsu on the smoothed values inside the fitted sample.
+    Auto,
+    /// A grey value in the scan's own units.
+    Value(f64),
+}
+
+/// Every parameter of the scan-to-mesh job, with documented defaults.
+#[derive(Debug, Clone)]
+pub struct MeshJob {
+    pub threshold: Threshold,
+    /// None: inferred (aggregates are the minority phase of the sample).
+    pub polarity: Option<Polarity>,
+    /// Particles with a smaller equivalent-sphere radius become matrix. Default:
+    /// three voxel edges, which removes noise specks only.
+    pub sieve_radius_mm: Option<f64>,
+    /// Gaussian denoising before thresholding, in voxels (default 1; 0 for none).
+    pub denoise_sigma_vox: f64,
+    /// Integer downscaling of the labels before surface extraction (default 1).
+    pub downscale: usize,
+    /// Largest tet volume in mm^3. Default: a tet of edge 3 (downscaled) voxels.
+    pub max_tet_volume_mm3: Option<f64>,
+    pub mesh: MeshOptions,
+}
+
+impl Default for MeshJob {
+    fn default() -> Self {
+        MeshJob {
+            threshold: Threshold::Auto,
+            polarity: None,
+            sieve_radius_mm: None,
+            denoise_sigma_vox: 1.0,
+            downscale: 1,
+            max_tet_volume_mm3: None,
+            mesh: MeshOptions::default(),
+        }
+    }
+}
+
+/// Seconds spent in one stage.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageTime {
+    pub stage: &'static str,
+    pub seconds: f64,
+}
+
+/// Per region: volume in the label image and in the mesh.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionVolume {
+    pub id: u32,
+    pub name: String,
+    pub voxel_volume_mm3: f64,
+    pub mesh_volume_mm3: f64,
+}
+
+/// Everything the job measured, written as the JSON summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct MeshSummary {
+    pub grid: Grid,
+    pub air_threshold: f64,
+    pub aggregate_threshold: f64,
+    pub polarity: Polarity,
+    pub polarity_inferred: bool,
+    pub cylinder: Cylinder,
+    pub particles_labelled: usize,
+    pub enclosed_voxels_filled: u64,
+    pub sieve: SieveReport,
+    /// Particles that went into surface extraction (after sieving).
+    pub particles_in: usize,
+    /// Particles present as a region of their own in the mesh.
+    pub particles_meshed: usize,
+    pub downscale: usize,
+    pub surface: ComplexCheck,
+    pub nodes: usize,
+    pub tets: usize,
+    pub boundary_faces: usize,
+    pub regions: usize,
+    pub quality: MeshQuality,
+    pub sample_volume_mm3: f64,
+    pub mesh_volume_mm3: f64,
+    pub aggregate_volume_fraction: f64,
+    pub region_volumes: Vec<RegionVolume>,
+    pub face_tags: Vec<(u32, String)>,
+    pub timings: Vec<StageTime>,
+}
+
+/// The result of the job.
+pub struct MeshOutput {
+    pub labels: LabelVolume,
+    pub mesh: TetMesh,
+    pub summary: MeshSummary,
+}
+
+struct Timer {
+    times: Vec<StageTime>,
+    start: Instant,
+}
+
+impl Timer {
+    fn lap(&mut self, stage: &'static str) {
+        let now = Instant::now();
+        self.times.push(StageTime { stage, seconds: (now - self.start).as_secs_f64() });
+        self.start = now;
+    }
+}
+
+/// Labels from a grey scan: sample fit, denoise, threshold, components, hole
+/// filling, sieving, stable renumbering.
+pub struct Labelling {
+    pub labels: LabelVolume,
+    pub air_threshold: f64,
+    pub aggregate_threshold: f64,
+    pub polarity: Polarity,
+    pub polarity_inferred: bool,
+    pub cylinder: Cylinder,
+    pub particles_labelled: usize,
+    pub enclosed_voxels_filled: u64,
+    pub sieve: SieveReport,
+}
+
+/// Rim of the sample (in voxels) where partial volume with the air makes grey values
+/// meaningless; its voxels take the labels of their inner neighbours.
+const RIM_VOXELS: f64 = 2.0;
+
+pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
+    let grid = scan.grid;
+    let smooth = if job.denoise_sigma_vox > 0.0 {
+        gaussian_blur(&scan.data, [job.denoise_sigma_vox; 3])
+    } else {
+        scan.data.clone()
+    };
+    // Air is the lowest of three classes in the whole volume, for either contrast.
+    let (air_threshold, _) = multi_otsu3(&histogram(&smooth, None, 256));
+    let sample_mask = smooth.mapv(|v| f64::from(v) > air_threshold);
+    let cylinder = fit_cylinder(&sample_mask, &grid).ok_or_else(|| {
+        Error::stage("sample mask", "no voxel is brighter than the air threshold", "check that the scan contains a sample")
+    })?;
+    let inner = Cylinder {
+        radius: cylinder.radius - RIM_VOXELS * grid.spacing[0],
+        z_min: cylinder.z_min + RIM_VOXELS * grid.spacing[2],
+        z_max: cylinder.z_max - RIM_VOXELS * grid.spacing[2],
+        ..cylinder
+    };
+    if inner.radius <= 0.0 || inner.z_max <= inner.z_min {
+        return Err(Error::stage("sample mask", "the fitted sample is only a few voxels across", "check the scan and its contrast"));
+    }
+    let mut in_inner = Array3::from_elem(smooth.dim(), false);
+    let mut in_sample = Array3::from_elem(smooth.dim(), false);
+    Zip::indexed(&mut in_sample).and(&mut in_inner).par_for_each(|(z, y, x), s, i| {
+        let p = grid.world([z, y, x]);
+        *s = cylinder.contains(p);
+        *i = inner.contains(p);
+    });
+    let solid = Zip::from(&smooth).and(&in_inner).map_collect(|&v, &i| i && f64::from(v) > air_threshold);
+    let hist = histogram(&smooth, Some(&solid), 256);
+    let (aggregate_threshold, polarity, polarity_inferred) = {
+        let t = match job.threshold {
+            Threshold::Auto => otsu(&hist),
+            Threshold::Value(v) => v,
+        };
+        let below = Zip::from(&smooth).and(&solid).fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
+        let total = solid.iter().filter(|&&s| s).count() as u64;
+        match job.polarity {
+            Some(p) => (t, p, false),
+            None => (t, if 2 * below < total { Polarity::Dark } else { Polarity::Bright }, true),
+        }
+    };
+    let particle = Zip::from(&smooth).and(&solid).map_collect(|&v, &s| {
+        s && match polarity {
+            Polarity::Dark => f64::from(v) < aggregate_threshold,
+            Polarity::Bright => f64::from(v) > aggregate_threshold,
+        }
+    });
+    let comps = labelling::connected_components(&particle);
+    let mut data = Array3::<u32>::zeros(smooth.dim());
+    Zip::from(&mut data).and(&comps.ids).and(&in_sample).and(&in_inner).par_for_each(|l, &c, &s, &i| {
+        *l = if !s {
+            OUTSIDE_LABEL
+        } else if !i {
+            u32::MAX // rim: decided from the inside
+        } else if c == 0 {
+            MATRIX_LABEL
+        } else {
+            c + 1
+        };
+    });
+    fill_rim(&mut data);
+    let mut labels = LabelVolume::new(grid, data);
+    let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
+    let sieve_radius = job.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
+    let sieve = labelling::sieve(&mut labels, sieve_radius);
+    labelling::renumber_by_volume(&mut labels);
+    Ok(Labelling {
+        labels,
+        air_threshold,
+        aggregate_threshold,
+        polarity,
+        polarity_inferred,
+        cylinder,
+        particles_labelled: comps.count as usize,
+        enclosed_voxels_filled,
+        sieve,
+    })
+}
+
+/// Rim voxels (marked `u32::MAX`) take the most common label among their decided
+/// 6-neighbours, layer by layer from the inside; what is left becomes matrix.
+fn fill_rim(data: &mut Array3<u32>) {
+    const UNDECIDED: u32 = u32::MAX;
+    let (nz, ny, nx) = data.dim();
+    loop {
+        let mut updates = Vec::new();
+        for ((z, y, x), &l) in data.indexed_iter() {
+            if l != UNDECIDED {
+                continue;
+            }
+            let mut votes: Vec<u32> = Vec::with_capacity(6);
+            let mut look = |q: [usize; 3]| {
+                let v = data[q];
+                if v != UNDECIDED && v != OUTSIDE_LABEL {
+                    votes.push(v);
+                }
+            };
+            if z > 0 { look([z - 1, y, x]); }
+            if z + 1 < nz { look([z + 1, y, x]); }
+            if y > 0 { look([z, y - 1, x]); }
+            if y + 1 < ny { look([z, y + 1, x]); }
+            if x > 0 { look([z, y, x - 1]); }
+            if x + 1 < nx { look([z, y, x + 1]); }
+            if votes.is_empty() {
+                continue;
+            }
+            votes.sort_unstable();
+            let mut best = (0usize, votes[0]);
+            for run in votes.chunk_by(|a, b| a == b) {
+                if run.len() > best.0 {
+                    best = (run.len(), run[0]);
+                }
+            }
+            updates.push(([z, y, x], best.1));
+        }
+        if updates.is_empty() {
+            break;
+        }
+        for (q, l) in updates {
+            data[q] = l;
+        }
+    }
+    data.mapv_inplace(|l| if l == UNDECIDED { MATRIX_LABEL } else { l });
+}
+
+/// From labels to a checked surface complex and a tet mesh, with the summary.
+pub fn mesh_labels(labelling: Labelling, job: &MeshJob, mut timer_laps: Vec<StageTime>) -> Result<MeshOutput> {
+    let mut timer = Timer { times: std::mem::take(&mut timer_laps), start: Instant::now() };
+    let particles_in = labelling::measure_labels(&labelling.labels).len();
+    let meshed_labels = labelling::downscale_labels(&labelling.labels, job.downscale.max(1));
+    timer.lap("downscale");
+    let complex = extract_voxel_faces(&meshed_labels);
+    timer.lap("surface extraction");
+    let surface = check_complex(&complex)?;
+    if !surface.is_valid() {
+        return Err(Error::stage(
+            "surface check",
+            format!(
+                "the surface complex is invalid: open regions {:?}, {} degenerate, {} duplicated, {} intersecting pairs (first {:?})",
+                surface.open_regions, surface.degenerate_triangles, surface.duplicated_triangles, surface.self_intersections, surface.intersecting_pairs
+            ),
+            "this is a bug in surface extraction; please report it with the input",
+        ));
+    }
+    timer.lap("surface check (CGAL)");
+    let edge = 3.0 * meshed_labels.grid.spacing[0];
+    let mut options = job.mesh.clone();
+    options.max_tet_volume = Some(job.max_tet_volume_mm3.unwrap_or(edge.powi(3) / (6.0 * std::f64::consts::SQRT_2)));
+    let mesh = mesh_complex(&complex, &options, &Tetgen)?;
+    timer.lap("tetrahedralization (TetGen)");
+    let quality = mesh_quality(&mesh);
+    let summary = summarize(&labelling, &meshed_labels, &mesh, quality, surface, particles_in, job, timer.times);
+    if summary.particles_meshed != particles_in {
+        return Err(Error::stage(
+            "mesh",
+            format!("{} particles went in but {} are regions of the mesh", particles_in, summary.particles_meshed),
+            "this is a bug; please report it with the input and parameters",
+        ));
+    }
+    Ok(MeshOutput { labels: labelling.labels, mesh, summary })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarize(
+    labelling: &Labelling,
+    meshed_labels: &LabelVolume,
+    mesh: &TetMesh,
+    quality: MeshQuality,
+    surface: ComplexCheck,
+    particles_in: usize,
+    job: &MeshJob,
+    timings: Vec<StageTime>,
+) -> MeshSummary {
+    let max_id = mesh.tet_region.iter().copied().max().unwrap_or(0) as usize;
+    let mut mesh_volume = vec![0.0f64; max_id + 1];
+    for (t, &r) in mesh.tet_region.iter().enumerate() {
+        mesh_volume[r as usize] += mesh.tet_volume(t);
+    }
+    let vv = meshed_labels.grid.voxel_volume();
+    let mut voxel_count = vec![0u64; max_id.max(meshed_labels.data.iter().copied().max().unwrap_or(0) as usize) + 1];
+    meshed_labels.data.iter().for_each(|&l| voxel_count[l as usize] += 1);
+    let region_volumes: Vec<RegionVolume> = mesh
+        .tags
+        .regions
+        .iter()
+        .map(|(id, name)| RegionVolume {
+            id: *id,
+            name: name.clone(),
+            voxel_volume_mm3: voxel_count[*id as usize] as f64 * vv,
+            mesh_volume_mm3: mesh_volume.get(*id as usize).copied().unwrap_or(0.0),
+        })
+        .collect();
+    let particles_meshed = region_volumes.iter().filter(|r| r.id > MATRIX_LABEL && r.mesh_volume_mm3 > 0.0).count();
+    let mesh_volume_total: f64 = mesh_volume.iter().sum();
+    let particle_volume: f64 = region_volumes.iter().filter(|r| r.id > MATRIX_LABEL).map(|r| r.mesh_volume_mm3).sum();
+    MeshSummary {
+        grid: labelling.labels.grid,
+        air_threshold: labelling.air_threshold,
+        aggregate_threshold: labelling.aggregate_threshold,
+        polarity: labelling.polarity,
+        polarity_inferred: labelling.polarity_inferred,
+        cylinder: labelling.cylinder,
+        particles_labelled: labelling.particles_labelled,
+        enclosed_voxels_filled: labelling.enclosed_voxels_filled,
+        sieve: labelling.sieve.clone(),
+        particles_in,
+        particles_meshed,
+        downscale: job.downscale.max(1),
+        surface,
+        nodes: mesh.points.len(),
+        tets: mesh.tets.len(),
+        boundary_faces: mesh.faces.len(),
+        regions: region_volumes.len(),
+        quality,
+        sample_volume_mm3: labelling.cylinder.volume(),
+        mesh_volume_mm3: mesh_volume_total,
+        aggregate_volume_fraction: particle_volume / mesh_volume_total.max(f64::MIN_POSITIVE),
+        region_volumes,
+        face_tags: mesh.tags.faces.clone(),
+        timings,
+    }
+}
+
+/// The whole job on a grey scan.
+pub fn run_mesh_job(scan: &Volume<f32>, job: &MeshJob) -> Result<MeshOutput> {
+    let start = Instant::now();
+    let labelling = label_scan(scan, job)?;
+    let laps = vec![StageTime { stage: "imaging and labelling", seconds: start.elapsed().as_secs_f64() }];
+    mesh_labels(labelling, job, laps)
+}
