@@ -224,17 +224,42 @@ struct Packer {
 impl Packer {
     /// Whether `g` keeps `gap` voxels from every placed grain.
     fn fits(&self, g: &Grain, gap: f64) -> bool {
+        self.fits_beside(g, gap, 0)
+    }
+
+    /// Like `fits`, but grain `partner` (id, 0 for none) may be touched, not overlapped.
+    fn fits_beside(&self, g: &Grain, gap: f64, partner: u32) -> bool {
         let [rz, ry, rx] = g.bbox(gap, self.n);
         for z in rz {
             for y in ry.clone() {
                 for x in rx.clone() {
-                    if self.owner[[z, y, x]] != 0 && g.signed([z as f64, y as f64, x as f64]) > -gap - 1e-9 {
+                    let owner = self.owner[[z, y, x]];
+                    if owner == 0 {
+                        continue;
+                    }
+                    let allowed = if owner == partner { 0.0 } else { gap };
+                    if g.signed([z as f64, y as f64, x as f64]) > -allowed - 1e-9 {
                         return false;
                     }
                 }
             }
         }
         true
+    }
+
+    /// Whether `g` overlaps grain `id`.
+    fn overlaps(&self, g: &Grain, id: u32) -> bool {
+        let [rz, ry, rx] = g.bbox(0.0, self.n);
+        for z in rz {
+            for y in ry.clone() {
+                for x in rx.clone() {
+                    if self.owner[[z, y, x]] == id && g.signed([z as f64, y as f64, x as f64]) > 0.0 {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// Fraction of the grain's voxels inside the sample.
@@ -292,6 +317,30 @@ fn fuller_diameters(rng: &mut Rng, d_lo: f64, d_hi: f64, d_max: f64, target_volu
     out
 }
 
+/// Slides `g` towards grain `target` along random directions until the next quarter
+/// voxel step would overlap it, and places it there if it clears all other grains.
+fn place_touching(packer: &mut Packer, rng: &mut Rng, sample: &Sample, target: u32, mut g: Grain) -> Option<u32> {
+    let base = packer.grains[target as usize - 1].centre;
+    let start = packer.grains[target as usize - 1].bound() + g.bound() + 1.0;
+    for _ in 0..24 {
+        let dir = rng.direction();
+        let at = |d: f64| [base[0] + dir[0] * d, base[1] + dir[1] * d, base[2] + dir[2] * d];
+        let mut dist = start;
+        loop {
+            g.centre = at(dist - 0.25);
+            if dist <= 0.25 || packer.overlaps(&g, target) {
+                break;
+            }
+            dist -= 0.25;
+        }
+        g.centre = at(dist);
+        if sample.contains(g.centre) && packer.inside_fraction(&g, sample) > 0.9 && packer.fits_beside(&g, 2.0, target) {
+            return Some(packer.place(g));
+        }
+    }
+    None
+}
+
 /// Generates a phantom. Deterministic per options.
 pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     let n = options.size;
@@ -319,7 +368,9 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     let d_max = mm(12.0f64.min(0.3 * sample_diameter_mm));
     let d_agg_lo = mm(3.6).min(0.6 * d_max);
 
-    // Aggregates, largest first, by random sequential addition.
+    // Aggregates, largest first, by random sequential addition. Early on, while there
+    // is room, three of them get a partner placed 0-1 voxel away.
+    let mut pairs_grains = Vec::new();
     for d in fuller_diameters(&mut rng, d_agg_lo, d_max, d_max, 0.40 * sample_volume) {
         let mut g = make_grain(&mut rng, Kind::Aggregate, d);
         for _ in 0..300 {
@@ -331,40 +382,14 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
                 sample.cx + r * t.cos(),
             ];
             if packer.inside_fraction(&g, &sample) >= 0.4 && packer.fits(&g, 2.0) {
-                packer.place(g.clone());
+                let id = packer.place(g.clone());
+                if pairs_grains.len() < 3 && id >= 4 && sample.contains(g.centre) {
+                    let partner = make_grain(&mut rng, Kind::Aggregate, 1.3 * d_agg_lo);
+                    if let Some(pid) = place_touching(&mut packer, &mut rng, &sample, id, partner) {
+                        pairs_grains.push((id, pid));
+                    }
+                }
                 break;
-            }
-        }
-    }
-    // Near-touching pairs: a new aggregate slid towards a placed one until just before contact.
-    let mut pairs_grains = Vec::new();
-    let aggregate_count = packer.grains.len();
-    for k in 0..3usize {
-        if aggregate_count < 8 {
-            break;
-        }
-        let target = aggregate_count * (k + 1) / 5;
-        let mut g = make_grain(&mut rng, Kind::Aggregate, 1.3 * d_agg_lo);
-        'directions: for _ in 0..40 {
-            let dir = rng.direction();
-            let base = packer.grains[target].centre;
-            let mut dist = packer.grains[target].bound() + g.bound() + 1.0;
-            let mut last_fit = None;
-            while dist > 0.0 {
-                g.centre = [base[0] + dir[0] * dist, base[1] + dir[1] * dist, base[2] + dir[2] * dist];
-                if !packer.fits(&g, 0.0) {
-                    break;
-                }
-                last_fit = Some(g.centre);
-                dist -= 0.25;
-            }
-            if let Some(c) = last_fit {
-                g.centre = c;
-                if sample.contains(c) && packer.inside_fraction(&g, &sample) > 0.9 {
-                    let id = packer.place(g.clone());
-                    pairs_grains.push((target as u32 + 1, id));
-                    break 'directions;
-                }
             }
         }
     }
