@@ -105,6 +105,19 @@ pub fn multi_otsu3(h: &Histogram) -> (f64, f64) {
     (h.bin_upper(best.1 - 1), h.bin_upper(best.2 - 1))
 }
 
+/// Mean value and count of each class split by the ascending `thresholds`.
+pub fn class_stats(h: &Histogram, thresholds: &[f64]) -> Vec<(f64, u64)> {
+    let mut stats = vec![(0.0f64, 0u64); thresholds.len() + 1];
+    let width = (h.hi - h.lo) / h.counts.len() as f64;
+    for (i, &c) in h.counts.iter().enumerate() {
+        let centre = h.lo + (i as f64 + 0.5) * width;
+        let class = thresholds.iter().filter(|&&t| centre > t).count();
+        stats[class].0 += centre * c as f64;
+        stats[class].1 += c;
+    }
+    stats.iter().map(|&(s, n)| (if n > 0 { s / n as f64 } else { f64::NAN }, n)).collect()
+}
+
 /// Cumulative weights and first moments (bin index as value) for bins `0..t`.
 fn prefix_sums(h: &Histogram) -> (Vec<f64>, Vec<f64>) {
     let mut w = vec![0.0; h.counts.len() + 1];

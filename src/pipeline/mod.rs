@@ -7,7 +7,7 @@ use ndarray::{Array3, Zip};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::imageops::{fit_cylinder, gaussian_blur, histogram, multi_otsu3, otsu, Cylinder};
+use crate::imageops::{class_stats, fit_cylinder, gaussian_blur, histogram, multi_otsu3, otsu, Cylinder};
 use crate::labelling::{self, SieveReport};
 use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
 use crate::model::{Grid, LabelVolume, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
@@ -157,9 +157,16 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     } else {
         scan.data.clone()
     };
-    // Air is the lowest of three classes in the whole volume, for either contrast.
-    let (air_threshold, _) = multi_otsu3(&histogram(&smooth, None, 256));
-    let sample_mask = smooth.mapv(|v| f64::from(v) > air_threshold);
+    // Air is the lowest of three classes in the whole volume, for either contrast;
+    // the mortar is the more populous of the other two. The sample surface is where
+    // the smoothed value crosses halfway from air to mortar, which is unbiased for a
+    // blurred edge (the air/solid Otsu threshold is not: it sits near the air).
+    let whole = histogram(&smooth, None, 256);
+    let (air_threshold, t2) = multi_otsu3(&whole);
+    let classes = class_stats(&whole, &[air_threshold, t2]);
+    let mortar_level = if classes[1].1 >= classes[2].1 { classes[1].0 } else { classes[2].0 };
+    let edge_threshold = 0.5 * (classes[0].0 + mortar_level);
+    let sample_mask = smooth.mapv(|v| f64::from(v) > edge_threshold);
     let cylinder = fit_cylinder(&sample_mask, &grid).ok_or_else(|| {
         Error::stage("sample mask", "no voxel is brighter than the air threshold", "check that the scan contains a sample")
     })?;
