@@ -1,63 +1,75 @@
+use std::io::Read;
 use std::path::Path;
 
-use ndarray::Array3;
+use ndarray::{Array3, Ix3, OwnedRepr};
 use ndarray_npy::{NpzReader, ReadNpyError, ReadNpyExt, ReadNpzError};
 
 use super::{check_allocation, Scan};
 use crate::error::{Error, Result};
 use crate::model::AnyVolume;
 
-const FIX: &str = "save a 3D array of uint8, uint16 or float32 in C order, e.g. numpy.save(path, vol.astype('uint16'))";
+const FIX: &str = "save a 3D array of uint8, uint16 or float32, e.g. numpy.save(path, vol.astype('uint16'))";
 
-pub(super) fn read_npy_file(path: &Path) -> Result<Scan> {
-    let open = || std::fs::File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the file's permissions"));
-    check_header(path)?;
-    let data = if let Ok(a) = Array3::<u16>::read_npy(open()?) {
-        AnyVolume::U16(a)
-    } else if let Ok(a) = Array3::<u8>::read_npy(open()?) {
-        AnyVolume::U8(a)
-    } else {
-        match Array3::<f32>::read_npy(open()?) {
-            Ok(a) => AnyVolume::F32(a),
-            Err(e) => return Err(Error::input(path, npy_problem(&e), FIX)),
-        }
-    };
-    Ok(Scan { data, voxel_size: None, path: path.to_path_buf(), format: "npy" })
+#[derive(Clone, Copy)]
+enum Dtype {
+    U8,
+    U16,
+    F32,
 }
 
-/// Reads the header to check the declared size against memory before reading data.
-fn check_header(path: &Path) -> Result<()> {
-    use std::io::Read;
-    let mut head = vec![0u8; 4096];
-    let mut f = std::fs::File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the file's permissions"))?;
-    let n = f.read(&mut head).unwrap_or(0);
-    let text = String::from_utf8_lossy(&head[..n]);
+/// Reads the `.npy` header: the sample type and shape, checked before any data.
+fn parse_header(path: &Path, head: &[u8], file_len: Option<u64>) -> Result<Dtype> {
     if !head.starts_with(b"\x93NUMPY") {
-        return Err(Error::input(path, "not a NumPy .npy file (bad magic)", FIX));
+        return Err(Error::input(path, "not a NumPy .npy array (bad magic bytes)", FIX));
     }
-    if let Some(start) = text.find("'shape': (") {
-        let rest = &text[start + 10..];
-        let dims: Vec<u64> = rest[..rest.find(')').unwrap_or(0)]
-            .split(',')
-            .filter_map(|s| s.trim().parse().ok())
-            .collect();
-        let count: u64 = dims.iter().product();
-        let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-        if dims.len() == 3 && count > file_len {
-            return Err(Error::input(path, format!("header declares shape {dims:?} but the file has only {file_len} bytes: it is truncated"), "copy the file again"));
+    let text = String::from_utf8_lossy(head);
+    let field = |key: &str| -> Option<String> {
+        let start = text.find(&format!("'{key}':"))? + key.len() + 3;
+        let rest = text[start..].trim_start();
+        let end = if rest.starts_with('(') { rest.find(')')? + 1 } else { rest.find([',', '}'])? };
+        Some(rest[..end].trim().trim_matches('\'').to_string())
+    };
+    let descr = field("descr").ok_or_else(|| Error::input(path, "the .npy header has no 'descr'", FIX))?;
+    let dtype = match descr.as_str() {
+        "|u1" | "<u1" | "u1" => Dtype::U8,
+        "<u2" => Dtype::U16,
+        "<f4" => Dtype::F32,
+        other => return Err(Error::input(path, format!("unsupported sample type '{other}' (tomomesh reads uint8, little-endian uint16 and float32)"), FIX)),
+    };
+    let shape = field("shape").unwrap_or_default();
+    let dims: Vec<u64> = shape.trim_matches(|c| c == '(' || c == ')').split(',').filter_map(|s| s.trim().parse().ok()).collect();
+    if dims.len() != 3 {
+        return Err(Error::input(path, format!("the array has {} dimensions (shape {shape}), a volume needs 3", dims.len()), FIX));
+    }
+    let bytes = dims.iter().product::<u64>() * [1, 2, 4][dtype as usize];
+    if let Some(len) = file_len {
+        if bytes > len {
+            return Err(Error::input(path, format!("the header declares shape {shape} ({bytes} bytes of data) but the file has {len} bytes: it is truncated"), "copy the file again"));
         }
-        check_allocation(path, count.saturating_mul(4), "the volume")?;
     }
-    Ok(())
+    check_allocation(path, bytes, "the volume")?;
+    Ok(dtype)
 }
 
 fn npy_problem(e: &ReadNpyError) -> String {
     match e {
-        ReadNpyError::WrongNdim(expected, actual) => format!("array has {actual} dimensions, expected {expected:?}"),
-        ReadNpyError::WrongDescriptor(d) => format!("unsupported sample type {d}"),
         ReadNpyError::MissingData => "the file is truncated".into(),
         other => other.to_string(),
     }
+}
+
+pub(super) fn read_npy_file(path: &Path) -> Result<Scan> {
+    let open = || std::fs::File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the file's permissions"));
+    let mut head = vec![0u8; 4096];
+    let n = open()?.read(&mut head).unwrap_or(0);
+    let dtype = parse_header(path, &head[..n], std::fs::metadata(path).ok().map(|m| m.len()))?;
+    let bad = |e: ReadNpyError| Error::input(path, npy_problem(&e), FIX);
+    let data = match dtype {
+        Dtype::U8 => AnyVolume::U8(Array3::<u8>::read_npy(open()?).map_err(bad)?),
+        Dtype::U16 => AnyVolume::U16(Array3::<u16>::read_npy(open()?).map_err(bad)?),
+        Dtype::F32 => AnyVolume::F32(Array3::<f32>::read_npy(open()?).map_err(bad)?),
+    };
+    Ok(Scan { data, voxel_size: None, path: path.to_path_buf(), format: "npy" })
 }
 
 pub(super) fn read_npz_file(path: &Path) -> Result<Scan> {
@@ -70,20 +82,23 @@ pub(super) fn read_npz_file(path: &Path) -> Result<Scan> {
             .iter()
             .find(|n| ["volume", "volume.npy", "arr_0", "arr_0.npy"].contains(&n.as_str()))
             .cloned()
-            .ok_or_else(|| Error::input(path, format!("the archive holds several arrays ({}) and none is named 'volume' or 'arr_0'", names.join(", ")), "save the volume as the only array, or name it 'volume'"))?,
+            .ok_or_else(|| {
+                Error::input(path, format!("the archive holds several arrays ({}) and none is named 'volume' or 'arr_0'", names.join(", ")), "save the volume as the only array, or name it 'volume'")
+            })?,
     };
     let problem = |e: ReadNpzError| match e {
         ReadNpzError::Npy(n) => npy_problem(&n),
         other => other.to_string(),
     };
-    let data = if let Ok(a) = npz.by_name::<_, ndarray::Ix3>(&name) {
+    // The archive member's header says which type to read; try the three in turn.
+    let data = if let Ok(a) = npz.by_name::<OwnedRepr<u16>, Ix3>(&name) {
         AnyVolume::U16(a)
-    } else if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<u8>, ndarray::Ix3>(&name) {
+    } else if let Ok(a) = npz.by_name::<OwnedRepr<u8>, Ix3>(&name) {
         AnyVolume::U8(a)
     } else {
-        match npz.by_name::<ndarray::OwnedRepr<f32>, ndarray::Ix3>(&name) {
+        match npz.by_name::<OwnedRepr<f32>, Ix3>(&name) {
             Ok(a) => AnyVolume::F32(a),
-            Err(e) => return Err(Error::input(path, format!("array '{name}': {}", problem(e)), FIX)),
+            Err(e) => return Err(Error::input(path, format!("array '{name}': {} (a 3D uint8, uint16 or float32 array is needed)", problem(e)), FIX)),
         }
     };
     Ok(Scan { data, voxel_size: None, path: path.to_path_buf(), format: "npz" })
