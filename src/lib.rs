@@ -7,13 +7,13 @@
 pub mod error;
 pub mod export;
 pub mod imageops;
-pub mod labelling;
 pub mod io;
+pub mod labelling;
 pub mod mesh;
 pub mod model;
 pub mod phantom;
 pub mod pipeline;
-pub mod surface;
 pub mod repair;
+pub mod surface;
 
 pub use error::{Error, Result};

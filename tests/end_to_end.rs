@@ -33,7 +33,11 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     let mesh = &out.mesh;
     // No tet with non-positive volume.
     for t in 0..mesh.tets.len() {
-        assert!(mesh.tet_volume(t) > 0.0, "tet {t} has volume {}", mesh.tet_volume(t));
+        assert!(
+            mesh.tet_volume(t) > 0.0,
+            "tet {t} has volume {}",
+            mesh.tet_volume(t)
+        );
     }
     // Conformal: every face is shared by exactly two tets, except the faces on the
     // sample boundary, which are exactly the boundary-tagged triangles.
@@ -42,11 +46,21 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
         let mut key = *f;
         key.sort_unstable();
-        let tag = mesh.tags.face_tag(id).unwrap_or_else(|| panic!("face tag id {id} has no name"));
-        assert!(tagged.insert(key, tag).is_none(), "triangle {key:?} is tagged twice");
+        let tag = mesh
+            .tags
+            .face_tag(id)
+            .unwrap_or_else(|| panic!("face tag id {id} has no name"));
+        assert!(
+            tagged.insert(key, tag).is_none(),
+            "triangle {key:?} is tagged twice"
+        );
     }
     for (key, regions) in &faces {
-        assert!(regions.len() <= 2, "face {key:?} is shared by {} tets", regions.len());
+        assert!(
+            regions.len() <= 2,
+            "face {key:?} is shared by {} tets",
+            regions.len()
+        );
         let tag = tagged.get(key);
         if regions.len() == 1 {
             let tag = tag.unwrap_or_else(|| panic!("boundary face {key:?} has no tag"));
@@ -59,18 +73,41 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
             // A face between two regions is an interface with the matching tag.
             let mut pair = [regions[0], regions[1]];
             pair.sort_unstable();
-            let expected = if pair[0] == 1 { FaceTag::Interface(pair[1]) } else { FaceTag::Contact(pair[0], pair[1]) };
-            assert_eq!(tag, Some(&expected), "interface face {key:?} between regions {pair:?}");
+            let expected = if pair[0] == 1 {
+                FaceTag::Interface(pair[1])
+            } else {
+                FaceTag::Contact(pair[0], pair[1])
+            };
+            assert_eq!(
+                tag,
+                Some(&expected),
+                "interface face {key:?} between regions {pair:?}"
+            );
         } else {
-            assert!(tag.is_none(), "face {key:?} inside region {} carries tag {tag:?}", regions[0]);
+            assert!(
+                tag.is_none(),
+                "face {key:?} inside region {} carries tag {tag:?}",
+                regions[0]
+            );
         }
     }
     // Every tagged triangle is a face of the mesh.
     assert!(tagged.keys().all(|k| faces.contains_key(k)));
 
     // Every particle that survived sieving is a region of its own.
-    let particles: BTreeSet<u32> = out.labels.data.iter().copied().filter(|&l| l >= 2).collect();
-    let regions: BTreeSet<u32> = mesh.tet_region.iter().copied().filter(|&r| r >= 2).collect();
+    let particles: BTreeSet<u32> = out
+        .labels
+        .data
+        .iter()
+        .copied()
+        .filter(|&l| l >= 2)
+        .collect();
+    let regions: BTreeSet<u32> = mesh
+        .tet_region
+        .iter()
+        .copied()
+        .filter(|&r| r >= 2)
+        .collect();
     assert_eq!(particles, regions);
     assert_eq!(out.summary.particles_in, particles.len());
     assert_eq!(out.summary.particles_meshed, particles.len());
@@ -80,10 +117,19 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     // boundary), and the total is within 3 % of the sample.
     for r in &out.summary.region_volumes {
         let rel = (r.mesh_volume_mm3 - r.voxel_volume_mm3).abs() / r.voxel_volume_mm3;
-        assert!(rel < 1e-9, "{}: mesh {} vs voxels {}", r.name, r.mesh_volume_mm3, r.voxel_volume_mm3);
+        assert!(
+            rel < 1e-9,
+            "{}: mesh {} vs voxels {}",
+            r.name,
+            r.mesh_volume_mm3,
+            r.voxel_volume_mm3
+        );
     }
     let total = out.summary.mesh_volume_mm3;
-    assert!((total / sample_volume - 1.0).abs() < 0.03, "mesh volume {total} vs sample {sample_volume}");
+    assert!(
+        (total / sample_volume - 1.0).abs() < 0.03,
+        "mesh volume {total} vs sample {sample_volume}"
+    );
     assert_eq!(out.summary.surface.self_intersections, 0);
     assert!(out.summary.surface.open_regions.is_empty());
 }
@@ -110,8 +156,17 @@ fn xray_phantom_meshes_conformally() {
 #[test]
 fn fitted_cylinder_matches_the_phantom() {
     let (p, out) = common::neutron_case();
-    let (t, c, vs) = (&p.truth.cylinder, &out.summary.cylinder, p.truth.voxel_size_mm);
-    assert!((t.radius_mm - c.radius).abs() < vs, "radius {} vs {}", c.radius, t.radius_mm);
+    let (t, c, vs) = (
+        &p.truth.cylinder,
+        &out.summary.cylinder,
+        p.truth.voxel_size_mm,
+    );
+    assert!(
+        (t.radius_mm - c.radius).abs() < vs,
+        "radius {} vs {}",
+        c.radius,
+        t.radius_mm
+    );
     assert!((t.centre_mm[0] - c.centre[0]).hypot(t.centre_mm[1] - c.centre[1]) < vs);
     assert!((t.z_min_mm - c.z_min).abs() < vs && (t.z_max_mm - c.z_max).abs() < vs);
 }
@@ -141,7 +196,9 @@ fn same_mesh_whatever_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| tomomesh::pipeline::run_mesh_job(&common::grey(&p), &common::job_for(&p)).unwrap())
+            .install(|| {
+                tomomesh::pipeline::run_mesh_job(&common::grey(&p), &common::job_for(&p)).unwrap()
+            })
     };
     let (a, b) = (run(1), run(2));
     assert_eq!(a.labels.data, b.labels.data);
@@ -171,8 +228,13 @@ fn cli_mesh_files_read_back_by_meshio() {
         .args(["--sieve-radius", "1.5"])
         .output()
         .unwrap();
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("out.json")).unwrap()).unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out.json")).unwrap()).unwrap();
     let script = r#"
 import json, sys, meshio
 m = meshio.read(sys.argv[1])
@@ -194,14 +256,31 @@ print(json.dumps({
         .arg(dir.path().join("out.vtu"))
         .output()
         .expect("python3 is needed for this test (with meshio from PyPI)");
-    assert!(py.status.success(), "meshio failed: {}", String::from_utf8_lossy(&py.stderr));
+    assert!(
+        py.status.success(),
+        "meshio failed: {}",
+        String::from_utf8_lossy(&py.stderr)
+    );
     let read: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     assert_eq!(read["nodes"], summary["nodes"]);
     assert_eq!(read["tets"], summary["tets"]);
     assert_eq!(read["triangles"], summary["boundary_faces"]);
     assert_eq!(read["vtu_tets"], summary["tets"]);
-    let regions: Vec<u64> = summary["region_volumes"].as_array().unwrap().iter().map(|r| r["id"].as_u64().unwrap()).collect();
-    assert_eq!(read["tet_physical"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect::<Vec<_>>(), regions);
+    let regions: Vec<u64> = summary["region_volumes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        read["tet_physical"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect::<Vec<_>>(),
+        regions
+    );
     assert_eq!(read["vtu_regions"], read["tet_physical"]);
     let names = read["names"].as_object().unwrap();
     assert_eq!(names["matrix"], serde_json::json!([1, 3]));
@@ -213,5 +292,8 @@ print(json.dumps({
         assert_eq!(names[name][1], 2, "{name} is a surface group");
     }
     assert!(names.keys().any(|n| n.starts_with("interface_")));
-    assert!(names.keys().any(|n| n.ends_with("_cut")), "some particle is cut by the sample surface");
+    assert!(
+        names.keys().any(|n| n.ends_with("_cut")),
+        "some particle is cut by the sample surface"
+    );
 }

@@ -37,7 +37,10 @@ fn multipage_tiff_roundtrip_u8_u16_f32_with_voxel_size() {
     let s8 = read(&dir.path().join("a8.tif"));
     assert!(matches!(&s8.data, AnyVolume::U8(a) if *a == a8));
     let v = s8.voxel_size.unwrap();
-    assert!((v[0] - 0.02).abs() < 1e-7 && (v[2] - 0.05).abs() < 1e-12, "{v:?}");
+    assert!(
+        (v[0] - 0.02).abs() < 1e-7 && (v[2] - 0.05).abs() < 1e-12,
+        "{v:?}"
+    );
     assert!(matches!(&read(&dir.path().join("a16.tif")).data, AnyVolume::U16(a) if *a == a16));
     assert!(matches!(&read(&dir.path().join("af.tiff")).data, AnyVolume::F32(a) if *a == af));
 }
@@ -48,12 +51,19 @@ fn imagej_micron_stack_gives_voxel_size_in_mm() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("ij.tif");
     let mut file = std::fs::File::create(&path).unwrap();
-    let mut enc = TiffEncoder::new(&mut file).unwrap().with_compression(tiff::encoder::Compression::Lzw);
+    let mut enc = TiffEncoder::new(&mut file)
+        .unwrap()
+        .with_compression(tiff::encoder::Compression::Lzw);
     for z in 0..3u16 {
         let mut img = enc.new_image::<colortype::Gray16>(4, 2).unwrap();
         img.resolution(ResolutionUnit::None, Rational { n: 1, d: 40 }); // 40 um per pixel
         if z == 0 {
-            img.encoder().write_tag(Tag::ImageDescription, "ImageJ=1.54f\nimages=3\nslices=3\nunit=micron\nspacing=50.0\n").unwrap();
+            img.encoder()
+                .write_tag(
+                    Tag::ImageDescription,
+                    "ImageJ=1.54f\nimages=3\nslices=3\nunit=micron\nspacing=50.0\n",
+                )
+                .unwrap();
         }
         img.write_data(&[z; 8]).unwrap();
     }
@@ -61,7 +71,10 @@ fn imagej_micron_stack_gives_voxel_size_in_mm() {
     let s = read(&path);
     assert_eq!(s.data.shape(), [3, 2, 4]);
     let v = s.voxel_size.unwrap();
-    assert!((v[0] - 0.04).abs() < 1e-12 && (v[1] - 0.04).abs() < 1e-12 && (v[2] - 0.05).abs() < 1e-12, "{v:?}");
+    assert!(
+        (v[0] - 0.04).abs() < 1e-12 && (v[1] - 0.04).abs() < 1e-12 && (v[2] - 0.05).abs() < 1e-12,
+        "{v:?}"
+    );
     let AnyVolume::U16(a) = s.data else { panic!() };
     assert_eq!(a[[2, 1, 3]], 2);
 }
@@ -124,7 +137,10 @@ fn imagej_single_header_stack_reads_every_page() {
     let cut = dir.path().join("cut.tif");
     std::fs::write(&cut, &bytes[..bytes.len() - 5]).unwrap();
     let msg = read_err(&cut, &ReadOptions::default());
-    assert!(msg.contains("cut.tif") && msg.contains("truncated"), "{msg}");
+    assert!(
+        msg.contains("cut.tif") && msg.contains("truncated"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -145,10 +161,23 @@ fn slice_folder_in_natural_order() {
 #[test]
 fn slices_of_different_sizes_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    write_tiff_stack(&dir.path().join("s1.tif"), &Array3::<u8>::zeros((1, 3, 4)), [0.1; 3]).unwrap();
-    write_tiff_stack(&dir.path().join("s2.tif"), &Array3::<u8>::zeros((1, 3, 5)), [0.1; 3]).unwrap();
+    write_tiff_stack(
+        &dir.path().join("s1.tif"),
+        &Array3::<u8>::zeros((1, 3, 4)),
+        [0.1; 3],
+    )
+    .unwrap();
+    write_tiff_stack(
+        &dir.path().join("s2.tif"),
+        &Array3::<u8>::zeros((1, 3, 5)),
+        [0.1; 3],
+    )
+    .unwrap();
     let msg = read_err(dir.path(), &ReadOptions::default());
-    assert!(msg.contains("s2.tif") && msg.contains("5x3") && msg.contains("same size"), "{msg}");
+    assert!(
+        msg.contains("s2.tif") && msg.contains("5x3") && msg.contains("same size"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -169,7 +198,10 @@ fn unsupported_sample_type_is_refused() {
     let path = dir.path().join("u32.tif");
     write_tiff_stack(&path, &Array3::<u32>::zeros((2, 3, 4)), [0.1; 3]).unwrap();
     let msg = read_err(&path, &ReadOptions::default());
-    assert!(msg.contains("u32.tif") && msg.contains("unsupported"), "{msg}");
+    assert!(
+        msg.contains("u32.tif") && msg.contains("unsupported"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -178,7 +210,8 @@ fn npy_and_npz_read_back() {
     let dir = tempfile::tempdir().unwrap();
     let a = ramp((3, 4, 5), |i| i as u16);
     let f = ramp((3, 4, 5), |i| i as f32 / 7.0);
-    a.write_npy(std::fs::File::create(dir.path().join("a.npy")).unwrap()).unwrap();
+    a.write_npy(std::fs::File::create(dir.path().join("a.npy")).unwrap())
+        .unwrap();
     let mut npz = NpzWriter::new(std::fs::File::create(dir.path().join("v.npz")).unwrap());
     npz.add_array("volume", &f).unwrap();
     npz.add_array("mask", &a).unwrap();
@@ -188,10 +221,15 @@ fn npy_and_npz_read_back() {
     assert!(matches!(s.data, AnyVolume::F32(ref b) if *b == f));
     // No voxel size in NumPy files: it must be given.
     let e = s.grid(None).unwrap_err().to_string();
-    assert!(e.contains("voxel size is unknown") && e.contains("--voxel-size"), "{e}");
+    assert!(
+        e.contains("voxel size is unknown") && e.contains("--voxel-size"),
+        "{e}"
+    );
     assert_eq!(s.grid(Some(0.2)).unwrap().spacing, [0.2; 3]);
     // A 2D array is refused with the reason.
-    ndarray::Array2::<u8>::zeros((3, 3)).write_npy(std::fs::File::create(dir.path().join("flat.npy")).unwrap()).unwrap();
+    ndarray::Array2::<u8>::zeros((3, 3))
+        .write_npy(std::fs::File::create(dir.path().join("flat.npy")).unwrap())
+        .unwrap();
     let msg = read_err(&dir.path().join("flat.npy"), &ReadOptions::default());
     assert!(msg.contains("dimensions"), "{msg}");
 }
@@ -206,15 +244,32 @@ fn raw_files_need_and_check_their_dimensions() {
         f.write_all(&v.to_be_bytes()).unwrap();
     }
     drop(f);
-    let spec = |dims| ReadOptions { raw: Some(RawSpec { dims, dtype: "u16".into(), endian: Endian::Big, header_bytes: 0 }) };
+    let spec = |dims| ReadOptions {
+        raw: Some(RawSpec {
+            dims,
+            dtype: "u16".into(),
+            endian: Endian::Big,
+            header_bytes: 0,
+        }),
+    };
     let s = read_volume(&path, &spec([2, 3, 4])).unwrap();
     let AnyVolume::U16(a) = s.data else { panic!() };
     assert_eq!(a[[1, 2, 3]], 23);
     let msg = read_err(&path, &spec([2, 3, 5]));
-    assert!(msg.contains("v.raw") && msg.contains("48 bytes") && msg.contains("60 bytes"), "{msg}");
+    assert!(
+        msg.contains("v.raw") && msg.contains("48 bytes") && msg.contains("60 bytes"),
+        "{msg}"
+    );
     let msg = read_err(&path, &ReadOptions::default());
     assert!(msg.contains("--dims"), "{msg}");
-    let bad = ReadOptions { raw: Some(RawSpec { dims: [2, 3, 4], dtype: "i64".into(), endian: Endian::Little, header_bytes: 0 }) };
+    let bad = ReadOptions {
+        raw: Some(RawSpec {
+            dims: [2, 3, 4],
+            dtype: "i64".into(),
+            endian: Endian::Little,
+            header_bytes: 0,
+        }),
+    };
     assert!(read_err(&path, &bad).contains("unsupported raw sample type"));
 }
 
@@ -228,5 +283,9 @@ fn a_failed_write_leaves_no_file() {
     })
     .unwrap_err();
     assert_eq!(err.exit_code(), 6);
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "no partial or temporary file");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "no partial or temporary file"
+    );
 }

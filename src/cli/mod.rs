@@ -121,11 +121,21 @@ impl RawArgs {
                 endian: match self.endian.as_str() {
                     "little" => Endian::Little,
                     "big" => Endian::Big,
-                    other => return Err(Error::parameter(format!("unknown byte order '{other}'"), "use --endian little or --endian big")),
+                    other => {
+                        return Err(Error::parameter(
+                            format!("unknown byte order '{other}'"),
+                            "use --endian little or --endian big",
+                        ))
+                    }
                 },
                 header_bytes: self.header_bytes,
             }),
-            _ => return Err(Error::parameter("raw input needs both --dims and --dtype", "pass --dims Z,Y,X --dtype u8|u16|f32")),
+            _ => {
+                return Err(Error::parameter(
+                    "raw input needs both --dims and --dtype",
+                    "pass --dims Z,Y,X --dtype u8|u16|f32",
+                ))
+            }
         };
         Ok(ReadOptions { raw })
     }
@@ -152,9 +162,22 @@ pub fn run() -> i32 {
 fn dispatch(command: Command) -> Result<()> {
     match command {
         Command::Info { file, raw } => info(&file, &raw.read_options()?),
-        Command::Phantom { size, seed, out, xray, voxel_size, no_air_caps } => {
+        Command::Phantom {
+            size,
+            seed,
+            out,
+            xray,
+            voxel_size,
+            no_air_caps,
+        } => {
             let start = Instant::now();
-            let p = phantom::generate(&PhantomOptions { size, seed, xray, voxel_size, air_caps: !no_air_caps })?;
+            let p = phantom::generate(&PhantomOptions {
+                size,
+                seed,
+                xray,
+                voxel_size,
+                air_caps: !no_air_caps,
+            })?;
             phantom::write(&p, &out)?;
             let t = &p.truth;
             println!(
@@ -173,7 +196,18 @@ fn dispatch(command: Command) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, size, seed } => demo(&out, size, seed),
-        Command::Mesh { scan, output, voxel_size, threshold, polarity, sieve_radius, denoise_sigma, downscale, max_tet_volume, raw } => {
+        Command::Mesh {
+            scan,
+            output,
+            voxel_size,
+            threshold,
+            polarity,
+            sieve_radius,
+            denoise_sigma,
+            downscale,
+            max_tet_volume,
+            raw,
+        } => {
             let threshold = parse_threshold(&threshold)?;
             let job = MeshJob {
                 threshold,
@@ -201,12 +235,20 @@ fn parse_threshold(text: &str) -> Result<Threshold> {
         .ok()
         .filter(|v| v.is_finite())
         .map(Threshold::Value)
-        .ok_or_else(|| Error::parameter(format!("threshold '{text}' is neither 'auto' nor a number"), "use --threshold auto or --threshold 21500"))
+        .ok_or_else(|| {
+            Error::parameter(
+                format!("threshold '{text}' is neither 'auto' nor a number"),
+                "use --threshold auto or --threshold 21500",
+            )
+        })
 }
 
 fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
     if job.downscale == 0 {
-        return Err(Error::parameter("--downscale 0 is not a factor", "use --downscale 1 (none), 2, 3..."));
+        return Err(Error::parameter(
+            "--downscale 0 is not a factor",
+            "use --downscale 1 (none), 2, 3...",
+        ));
     }
     let grid = scan.grid(voxel_size)?;
     let start = Instant::now();
@@ -218,11 +260,19 @@ fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> R
     let json_path = output.with_extension("json");
     tomomesh::export::write_msh22(output, &out.mesh)?;
     tomomesh::export::write_vtu(&vtu, &out.mesh)?;
-    summary.timings.push(pipeline::StageTime { stage: "export (msh, vtu)", seconds: write_start.elapsed().as_secs_f64() });
+    summary.timings.push(pipeline::StageTime {
+        stage: "export (msh, vtu)",
+        seconds: write_start.elapsed().as_secs_f64(),
+    });
     let json = serde_json::to_vec_pretty(&summary).expect("summary serialises");
     tomomesh::io::write_atomic(&json_path, |w| std::io::Write::write_all(w, &json))?;
     print_summary(&summary, start.elapsed().as_secs_f64());
-    println!("wrote {}, {}, {}", output.display(), vtu.display(), json_path.display());
+    println!(
+        "wrote {}, {}, {}",
+        output.display(),
+        vtu.display(),
+        json_path.display()
+    );
     Ok(())
 }
 
@@ -239,7 +289,11 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
     );
     println!(
         "particles: {} labelled, {} removed by the {:.3} mm sieve, {} in, {} meshed",
-        s.particles_labelled, s.sieve.particles_removed, s.sieve.cutoff_radius_mm, s.particles_in, s.particles_meshed
+        s.particles_labelled,
+        s.sieve.particles_removed,
+        s.sieve.cutoff_radius_mm,
+        s.particles_in,
+        s.particles_meshed
     );
     println!(
         "mesh: {} nodes, {} tets, {} boundary/interface faces, {} regions, {} face tags",
@@ -261,18 +315,32 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.aggregate_volume_fraction
     );
     for r in s.region_volumes.iter().take(6) {
-        println!("  {:<14} {:>10.2} mm^3 (voxels {:.2})", r.name, r.mesh_volume_mm3, r.voxel_volume_mm3);
+        println!(
+            "  {:<14} {:>10.2} mm^3 (voxels {:.2})",
+            r.name, r.mesh_volume_mm3, r.voxel_volume_mm3
+        );
     }
     if s.region_volumes.len() > 6 {
-        println!("  ... {} more regions in the JSON summary", s.region_volumes.len() - 6);
+        println!(
+            "  ... {} more regions in the JSON summary",
+            s.region_volumes.len() - 6
+        );
     }
-    let times: Vec<String> = s.timings.iter().map(|t| format!("{} {:.2} s", t.stage, t.seconds)).collect();
+    let times: Vec<String> = s
+        .timings
+        .iter()
+        .map(|t| format!("{} {:.2} s", t.stage, t.seconds))
+        .collect();
     println!("time: {} (total {:.1} s)", times.join(", "), seconds);
 }
 
 fn demo(out: &Path, size: usize, seed: u64) -> Result<()> {
     let start = Instant::now();
-    let p = phantom::generate(&PhantomOptions { size, seed, ..PhantomOptions::default() })?;
+    let p = phantom::generate(&PhantomOptions {
+        size,
+        seed,
+        ..PhantomOptions::default()
+    })?;
     phantom::write(&p, out)?;
     println!(
         "phantom: {size}^3 voxels of {:.4} mm, {} aggregates ({} above the {} mm sieve radius) in {:.1} s -> {}",
@@ -284,7 +352,10 @@ fn demo(out: &Path, size: usize, seed: u64) -> Result<()> {
         out.join("scan.tif").display()
     );
     let scan = read_volume(&out.join("scan.tif"), &ReadOptions::default())?;
-    let job = MeshJob { sieve_radius_mm: Some(p.truth.sieve_radius_mm), ..MeshJob::default() };
+    let job = MeshJob {
+        sieve_radius_mm: Some(p.truth.sieve_radius_mm),
+        ..MeshJob::default()
+    };
     mesh(&scan, None, &job, &out.join("mesh.msh"))
 }
 
@@ -292,13 +363,26 @@ fn info(path: &Path, options: &ReadOptions) -> Result<()> {
     let scan = read_volume(path, options)?;
     let [nz, ny, nx] = scan.data.shape();
     println!("{}: {}", path.display(), scan.format);
-    println!("shape (z, y, x): {nz} x {ny} x {nx} = {} voxels, {}", nz * ny * nx, scan.data.dtype());
+    println!(
+        "shape (z, y, x): {nz} x {ny} x {nx} = {} voxels, {}",
+        nz * ny * nx,
+        scan.data.dtype()
+    );
     match scan.voxel_size {
-        Some(v) => println!("voxel size (x, y, z): {:.6} x {:.6} x {:.6} mm (from the file)", v[0], v[1], v[2]),
-        None => println!("voxel size: unknown (not in the file); pass --voxel-size MM to the other commands"),
+        Some(v) => println!(
+            "voxel size (x, y, z): {:.6} x {:.6} x {:.6} mm (from the file)",
+            v[0], v[1], v[2]
+        ),
+        None => println!(
+            "voxel size: unknown (not in the file); pass --voxel-size MM to the other commands"
+        ),
     }
     let bytes = nz * ny * nx * scan.data.bytes_per_voxel();
-    println!("memory: {:.1} MB as stored, {:.1} MB as f32", bytes as f64 / 1e6, (nz * ny * nx * 4) as f64 / 1e6);
+    println!(
+        "memory: {:.1} MB as stored, {:.1} MB as f32",
+        bytes as f64 / 1e6,
+        (nz * ny * nx * 4) as f64 / 1e6
+    );
     let values = scan.data.to_f32();
     let h = tomomesh::imageops::histogram(&values, None, 64);
     let n = values.len() as f64;
@@ -311,7 +395,11 @@ fn info(path: &Path, options: &ReadOptions) -> Result<()> {
     println!("percentiles (bin resolution): {}", pct.join(", "));
     let max = *h.counts.iter().max().unwrap_or(&1) as f64;
     let bins = 32;
-    let merged: Vec<u64> = h.counts.chunks(h.counts.len() / bins).map(|c| c.iter().sum()).collect();
+    let merged: Vec<u64> = h
+        .counts
+        .chunks(h.counts.len() / bins)
+        .map(|c| c.iter().sum())
+        .collect();
     let max_merged = *merged.iter().max().unwrap_or(&1) as f64;
     let _ = max;
     for (i, &c) in merged.iter().enumerate() {

@@ -19,11 +19,17 @@ pub fn write_msh22(path: &Path, mesh: &TetMesh) -> Result<()> {
         writeln!(w, "$MeshFormat\n2.2 0 8\n$EndMeshFormat")?;
         writeln!(w, "$PhysicalNames\n{}", face_ids.len() + region_ids.len())?;
         for &id in &face_ids {
-            let name = mesh.tags.face_name(id).map_or_else(|| format!("face_{id}"), str::to_string);
+            let name = mesh
+                .tags
+                .face_name(id)
+                .map_or_else(|| format!("face_{id}"), str::to_string);
             writeln!(w, "2 {id} \"{name}\"")?;
         }
         for &id in &region_ids {
-            let name = mesh.tags.region_name(id).map_or_else(|| format!("region_{id}"), str::to_string);
+            let name = mesh
+                .tags
+                .region_name(id)
+                .map_or_else(|| format!("region_{id}"), str::to_string);
             writeln!(w, "3 {id} \"{name}\"")?;
         }
         writeln!(w, "$EndPhysicalNames")?;
@@ -35,11 +41,24 @@ pub fn write_msh22(path: &Path, mesh: &TetMesh) -> Result<()> {
         writeln!(w, "$Elements\n{}", mesh.faces.len() + mesh.tets.len())?;
         let mut id = 1usize;
         for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
-            writeln!(w, "{id} 2 2 {tag} {tag} {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
+            writeln!(
+                w,
+                "{id} 2 2 {tag} {tag} {} {} {}",
+                f[0] + 1,
+                f[1] + 1,
+                f[2] + 1
+            )?;
             id += 1;
         }
         for (t, &region) in mesh.tets.iter().zip(&mesh.tet_region) {
-            writeln!(w, "{id} 4 2 {region} {region} {} {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1, t[3] + 1)?;
+            writeln!(
+                w,
+                "{id} 4 2 {region} {region} {} {} {} {}",
+                t[0] + 1,
+                t[1] + 1,
+                t[2] + 1,
+                t[3] + 1
+            )?;
             id += 1;
         }
         writeln!(w, "$EndElements")

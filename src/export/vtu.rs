@@ -1,7 +1,8 @@
 use std::path::Path;
 
 use vtkio::model::{
-    Attribute, Attributes, ByteOrder, CellType, Cells, DataSet, UnstructuredGridPiece, Version, VertexNumbers, Vtk,
+    Attribute, Attributes, ByteOrder, CellType, Cells, DataSet, UnstructuredGridPiece, Version,
+    VertexNumbers, Vtk,
 };
 
 use crate::error::{Error, Result};
@@ -23,7 +24,10 @@ pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
         data: DataSet::inline(UnstructuredGridPiece {
             points: points.into(),
             cells: Cells {
-                cell_verts: VertexNumbers::XML { connectivity, offsets },
+                cell_verts: VertexNumbers::XML {
+                    connectivity,
+                    offsets,
+                },
                 types: vec![CellType::Tetra; mesh.tets.len()],
             },
             data: Attributes {
@@ -33,6 +37,7 @@ pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
         }),
     };
     let mut text = Vec::new();
-    vtk.write_xml(&mut text).map_err(|e| Error::output(path, std::io::Error::other(e.to_string())))?;
+    vtk.write_xml(&mut text)
+        .map_err(|e| Error::output(path, std::io::Error::other(e.to_string())))?;
     write_atomic(path, |w| std::io::Write::write_all(w, &text))
 }

@@ -5,9 +5,9 @@ use rayon::prelude::*;
 /// replicated. Parallel over lines; the result does not depend on the thread count.
 pub fn gaussian_blur(input: &Array3<f32>, sigma: [f64; 3]) -> Array3<f32> {
     let mut out = input.clone();
-    for axis in 0..3 {
-        if sigma[axis] > 0.0 {
-            blur_axis(&mut out, axis, &kernel(sigma[axis]));
+    for (axis, &s) in sigma.iter().enumerate() {
+        if s > 0.0 {
+            blur_axis(&mut out, axis, &kernel(s));
         }
     }
     out
@@ -41,10 +41,12 @@ fn blur_axis(data: &mut Array3<f32>, axis: usize, k: &[f32]) {
     // Parallel over an axis other than the one blurred; lanes within each part.
     let outer = if axis == 0 { 1 } else { 0 };
     let inner_axis = if axis > outer { axis - 1 } else { axis };
-    data.axis_iter_mut(Axis(outer)).into_par_iter().for_each(|mut part| {
-        let mut buf = Vec::new();
-        for lane in part.lanes_mut(Axis(inner_axis)) {
-            convolve_lane(lane, k, &mut buf);
-        }
-    });
+    data.axis_iter_mut(Axis(outer))
+        .into_par_iter()
+        .for_each(|mut part| {
+            let mut buf = Vec::new();
+            for lane in part.lanes_mut(Axis(inner_axis)) {
+                convolve_lane(lane, k, &mut buf);
+            }
+        });
 }

@@ -32,7 +32,10 @@ impl Cylinder {
 /// those slices, which ignores pores and noise. The radius is that of the disc with
 /// the columns' area; the centre is their centroid. Returns None for an empty mask.
 pub fn fit_cylinder(sample: &Array3<bool>, grid: &Grid) -> Option<Cylinder> {
-    let per_slice: Vec<usize> = sample.axis_iter(Axis(0)).map(|s| s.iter().filter(|&&v| v).count()).collect();
+    let per_slice: Vec<usize> = sample
+        .axis_iter(Axis(0))
+        .map(|s| s.iter().filter(|&&v| v).count())
+        .collect();
     let max = *per_slice.iter().max()?;
     if max == 0 {
         return None;
@@ -43,7 +46,9 @@ pub fn fit_cylinder(sample: &Array3<bool>, grid: &Grid) -> Option<Cylinder> {
     let (_, ny, nx) = sample.dim();
     let mut columns = Array2::<u32>::zeros((ny, nx));
     for z in z_first..=z_last {
-        ndarray::Zip::from(&mut columns).and(sample.index_axis(Axis(0), z)).for_each(|c, &s| *c += u32::from(s));
+        ndarray::Zip::from(&mut columns)
+            .and(sample.index_axis(Axis(0), z))
+            .for_each(|c, &s| *c += u32::from(s));
     }
     let (mut n, mut sy, mut sx) = (0.0f64, 0.0f64, 0.0f64);
     for ((y, x), &c) in columns.indexed_iter() {

@@ -39,11 +39,19 @@ pub fn histogram(values: &Array3<f32>, mask: Option<&Array3<bool>>, bins: usize)
         }
     };
     match mask {
-        Some(m) => Zip::from(values).and(m).for_each(|&v, &keep| if keep { visit(v) }),
+        Some(m) => Zip::from(values).and(m).for_each(|&v, &keep| {
+            if keep {
+                visit(v)
+            }
+        }),
         None => values.iter().for_each(|&v| visit(v)),
     }
     if lo > hi {
-        return Histogram { lo: 0.0, hi: 1.0, counts: vec![0; bins] };
+        return Histogram {
+            lo: 0.0,
+            hi: 1.0,
+            counts: vec![0; bins],
+        };
     }
     if hi <= lo {
         hi = lo + 1.0;
@@ -57,10 +65,18 @@ pub fn histogram(values: &Array3<f32>, mask: Option<&Array3<bool>>, bins: usize)
         }
     };
     match mask {
-        Some(m) => Zip::from(values).and(m).for_each(|&v, &keep| if keep { add(v) }),
+        Some(m) => Zip::from(values).and(m).for_each(|&v, &keep| {
+            if keep {
+                add(v)
+            }
+        }),
         None => values.iter().for_each(|&v| add(v)),
     }
-    Histogram { lo: f64::from(lo), hi: f64::from(hi), counts }
+    Histogram {
+        lo: f64::from(lo),
+        hi: f64::from(hi),
+        counts,
+    }
 }
 
 /// Otsu's threshold: the bin edge maximising the between-class variance.
@@ -93,7 +109,7 @@ pub fn multi_otsu3(h: &Histogram) -> (f64, f64) {
         for t2 in t1 + 1..n {
             let ws = [w[t1], w[t2] - w[t1], total_w - w[t2]];
             let ms = [m[t1], m[t2] - m[t1], total_m - m[t2]];
-            if ws.iter().any(|&x| x == 0.0) {
+            if ws.contains(&0.0) {
                 continue;
             }
             let score: f64 = ws.iter().zip(&ms).map(|(w, m)| m * m / w).sum();
@@ -115,7 +131,10 @@ pub fn class_stats(h: &Histogram, thresholds: &[f64]) -> Vec<(f64, u64)> {
         stats[class].0 += centre * c as f64;
         stats[class].1 += c;
     }
-    stats.iter().map(|&(s, n)| (if n > 0 { s / n as f64 } else { f64::NAN }, n)).collect()
+    stats
+        .iter()
+        .map(|&(s, n)| (if n > 0 { s / n as f64 } else { f64::NAN }, n))
+        .collect()
 }
 
 /// Cumulative weights and first moments (bin index as value) for bins `0..t`.
@@ -134,35 +153,43 @@ mod tests {
     use super::*;
 
     fn hist(counts: Vec<u64>) -> Histogram {
-        Histogram { lo: 0.0, hi: counts.len() as f64, counts }
+        Histogram {
+            lo: 0.0,
+            hi: counts.len() as f64,
+            counts,
+        }
     }
 
     #[test]
     fn otsu_splits_two_separated_modes() {
         let mut c = vec![0u64; 100];
-        for i in 10..20 {
-            c[i] = 50;
-        }
-        for i in 70..80 {
-            c[i] = 50;
-        }
+        c[10..20].fill(50);
+        c[70..80].fill(50);
         let t = otsu(&hist(c));
-        assert!(t >= 20.0 && t <= 70.0, "{t}");
+        assert!((20.0..=70.0).contains(&t), "{t}");
     }
 
     #[test]
     fn otsu_matches_brute_force_reference() {
         // Reference: exhaustive search of the within-class variance on raw values.
-        let c: Vec<u64> = (0..64u64).map(|i| (i * 37 % 11) + if (20..30).contains(&i) { 40 } else { 0 }).collect();
+        let c: Vec<u64> = (0..64u64)
+            .map(|i| (i * 37 % 11) + if (20..30).contains(&i) { 40 } else { 0 })
+            .collect();
         let h = hist(c.clone());
         let t = otsu(&h);
-        let values: Vec<(f64, f64)> = c.iter().enumerate().map(|(i, &n)| (i as f64 + 0.5, n as f64)).collect();
+        let values: Vec<(f64, f64)> = c
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| (i as f64 + 0.5, n as f64))
+            .collect();
         let mut best = (f64::INFINITY, 0.0);
         for k in 1..64 {
             let (a, b) = values.split_at(k);
             let var = |s: &[(f64, f64)]| {
                 let w: f64 = s.iter().map(|x| x.1).sum();
-                if w == 0.0 { return 0.0; }
+                if w == 0.0 {
+                    return 0.0;
+                }
                 let mu = s.iter().map(|x| x.0 * x.1).sum::<f64>() / w;
                 s.iter().map(|x| x.1 * (x.0 - mu).powi(2)).sum::<f64>()
             };
@@ -178,9 +205,7 @@ mod tests {
     fn multi_otsu_finds_three_modes() {
         let mut c = vec![0u64; 120];
         for (lo, n) in [(5, 80), (50, 30), (95, 60)] {
-            for i in lo..lo + 10 {
-                c[i] = n;
-            }
+            c[lo..lo + 10].fill(n);
         }
         let (t1, t2) = multi_otsu3(&hist(c));
         assert!((15.0..=50.0).contains(&t1), "{t1}");

@@ -64,7 +64,11 @@ pub struct ReadOptions {
 /// slices, `.npy`, `.npz`, or raw with a [`RawSpec`].
 pub fn read_volume(path: &Path, options: &ReadOptions) -> Result<Scan> {
     if !path.exists() {
-        return Err(Error::input(path, "no such file or folder", "check the path"));
+        return Err(Error::input(
+            path,
+            "no such file or folder",
+            "check the path",
+        ));
     }
     if path.is_dir() {
         return tiff::read_slice_folder(path);
@@ -121,7 +125,10 @@ fn available_memory() -> Option<u64> {
 
 /// Writes a file through a temporary name in the same folder, then renames it, so
 /// that a failure never leaves a partial file under the final name.
-pub fn write_atomic(path: &Path, write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>) -> Result<()> {
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<()> {
     use std::io::Write;
     let tmp = temporary_path(path);
     let result = (|| {
@@ -141,6 +148,9 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut std::io::BufWriter<std:
 
 /// `dir/.name.tmp-PID`, next to the final file.
 pub(crate) fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }

@@ -42,9 +42,23 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
         .checked_mul(ny as u64)
         .and_then(|n| n.checked_mul(nx as u64))
         .filter(|&n| n > 0)
-        .ok_or_else(|| Error::input(path, format!("dimensions {nz},{ny},{nx} are empty or too large"), "give --dims Z,Y,X with positive sizes"))?;
+        .ok_or_else(|| {
+            Error::input(
+                path,
+                format!("dimensions {nz},{ny},{nx} are empty or too large"),
+                "give --dims Z,Y,X with positive sizes",
+            )
+        })?;
     let expected = count * bytes_per_sample + spec.header_bytes;
-    let actual = std::fs::metadata(path).map_err(|e| Error::input(path, format!("cannot read: {e}"), "check the file's permissions"))?.len();
+    let actual = std::fs::metadata(path)
+        .map_err(|e| {
+            Error::input(
+                path,
+                format!("cannot read: {e}"),
+                "check the file's permissions",
+            )
+        })?
+        .len();
     if actual != expected {
         return Err(Error::input(
             path,
@@ -56,11 +70,29 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
         ));
     }
     check_allocation(path, count * bytes_per_sample, "the volume")?;
-    let mut file = std::fs::File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the file's permissions"))?;
+    let mut file = std::fs::File::open(path).map_err(|e| {
+        Error::input(
+            path,
+            format!("cannot open: {e}"),
+            "check the file's permissions",
+        )
+    })?;
     let mut skip = vec![0u8; spec.header_bytes as usize];
-    file.read_exact(&mut skip).map_err(|e| Error::input(path, format!("cannot read the header: {e}"), "check the header size"))?;
+    file.read_exact(&mut skip).map_err(|e| {
+        Error::input(
+            path,
+            format!("cannot read the header: {e}"),
+            "check the header size",
+        )
+    })?;
     let mut buf = vec![0u8; (count * bytes_per_sample) as usize];
-    file.read_exact(&mut buf).map_err(|e| Error::input(path, format!("cannot read the data: {e}"), "check that the file is complete"))?;
+    file.read_exact(&mut buf).map_err(|e| {
+        Error::input(
+            path,
+            format!("cannot read the data: {e}"),
+            "check that the file is complete",
+        )
+    })?;
     let big = spec.endian == Endian::Big;
     let shape = (nz, ny, nx);
     let data = match bytes_per_sample {
@@ -69,7 +101,13 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
             Array3::from_shape_vec(
                 shape,
                 buf.chunks_exact(2)
-                    .map(|c| if big { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) })
+                    .map(|c| {
+                        if big {
+                            u16::from_be_bytes([c[0], c[1]])
+                        } else {
+                            u16::from_le_bytes([c[0], c[1]])
+                        }
+                    })
                     .collect(),
             )
             .expect("size checked"),
@@ -80,7 +118,11 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
                 buf.chunks_exact(4)
                     .map(|c| {
                         let b = [c[0], c[1], c[2], c[3]];
-                        if big { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
+                        if big {
+                            f32::from_be_bytes(b)
+                        } else {
+                            f32::from_le_bytes(b)
+                        }
                     })
                     .collect(),
             )

@@ -21,11 +21,21 @@ enum Page {
 }
 
 fn tiff_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::input(path, format!("cannot decode TIFF: {e}"), "check that the file is a complete, uncorrupted TIFF")
+    Error::input(
+        path,
+        format!("cannot decode TIFF: {e}"),
+        "check that the file is a complete, uncorrupted TIFF",
+    )
 }
 
 fn open_decoder(path: &Path) -> Result<Decoder<BufReader<File>>> {
-    let file = File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check the path and its permissions"))?;
+    let file = File::open(path).map_err(|e| {
+        Error::input(
+            path,
+            format!("cannot open: {e}"),
+            "check the path and its permissions",
+        )
+    })?;
     Decoder::new(BufReader::new(file))
         .map(|d| d.with_limits(Limits::unlimited()))
         .map_err(|e| tiff_error(path, e))
@@ -39,8 +49,14 @@ struct ImageJInfo {
 }
 
 fn imagej_info(description: Option<&str>) -> ImageJInfo {
-    let mut info = ImageJInfo { images: None, spacing: None, unit: None };
-    let Some(text) = description.filter(|d| d.starts_with("ImageJ=")) else { return info };
+    let mut info = ImageJInfo {
+        images: None,
+        spacing: None,
+        unit: None,
+    };
+    let Some(text) = description.filter(|d| d.starts_with("ImageJ=")) else {
+        return info;
+    };
     for line in text.lines() {
         if let Some((k, v)) = line.split_once('=') {
             match k.trim() {
@@ -58,7 +74,9 @@ fn imagej_info(description: Option<&str>) -> ImageJInfo {
 fn mm_per_unit(unit: &str) -> Option<f64> {
     match unit.trim().trim_matches('\\') {
         "mm" | "millimeter" | "millimetre" => Some(1.0),
-        "um" | "µm" | "u" | "micron" | "microns" | "micrometer" | "micrometre" | "\\u00B5m" => Some(1e-3),
+        "um" | "µm" | "u" | "micron" | "microns" | "micrometer" | "micrometre" | "\\u00B5m" => {
+            Some(1e-3)
+        }
         "nm" => Some(1e-6),
         "cm" => Some(10.0),
         "m" | "meter" | "metre" => Some(1000.0),
@@ -87,9 +105,13 @@ fn voxel_size(decoder: &mut Decoder<BufReader<File>>, info: &ImageJInfo) -> Opti
     let yres = rational(decoder.find_tag(Tag::YResolution).ok().flatten()).unwrap_or(xres);
     let unit_scale = match &info.unit {
         Some(u) => mm_per_unit(u)?,
-        None => match decoder.find_tag_unsigned::<u16>(Tag::ResolutionUnit).ok().flatten() {
-            Some(3) => 10.0, // pixels per centimetre
-            Some(2) => 25.4, // pixels per inch
+        None => match decoder
+            .find_tag_unsigned::<u16>(Tag::ResolutionUnit)
+            .ok()
+            .flatten()
+        {
+            Some(3) => 10.0,  // pixels per centimetre
+            Some(2) => 25.4,  // pixels per inch
             _ => return None, // no absolute unit: the default 72 dpi means nothing
         },
     };
@@ -101,23 +123,40 @@ fn voxel_size(decoder: &mut Decoder<BufReader<File>>, info: &ImageJInfo) -> Opti
 
 fn read_page(decoder: &mut Decoder<BufReader<File>>, path: &Path, index: usize) -> Result<Page> {
     let color = decoder.colortype().map_err(|e| tiff_error(path, e))?;
-    let format = decoder.find_tag_unsigned::<u16>(Tag::SampleFormat).ok().flatten().unwrap_or(1);
+    let format = decoder
+        .find_tag_unsigned::<u16>(Tag::SampleFormat)
+        .ok()
+        .flatten()
+        .unwrap_or(1);
     match (color, format) {
-        (tiff::ColorType::Gray(8), 1) | (tiff::ColorType::Gray(16), 1) | (tiff::ColorType::Gray(32), 3) => {}
+        (tiff::ColorType::Gray(8), 1)
+        | (tiff::ColorType::Gray(16), 1)
+        | (tiff::ColorType::Gray(32), 3) => {}
         (c, f) => {
             let kind = match f {
                 2 => "signed integer",
                 3 => "float",
                 _ => "unsigned",
             };
-            return Err(Error::input(path, format!("page {index} has unsupported pixels: {c:?}, {kind}"), FIX_TYPE));
+            return Err(Error::input(
+                path,
+                format!("page {index} has unsupported pixels: {c:?}, {kind}"),
+                FIX_TYPE,
+            ));
         }
     }
-    match decoder.read_image().map_err(|e| tiff_error(path, format!("page {index}: {e}")))? {
+    match decoder
+        .read_image()
+        .map_err(|e| tiff_error(path, format!("page {index}: {e}")))?
+    {
         DecodingResult::U8(v) => Ok(Page::U8(v)),
         DecodingResult::U16(v) => Ok(Page::U16(v)),
         DecodingResult::F32(v) => Ok(Page::F32(v)),
-        _ => Err(Error::input(path, format!("page {index} decoded to an unsupported sample type"), FIX_TYPE)),
+        _ => Err(Error::input(
+            path,
+            format!("page {index} decoded to an unsupported sample type"),
+            FIX_TYPE,
+        )),
     }
 }
 
@@ -140,7 +179,13 @@ fn stack_pages(path: &Path, pages: Vec<Page>, ny: usize, nx: usize) -> Result<An
         Some(Page::U8(_)) => collect!(U8),
         Some(Page::U16(_)) => collect!(U16),
         Some(Page::F32(_)) => collect!(F32),
-        None => return Err(Error::input(path, "the file holds no image", "give a TIFF with at least one page")),
+        None => {
+            return Err(Error::input(
+                path,
+                "the file holds no image",
+                "give a TIFF with at least one page",
+            ))
+        }
     })
 }
 
@@ -160,13 +205,19 @@ pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
         let index = pages.len();
         let (pw, ph) = decoder.dimensions().map_err(|e| tiff_error(path, e))?;
         if (pw, ph) != (w, h) {
-            return Err(Error::input(path, format!("page {index} is {pw}x{ph} but page 0 is {w}x{h}"), "all pages of a stack must have the same size"));
+            return Err(Error::input(
+                path,
+                format!("page {index} is {pw}x{ph} but page 0 is {w}x{h}"),
+                "all pages of a stack must have the same size",
+            ));
         }
         pages.push(read_page(&mut decoder, path, index)?);
         if !decoder.more_images() {
             break;
         }
-        decoder.next_image().map_err(|e| tiff_error(path, format!("after page {index}: {e}")))?;
+        decoder
+            .next_image()
+            .map_err(|e| tiff_error(path, format!("after page {index}: {e}")))?;
     }
     // ImageJ writes stacks over 4 GB with one page header: the other pages follow the
     // first contiguously, uncompressed.
@@ -181,14 +232,33 @@ pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
     })
 }
 
-fn read_imagej_contiguous(path: &Path, images: usize, nx: usize, ny: usize, first: &Page, file_len: u64) -> Result<Vec<Page>> {
+fn read_imagej_contiguous(
+    path: &Path,
+    images: usize,
+    nx: usize,
+    ny: usize,
+    first: &Page,
+    file_len: u64,
+) -> Result<Vec<Page>> {
     let mut decoder = open_decoder(path)?;
-    let compression = decoder.find_tag_unsigned::<u16>(Tag::Compression).ok().flatten().unwrap_or(1);
+    let compression = decoder
+        .find_tag_unsigned::<u16>(Tag::Compression)
+        .ok()
+        .flatten()
+        .unwrap_or(1);
     if compression != 1 {
-        return Err(Error::input(path, "ImageJ stack with one page header is compressed", "save the stack uncompressed from ImageJ"));
+        return Err(Error::input(
+            path,
+            "ImageJ stack with one page header is compressed",
+            "save the stack uncompressed from ImageJ",
+        ));
     }
-    let offsets = decoder.get_tag_u64_vec(Tag::StripOffsets).map_err(|e| tiff_error(path, e))?;
-    let start = *offsets.first().ok_or_else(|| tiff_error(path, "no strip offsets"))?;
+    let offsets = decoder
+        .get_tag_u64_vec(Tag::StripOffsets)
+        .map_err(|e| tiff_error(path, e))?;
+    let start = *offsets
+        .first()
+        .ok_or_else(|| tiff_error(path, "no strip offsets"))?;
     let bytes_per = match first {
         Page::U8(_) => 1,
         Page::U16(_) => 2,
@@ -204,21 +274,39 @@ fn read_imagej_contiguous(path: &Path, images: usize, nx: usize, ny: usize, firs
         ));
     }
     let big_endian = matches!(decoder.byte_order(), tiff::tags::ByteOrder::BigEndian);
-    let mut file = File::open(path).map_err(|e| Error::input(path, format!("cannot open: {e}"), "check permissions"))?;
-    file.seek(SeekFrom::Start(start)).map_err(|e| tiff_error(path, e))?;
+    let mut file = File::open(path)
+        .map_err(|e| Error::input(path, format!("cannot open: {e}"), "check permissions"))?;
+    file.seek(SeekFrom::Start(start))
+        .map_err(|e| tiff_error(path, e))?;
     let mut reader = BufReader::new(file);
     let mut buf = vec![0u8; page_bytes as usize];
     let mut pages = Vec::with_capacity(images);
     for _ in 0..images {
-        reader.read_exact(&mut buf).map_err(|e| tiff_error(path, e))?;
+        reader
+            .read_exact(&mut buf)
+            .map_err(|e| tiff_error(path, e))?;
         pages.push(match bytes_per {
             1 => Page::U8(buf.clone()),
-            2 => Page::U16(buf.chunks_exact(2).map(|c| if big_endian { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) }).collect()),
+            2 => Page::U16(
+                buf.chunks_exact(2)
+                    .map(|c| {
+                        if big_endian {
+                            u16::from_be_bytes([c[0], c[1]])
+                        } else {
+                            u16::from_le_bytes([c[0], c[1]])
+                        }
+                    })
+                    .collect(),
+            ),
             _ => Page::F32(
                 buf.chunks_exact(4)
                     .map(|c| {
                         let b = [c[0], c[1], c[2], c[3]];
-                        if big_endian { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) }
+                        if big_endian {
+                            f32::from_be_bytes(b)
+                        } else {
+                            f32::from_le_bytes(b)
+                        }
                     })
                     .collect(),
             ),
@@ -239,7 +327,10 @@ fn natural_key(name: &str) -> Vec<(String, u64)> {
                 digits.push(d);
                 chars.next();
             }
-            key.push((std::mem::take(&mut text), digits.parse().unwrap_or(u64::MAX)));
+            key.push((
+                std::mem::take(&mut text),
+                digits.parse().unwrap_or(u64::MAX),
+            ));
         } else {
             text.push(c.to_ascii_lowercase());
             chars.next();
@@ -250,14 +341,32 @@ fn natural_key(name: &str) -> Vec<(String, u64)> {
 }
 
 pub(super) fn read_slice_folder(dir: &Path) -> Result<Scan> {
-    let entries = std::fs::read_dir(dir).map_err(|e| Error::input(dir, format!("cannot list the folder: {e}"), "check its permissions"))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| {
+        Error::input(
+            dir,
+            format!("cannot list the folder: {e}"),
+            "check its permissions",
+        )
+    })?;
     let mut files: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_file())
-        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(), Some("tif" | "tiff")))
+        .filter(|p| {
+            matches!(
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .map(str::to_ascii_lowercase)
+                    .as_deref(),
+                Some("tif" | "tiff")
+            )
+        })
         .collect();
     if files.is_empty() {
-        return Err(Error::input(dir, "the folder holds no .tif or .tiff slices", "point to the folder of numbered TIFF slices"));
+        return Err(Error::input(
+            dir,
+            "the folder holds no .tif or .tiff slices",
+            "point to the folder of numbered TIFF slices",
+        ));
     }
     files.sort_by_cached_key(|p| natural_key(&p.file_name().unwrap_or_default().to_string_lossy()));
     let mut pages = Vec::with_capacity(files.len());
@@ -269,14 +378,25 @@ pub(super) fn read_slice_folder(dir: &Path) -> Result<Scan> {
         match first_dims {
             None => {
                 first_dims = Some(dims);
-                check_allocation(dir, files.len() as u64 * u64::from(dims.0) * u64::from(dims.1) * 4, "the stack")?;
+                check_allocation(
+                    dir,
+                    files.len() as u64 * u64::from(dims.0) * u64::from(dims.1) * 4,
+                    "the stack",
+                )?;
                 let description = ascii(decoder.find_tag(Tag::ImageDescription).ok().flatten());
                 voxel = voxel_size(&mut decoder, &imagej_info(description.as_deref()));
             }
             Some(d) if d != dims => {
                 return Err(Error::input(
                     file,
-                    format!("slice {i} is {}x{} but the first slice ({}) is {}x{}", dims.0, dims.1, files[0].display(), d.0, d.1),
+                    format!(
+                        "slice {i} is {}x{} but the first slice ({}) is {}x{}",
+                        dims.0,
+                        dims.1,
+                        files[0].display(),
+                        d.0,
+                        d.1
+                    ),
                     "all slices of a folder must have the same size; remove stray files",
                 ))
             }
@@ -286,23 +406,44 @@ pub(super) fn read_slice_folder(dir: &Path) -> Result<Scan> {
     }
     let (w, h) = first_dims.expect("at least one slice");
     let data = stack_pages(dir, pages, h as usize, w as usize)?;
-    Ok(Scan { data, voxel_size: voxel, path: dir.to_path_buf(), format: "folder of TIFF slices" })
+    Ok(Scan {
+        data,
+        voxel_size: voxel,
+        path: dir.to_path_buf(),
+        format: "folder of TIFF slices",
+    })
 }
 
 /// Sample types tomomesh writes to TIFF.
 pub trait TiffSample: Copy + Send + Sync + 'static {
     #[doc(hidden)]
-    fn write_page<W: std::io::Write + Seek>(enc: &mut TiffEncoder<W, tiff::encoder::TiffKindBig>, w: u32, h: u32, data: &[Self], description: &str, res: Rational) -> tiff::TiffResult<()>;
+    fn write_page<W: std::io::Write + Seek>(
+        enc: &mut TiffEncoder<W, tiff::encoder::TiffKindBig>,
+        w: u32,
+        h: u32,
+        data: &[Self],
+        description: &str,
+        res: Rational,
+    ) -> tiff::TiffResult<()>;
 }
 
 macro_rules! tiff_sample {
     ($t:ty, $color:ty) => {
         impl TiffSample for $t {
-            fn write_page<W: std::io::Write + Seek>(enc: &mut TiffEncoder<W, tiff::encoder::TiffKindBig>, w: u32, h: u32, data: &[Self], description: &str, res: Rational) -> tiff::TiffResult<()> {
+            fn write_page<W: std::io::Write + Seek>(
+                enc: &mut TiffEncoder<W, tiff::encoder::TiffKindBig>,
+                w: u32,
+                h: u32,
+                data: &[Self],
+                description: &str,
+                res: Rational,
+            ) -> tiff::TiffResult<()> {
                 let mut image = enc.new_image::<$color>(w, h)?;
                 image.resolution(ResolutionUnit::None, res);
                 if !description.is_empty() {
-                    image.encoder().write_tag(Tag::ImageDescription, description)?;
+                    image
+                        .encoder()
+                        .write_tag(Tag::ImageDescription, description)?;
                 }
                 image.write_data(data)
             }
@@ -315,7 +456,11 @@ tiff_sample!(u32, colortype::Gray32);
 tiff_sample!(f32, colortype::Gray32Float);
 
 /// Writes a multi-page (BigTIFF) stack with ImageJ metadata: voxel size in mm.
-pub fn write_tiff_stack<T: TiffSample>(path: &Path, data: &Array3<T>, spacing: [f64; 3]) -> Result<()> {
+pub fn write_tiff_stack<T: TiffSample>(
+    path: &Path,
+    data: &Array3<T>,
+    spacing: [f64; 3],
+) -> Result<()> {
     let (nz, ny, nx) = data.dim();
     let description = format!(
         "ImageJ=1.53t\nimages={nz}\nslices={nz}\nunit=mm\nspacing={}\nloop=false\n",
@@ -323,13 +468,24 @@ pub fn write_tiff_stack<T: TiffSample>(path: &Path, data: &Array3<T>, spacing: [
     );
     // Pixels per mm as a rational with 1e-6 relative precision.
     let den = 1_000_000u32;
-    let res = Rational { n: ((1.0 / spacing[0]) * f64::from(den)).round().max(1.0) as u32, d: den };
+    let res = Rational {
+        n: ((1.0 / spacing[0]) * f64::from(den)).round().max(1.0) as u32,
+        d: den,
+    };
     super::write_atomic(path, |out| {
         let to_io = |e: tiff::TiffError| std::io::Error::other(e.to_string());
         let mut enc = TiffEncoder::new_big(out).map_err(to_io)?;
         for (z, slice) in data.axis_iter(Axis(0)).enumerate() {
             let page: Vec<T> = slice.iter().copied().collect();
-            T::write_page(&mut enc, nx as u32, ny as u32, &page, if z == 0 { &description } else { "" }, Rational { n: res.n, d: res.d }).map_err(to_io)?;
+            T::write_page(
+                &mut enc,
+                nx as u32,
+                ny as u32,
+                &page,
+                if z == 0 { &description } else { "" },
+                Rational { n: res.n, d: res.d },
+            )
+            .map_err(to_io)?;
         }
         Ok(())
     })

@@ -1,7 +1,9 @@
 use std::path::Path;
 
 use ndarray::Array3;
-use vtkio::model::{Attribute, Attributes, ByteOrder, DataSet, Extent, ImageDataPiece, Piece, Version, Vtk};
+use vtkio::model::{
+    Attribute, Attributes, ByteOrder, DataSet, Extent, ImageDataPiece, Piece, Version, Vtk,
+};
 
 use crate::error::{Error, Result};
 use crate::model::Grid;
@@ -22,11 +24,20 @@ macro_rules! vti_sample {
 vti_sample!(u8, u16, u32, f32);
 
 /// Writes a volume as VTK ImageData (`.vti`, for ParaView), one point per voxel.
-pub fn write_vti<T: VtiSample>(path: &Path, grid: &Grid, data: &Array3<T>, name: &str) -> Result<()> {
+pub fn write_vti<T: VtiSample>(
+    path: &Path,
+    grid: &Grid,
+    data: &Array3<T>,
+    name: &str,
+) -> Result<()> {
     let [nz, ny, nx] = grid.shape;
     // Array order [z, y, x] in C order is VTK's x-fastest point order.
     let values: Vec<T> = data.iter().copied().collect();
-    let extent = Extent::Ranges([0..=(nx as i32 - 1), 0..=(ny as i32 - 1), 0..=(nz as i32 - 1)]);
+    let extent = Extent::Ranges([
+        0..=(nx as i32 - 1),
+        0..=(ny as i32 - 1),
+        0..=(nz as i32 - 1),
+    ]);
     let vtk = Vtk {
         version: Version::new_xml(1, 0),
         title: String::new(),
@@ -47,6 +58,7 @@ pub fn write_vti<T: VtiSample>(path: &Path, grid: &Grid, data: &Array3<T>, name:
         },
     };
     let mut text = Vec::new();
-    vtk.write_xml(&mut text).map_err(|e| Error::output(path, std::io::Error::other(e.to_string())))?;
+    vtk.write_xml(&mut text)
+        .map_err(|e| Error::output(path, std::io::Error::other(e.to_string())))?;
     super::write_atomic(path, |w| std::io::Write::write_all(w, &text))
 }

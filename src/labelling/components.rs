@@ -8,11 +8,22 @@ pub struct Components {
     pub count: u32,
 }
 
-const NEIGHBOURS_6: [[i64; 3]; 6] = [[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]];
+const NEIGHBOURS_6: [[i64; 3]; 6] = [
+    [-1, 0, 0],
+    [1, 0, 0],
+    [0, -1, 0],
+    [0, 1, 0],
+    [0, 0, -1],
+    [0, 0, 1],
+];
 
 /// 6-connected components of the voxels where `same(a, b)` joins neighbours `a`, `b`
 /// and `include(v)` holds, by flood fill in raster order (deterministic).
-pub fn components_by<T: Copy>(values: &Array3<T>, include: impl Fn(T) -> bool, same: impl Fn(T, T) -> bool) -> Components {
+pub fn components_by<T: Copy>(
+    values: &Array3<T>,
+    include: impl Fn(T) -> bool,
+    same: impl Fn(T, T) -> bool,
+) -> Components {
     let (nz, ny, nx) = values.dim();
     let mut ids = Array3::<u32>::zeros((nz, ny, nx));
     let mut count = 0u32;
@@ -31,7 +42,13 @@ pub fn components_by<T: Copy>(values: &Array3<T>, include: impl Fn(T) -> bool, s
                     let cv = values[[cz, cy, cx]];
                     for d in NEIGHBOURS_6 {
                         let (qz, qy, qx) = (cz as i64 + d[0], cy as i64 + d[1], cx as i64 + d[2]);
-                        if qz < 0 || qy < 0 || qx < 0 || qz >= nz as i64 || qy >= ny as i64 || qx >= nx as i64 {
+                        if qz < 0
+                            || qy < 0
+                            || qx < 0
+                            || qz >= nz as i64
+                            || qy >= ny as i64
+                            || qx >= nx as i64
+                        {
                             continue;
                         }
                         let q = [qz as usize, qy as usize, qx as usize];

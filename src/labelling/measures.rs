@@ -65,16 +65,30 @@ pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
         if !a.outside {
             let at = |dz: i64, dy: i64, dx: i64| {
                 let (qz, qy, qx) = (z as i64 + dz, y as i64 + dy, x as i64 + dx);
-                qz < 0 || qy < 0 || qx < 0 || qz >= nz as i64 || qy >= ny as i64 || qx >= nx as i64
+                qz < 0
+                    || qy < 0
+                    || qx < 0
+                    || qz >= nz as i64
+                    || qy >= ny as i64
+                    || qx >= nx as i64
                     || labels.data[[qz as usize, qy as usize, qx as usize]] == OUTSIDE_LABEL
             };
-            a.outside = at(-1, 0, 0) || at(1, 0, 0) || at(0, -1, 0) || at(0, 1, 0) || at(0, 0, -1) || at(0, 0, 1);
+            a.outside = at(-1, 0, 0)
+                || at(1, 0, 0)
+                || at(0, -1, 0)
+                || at(0, 1, 0)
+                || at(0, 0, -1)
+                || at(0, 0, 1);
         }
     }
     let vv = labels.grid.voxel_volume();
     acc.into_iter()
         .map(|(label, a)| {
-            let c = [a.sum[0] / a.n as f64, a.sum[1] / a.n as f64, a.sum[2] / a.n as f64];
+            let c = [
+                a.sum[0] / a.n as f64,
+                a.sum[1] / a.n as f64,
+                a.sum[2] / a.n as f64,
+            ];
             let volume = a.n as f64 * vv;
             LabelMeasure {
                 label,
@@ -108,9 +122,19 @@ pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64) -> SieveReport {
         .filter(|m| m.equivalent_radius_mm < min_radius_mm)
         .map(|m| m.label)
         .collect();
-    let volume_removed = measures.iter().filter(|m| removed.contains(&m.label)).map(|m| m.volume_mm3).sum();
+    let volume_removed = measures
+        .iter()
+        .filter(|m| removed.contains(&m.label))
+        .map(|m| m.volume_mm3)
+        .sum();
     if !removed.is_empty() {
-        labels.data.mapv_inplace(|l| if removed.contains(&l) { MATRIX_LABEL } else { l });
+        labels.data.mapv_inplace(|l| {
+            if removed.contains(&l) {
+                MATRIX_LABEL
+            } else {
+                l
+            }
+        });
     }
     SieveReport {
         cutoff_radius_mm: min_radius_mm,
@@ -124,8 +148,16 @@ pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64) -> SieveReport {
 /// Renumbers particles 2.. by decreasing volume, ties by first voxel in raster order.
 pub fn renumber_by_volume(labels: &mut LabelVolume) {
     let mut measures = measure_labels(labels);
-    measures.sort_by(|a, b| b.voxels.cmp(&a.voxels).then(a.first_voxel.cmp(&b.first_voxel)));
-    let max = measures.iter().map(|m| m.label).max().unwrap_or(MATRIX_LABEL);
+    measures.sort_by(|a, b| {
+        b.voxels
+            .cmp(&a.voxels)
+            .then(a.first_voxel.cmp(&b.first_voxel))
+    });
+    let max = measures
+        .iter()
+        .map(|m| m.label)
+        .max()
+        .unwrap_or(MATRIX_LABEL);
     let mut map: Vec<u32> = (0..=max).collect();
     for (i, m) in measures.iter().enumerate() {
         map[m.label as usize] = i as u32 + 2;
@@ -149,7 +181,14 @@ pub fn fill_enclosed_matrix(labels: &mut LabelVolume) -> u64 {
             neighbour[c as usize] = u32::MAX;
             continue;
         }
-        for q in [[z - 1, y, x], [z + 1, y, x], [z, y - 1, x], [z, y + 1, x], [z, y, x - 1], [z, y, x + 1]] {
+        for q in [
+            [z - 1, y, x],
+            [z + 1, y, x],
+            [z, y - 1, x],
+            [z, y + 1, x],
+            [z, y, x - 1],
+            [z, y, x + 1],
+        ] {
             let l = labels.data[q];
             if l == MATRIX_LABEL {
                 continue;
@@ -163,13 +202,15 @@ pub fn fill_enclosed_matrix(labels: &mut LabelVolume) -> u64 {
         }
     }
     let mut filled = 0;
-    ndarray::Zip::from(&mut labels.data).and(&comps.ids).for_each(|l, &c| {
-        let n = neighbour[c as usize];
-        if c != 0 && n != 0 && n != u32::MAX {
-            *l = n;
-            filled += 1;
-        }
-    });
+    ndarray::Zip::from(&mut labels.data)
+        .and(&comps.ids)
+        .for_each(|l, &c| {
+            let n = neighbour[c as usize];
+            if c != 0 && n != 0 && n != u32::MAX {
+                *l = n;
+                filled += 1;
+            }
+        });
     filled
 }
 
@@ -181,7 +222,11 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
         return labels.clone();
     }
     let (nz, ny, nx) = labels.data.dim();
-    let shape = (nz.div_ceil(factor), ny.div_ceil(factor), nx.div_ceil(factor));
+    let shape = (
+        nz.div_ceil(factor),
+        ny.div_ceil(factor),
+        nx.div_ceil(factor),
+    );
     let mut out = Array3::<u32>::zeros(shape);
     // Best block per label: (count, block index).
     let mut best: BTreeMap<u32, (usize, [usize; 3])> = BTreeMap::new();

@@ -6,5 +6,6 @@ mod measures;
 
 pub use components::{components_by, connected_components, Components};
 pub use measures::{
-    downscale_labels, fill_enclosed_matrix, measure_labels, renumber_by_volume, sieve, LabelMeasure, SieveReport,
+    downscale_labels, fill_enclosed_matrix, measure_labels, renumber_by_volume, sieve,
+    LabelMeasure, SieveReport,
 };

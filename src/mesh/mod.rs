@@ -110,7 +110,7 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
             ));
         }
     }
-    if !(options.max_radius_edge_ratio >= 1.0) {
+    if options.max_radius_edge_ratio.is_nan() || options.max_radius_edge_ratio < 1.0 {
         return Err(Error::parameter(
             format!(
                 "radius-edge ratio {} is below 1, which TetGen cannot reach",
@@ -120,7 +120,7 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
         ));
     }
     if let Some(v) = options.max_tet_volume {
-        if !(v > 0.0 && v.is_finite()) {
+        if v.is_nan() || v <= 0.0 || v.is_infinite() {
             return Err(Error::parameter(
                 format!("maximum tet volume {v} mm^3 is not positive"),
                 "give a positive volume in mm^3",

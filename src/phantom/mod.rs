@@ -34,7 +34,13 @@ pub struct PhantomOptions {
 
 impl Default for PhantomOptions {
     fn default() -> Self {
-        PhantomOptions { size: 128, seed: 1, xray: false, voxel_size: None, air_caps: true }
+        PhantomOptions {
+            size: 128,
+            seed: 1,
+            xray: false,
+            voxel_size: None,
+            air_caps: true,
+        }
     }
 }
 
@@ -124,7 +130,11 @@ struct Grain {
 impl Grain {
     /// Approximate signed distance in voxels, positive inside.
     fn signed(&self, p: [f64; 3]) -> f64 {
-        let d = [p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2]];
+        let d = [
+            p[0] - self.centre[0],
+            p[1] - self.centre[1],
+            p[2] - self.centre[2],
+        ];
         let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         if len < 1e-9 {
             return self.axes[2];
@@ -140,7 +150,9 @@ impl Grain {
             + self
                 .rough
                 .iter()
-                .map(|(f, phase, amp)| amp * (f[0] * u[0] + f[1] * u[1] + f[2] * u[2] + phase).sin())
+                .map(|(f, phase, amp)| {
+                    amp * (f[0] * u[0] + f[1] * u[1] + f[2] * u[2] + phase).sin()
+                })
                 .sum::<f64>();
         (rough - q) * len / q
     }
@@ -186,13 +198,29 @@ impl Sample {
 
 fn random_rotation(rng: &mut Rng) -> [[f64; 3]; 3] {
     // Shoemake's uniform random unit quaternion.
-    let (u1, u2, u3) = (rng.unit(), rng.unit() * std::f64::consts::TAU, rng.unit() * std::f64::consts::TAU);
+    let (u1, u2, u3) = (
+        rng.unit(),
+        rng.unit() * std::f64::consts::TAU,
+        rng.unit() * std::f64::consts::TAU,
+    );
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
     let (w, x, y, z) = (a * u2.sin(), a * u2.cos(), b * u3.sin(), b * u3.cos());
     [
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
     ]
 }
 
@@ -209,10 +237,20 @@ fn make_grain(rng: &mut Rng, kind: Kind, diameter_vox: f64) -> Grain {
         .map(|_| {
             let d = rng.direction();
             let k = rng.range(2.0, 4.0);
-            ([d[0] * k, d[1] * k, d[2] * k], rng.range(0.0, std::f64::consts::TAU), amp)
+            (
+                [d[0] * k, d[1] * k, d[2] * k],
+                rng.range(0.0, std::f64::consts::TAU),
+                amp,
+            )
         })
         .collect();
-    Grain { kind, centre: [0.0; 3], rot: random_rotation(rng), axes: [a, a * r1, a * r2], rough }
+    Grain {
+        kind,
+        centre: [0.0; 3],
+        rot: random_rotation(rng),
+        axes: [a, a * r1, a * r2],
+        rough,
+    }
 }
 
 struct Packer {
@@ -253,7 +291,8 @@ impl Packer {
         for z in rz {
             for y in ry.clone() {
                 for x in rx.clone() {
-                    if self.owner[[z, y, x]] == id && g.signed([z as f64, y as f64, x as f64]) > 0.0 {
+                    if self.owner[[z, y, x]] == id && g.signed([z as f64, y as f64, x as f64]) > 0.0
+                    {
                         return true;
                     }
                 }
@@ -277,7 +316,11 @@ impl Packer {
                 }
             }
         }
-        if total == 0 { 0.0 } else { inside as f64 / total as f64 }
+        if total == 0 {
+            0.0
+        } else {
+            inside as f64 / total as f64
+        }
     }
 
     fn place(&mut self, g: Grain) -> u32 {
@@ -299,10 +342,18 @@ impl Packer {
 
 /// Diameters (voxels) following a Fuller curve P(d) = sqrt(d / d_max) by volume
 /// between `d_lo` and `d_hi`, filling `target_volume` voxels, largest first.
-fn fuller_diameters(rng: &mut Rng, d_lo: f64, d_hi: f64, d_max: f64, target_volume: f64) -> Vec<f64> {
+fn fuller_diameters(
+    rng: &mut Rng,
+    d_lo: f64,
+    d_hi: f64,
+    d_max: f64,
+    target_volume: f64,
+) -> Vec<f64> {
     let classes = 6;
     let p = |d: f64| (d / d_max).sqrt();
-    let edges: Vec<f64> = (0..=classes).map(|i| d_lo * (d_hi / d_lo).powf(i as f64 / classes as f64)).collect();
+    let edges: Vec<f64> = (0..=classes)
+        .map(|i| d_lo * (d_hi / d_lo).powf(i as f64 / classes as f64))
+        .collect();
     let mut out = Vec::new();
     for i in (0..classes).rev() {
         let share = (p(edges[i + 1]) - p(edges[i])) / (p(d_hi) - p(d_lo));
@@ -319,12 +370,24 @@ fn fuller_diameters(rng: &mut Rng, d_lo: f64, d_hi: f64, d_max: f64, target_volu
 
 /// Slides `g` towards grain `target` along random directions until the next quarter
 /// voxel step would overlap it, and places it there if it clears all other grains.
-fn place_touching(packer: &mut Packer, rng: &mut Rng, sample: &Sample, target: u32, mut g: Grain) -> Option<u32> {
+fn place_touching(
+    packer: &mut Packer,
+    rng: &mut Rng,
+    sample: &Sample,
+    target: u32,
+    mut g: Grain,
+) -> Option<u32> {
     let base = packer.grains[target as usize - 1].centre;
     let start = packer.grains[target as usize - 1].bound() + g.bound() + 1.0;
     for _ in 0..24 {
         let dir = rng.direction();
-        let at = |d: f64| [base[0] + dir[0] * d, base[1] + dir[1] * d, base[2] + dir[2] * d];
+        let at = |d: f64| {
+            [
+                base[0] + dir[0] * d,
+                base[1] + dir[1] * d,
+                base[2] + dir[2] * d,
+            ]
+        };
         let mut dist = start;
         loop {
             g.centre = at(dist - 0.25);
@@ -334,7 +397,10 @@ fn place_touching(packer: &mut Packer, rng: &mut Rng, sample: &Sample, target: u
             dist -= 0.25;
         }
         g.centre = at(dist);
-        if sample.contains(g.centre) && packer.inside_fraction(&g, sample) > 0.9 && packer.fits_beside(&g, 2.0, target) {
+        if sample.contains(g.centre)
+            && packer.inside_fraction(&g, sample) > 0.9
+            && packer.fits_beside(&g, 2.0, target)
+        {
             return Some(packer.place(g));
         }
     }
@@ -345,11 +411,17 @@ fn place_touching(packer: &mut Packer, rng: &mut Rng, sample: &Sample, target: u
 pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     let n = options.size;
     if !(24..=1024).contains(&n) {
-        return Err(Error::parameter(format!("phantom size {n} is outside 24..1024"), "use --size between 24 and 1024 (e.g. 128)"));
+        return Err(Error::parameter(
+            format!("phantom size {n} is outside 24..1024"),
+            "use --size between 24 and 1024 (e.g. 128)",
+        ));
     }
     let vs = options.voxel_size.unwrap_or(48.0 / n as f64);
     if !(vs > 0.0 && vs.is_finite()) {
-        return Err(Error::parameter(format!("voxel size {vs} mm is not positive"), "give --voxel-size in mm, e.g. 0.2"));
+        return Err(Error::parameter(
+            format!("voxel size {vs} mm is not positive"),
+            "give --voxel-size in mm, e.g. 0.2",
+        ));
     }
     let nf = n as f64;
     let mid = (nf - 1.0) / 2.0;
@@ -357,11 +429,23 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
         cy: mid + 0.37,
         cx: mid - 0.21,
         r: 0.42 * nf,
-        z0: if options.air_caps { (0.06 * nf).round() + 0.3 } else { -0.5 },
-        z1: if options.air_caps { nf - 1.0 - (0.06 * nf).round() - 0.3 } else { nf - 0.5 },
+        z0: if options.air_caps {
+            (0.06 * nf).round() + 0.3
+        } else {
+            -0.5
+        },
+        z1: if options.air_caps {
+            nf - 1.0 - (0.06 * nf).round() - 0.3
+        } else {
+            nf - 0.5
+        },
     };
     let mut rng = Rng::new(options.seed);
-    let mut packer = Packer { n, owner: Array3::zeros((n, n, n)), grains: Vec::new() };
+    let mut packer = Packer {
+        n,
+        owner: Array3::zeros((n, n, n)),
+        grains: Vec::new(),
+    };
     let sample_volume = std::f64::consts::PI * sample.r * sample.r * (sample.z1 - sample.z0);
     let mm = |d_mm: f64| d_mm / vs;
     let sample_diameter_mm = 2.0 * sample.r * vs;
@@ -396,12 +480,22 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     // Sand below the sieve size.
     let d_sand_hi = mm(2.6).min(0.8 * d_agg_lo);
     let d_sand_lo = mm(1.0).min(0.5 * d_sand_hi).max(1.0);
-    for d in fuller_diameters(&mut rng, d_sand_lo, d_sand_hi.max(d_sand_lo * 1.2), d_max, 0.04 * sample_volume) {
+    for d in fuller_diameters(
+        &mut rng,
+        d_sand_lo,
+        d_sand_hi.max(d_sand_lo * 1.2),
+        d_max,
+        0.04 * sample_volume,
+    ) {
         let mut g = make_grain(&mut rng, Kind::Sand, d);
         for _ in 0..100 {
             let r = sample.r * rng.unit().sqrt();
             let t = rng.range(0.0, std::f64::consts::TAU);
-            g.centre = [rng.range(sample.z0, sample.z1), sample.cy + r * t.sin(), sample.cx + r * t.cos()];
+            g.centre = [
+                rng.range(sample.z0, sample.z1),
+                sample.cy + r * t.sin(),
+                sample.cx + r * t.cos(),
+            ];
             if packer.fits(&g, 1.0) && packer.inside_fraction(&g, &sample) > 0.0 {
                 packer.place(g.clone());
                 break;
@@ -416,7 +510,11 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
         for _ in 0..100 {
             let r = (sample.r - g.axes[0] - 1.0).max(0.0) * rng.unit().sqrt();
             let t = rng.range(0.0, std::f64::consts::TAU);
-            g.centre = [rng.range(sample.z0 + g.axes[0] + 1.0, sample.z1 - g.axes[0] - 1.0), sample.cy + r * t.sin(), sample.cx + r * t.cos()];
+            g.centre = [
+                rng.range(sample.z0 + g.axes[0] + 1.0, sample.z1 - g.axes[0] - 1.0),
+                sample.cy + r * t.sin(),
+                sample.cx + r * t.cos(),
+            ];
             if packer.fits(&g, 1.0) {
                 packer.place(g.clone());
                 pores += 1;
@@ -427,7 +525,14 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     render(options, vs, sample, packer, pairs_grains, pores)
 }
 
-fn render(options: &PhantomOptions, vs: f64, sample: Sample, packer: Packer, pairs: Vec<(u32, u32)>, pores: usize) -> Result<Phantom> {
+fn render(
+    options: &PhantomOptions,
+    vs: f64,
+    sample: Sample,
+    packer: Packer,
+    pairs: Vec<(u32, u32)>,
+    pores: usize,
+) -> Result<Phantom> {
     let n = options.size;
     let grid = Grid::new([n, n, n], [vs; 3]);
     let mut solid = Array3::<f32>::zeros((n, n, n));
@@ -437,7 +542,11 @@ fn render(options: &PhantomOptions, vs: f64, sample: Sample, packer: Packer, pai
     let mut cut = vec![[false; 3]; packer.grains.len() + 1];
     for (i, g) in packer.grains.iter().enumerate() {
         let id = i as u32 + 1;
-        let target = if g.kind == Kind::Pore { &mut pore } else { &mut solid };
+        let target = if g.kind == Kind::Pore {
+            &mut pore
+        } else {
+            &mut solid
+        };
         let [rz, ry, rx] = g.bbox(1.0, n);
         for z in rz {
             for y in ry.clone() {
@@ -462,25 +571,35 @@ fn render(options: &PhantomOptions, vs: f64, sample: Sample, packer: Packer, pai
             }
         }
     }
-    let (i_air, i_agg, i_mortar) = if options.xray { (0.05, 0.80, 0.50) } else { (0.05, 0.40, 0.75) };
+    let (i_air, i_agg, i_mortar) = if options.xray {
+        (0.05, 0.80, 0.50)
+    } else {
+        (0.05, 0.40, 0.75)
+    };
     let mut grey = Array3::<f32>::zeros((n, n, n));
-    Zip::indexed(&mut grey).and(&solid).and(&pore).par_for_each(|(z, y, x), v, &fa, &fp| {
-        let p = [z as f64, y as f64, x as f64];
-        let fs = sample.fraction(p);
-        let (fa, fp) = (f64::from(fa), f64::from(fp));
-        let inside = fa * i_agg + fp * i_air + (1.0 - fa - fp).max(0.0) * i_mortar;
-        let r2 = ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
-        let cupping = 1.0 - 0.06 * (1.0 - r2.min(1.0));
-        *v = (fs * inside * cupping + (1.0 - fs) * i_air) as f32;
-    });
+    Zip::indexed(&mut grey)
+        .and(&solid)
+        .and(&pore)
+        .par_for_each(|(z, y, x), v, &fa, &fp| {
+            let p = [z as f64, y as f64, x as f64];
+            let fs = sample.fraction(p);
+            let (fa, fp) = (f64::from(fa), f64::from(fp));
+            let inside = fa * i_agg + fp * i_air + (1.0 - fa - fp).max(0.0) * i_mortar;
+            let r2 =
+                ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
+            let cupping = 1.0 - 0.06 * (1.0 - r2.min(1.0));
+            *v = (fs * inside * cupping + (1.0 - fs) * i_air) as f32;
+        });
     let mut grey = gaussian_blur(&grey, [0.8; 3]);
     let seed = options.seed;
     let mut scan = Array3::<u16>::zeros((n, n, n));
-    Zip::indexed(&mut scan).and(&mut grey).par_for_each(|(z, y, x), out, v| {
-        let index = ((z * n + y) * n + x) as u64;
-        let noisy = f64::from(*v) + 0.025 * normal_at(seed, index);
-        *out = (noisy * 50_000.0 + 1000.0).round().clamp(0.0, 65535.0) as u16;
-    });
+    Zip::indexed(&mut scan)
+        .and(&mut grey)
+        .par_for_each(|(z, y, x), out, v| {
+            let index = ((z * n + y) * n + x) as u64;
+            let noisy = f64::from(*v) + 0.025 * normal_at(seed, index);
+            *out = (noisy * 50_000.0 + 1000.0).round().clamp(0.0, 65535.0) as u16;
+        });
 
     // Sample voxels are matrix unless a grain owns them; then renumber grains.
     Zip::indexed(&mut raw_labels).par_for_each(|(z, y, x), l| {
@@ -496,8 +615,15 @@ fn render(options: &PhantomOptions, vs: f64, sample: Sample, packer: Packer, pai
             c.1 = c.1.min(i);
         }
     }
-    let mut order: Vec<u32> = (1..counts.len() as u32).filter(|&id| counts[id as usize].0 > 0).collect();
-    order.sort_by(|&a, &b| counts[b as usize].0.cmp(&counts[a as usize].0).then(counts[a as usize].1.cmp(&counts[b as usize].1)));
+    let mut order: Vec<u32> = (1..counts.len() as u32)
+        .filter(|&id| counts[id as usize].0 > 0)
+        .collect();
+    order.sort_by(|&a, &b| {
+        counts[b as usize]
+            .0
+            .cmp(&counts[a as usize].0)
+            .then(counts[a as usize].1.cmp(&counts[b as usize].1))
+    });
     let mut map = vec![0u32; counts.len()];
     for (rank, &id) in order.iter().enumerate() {
         map[id as usize] = rank as u32 + 2;
@@ -508,8 +634,14 @@ fn render(options: &PhantomOptions, vs: f64, sample: Sample, packer: Packer, pai
         id => map[id as usize],
     });
     let labels = LabelVolume::new(grid, raw_labels);
-    let truth = make_truth(options, vs, sample, &packer, &labels, &order, &cut, &pairs, &map, pores);
-    Ok(Phantom { scan: Volume::new(grid, scan), labels, truth })
+    let truth = make_truth(
+        options, vs, sample, &packer, &labels, &order, &cut, &pairs, &map, pores,
+    );
+    Ok(Phantom {
+        scan: Volume::new(grid, scan),
+        labels,
+        truth,
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -560,13 +692,18 @@ fn make_truth(
         .indexed_iter()
         .filter(|(_, &l)| l == MATRIX_LABEL)
         .filter(|((z, y, x), _)| {
-            packer.owner[[*z, *y, *x]] != 0 && packer.grains[packer.owner[[*z, *y, *x]] as usize - 1].kind == Kind::Pore
+            packer.owner[[*z, *y, *x]] != 0
+                && packer.grains[packer.owner[[*z, *y, *x]] as usize - 1].kind == Kind::Pore
         })
         .count();
     let near_touching_pairs = pairs
         .iter()
         .filter(|(a, b)| map[*a as usize] != 0 && map[*b as usize] != 0)
-        .map(|&(a, b)| TouchingPair { a: map[a as usize], b: map[b as usize], gap_voxels: gap_between(labels, map[a as usize], map[b as usize]) })
+        .map(|&(a, b)| TouchingPair {
+            a: map[a as usize],
+            b: map[b as usize],
+            gap_voxels: gap_between(labels, map[a as usize], map[b as usize]),
+        })
         .collect();
     let f = |v: f64| v / sample_voxels;
     Truth {
@@ -610,7 +747,12 @@ fn gap_between(labels: &LabelVolume, a: u32, b: u32) -> u32 {
                 (-r..=r).any(|dy| {
                     (-r..=r).any(|dx| {
                         let (qz, qy, qx) = (z as i64 + dz, y as i64 + dy, x as i64 + dx);
-                        qz >= 0 && qy >= 0 && qx >= 0 && (qz as usize) < nz && (qy as usize) < ny && (qx as usize) < nx
+                        qz >= 0
+                            && qy >= 0
+                            && qx >= 0
+                            && (qz as usize) < nz
+                            && (qy as usize) < ny
+                            && (qx as usize) < nx
                             && labels.data[[qz as usize, qy as usize, qx as usize]] == b
                     })
                 })
@@ -630,12 +772,18 @@ pub fn write(phantom: &Phantom, dir: &Path) -> Result<()> {
     crate::io::write_tiff_stack(&dir.join("scan.tif"), &phantom.scan.data, spacing)?;
     let max_label = phantom.labels.data.iter().copied().max().unwrap_or(0);
     if max_label <= u32::from(u16::MAX) {
-        crate::io::write_tiff_stack(&dir.join("truth_labels.tif"), &phantom.labels.data.mapv(|l| l as u16), spacing)?;
+        crate::io::write_tiff_stack(
+            &dir.join("truth_labels.tif"),
+            &phantom.labels.data.mapv(|l| l as u16),
+            spacing,
+        )?;
     } else {
         crate::io::write_tiff_stack(&dir.join("truth_labels.tif"), &phantom.labels.data, spacing)?;
     }
     let json = serde_json::to_vec_pretty(&phantom.truth).expect("truth serialises");
-    crate::io::write_atomic(&dir.join("truth.json"), |w| std::io::Write::write_all(w, &json))
+    crate::io::write_atomic(&dir.join("truth.json"), |w| {
+        std::io::Write::write_all(w, &json)
+    })
 }
 
 #[cfg(test)]

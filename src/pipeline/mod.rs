@@ -7,7 +7,9 @@ use ndarray::{Array3, Zip};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::imageops::{class_stats, fit_cylinder, gaussian_blur, histogram, multi_otsu3, otsu, Cylinder};
+use crate::imageops::{
+    class_stats, fit_cylinder, gaussian_blur, histogram, multi_otsu3, otsu, Cylinder,
+};
 use crate::labelling::{self, SieveReport};
 use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
 use crate::model::{Grid, LabelVolume, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
@@ -127,7 +129,10 @@ struct Timer {
 impl Timer {
     fn lap(&mut self, stage: &'static str) {
         let now = Instant::now();
-        self.times.push(StageTime { stage, seconds: (now - self.start).as_secs_f64() });
+        self.times.push(StageTime {
+            stage,
+            seconds: (now - self.start).as_secs_f64(),
+        });
         self.start = now;
     }
 }
@@ -164,11 +169,19 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let whole = histogram(&smooth, None, 256);
     let (air_threshold, t2) = multi_otsu3(&whole);
     let classes = class_stats(&whole, &[air_threshold, t2]);
-    let mortar_level = if classes[1].1 >= classes[2].1 { classes[1].0 } else { classes[2].0 };
+    let mortar_level = if classes[1].1 >= classes[2].1 {
+        classes[1].0
+    } else {
+        classes[2].0
+    };
     let edge_threshold = 0.5 * (classes[0].0 + mortar_level);
     let sample_mask = smooth.mapv(|v| f64::from(v) > edge_threshold);
     let cylinder = fit_cylinder(&sample_mask, &grid).ok_or_else(|| {
-        Error::stage("sample mask", "no voxel is brighter than the air threshold", "check that the scan contains a sample")
+        Error::stage(
+            "sample mask",
+            "no voxel is brighter than the air threshold",
+            "check that the scan contains a sample",
+        )
     })?;
     let inner = Cylinder {
         radius: cylinder.radius - RIM_VOXELS * grid.spacing[0],
@@ -177,27 +190,45 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         ..cylinder
     };
     if inner.radius <= 0.0 || inner.z_max <= inner.z_min {
-        return Err(Error::stage("sample mask", "the fitted sample is only a few voxels across", "check the scan and its contrast"));
+        return Err(Error::stage(
+            "sample mask",
+            "the fitted sample is only a few voxels across",
+            "check the scan and its contrast",
+        ));
     }
     let mut in_inner = Array3::from_elem(smooth.dim(), false);
     let mut in_sample = Array3::from_elem(smooth.dim(), false);
-    Zip::indexed(&mut in_sample).and(&mut in_inner).par_for_each(|(z, y, x), s, i| {
-        let p = grid.world([z, y, x]);
-        *s = cylinder.contains(p);
-        *i = inner.contains(p);
-    });
-    let solid = Zip::from(&smooth).and(&in_inner).map_collect(|&v, &i| i && f64::from(v) > air_threshold);
+    Zip::indexed(&mut in_sample)
+        .and(&mut in_inner)
+        .par_for_each(|(z, y, x), s, i| {
+            let p = grid.world([z, y, x]);
+            *s = cylinder.contains(p);
+            *i = inner.contains(p);
+        });
+    let solid = Zip::from(&smooth)
+        .and(&in_inner)
+        .map_collect(|&v, &i| i && f64::from(v) > air_threshold);
     let hist = histogram(&smooth, Some(&solid), 256);
     let (aggregate_threshold, polarity, polarity_inferred) = {
         let t = match job.threshold {
             Threshold::Auto => otsu(&hist),
             Threshold::Value(v) => v,
         };
-        let below = Zip::from(&smooth).and(&solid).fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
+        let below = Zip::from(&smooth)
+            .and(&solid)
+            .fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
         let total = solid.iter().filter(|&&s| s).count() as u64;
         match job.polarity {
             Some(p) => (t, p, false),
-            None => (t, if 2 * below < total { Polarity::Dark } else { Polarity::Bright }, true),
+            None => (
+                t,
+                if 2 * below < total {
+                    Polarity::Dark
+                } else {
+                    Polarity::Bright
+                },
+                true,
+            ),
         }
     };
     let particle = Zip::from(&smooth).and(&solid).map_collect(|&v, &s| {
@@ -208,17 +239,21 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     });
     let comps = labelling::connected_components(&particle);
     let mut data = Array3::<u32>::zeros(smooth.dim());
-    Zip::from(&mut data).and(&comps.ids).and(&in_sample).and(&in_inner).par_for_each(|l, &c, &s, &i| {
-        *l = if !s {
-            OUTSIDE_LABEL
-        } else if !i {
-            u32::MAX // rim: decided from the inside
-        } else if c == 0 {
-            MATRIX_LABEL
-        } else {
-            c + 1
-        };
-    });
+    Zip::from(&mut data)
+        .and(&comps.ids)
+        .and(&in_sample)
+        .and(&in_inner)
+        .par_for_each(|l, &c, &s, &i| {
+            *l = if !s {
+                OUTSIDE_LABEL
+            } else if !i {
+                u32::MAX // rim: decided from the inside
+            } else if c == 0 {
+                MATRIX_LABEL
+            } else {
+                c + 1
+            };
+        });
     fill_rim(&mut data);
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
@@ -256,12 +291,24 @@ fn fill_rim(data: &mut Array3<u32>) {
                     votes.push(v);
                 }
             };
-            if z > 0 { look([z - 1, y, x]); }
-            if z + 1 < nz { look([z + 1, y, x]); }
-            if y > 0 { look([z, y - 1, x]); }
-            if y + 1 < ny { look([z, y + 1, x]); }
-            if x > 0 { look([z, y, x - 1]); }
-            if x + 1 < nx { look([z, y, x + 1]); }
+            if z > 0 {
+                look([z - 1, y, x]);
+            }
+            if z + 1 < nz {
+                look([z + 1, y, x]);
+            }
+            if y > 0 {
+                look([z, y - 1, x]);
+            }
+            if y + 1 < ny {
+                look([z, y + 1, x]);
+            }
+            if x > 0 {
+                look([z, y, x - 1]);
+            }
+            if x + 1 < nx {
+                look([z, y, x + 1]);
+            }
             if votes.is_empty() {
                 continue;
             }
@@ -285,8 +332,15 @@ fn fill_rim(data: &mut Array3<u32>) {
 }
 
 /// From labels to a checked surface complex and a tet mesh, with the summary.
-pub fn mesh_labels(labelling: Labelling, job: &MeshJob, mut timer_laps: Vec<StageTime>) -> Result<MeshOutput> {
-    let mut timer = Timer { times: std::mem::take(&mut timer_laps), start: Instant::now() };
+pub fn mesh_labels(
+    labelling: Labelling,
+    job: &MeshJob,
+    mut timer_laps: Vec<StageTime>,
+) -> Result<MeshOutput> {
+    let mut timer = Timer {
+        times: std::mem::take(&mut timer_laps),
+        start: Instant::now(),
+    };
     let particles_in = labelling::measure_labels(&labelling.labels).len();
     let meshed_labels = labelling::downscale_labels(&labelling.labels, job.downscale.max(1));
     timer.lap("downscale");
@@ -306,19 +360,38 @@ pub fn mesh_labels(labelling: Labelling, job: &MeshJob, mut timer_laps: Vec<Stag
     timer.lap("surface check (CGAL)");
     let edge = 3.0 * meshed_labels.grid.spacing[0];
     let mut options = job.mesh.clone();
-    options.max_tet_volume = Some(job.max_tet_volume_mm3.unwrap_or(edge.powi(3) / (6.0 * std::f64::consts::SQRT_2)));
+    options.max_tet_volume = Some(
+        job.max_tet_volume_mm3
+            .unwrap_or(edge.powi(3) / (6.0 * std::f64::consts::SQRT_2)),
+    );
     let mesh = mesh_complex(&complex, &options, &Tetgen)?;
     timer.lap("tetrahedralization (TetGen)");
     let quality = mesh_quality(&mesh);
-    let summary = summarize(&labelling, &meshed_labels, &mesh, quality, surface, particles_in, job, timer.times);
+    let summary = summarize(
+        &labelling,
+        &meshed_labels,
+        &mesh,
+        quality,
+        surface,
+        particles_in,
+        job,
+        timer.times,
+    );
     if summary.particles_meshed != particles_in {
         return Err(Error::stage(
             "mesh",
-            format!("{} particles went in but {} are regions of the mesh", particles_in, summary.particles_meshed),
+            format!(
+                "{} particles went in but {} are regions of the mesh",
+                particles_in, summary.particles_meshed
+            ),
             "this is a bug; please report it with the input and parameters",
         ));
     }
-    Ok(MeshOutput { labels: labelling.labels, mesh, summary })
+    Ok(MeshOutput {
+        labels: labelling.labels,
+        mesh,
+        summary,
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -338,8 +411,12 @@ fn summarize(
         mesh_volume[r as usize] += mesh.tet_volume(t);
     }
     let vv = meshed_labels.grid.voxel_volume();
-    let mut voxel_count = vec![0u64; max_id.max(meshed_labels.data.iter().copied().max().unwrap_or(0) as usize) + 1];
-    meshed_labels.data.iter().for_each(|&l| voxel_count[l as usize] += 1);
+    let mut voxel_count =
+        vec![0u64; max_id.max(meshed_labels.data.iter().copied().max().unwrap_or(0) as usize) + 1];
+    meshed_labels
+        .data
+        .iter()
+        .for_each(|&l| voxel_count[l as usize] += 1);
     let region_volumes: Vec<RegionVolume> = mesh
         .tags
         .regions
@@ -351,9 +428,16 @@ fn summarize(
             mesh_volume_mm3: mesh_volume.get(*id as usize).copied().unwrap_or(0.0),
         })
         .collect();
-    let particles_meshed = region_volumes.iter().filter(|r| r.id > MATRIX_LABEL && r.mesh_volume_mm3 > 0.0).count();
+    let particles_meshed = region_volumes
+        .iter()
+        .filter(|r| r.id > MATRIX_LABEL && r.mesh_volume_mm3 > 0.0)
+        .count();
     let mesh_volume_total: f64 = mesh_volume.iter().sum();
-    let particle_volume: f64 = region_volumes.iter().filter(|r| r.id > MATRIX_LABEL).map(|r| r.mesh_volume_mm3).sum();
+    let particle_volume: f64 = region_volumes
+        .iter()
+        .filter(|r| r.id > MATRIX_LABEL)
+        .map(|r| r.mesh_volume_mm3)
+        .sum();
     MeshSummary {
         grid: labelling.labels.grid,
         air_threshold: labelling.air_threshold,
@@ -386,6 +470,9 @@ fn summarize(
 pub fn run_mesh_job(scan: &Volume<f32>, job: &MeshJob) -> Result<MeshOutput> {
     let start = Instant::now();
     let labelling = label_scan(scan, job)?;
-    let laps = vec![StageTime { stage: "imaging and labelling", seconds: start.elapsed().as_secs_f64() }];
+    let laps = vec![StageTime {
+        stage: "imaging and labelling",
+        seconds: start.elapsed().as_secs_f64(),
+    }];
     mesh_labels(labelling, job, laps)
 }

@@ -10,7 +10,9 @@
 use std::collections::HashMap;
 
 use crate::labelling::components_by;
-use crate::model::{FaceTag, LabelVolume, SurfaceComplex, SurfaceTriangle, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{
+    FaceTag, LabelVolume, SurfaceComplex, SurfaceTriangle, MATRIX_LABEL, OUTSIDE_LABEL,
+};
 
 /// The tag of a face between `inside` and `outside` (outside < inside, or 0) whose
 /// outward normal points along `axis` (0 z, 1 y, 2 x) with sign `positive`.
@@ -43,7 +45,11 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> SurfaceComplex {
     let mut corner_index: HashMap<[u32; 3], u32> = HashMap::new();
     let mut corner = |c: [u32; 3], complex: &mut SurfaceComplex| -> u32 {
         *corner_index.entry(c).or_insert_with(|| {
-            complex.vertices.push(grid.world_f([c[0] as f64 - 0.5, c[1] as f64 - 0.5, c[2] as f64 - 0.5]));
+            complex.vertices.push(grid.world_f([
+                c[0] as f64 - 0.5,
+                c[1] as f64 - 0.5,
+                c[2] as f64 - 0.5,
+            ]));
             complex.vertices.len() as u32 - 1
         })
     };
@@ -71,7 +77,11 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> SurfaceComplex {
                     let add = |c: [u32; 3], e: [u32; 3]| [c[0] + e[0], c[1] + e[1], c[2] + e[2]];
                     let quad = [c0, add(c0, u), add(add(c0, u), w), add(c0, w)];
                     // In this order the quad's normal points along +axis.
-                    let (inside, outside) = if b == OUTSIDE_LABEL || (a != OUTSIDE_LABEL && a > b) { (a, b) } else { (b, a) };
+                    let (inside, outside) = if b == OUTSIDE_LABEL || (a != OUTSIDE_LABEL && a > b) {
+                        (a, b)
+                    } else {
+                        (b, a)
+                    };
                     let normal_positive = inside == a;
                     let tag = face_tag(inside, outside, axis, normal_positive);
                     let ids = quad.map(|c| corner(c, &mut complex));
@@ -81,7 +91,12 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> SurfaceComplex {
                         [[ids[0], ids[2], ids[1]], [ids[0], ids[3], ids[2]]]
                     };
                     for vertices in tris {
-                        complex.triangles.push(SurfaceTriangle { vertices, inside, outside, tag });
+                        complex.triangles.push(SurfaceTriangle {
+                            vertices,
+                            inside,
+                            outside,
+                            tag,
+                        });
                     }
                 }
             }
@@ -103,4 +118,56 @@ fn region_seeds(labels: &LabelVolume) -> Vec<(u32, [f64; 3])> {
         }
     }
     seeds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::mesh_math::{cross, dot};
+    use crate::model::Grid;
+    use ndarray::Array3;
+
+    /// Volume enclosed by the triangles oriented outward from `label`.
+    fn enclosed_volume(c: &SurfaceComplex, label: u32) -> f64 {
+        c.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, d] = t.vertices.map(|v| c.vertices[v as usize]);
+                let v = dot(a, cross(b, d)) / 6.0;
+                if t.inside == label {
+                    v
+                } else if t.outside == label {
+                    -v
+                } else {
+                    0.0
+                }
+            })
+            .sum()
+    }
+
+    #[test]
+    fn every_region_encloses_its_voxel_volume_with_outward_normals() {
+        let mut data = Array3::from_elem((6, 5, 7), 1u32);
+        data[[0, 0, 0]] = 0;
+        data[[2, 2, 2]] = 2;
+        data[[2, 2, 3]] = 2;
+        data[[3, 3, 3]] = 3; // diagonal to particle 2
+        data[[3, 2, 3]] = 4; // touches 2 and 3
+        data[[5, 4, 6]] = 5; // cut by the volume's corner
+        let grid = Grid { shape: [6, 5, 7], spacing: [0.5, 0.7, 1.1], origin: [1.0, -2.0, 3.0] };
+        let labels = LabelVolume::new(grid, data.clone());
+        let c = extract_voxel_faces(&labels);
+        for label in 1..=5u32 {
+            let voxels = data.iter().filter(|&&l| l == label).count() as f64;
+            let v = enclosed_volume(&c, label);
+            assert!((v - voxels * grid.voxel_volume()).abs() < 1e-9, "label {label}: {v}");
+        }
+        let tags: std::collections::BTreeSet<_> = c.triangles.iter().map(|t| t.tag).collect();
+        for expected in [FaceTag::Top, FaceTag::Bottom, FaceTag::Lateral, FaceTag::Interface(2), FaceTag::Contact(2, 4), FaceTag::Contact(3, 4), FaceTag::Cut(5)] {
+            assert!(tags.contains(&expected), "{expected:?} missing");
+        }
+        assert!(!tags.contains(&FaceTag::Contact(2, 3)), "diagonal voxels share no face");
+        // One seed per component: matrix, particles 2..5.
+        assert_eq!(c.region_seeds.len(), 5);
+    }
 }

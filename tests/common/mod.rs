@@ -8,7 +8,13 @@ use tomomesh::phantom::{generate, Phantom, PhantomOptions};
 use tomomesh::pipeline::{run_mesh_job, MeshJob, MeshOutput};
 
 pub fn phantom(size: usize, seed: u64, xray: bool) -> Phantom {
-    generate(&PhantomOptions { size, seed, xray, ..PhantomOptions::default() }).expect("phantom")
+    generate(&PhantomOptions {
+        size,
+        seed,
+        xray,
+        ..PhantomOptions::default()
+    })
+    .expect("phantom")
 }
 
 pub fn grey(p: &Phantom) -> Volume<f32> {
@@ -16,7 +22,10 @@ pub fn grey(p: &Phantom) -> Volume<f32> {
 }
 
 pub fn job_for(p: &Phantom) -> MeshJob {
-    MeshJob { sieve_radius_mm: Some(p.truth.sieve_radius_mm), ..MeshJob::default() }
+    MeshJob {
+        sieve_radius_mm: Some(p.truth.sieve_radius_mm),
+        ..MeshJob::default()
+    }
 }
 
 /// The neutron-contrast 64^3 phantom and its mesh, shared by the tests of a binary.
