@@ -59,6 +59,7 @@ enum Command {
     },
     /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu and OUT.json.
     Mesh {
+        /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
         scan: PathBuf,
         /// Output mesh, e.g. sample.msh.
         #[arg(short, long)]
@@ -97,8 +98,8 @@ enum PolarityArg {
 
 #[derive(clap::Args)]
 struct RawArgs {
-    /// Raw files: dimensions Z,Y,X.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    /// Raw files: dimensions as Z,Y,X (slices, rows, columns).
+    #[arg(long, value_name = "Z,Y,X", value_delimiter = ',')]
     dims: Option<Vec<usize>>,
     /// Raw files: sample type u8, u16 or f32.
     #[arg(long)]
@@ -115,6 +116,12 @@ impl RawArgs {
     fn read_options(&self) -> Result<ReadOptions> {
         let raw = match (&self.dims, &self.dtype) {
             (None, None) => None,
+            (Some(d), _) if d.len() != 3 => {
+                return Err(Error::parameter(
+                    format!("--dims takes three sizes, got {}", d.len()),
+                    "pass --dims Z,Y,X, e.g. --dims 512,512,512",
+                ))
+            }
             (Some(d), Some(t)) => Some(RawSpec {
                 dims: [d[0], d[1], d[2]],
                 dtype: t.clone(),
@@ -139,6 +146,20 @@ impl RawArgs {
         };
         Ok(ReadOptions { raw })
     }
+}
+
+/// Appends a line to a report string.
+macro_rules! outln {
+    ($out:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($out, $($arg)*);
+    }};
+}
+
+/// Prints a report; a closed pipe (`| head`) is not an error.
+fn print_out(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
 /// Runs the CLI and returns the process exit code.
@@ -277,7 +298,8 @@ fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> R
 }
 
 fn print_summary(s: &MeshSummary, seconds: f64) {
-    println!(
+    let mut out = String::new();
+    outln!(out, 
         "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
         s.cylinder.radius,
         s.cylinder.z_min,
@@ -287,7 +309,8 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.air_threshold,
         s.aggregate_threshold
     );
-    println!(
+    outln!(
+        out,
         "particles: {} labelled, {} removed by the {:.3} mm sieve, {} in, {} meshed",
         s.particles_labelled,
         s.sieve.particles_removed,
@@ -295,7 +318,8 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.particles_in,
         s.particles_meshed
     );
-    println!(
+    outln!(
+        out,
         "mesh: {} nodes, {} tets, {} boundary/interface faces, {} regions, {} face tags",
         s.nodes,
         s.tets,
@@ -303,11 +327,12 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.regions,
         s.face_tags.len()
     );
-    println!(
+    outln!(out, 
         "quality: dihedral {:.2}..{:.2} deg, min radius ratio {:.3}, {} tets below 5 deg, {} non-positive",
         s.quality.min_dihedral_deg, s.quality.max_dihedral_deg, s.quality.min_radius_ratio, s.quality.tets_below_5_deg, s.quality.non_positive_tets
     );
-    println!(
+    outln!(
+        out,
         "volume: mesh {:.1} mm^3, fitted cylinder {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3}",
         s.mesh_volume_mm3,
         s.sample_volume_mm3,
@@ -315,13 +340,17 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.aggregate_volume_fraction
     );
     for r in s.region_volumes.iter().take(6) {
-        println!(
+        outln!(
+            out,
             "  {:<14} {:>10.2} mm^3 (voxels {:.2})",
-            r.name, r.mesh_volume_mm3, r.voxel_volume_mm3
+            r.name,
+            r.mesh_volume_mm3,
+            r.voxel_volume_mm3
         );
     }
     if s.region_volumes.len() > 6 {
-        println!(
+        outln!(
+            out,
             "  ... {} more regions in the JSON summary",
             s.region_volumes.len() - 6
         );
@@ -331,7 +360,8 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         .iter()
         .map(|t| format!("{} {:.2} s", t.stage, t.seconds))
         .collect();
-    println!("time: {} (total {:.1} s)", times.join(", "), seconds);
+    outln!(out, "time: {} (total {:.1} s)", times.join(", "), seconds);
+    print_out(&out);
 }
 
 fn demo(out: &Path, size: usize, seed: u64) -> Result<()> {
@@ -360,58 +390,66 @@ fn demo(out: &Path, size: usize, seed: u64) -> Result<()> {
 }
 
 fn info(path: &Path, options: &ReadOptions) -> Result<()> {
+    let mut out = String::new();
     let scan = read_volume(path, options)?;
     let [nz, ny, nx] = scan.data.shape();
-    println!("{}: {}", path.display(), scan.format);
-    println!(
+    outln!(out, "{}: {}", path.display(), scan.format);
+    outln!(
+        out,
         "shape (z, y, x): {nz} x {ny} x {nx} = {} voxels, {}",
         nz * ny * nx,
         scan.data.dtype()
     );
     match scan.voxel_size {
-        Some(v) => println!(
+        Some(v) => outln!(
+            out,
             "voxel size (x, y, z): {:.6} x {:.6} x {:.6} mm (from the file)",
-            v[0], v[1], v[2]
+            v[0],
+            v[1],
+            v[2]
         ),
-        None => println!(
+        None => outln!(
+            out,
             "voxel size: unknown (not in the file); pass --voxel-size MM to the other commands"
         ),
     }
     let bytes = nz * ny * nx * scan.data.bytes_per_voxel();
-    println!(
+    outln!(
+        out,
         "memory: {:.1} MB as stored, {:.1} MB as f32",
         bytes as f64 / 1e6,
         (nz * ny * nx * 4) as f64 / 1e6
     );
     let values = scan.data.to_f32();
-    let h = tomomesh::imageops::histogram(&values, None, 64);
+    // 65536 bins: exact percentiles for 8- and 16-bit data.
+    let fine = tomomesh::imageops::histogram(&values, None, 65536);
     let n = values.len() as f64;
     let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-    println!("min {:.4}, max {:.4}, mean {:.4}", h.lo, h.hi, mean);
+    outln!(out, "min {}, max {}, mean {:.4}", fine.lo, fine.hi, mean);
     let pct: Vec<String> = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99]
         .iter()
-        .map(|&q| format!("p{} {:.4}", (q * 100.0) as u32, h.quantile(q)))
+        .map(|&q| {
+            format!(
+                "p{} {}",
+                (q * 100.0) as u32,
+                tomomesh::imageops::percentile(&scan.data, &fine, q)
+            )
+        })
         .collect();
-    println!("percentiles (bin resolution): {}", pct.join(", "));
+    outln!(out, "percentiles: {}", pct.join(", "));
+    let h = tomomesh::imageops::histogram(&values, None, 32);
     let max = *h.counts.iter().max().unwrap_or(&1) as f64;
-    let bins = 32;
-    let merged: Vec<u64> = h
-        .counts
-        .chunks(h.counts.len() / bins)
-        .map(|c| c.iter().sum())
-        .collect();
-    let max_merged = *merged.iter().max().unwrap_or(&1) as f64;
-    let _ = max;
-    for (i, &c) in merged.iter().enumerate() {
-        let lo = h.lo + (h.hi - h.lo) * i as f64 / merged.len() as f64;
-        let bar = "#".repeat(((c as f64 / max_merged) * 50.0).round() as usize);
-        println!("{lo:>12.3} | {bar} {c}");
+    for (i, &c) in h.counts.iter().enumerate() {
+        let lo = h.lo + (h.hi - h.lo) * i as f64 / h.counts.len() as f64;
+        let bar = "#".repeat(((c as f64 / max) * 50.0).round() as usize);
+        outln!(out, "{lo:>12.3} | {bar} {c}");
     }
     if let AnyVolume::F32(a) = &scan.data {
         let bad = a.iter().filter(|v| !v.is_finite()).count();
         if bad > 0 {
-            println!("warning: {bad} voxels are NaN or infinite");
+            outln!(out, "warning: {bad} voxels are NaN or infinite");
         }
     }
+    print_out(&out);
     Ok(())
 }

@@ -6,4 +6,4 @@ mod threshold;
 
 pub use filter::gaussian_blur;
 pub use sample::{fit_cylinder, Cylinder};
-pub use threshold::{class_stats, histogram, multi_otsu3, otsu, Histogram};
+pub use threshold::{class_stats, histogram, multi_otsu3, otsu, percentile, Histogram};

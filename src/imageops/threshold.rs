@@ -14,7 +14,8 @@ impl Histogram {
         self.lo + (self.hi - self.lo) * (i as f64 + 1.0) / self.counts.len() as f64
     }
 
-    /// The value below which a fraction `q` of the counts lie (bin resolution).
+    /// The value below which a fraction `q` of the counts lie, at bin resolution:
+    /// the lower edge of the bin holding that count.
     pub fn quantile(&self, q: f64) -> f64 {
         let total: u64 = self.counts.iter().sum();
         let target = (q * total as f64).ceil() as u64;
@@ -22,10 +23,41 @@ impl Histogram {
         for (i, &c) in self.counts.iter().enumerate() {
             acc += c;
             if acc >= target.max(1) {
-                return self.bin_upper(i);
+                return self.lo + (self.hi - self.lo) * i as f64 / self.counts.len() as f64;
             }
         }
         self.hi
+    }
+}
+
+/// The `q` quantile of a volume: exact for 8- and 16-bit data (counted per value),
+/// at the resolution of `fine` (a histogram of the same values) for floats.
+pub fn percentile(volume: &crate::model::AnyVolume, fine: &Histogram, q: f64) -> String {
+    use crate::model::AnyVolume;
+    let exact = |counts: &[u64]| {
+        let total: u64 = counts.iter().sum();
+        let target = ((q * total as f64).ceil() as u64).max(1);
+        let mut acc = 0;
+        counts
+            .iter()
+            .position(|&c| {
+                acc += c;
+                acc >= target
+            })
+            .unwrap_or(0)
+    };
+    match volume {
+        AnyVolume::U8(a) => {
+            let mut counts = vec![0u64; 256];
+            a.iter().for_each(|&v| counts[v as usize] += 1);
+            exact(&counts).to_string()
+        }
+        AnyVolume::U16(a) => {
+            let mut counts = vec![0u64; 65536];
+            a.iter().for_each(|&v| counts[v as usize] += 1);
+            exact(&counts).to_string()
+        }
+        AnyVolume::F32(_) => format!("{:.6}", fine.quantile(q)),
     }
 }
 

@@ -214,8 +214,51 @@ pub fn fill_enclosed_matrix(labels: &mut LabelVolume) -> u64 {
     filled
 }
 
-/// Downscales labels by an integer factor with a majority vote per block (ties to
-/// the smaller label). A particle that would vanish keeps the block where it has
+/// Among the labels tied with `top` votes in a block, the one most frequent in the
+/// block grown by one voxel on every side; if still tied (a straight edge through the
+/// block), the smallest or largest by the parity of the block index. Breaking ties
+/// towards a fixed label would erode or grow regions systematically.
+fn break_tie(
+    labels: &LabelVolume,
+    block: [usize; 3],
+    factor: usize,
+    counts: &BTreeMap<u32, usize>,
+    top: usize,
+) -> u32 {
+    let (nz, ny, nx) = labels.data.dim();
+    let range = |b: usize, n: usize| (b * factor).saturating_sub(1)..((b + 1) * factor + 1).min(n);
+    let tied: Vec<u32> = counts
+        .iter()
+        .filter(|(_, &c)| c == top)
+        .map(|(&l, _)| l)
+        .collect();
+    let mut wider = vec![0usize; tied.len()];
+    for z in range(block[0], nz) {
+        for y in range(block[1], ny) {
+            for x in range(block[2], nx) {
+                let l = labels.data[[z, y, x]];
+                if let Some(i) = tied.iter().position(|&t| t == l) {
+                    wider[i] += 1;
+                }
+            }
+        }
+    }
+    let most = *wider.iter().max().unwrap_or(&0);
+    let still_tied: Vec<u32> = tied
+        .iter()
+        .zip(&wider)
+        .filter(|(_, &w)| w == most)
+        .map(|(&l, _)| l)
+        .collect();
+    if (block[0] + block[1] + block[2]) % 2 == 0 {
+        still_tied[0]
+    } else {
+        still_tied[still_tied.len() - 1]
+    }
+}
+
+/// Downscales labels by an integer factor with a majority vote per block (ties by
+/// the neighbourhood, see `break_tie`). A particle that would vanish keeps the block where it has
 /// the most voxels, so no particle is lost.
 pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
     if factor <= 1 {
@@ -243,9 +286,13 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
                     }
                 }
                 let mut winner = (0usize, 0u32);
+                let mut tied = false;
                 for (&l, &c) in &counts {
                     if c > winner.0 {
                         winner = (c, l);
+                        tied = false;
+                    } else if c == winner.0 {
+                        tied = true;
                     }
                     if l > MATRIX_LABEL {
                         let e = best.entry(l).or_insert((0, [bz, by, bx]));
@@ -253,6 +300,9 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
                             *e = (c, [bz, by, bx]);
                         }
                     }
+                }
+                if tied {
+                    winner.1 = break_tie(labels, [bz, by, bx], factor, &counts, winner.0);
                 }
                 out[[bz, by, bx]] = winner.1;
             }

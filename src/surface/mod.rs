@@ -154,19 +154,37 @@ mod tests {
         data[[3, 3, 3]] = 3; // diagonal to particle 2
         data[[3, 2, 3]] = 4; // touches 2 and 3
         data[[5, 4, 6]] = 5; // cut by the volume's corner
-        let grid = Grid { shape: [6, 5, 7], spacing: [0.5, 0.7, 1.1], origin: [1.0, -2.0, 3.0] };
+        let grid = Grid {
+            shape: [6, 5, 7],
+            spacing: [0.5, 0.7, 1.1],
+            origin: [1.0, -2.0, 3.0],
+        };
         let labels = LabelVolume::new(grid, data.clone());
         let c = extract_voxel_faces(&labels);
         for label in 1..=5u32 {
             let voxels = data.iter().filter(|&&l| l == label).count() as f64;
             let v = enclosed_volume(&c, label);
-            assert!((v - voxels * grid.voxel_volume()).abs() < 1e-9, "label {label}: {v}");
+            assert!(
+                (v - voxels * grid.voxel_volume()).abs() < 1e-9,
+                "label {label}: {v}"
+            );
         }
         let tags: std::collections::BTreeSet<_> = c.triangles.iter().map(|t| t.tag).collect();
-        for expected in [FaceTag::Top, FaceTag::Bottom, FaceTag::Lateral, FaceTag::Interface(2), FaceTag::Contact(2, 4), FaceTag::Contact(3, 4), FaceTag::Cut(5)] {
+        for expected in [
+            FaceTag::Top,
+            FaceTag::Bottom,
+            FaceTag::Lateral,
+            FaceTag::Interface(2),
+            FaceTag::Contact(2, 4),
+            FaceTag::Contact(3, 4),
+            FaceTag::Cut(5),
+        ] {
             assert!(tags.contains(&expected), "{expected:?} missing");
         }
-        assert!(!tags.contains(&FaceTag::Contact(2, 3)), "diagonal voxels share no face");
+        assert!(
+            !tags.contains(&FaceTag::Contact(2, 3)),
+            "diagonal voxels share no face"
+        );
         // One seed per component: matrix, particles 2..5.
         assert_eq!(c.region_seeds.len(), 5);
     }
