@@ -299,7 +299,8 @@ fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> R
 
 fn print_summary(s: &MeshSummary, seconds: f64) {
     let mut out = String::new();
-    outln!(out, 
+    outln!(
+        out,
         "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
         s.cylinder.radius,
         s.cylinder.z_min,
@@ -327,7 +328,8 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.regions,
         s.face_tags.len()
     );
-    outln!(out, 
+    outln!(
+        out,
         "quality: dihedral {:.2}..{:.2} deg, min radius ratio {:.3}, {} tets below 5 deg, {} non-positive",
         s.quality.min_dihedral_deg, s.quality.max_dihedral_deg, s.quality.min_radius_ratio, s.quality.tets_below_5_deg, s.quality.non_positive_tets
     );
