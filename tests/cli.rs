@@ -5,7 +5,10 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn tomomesh(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tomomesh")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_tomomesh"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn stderr(o: &Output) -> String {
@@ -13,7 +16,10 @@ fn stderr(o: &Output) -> String {
 }
 
 fn files_in(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     names.sort();
     names
 }
@@ -33,7 +39,9 @@ fn unknown_voxel_size_exits_3_with_the_fix() {
     use ndarray_npy::WriteNpyExt;
     let dir = tempfile::tempdir().unwrap();
     let npy = dir.path().join("scan.npy");
-    ndarray::Array3::<u16>::zeros((8, 8, 8)).write_npy(std::fs::File::create(&npy).unwrap()).unwrap();
+    ndarray::Array3::<u16>::zeros((8, 8, 8))
+        .write_npy(std::fs::File::create(&npy).unwrap())
+        .unwrap();
     let out = dir.path().join("m.msh");
     let o = tomomesh(&["mesh", npy.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
@@ -46,9 +54,18 @@ fn a_scan_without_a_sample_exits_4_and_writes_nothing() {
     use ndarray_npy::WriteNpyExt;
     let dir = tempfile::tempdir().unwrap();
     let npy = dir.path().join("flat.npy");
-    ndarray::Array3::<u16>::from_elem((16, 16, 16), 7).write_npy(std::fs::File::create(&npy).unwrap()).unwrap();
+    ndarray::Array3::<u16>::from_elem((16, 16, 16), 7)
+        .write_npy(std::fs::File::create(&npy).unwrap())
+        .unwrap();
     let out = dir.path().join("m.msh");
-    let o = tomomesh(&["mesh", npy.to_str().unwrap(), "-o", out.to_str().unwrap(), "--voxel-size", "0.1"]);
+    let o = tomomesh(&[
+        "mesh",
+        npy.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--voxel-size",
+        "0.1",
+    ]);
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     assert_eq!(files_in(dir.path()), vec!["flat.npy"]);
 }
@@ -69,13 +86,29 @@ fn bad_parameters_exit_2() {
 #[test]
 fn info_reports_shape_type_and_voxel_size() {
     let dir = tempfile::tempdir().unwrap();
-    let o = tomomesh(&["phantom", "--size", "32", "--seed", "2", "--out", dir.path().to_str().unwrap(), "--voxel-size", "0.25"]);
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "32",
+        "--seed",
+        "2",
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--voxel-size",
+        "0.25",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(files_in(dir.path()), vec!["scan.tif", "truth.json", "truth_labels.tif"]);
+    assert_eq!(
+        files_in(dir.path()),
+        vec!["scan.tif", "truth.json", "truth_labels.tif"]
+    );
     let o = tomomesh(&["info", dir.path().join("scan.tif").to_str().unwrap()]);
     assert!(o.status.success());
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("32 x 32 x 32") && text.contains("u16"), "{text}");
+    assert!(
+        text.contains("32 x 32 x 32") && text.contains("u16"),
+        "{text}"
+    );
     assert!(text.contains("0.250000 x 0.250000 x 0.250000 mm"), "{text}");
     assert!(text.contains("percentiles: p1 "), "{text}");
 }

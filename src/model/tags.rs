@@ -85,11 +85,9 @@ impl TagTable {
 
     /// The id of a face tag, if it is in the table.
     pub fn face_id(&self, tag: FaceTag) -> Option<u32> {
+        // `face_tags` is sorted: top, bottom, lateral lead, as in `FaceTag`'s order.
         self.face_tags
-            .binary_search_by(|t| {
-                // top/bottom/lateral lead in that order, then sorted tags
-                t.cmp(&tag)
-            })
+            .binary_search(&tag)
             .ok()
             .map(|i| i as u32 + 1)
     }

@@ -278,12 +278,15 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
 fn fill_rim(data: &mut Array3<u32>) {
     const UNDECIDED: u32 = u32::MAX;
     let (nz, ny, nx) = data.dim();
-    loop {
+    let mut pending: Vec<[usize; 3]> = data
+        .indexed_iter()
+        .filter(|(_, &l)| l == UNDECIDED)
+        .map(|((z, y, x), _)| [z, y, x])
+        .collect();
+    while !pending.is_empty() {
         let mut updates = Vec::new();
-        for ((z, y, x), &l) in data.indexed_iter() {
-            if l != UNDECIDED {
-                continue;
-            }
+        let mut still = Vec::new();
+        for &[z, y, x] in &pending {
             let mut votes: Vec<u32> = Vec::with_capacity(6);
             let mut look = |q: [usize; 3]| {
                 let v = data[q];
@@ -310,6 +313,7 @@ fn fill_rim(data: &mut Array3<u32>) {
                 look([z, y, x + 1]);
             }
             if votes.is_empty() {
+                still.push([z, y, x]);
                 continue;
             }
             votes.sort_unstable();
@@ -324,11 +328,15 @@ fn fill_rim(data: &mut Array3<u32>) {
         if updates.is_empty() {
             break;
         }
+        // Applied after the sweep, so the result does not depend on visiting order.
         for (q, l) in updates {
             data[q] = l;
         }
+        pending = still;
     }
-    data.mapv_inplace(|l| if l == UNDECIDED { MATRIX_LABEL } else { l });
+    for q in pending {
+        data[q] = MATRIX_LABEL;
+    }
 }
 
 /// From labels to a checked surface complex and a tet mesh, with the summary.
