@@ -14,6 +14,7 @@ pub mod model;
 pub mod phantom;
 pub mod pipeline;
 pub mod repair;
+pub mod report;
 pub mod surface;
 
 pub use error::{Error, Result};

@@ -2,10 +2,14 @@
 //! per-label measures, sieving, hole filling, downscaling, renumbering.
 
 mod components;
+mod edt;
 mod measures;
+mod watershed;
 
 pub use components::{components_by, connected_components, Components};
+pub use edt::distance_transform;
 pub use measures::{
     downscale_labels, fill_enclosed_matrix, measure_labels, renumber_by_volume, sieve,
     LabelMeasure, SieveReport,
 };
+pub use watershed::watershed;

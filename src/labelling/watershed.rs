@@ -1,0 +1,169 @@
+use ndarray::Array3;
+use rayon::prelude::*;
+
+use super::Components;
+
+/// Separates touching particles: flooding of the distance map from its maxima
+/// (voxels in decreasing distance, 6-connected). Where two basins meet, they stay
+/// apart only if both peaks rise at least `h_mm` above the meeting level (the
+/// saddle); otherwise the lower one joins the higher. This keeps exactly the maxima
+/// whose dynamic is at least `h`, i.e. the markers of the h-maxima transform, and it
+/// is the merge rule "saddle within h of the smaller peak" applied during flooding.
+///
+/// Deterministic: ties in distance are taken in raster order, and a voxel where
+/// basins meet joins the one with the higher peak (then the older one).
+pub fn watershed(mask: &Array3<bool>, distance: &Array3<f32>, h_mm: f32) -> Components {
+    let (nz, ny, nx) = mask.dim();
+    let n = nz * ny * nx;
+    assert!(
+        n < u32::MAX as usize,
+        "volume too large for 32-bit voxel indices"
+    );
+    let dist = distance.as_slice().expect("standard layout");
+    let inside = mask.as_slice().expect("standard layout");
+    // Decreasing distance, then raster order: one u64 key per particle voxel.
+    let mut order: Vec<u64> = (0..n)
+        .into_par_iter()
+        .filter(|&i| inside[i])
+        .map(|i| {
+            let d = if dist[i].is_finite() {
+                dist[i].max(0.0)
+            } else {
+                f32::MAX
+            };
+            (u64::from(u32::MAX - d.to_bits()) << 32) | i as u64
+        })
+        .collect();
+    order.par_sort_unstable();
+
+    const UNSEEN: u32 = u32::MAX;
+    let mut basin_of = vec![UNSEEN; n];
+    let mut parent: Vec<u32> = Vec::new();
+    let mut peak: Vec<f32> = Vec::new();
+    fn find(parent: &mut [u32], mut b: u32) -> u32 {
+        while parent[b as usize] != b {
+            let up = parent[parent[b as usize] as usize];
+            parent[b as usize] = up;
+            b = up;
+        }
+        b
+    }
+    let (sz, sy) = (ny * nx, nx);
+    let mut roots: Vec<u32> = Vec::with_capacity(6);
+    for key in order {
+        let i = (key & 0xFFFF_FFFF) as usize;
+        let level = dist[i];
+        let (z, rest) = (i / sz, i % sz);
+        let (y, x) = (rest / sy, rest % sy);
+        roots.clear();
+        let mut neighbour = |j: usize| {
+            let b = basin_of[j];
+            if b != UNSEEN {
+                let r = find(&mut parent, b);
+                if !roots.contains(&r) {
+                    roots.push(r);
+                }
+            }
+        };
+        if z > 0 {
+            neighbour(i - sz);
+        }
+        if z + 1 < nz {
+            neighbour(i + sz);
+        }
+        if y > 0 {
+            neighbour(i - sy);
+        }
+        if y + 1 < ny {
+            neighbour(i + sy);
+        }
+        if x > 0 {
+            neighbour(i - 1);
+        }
+        if x + 1 < nx {
+            neighbour(i + 1);
+        }
+        if roots.is_empty() {
+            let b = parent.len() as u32;
+            parent.push(b);
+            peak.push(level);
+            basin_of[i] = b;
+            continue;
+        }
+        let dominant = *roots
+            .iter()
+            .max_by(|&&a, &&b| {
+                peak[a as usize]
+                    .total_cmp(&peak[b as usize])
+                    .then(b.cmp(&a))
+            })
+            .expect("non-empty");
+        for &r in &roots {
+            if r != dominant && peak[r as usize] - level < h_mm {
+                parent[r as usize] = dominant;
+            }
+        }
+        basin_of[i] = dominant;
+    }
+    // Final ids 1.. in raster order of each grain's first voxel.
+    let mut id_of_root = vec![0u32; parent.len()];
+    let mut count = 0u32;
+    let mut ids = Array3::<u32>::zeros((nz, ny, nx));
+    for (i, out) in ids
+        .as_slice_mut()
+        .expect("standard layout")
+        .iter_mut()
+        .enumerate()
+    {
+        let b = basin_of[i];
+        if b == UNSEEN {
+            continue;
+        }
+        let r = find(&mut parent, b) as usize;
+        if id_of_root[r] == 0 {
+            count += 1;
+            id_of_root[r] = count;
+        }
+        *out = id_of_root[r];
+    }
+    Components { ids, count }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::labelling::distance_transform;
+
+    /// Two balls of radius `r` whose centres are `d` apart along x.
+    fn two_balls(r: f64, d: f64) -> Array3<bool> {
+        let n = (2.0 * r + d + 6.0) as usize;
+        let m = (2.0 * r + 6.0) as usize;
+        let c = m as f64 / 2.0;
+        let x0 = r + 3.0;
+        Array3::from_shape_fn((m, m, n), |(z, y, x)| {
+            let (z, y, x) = (z as f64, y as f64, x as f64);
+            let b = |cx: f64| (x - cx).powi(2) + (y - c).powi(2) + (z - c).powi(2) <= r * r;
+            b(x0) || b(x0 + d)
+        })
+    }
+
+    #[test]
+    fn touching_balls_are_split_and_a_single_ball_is_not() {
+        let mask = two_balls(8.0, 14.0);
+        let dist = distance_transform(&mask, [1.0; 3]);
+        assert_eq!(crate::labelling::connected_components(&mask).count, 1);
+        let split = watershed(&mask, &dist, 1.0);
+        assert_eq!(split.count, 2);
+        // Each ball keeps about half the voxels.
+        let a = split.ids.iter().filter(|&&l| l == 1).count() as f64;
+        let b = split.ids.iter().filter(|&&l| l == 2).count() as f64;
+        assert!((a / b - 1.0).abs() < 0.05, "{a} vs {b}");
+        // With h above the peaks' height over the saddle, they stay one grain.
+        assert_eq!(watershed(&mask, &dist, 8.0).count, 1);
+        let one = two_balls(8.0, 0.0);
+        assert_eq!(
+            watershed(&one, &distance_transform(&one, [1.0; 3]), 1.0).count,
+            1
+        );
+    }
+}

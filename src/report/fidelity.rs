@@ -1,0 +1,101 @@
+use std::collections::HashMap;
+
+use ndarray::{Array3, Zip};
+use serde::Serialize;
+
+/// How well predicted particle labels reproduce reference (truth) particles.
+#[derive(Debug, Clone, Serialize)]
+pub struct LabelMatch {
+    /// Reference particles considered.
+    pub reference: usize,
+    /// Matched 1:1: IoU >= 0.6 with a label whose best reference is this particle.
+    pub matched: usize,
+    /// Covered, with at least half their volume, by a label that also covers at least
+    /// half of another reference particle.
+    pub merged: usize,
+    /// Split: at least two labels each hold at least 20 % of the particle.
+    pub split: usize,
+    /// No label holds half of the particle.
+    pub missed: usize,
+    pub median_iou: f64,
+}
+
+/// Compares particle labels (>= 2 in both volumes); `include` selects the reference
+/// particles to score (e.g. those above the sieve size).
+pub fn match_labels(
+    reference: &Array3<u32>,
+    predicted: &Array3<u32>,
+    include: impl Fn(u32) -> bool,
+) -> LabelMatch {
+    let mut overlap: HashMap<(u32, u32), u64> = HashMap::new();
+    let mut ref_size: HashMap<u32, u64> = HashMap::new();
+    let mut pred_size: HashMap<u32, u64> = HashMap::new();
+    Zip::from(reference).and(predicted).for_each(|&r, &p| {
+        if r >= 2 {
+            *ref_size.entry(r).or_insert(0) += 1;
+        }
+        if p >= 2 {
+            *pred_size.entry(p).or_insert(0) += 1;
+        }
+        if r >= 2 && p >= 2 {
+            *overlap.entry((r, p)).or_insert(0) += 1;
+        }
+    });
+    let mut by_ref: HashMap<u32, Vec<(u32, u64)>> = HashMap::new();
+    let mut by_pred: HashMap<u32, Vec<(u32, u64)>> = HashMap::new();
+    for (&(r, p), &o) in &overlap {
+        by_ref.entry(r).or_default().push((p, o));
+        by_pred.entry(p).or_default().push((r, o));
+    }
+    let best = |list: Option<&Vec<(u32, u64)>>| {
+        list.and_then(|l| {
+            l.iter()
+                .max_by_key(|&&(id, o)| (o, std::cmp::Reverse(id)))
+                .copied()
+        })
+    };
+    let mut refs: Vec<u32> = ref_size.keys().copied().filter(|&r| include(r)).collect();
+    refs.sort_unstable();
+    let (mut matched, mut merged, mut split, mut missed) = (0, 0, 0, 0);
+    let mut ious = Vec::with_capacity(refs.len());
+    for &r in &refs {
+        let size = ref_size[&r];
+        let Some((p, o)) = best(by_ref.get(&r)) else {
+            missed += 1;
+            ious.push(0.0);
+            continue;
+        };
+        let iou = o as f64 / (size + pred_size[&p] - o) as f64;
+        ious.push(iou);
+        if 2 * o < size {
+            missed += 1;
+        }
+        if iou >= 0.6 && best(by_pred.get(&p)).map(|b| b.0) == Some(r) {
+            matched += 1;
+        }
+        if 2 * o >= size
+            && by_pred[&p]
+                .iter()
+                .any(|&(other, oo)| other != r && 2 * oo >= ref_size[&other])
+        {
+            merged += 1;
+        }
+        if by_ref[&r].iter().filter(|&&(_, oo)| 5 * oo >= size).count() >= 2 {
+            split += 1;
+        }
+    }
+    ious.sort_by(f64::total_cmp);
+    let median_iou = if ious.is_empty() {
+        0.0
+    } else {
+        ious[ious.len() / 2]
+    };
+    LabelMatch {
+        reference: refs.len(),
+        matched,
+        merged,
+        split,
+        missed,
+        median_iou,
+    }
+}
