@@ -1,4 +1,5 @@
 use ndarray::{Array3, ArrayViewMut1, Axis};
+use rayon::iter::IndexedParallelIterator;
 use rayon::prelude::*;
 
 /// Separable Gaussian blur with standard deviations `[z, y, x]` in voxels; edges are
@@ -10,6 +11,46 @@ pub fn gaussian_blur(input: &Array3<f32>, sigma: [f64; 3]) -> Array3<f32> {
             blur_axis(&mut out, axis, &kernel(s));
         }
     }
+    out
+}
+
+/// 3D median over the ball of `radius` voxels (radius 1: the 3x3x3 cube minus its
+/// corners, 19 voxels); edges are replicated. Edge-preserving: unlike a Gaussian it
+/// does not move the iso-surface of a curved particle inward. Parallel over slices.
+pub fn median_filter(input: &Array3<f32>, radius: usize) -> Array3<f32> {
+    if radius == 0 {
+        return input.clone();
+    }
+    let r = radius as i64;
+    let offsets: Vec<[i64; 3]> = (-r..=r)
+        .flat_map(|dz| (-r..=r).flat_map(move |dy| (-r..=r).map(move |dx| [dz, dy, dx])))
+        .filter(|d| d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= r * r + r.min(1))
+        .collect();
+    let (nz, ny, nx) = input.dim();
+    let mut out = Array3::<f32>::zeros((nz, ny, nx));
+    out.axis_iter_mut(Axis(0))
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(z, mut slice)| {
+            let mut window = Vec::with_capacity(offsets.len());
+            let clamp = |v: i64, n: usize| v.clamp(0, n as i64 - 1) as usize;
+            for y in 0..ny {
+                for x in 0..nx {
+                    window.clear();
+                    for d in &offsets {
+                        let q = [
+                            clamp(z as i64 + d[0], nz),
+                            clamp(y as i64 + d[1], ny),
+                            clamp(x as i64 + d[2], nx),
+                        ];
+                        window.push(input[q]);
+                    }
+                    let mid = window.len() / 2;
+                    let (_, m, _) = window.select_nth_unstable_by(mid, f32::total_cmp);
+                    slice[[y, x]] = *m;
+                }
+            }
+        });
     out
 }
 

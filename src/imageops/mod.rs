@@ -4,6 +4,6 @@ mod filter;
 mod sample;
 mod threshold;
 
-pub use filter::gaussian_blur;
+pub use filter::{gaussian_blur, median_filter};
 pub use sample::{fit_cylinder, Cylinder};
 pub use threshold::{class_stats, histogram, multi_otsu3, otsu, percentile, Histogram};

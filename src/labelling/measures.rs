@@ -326,3 +326,67 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
     };
     LabelVolume::new(grid, out)
 }
+
+/// Grows particle labels (>= 2) into matrix voxels where `allowed` holds, one
+/// 6-neighbour layer per step, for `steps` steps; a voxel takes the most common
+/// particle label among its neighbours (ties to the smaller). Returns the voxels
+/// grown. Used to restore the extent of particles segmented on a smoothed image.
+pub fn grow_particles(labels: &mut Array3<u32>, allowed: &Array3<bool>, steps: usize) -> u64 {
+    let (nz, ny, nx) = labels.dim();
+    let mut grown = 0;
+    for _ in 0..steps {
+        let mut updates = Vec::new();
+        for ((z, y, x), &l) in labels.indexed_iter() {
+            if l != MATRIX_LABEL || !allowed[[z, y, x]] {
+                continue;
+            }
+            let mut votes = [0u32; 6];
+            let mut n = 0;
+            let mut look = |q: [usize; 3]| {
+                let v = labels[q];
+                if v > MATRIX_LABEL {
+                    votes[n] = v;
+                    n += 1;
+                }
+            };
+            if z > 0 {
+                look([z - 1, y, x]);
+            }
+            if z + 1 < nz {
+                look([z + 1, y, x]);
+            }
+            if y > 0 {
+                look([z, y - 1, x]);
+            }
+            if y + 1 < ny {
+                look([z, y + 1, x]);
+            }
+            if x > 0 {
+                look([z, y, x - 1]);
+            }
+            if x + 1 < nx {
+                look([z, y, x + 1]);
+            }
+            if n == 0 {
+                continue;
+            }
+            let votes = &mut votes[..n];
+            votes.sort_unstable();
+            let mut best = (0usize, votes[0]);
+            for run in votes.chunk_by(|a, b| a == b) {
+                if run.len() > best.0 {
+                    best = (run.len(), run[0]);
+                }
+            }
+            updates.push(([z, y, x], best.1));
+        }
+        if updates.is_empty() {
+            break;
+        }
+        grown += updates.len() as u64;
+        for (q, l) in updates {
+            labels[q] = l;
+        }
+    }
+    grown
+}

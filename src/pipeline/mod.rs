@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::imageops::{
-    class_stats, fit_cylinder, gaussian_blur, histogram, multi_otsu3, otsu, Cylinder,
+    class_stats, fit_cylinder, gaussian_blur, histogram, median_filter, multi_otsu3, otsu, Cylinder,
 };
 use crate::labelling::{self, SieveReport};
 use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
@@ -24,6 +24,16 @@ pub enum Polarity {
     Dark,
     /// Aggregates brighter than mortar (x-ray imaging).
     Bright,
+}
+
+/// How touching particles are told apart.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Separation {
+    /// 6-connected components: touching particles stay one.
+    Components,
+    /// Watershed of the distance map (see [`labelling::watershed`]): two particles
+    /// stay apart if both rise `h_mm` above their saddle (None: half a voxel edge).
+    Watershed { h_mm: Option<f64> },
 }
 
 /// The aggregate/mortar threshold.
@@ -46,6 +56,16 @@ pub struct MeshJob {
     pub sieve_radius_mm: Option<f64>,
     /// Gaussian denoising before thresholding, in voxels (default 1; 0 for none).
     pub denoise_sigma_vox: f64,
+    /// 3D median filter radius in voxels, applied before the Gaussian (default 0).
+    pub median_radius_vox: usize,
+    /// Restore particle extent from the scan smoothed with this sigma (voxels;
+    /// 0, the default, for the raw scan; raise it for noisy scans): particles are
+    /// found on the denoised image, then clipped to and grown (up to 3 voxels) into
+    /// the sharper mask. None: keep the denoised extent, which is smaller (smoothing
+    /// shrinks curved bodies: about 2 points of aggregate fraction on the phantoms).
+    pub refine_sigma_vox: Option<f64>,
+    /// How the particle mask becomes particles (default: watershed, h = half a voxel).
+    pub separation: Separation,
     /// Integer downscaling of the labels before surface extraction (default 1).
     pub downscale: usize,
     /// Largest tet volume in mm^3. Default: a tet of edge 3 (downscaled) voxels.
@@ -60,6 +80,9 @@ impl Default for MeshJob {
             polarity: None,
             sieve_radius_mm: None,
             denoise_sigma_vox: 1.0,
+            median_radius_vox: 0,
+            refine_sigma_vox: Some(0.0),
+            separation: Separation::Watershed { h_mm: None },
             downscale: 1,
             max_tet_volume_mm3: None,
             mesh: MeshOptions::default(),
@@ -157,10 +180,11 @@ const RIM_VOXELS: f64 = 2.0;
 
 pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let grid = scan.grid;
+    let median = median_filter(&scan.data, job.median_radius_vox);
     let smooth = if job.denoise_sigma_vox > 0.0 {
-        gaussian_blur(&scan.data, [job.denoise_sigma_vox; 3])
+        gaussian_blur(&median, [job.denoise_sigma_vox; 3])
     } else {
-        scan.data.clone()
+        median
     };
     // Air is the lowest of three classes in the whole volume, for either contrast;
     // the mortar is the more populous of the other two. The sample surface is where
@@ -237,7 +261,15 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             Polarity::Bright => f64::from(v) > aggregate_threshold,
         }
     });
-    let comps = labelling::connected_components(&particle);
+    let comps = match job.separation {
+        Separation::Watershed { h_mm } => {
+            let distance = labelling::distance_transform(&particle, grid.spacing);
+            let h =
+                h_mm.unwrap_or(0.5 * grid.spacing.iter().copied().fold(f64::INFINITY, f64::min));
+            labelling::watershed(&particle, &distance, h as f32)
+        }
+        Separation::Components => labelling::connected_components(&particle),
+    };
     let mut data = Array3::<u32>::zeros(smooth.dim());
     Zip::from(&mut data)
         .and(&comps.ids)
@@ -254,6 +286,30 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
                 c + 1
             };
         });
+    if let Some(sigma) = job.refine_sigma_vox {
+        // The smoothed image decides which particles exist and where they touch; a
+        // less smoothed one decides their extent (smoothing shrinks curved bodies).
+        let sharp = if sigma > 0.0 {
+            gaussian_blur(&scan.data, [sigma; 3])
+        } else {
+            scan.data.clone()
+        };
+        let fine = Zip::from(&sharp).and(&solid).map_collect(|&v, &s| {
+            s && match polarity {
+                Polarity::Dark => f64::from(v) < aggregate_threshold,
+                Polarity::Bright => f64::from(v) > aggregate_threshold,
+            }
+        });
+        Zip::from(&mut data)
+            .and(&fine)
+            .and(&in_inner)
+            .for_each(|l, &f, &i| {
+                if i && !f && *l > MATRIX_LABEL {
+                    *l = MATRIX_LABEL;
+                }
+            });
+        labelling::grow_particles(&mut data, &fine, 3);
+    }
     fill_rim(&mut data);
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);

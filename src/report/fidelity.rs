@@ -11,7 +11,7 @@ pub struct LabelMatch {
     /// Matched 1:1: IoU >= 0.6 with a label whose best reference is this particle.
     pub matched: usize,
     /// Covered, with at least half their volume, by a label that also covers at least
-    /// half of another reference particle.
+    /// half of another scored reference particle.
     pub merged: usize,
     /// Split: at least two labels each hold at least 20 % of the particle.
     pub split: usize,
@@ -76,7 +76,7 @@ pub fn match_labels(
         if 2 * o >= size
             && by_pred[&p]
                 .iter()
-                .any(|&(other, oo)| other != r && 2 * oo >= ref_size[&other])
+                .any(|&(other, oo)| other != r && include(other) && 2 * oo >= ref_size[&other])
         {
             merged += 1;
         }
@@ -97,5 +97,38 @@ pub fn match_labels(
         split,
         missed,
         median_iou,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_matches_merges_splits_and_misses() {
+        let mut reference = Array3::<u32>::from_elem((1, 4, 12), 1);
+        let mut predicted = reference.clone();
+        for x in 0..3 {
+            for y in 0..4 {
+                reference[[0, y, x]] = 2; // matched
+                predicted[[0, y, x]] = 5;
+                reference[[0, y, x + 3]] = 3; // merged with 4 into one label
+                reference[[0, y, x + 6]] = 4;
+                predicted[[0, y, x + 3]] = 6;
+                predicted[[0, y, x + 6]] = 6;
+                reference[[0, y, x + 9]] = 7; // split in two
+                predicted[[0, y, x + 9]] = if y < 2 { 8 } else { 9 };
+            }
+        }
+        let m = match_labels(&reference, &predicted, |_| true);
+        assert_eq!(
+            (m.reference, m.matched, m.merged, m.split, m.missed),
+            (4, 1, 2, 1, 0)
+        );
+        let m = match_labels(&reference, &predicted, |r| r != 4);
+        assert_eq!(
+            m.merged, 0,
+            "a merge with an unscored particle is not counted"
+        );
     }
 }

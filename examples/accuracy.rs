@@ -1,0 +1,123 @@
+//! Labelling accuracy against a phantom's ground truth, for plain components and a
+//! range of watershed h, with the default imaging parameters otherwise.
+//!
+//! `cargo run --release --example accuracy -- [SIZE] [SEED] [--xray] [--list-missed]`
+//!
+//! Scores the truth aggregates above the sieve size: matched 1:1 (IoU >= 0.6),
+//! merged, split, missed (see `tomomesh::report::match_labels`), the median IoU and
+//! the aggregate volume fraction of the labels.
+
+use std::collections::{HashMap, HashSet};
+
+use tomomesh::model::Volume;
+use tomomesh::phantom::{generate, PhantomOptions};
+use tomomesh::pipeline::{label_scan, MeshJob, Separation};
+use tomomesh::report::match_labels;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let size = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(128);
+    let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let xray = args.iter().any(|a| a == "--xray");
+    let list_missed = args.iter().any(|a| a == "--list-missed");
+    let p = generate(&PhantomOptions {
+        size,
+        seed,
+        xray,
+        ..PhantomOptions::default()
+    })
+    .expect("phantom");
+    let grey = Volume::new(p.scan.grid, p.scan.data.mapv(f32::from));
+    let above: HashSet<u32> = p
+        .truth
+        .aggregates
+        .iter()
+        .filter(|a| a.above_sieve)
+        .map(|a| a.label)
+        .collect();
+    let vs = p.truth.voxel_size_mm;
+    println!(
+        "phantom {size}^3 seed {seed} {}: {} aggregates above the sieve, fraction {:.4}",
+        p.truth.contrast,
+        above.len(),
+        p.truth.volume_fractions.aggregates_above_sieve
+    );
+    println!(
+        "{:>8} {:>7} {:>8} {:>7} {:>6} {:>7} {:>7} {:>8} {:>8}",
+        "h_vox", "labels", "matched", "merged", "split", "missed", "medIoU", "fraction", "seconds"
+    );
+    for h in [None, Some(0.5), Some(1.0), Some(1.5), Some(2.0), Some(3.0)] {
+        let separation = match h {
+            Some(h) => Separation::Watershed { h_mm: Some(h * vs) },
+            None => Separation::Components,
+        };
+        let job = MeshJob {
+            sieve_radius_mm: Some(p.truth.sieve_radius_mm),
+            separation,
+            ..MeshJob::default()
+        };
+        let start = std::time::Instant::now();
+        let l = label_scan(&grey, &job).expect("labelling");
+        let seconds = start.elapsed().as_secs_f64();
+        let m = match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r));
+        let sample = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
+        let fraction = l.labels.data.iter().filter(|&&v| v >= 2).count() as f64 / sample;
+        let pct = |n: usize| 100.0 * n as f64 / m.reference as f64;
+        println!(
+            "{:>8} {:>7} {:>7.1}% {:>6.1}% {:>5.1}% {:>6.1}% {:>7.3} {:>8.4} {:>8.2}",
+            h.map_or("cc".to_string(), |h| h.to_string()),
+            l.sieve.particles_kept,
+            pct(m.matched),
+            pct(m.merged),
+            pct(m.split),
+            pct(m.missed),
+            m.median_iou,
+            fraction,
+            seconds
+        );
+        let label_of = |t: u32| {
+            let mut counts: HashMap<u32, u64> = HashMap::new();
+            for (&a, &b) in p.labels.data.iter().zip(l.labels.data.iter()) {
+                if a == t && b >= 2 {
+                    *counts.entry(b).or_insert(0) += 1;
+                }
+            }
+            counts
+                .into_iter()
+                .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
+                .map(|(l, _)| l)
+        };
+        let separated = p
+            .truth
+            .near_touching_pairs
+            .iter()
+            .filter(|t| label_of(t.a) != label_of(t.b))
+            .count();
+        println!(
+            "         touching pairs separated: {separated} of {}",
+            p.truth.near_touching_pairs.len()
+        );
+        if list_missed && h == Some(1.0) {
+            for a in p.truth.aggregates.iter().filter(|a| a.above_sieve) {
+                let mut counts: HashMap<u32, u64> = HashMap::new();
+                for (&t, &q) in p.labels.data.iter().zip(l.labels.data.iter()) {
+                    if t == a.label {
+                        *counts.entry(q).or_insert(0) += 1;
+                    }
+                }
+                let best = counts
+                    .iter()
+                    .filter(|(&q, _)| q >= 2)
+                    .map(|(_, &c)| c)
+                    .max()
+                    .unwrap_or(0);
+                if 2 * best < a.volume_voxels {
+                    println!(
+                        "  missed truth {}: r_eq {:.2} mm, cut lateral/top/bottom {}/{}/{}, {} voxels, labels {:?}",
+                        a.label, a.equivalent_radius_mm, a.cut_lateral, a.cut_top, a.cut_bottom, a.volume_voxels, counts
+                    );
+                }
+            }
+        }
+    }
+}

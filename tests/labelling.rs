@@ -1,0 +1,85 @@
+//! Labelling against the phantoms' ground truth, both contrasts: particles found 1:1,
+//! touching pairs separated, volume fraction kept.
+
+mod common;
+
+use std::collections::HashSet;
+
+use tomomesh::pipeline::{label_scan, Labelling};
+use tomomesh::report::{match_labels, LabelMatch};
+
+fn score(
+    size: usize,
+    seed: u64,
+    xray: bool,
+) -> (tomomesh::phantom::Phantom, Labelling, LabelMatch) {
+    let p = common::phantom(size, seed, xray);
+    let l = label_scan(&common::grey(&p), &common::job_for(&p)).unwrap();
+    let above: HashSet<u32> = p
+        .truth
+        .aggregates
+        .iter()
+        .filter(|a| a.above_sieve)
+        .map(|a| a.label)
+        .collect();
+    let m = match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r));
+    (p, l, m)
+}
+
+fn assert_accurate(size: usize, seed: u64, xray: bool) {
+    let (p, l, m) = score(size, seed, xray);
+    let pct = |n: usize| n as f64 / m.reference as f64;
+    assert!(pct(m.matched) >= 0.95, "{m:?}");
+    assert!(pct(m.merged) <= 0.02, "{m:?}");
+    assert!(pct(m.split) <= 0.02, "{m:?}");
+    assert!(m.median_iou >= 0.85, "{m:?}");
+    let sample = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
+    let fraction = l.labels.data.iter().filter(|&&v| v >= 2).count() as f64 / sample;
+    let truth = p.truth.volume_fractions.aggregates_above_sieve;
+    assert!(
+        (fraction - truth).abs() <= 0.01,
+        "aggregate fraction {fraction:.4} vs truth {truth:.4}"
+    );
+    // Touching pairs in the truth end up as two labels.
+    for pair in &p.truth.near_touching_pairs {
+        let label_of = |t: u32| {
+            let mut counts = std::collections::HashMap::new();
+            for (&a, &b) in p.labels.data.iter().zip(l.labels.data.iter()) {
+                if a == t && b >= 2 {
+                    *counts.entry(b).or_insert(0u64) += 1;
+                }
+            }
+            counts
+                .into_iter()
+                .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
+                .map(|(l, _)| l)
+        };
+        assert_ne!(
+            label_of(pair.a),
+            label_of(pair.b),
+            "touching pair {pair:?} merged"
+        );
+    }
+}
+
+#[test]
+fn neutron_phantom_particles_match_the_truth() {
+    assert_accurate(128, 1, false);
+}
+
+#[test]
+fn xray_phantom_particles_match_the_truth() {
+    assert_accurate(128, 3, true);
+}
+
+#[test]
+fn labels_are_numbered_by_decreasing_volume() {
+    let (_, l, _) = score(64, 7, false);
+    let measures = tomomesh::labelling::measure_labels(&l.labels);
+    assert!(measures.windows(2).all(|w| w[0].voxels >= w[1].voxels));
+    assert_eq!(measures.first().map(|m| m.label), Some(2));
+    assert_eq!(
+        measures.last().map(|m| m.label as usize),
+        Some(measures.len() + 1)
+    );
+}
