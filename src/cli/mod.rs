@@ -7,7 +7,7 @@ use tomomesh::error::{Error, Result};
 use tomomesh::io::{read_volume, Endian, RawSpec, ReadOptions, Scan};
 use tomomesh::model::{AnyVolume, Volume};
 use tomomesh::phantom::{self, PhantomOptions};
-use tomomesh::pipeline::{self, MeshJob, MeshSummary, Polarity, Threshold};
+use tomomesh::pipeline::{self, MeshJob, MeshSummary, Polarity, Separation, Threshold};
 
 /// Tomography scan to conformal multi-region tetrahedral mesh.
 #[derive(Parser)]
@@ -79,6 +79,20 @@ enum Command {
         /// Gaussian denoising sigma in voxels (0 for none).
         #[arg(long, default_value_t = 1.0)]
         denoise_sigma: f64,
+        /// 3D median filter radius in voxels before the Gaussian (0 for none).
+        #[arg(long, default_value_t = 0)]
+        median_radius: usize,
+        /// Particle extent from the scan smoothed with this sigma in voxels (0: raw scan;
+        /// "none": keep the denoised extent). Raise it for noisy scans.
+        #[arg(long, default_value = "0")]
+        refine_sigma: String,
+        /// Watershed depth in mm: touching particles stay apart if both rise this much
+        /// above their contact on the distance map [default: half a voxel].
+        #[arg(long)]
+        watershed_h: Option<f64>,
+        /// Plain connected components: touching particles stay one.
+        #[arg(long, conflicts_with = "watershed_h")]
+        no_watershed: bool,
         /// Integer downscaling of the labels before meshing (majority vote).
         #[arg(long, default_value_t = 1)]
         downscale: usize,
@@ -225,11 +239,27 @@ fn dispatch(command: Command) -> Result<()> {
             polarity,
             sieve_radius,
             denoise_sigma,
+            median_radius,
+            refine_sigma,
+            watershed_h,
+            no_watershed,
             downscale,
             max_tet_volume,
             raw,
         } => {
             let threshold = parse_threshold(&threshold)?;
+            let refine_sigma_vox =
+                match refine_sigma.as_str() {
+                    "none" => None,
+                    text => Some(text.parse::<f64>().ok().filter(|v| *v >= 0.0).ok_or_else(
+                        || {
+                            Error::parameter(
+                        format!("--refine-sigma '{text}' is neither 'none' nor a sigma in voxels"),
+                        "use e.g. --refine-sigma 0.5",
+                    )
+                        },
+                    )?),
+                };
             let job = MeshJob {
                 threshold,
                 polarity: polarity.map(|p| match p {
@@ -238,6 +268,13 @@ fn dispatch(command: Command) -> Result<()> {
                 }),
                 sieve_radius_mm: sieve_radius,
                 denoise_sigma_vox: denoise_sigma,
+                median_radius_vox: median_radius,
+                refine_sigma_vox,
+                separation: if no_watershed {
+                    Separation::Components
+                } else {
+                    Separation::Watershed { h_mm: watershed_h }
+                },
                 downscale,
                 max_tet_volume_mm3: max_tet_volume,
                 ..MeshJob::default()
