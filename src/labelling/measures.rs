@@ -327,66 +327,95 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
     LabelVolume::new(grid, out)
 }
 
+/// The most common label among the 6-neighbours of `q` that pass `accept`, ties to
+/// the smaller label; None if no neighbour passes.
+pub fn neighbour_majority(
+    labels: &Array3<u32>,
+    q: [usize; 3],
+    accept: impl Fn(u32) -> bool,
+) -> Option<u32> {
+    let (nz, ny, nx) = labels.dim();
+    let [z, y, x] = q;
+    let mut votes = [0u32; 6];
+    let mut n = 0;
+    let neighbours = [
+        (z > 0).then(|| [z - 1, y, x]),
+        (z + 1 < nz).then(|| [z + 1, y, x]),
+        (y > 0).then(|| [z, y - 1, x]),
+        (y + 1 < ny).then(|| [z, y + 1, x]),
+        (x > 0).then(|| [z, y, x - 1]),
+        (x + 1 < nx).then(|| [z, y, x + 1]),
+    ];
+    for p in neighbours.into_iter().flatten() {
+        let v = labels[p];
+        if accept(v) {
+            votes[n] = v;
+            n += 1;
+        }
+    }
+    let votes = &mut votes[..n];
+    votes.sort_unstable();
+    let mut best: Option<(usize, u32)> = None;
+    for run in votes.chunk_by(|a, b| a == b) {
+        if best.is_none_or(|(count, _)| run.len() > count) {
+            best = Some((run.len(), run[0]));
+        }
+    }
+    best.map(|(_, l)| l)
+}
+
 /// Grows particle labels (>= 2) into matrix voxels where `allowed` holds, one
 /// 6-neighbour layer per step, for `steps` steps; a voxel takes the most common
-/// particle label among its neighbours (ties to the smaller). Returns the voxels
-/// grown. Used to restore the extent of particles segmented on a smoothed image.
+/// particle label among its neighbours. Returns the voxels grown. Used to restore
+/// the extent of particles segmented on a smoothed image.
 pub fn grow_particles(labels: &mut Array3<u32>, allowed: &Array3<bool>, steps: usize) -> u64 {
-    let (nz, ny, nx) = labels.dim();
     let mut grown = 0;
     for _ in 0..steps {
-        let mut updates = Vec::new();
-        for ((z, y, x), &l) in labels.indexed_iter() {
-            if l != MATRIX_LABEL || !allowed[[z, y, x]] {
-                continue;
-            }
-            let mut votes = [0u32; 6];
-            let mut n = 0;
-            let mut look = |q: [usize; 3]| {
-                let v = labels[q];
-                if v > MATRIX_LABEL {
-                    votes[n] = v;
-                    n += 1;
-                }
-            };
-            if z > 0 {
-                look([z - 1, y, x]);
-            }
-            if z + 1 < nz {
-                look([z + 1, y, x]);
-            }
-            if y > 0 {
-                look([z, y - 1, x]);
-            }
-            if y + 1 < ny {
-                look([z, y + 1, x]);
-            }
-            if x > 0 {
-                look([z, y, x - 1]);
-            }
-            if x + 1 < nx {
-                look([z, y, x + 1]);
-            }
-            if n == 0 {
-                continue;
-            }
-            let votes = &mut votes[..n];
-            votes.sort_unstable();
-            let mut best = (0usize, votes[0]);
-            for run in votes.chunk_by(|a, b| a == b) {
-                if run.len() > best.0 {
-                    best = (run.len(), run[0]);
-                }
-            }
-            updates.push(([z, y, x], best.1));
-        }
+        let updates: Vec<([usize; 3], u32)> = labels
+            .indexed_iter()
+            .filter(|&((z, y, x), &l)| l == MATRIX_LABEL && allowed[[z, y, x]])
+            .filter_map(|((z, y, x), _)| {
+                neighbour_majority(labels, [z, y, x], |v| v > MATRIX_LABEL).map(|l| ([z, y, x], l))
+            })
+            .collect();
         if updates.is_empty() {
             break;
         }
         grown += updates.len() as u64;
+        // Applied after the sweep, so the result does not depend on visiting order.
         for (q, l) in updates {
             labels[q] = l;
         }
     }
     grown
+}
+
+/// Voxels marked `undecided` take the most common label among their decided
+/// 6-neighbours (not the outside), layer by layer; what is left becomes matrix.
+pub fn fill_undecided(labels: &mut Array3<u32>, undecided: u32) {
+    let mut pending: Vec<[usize; 3]> = labels
+        .indexed_iter()
+        .filter(|(_, &l)| l == undecided)
+        .map(|((z, y, x), _)| [z, y, x])
+        .collect();
+    while !pending.is_empty() {
+        let mut updates = Vec::new();
+        let mut still = Vec::new();
+        for &q in &pending {
+            match neighbour_majority(labels, q, |v| v != undecided && v != OUTSIDE_LABEL) {
+                Some(l) => updates.push((q, l)),
+                None => still.push(q),
+            }
+        }
+        if updates.is_empty() {
+            break;
+        }
+        for (q, l) in updates {
+            labels[q] = l;
+        }
+        pending = still;
+    }
+    for q in pending {
+        labels[q] = MATRIX_LABEL;
+    }
 }

@@ -9,7 +9,7 @@ mod watershed;
 pub use components::{components_by, connected_components, Components};
 pub use edt::distance_transform;
 pub use measures::{
-    downscale_labels, fill_enclosed_matrix, grow_particles, measure_labels, renumber_by_volume,
-    sieve, LabelMeasure, SieveReport,
+    downscale_labels, fill_enclosed_matrix, fill_undecided, grow_particles, measure_labels,
+    neighbour_majority, renumber_by_volume, sieve, LabelMeasure, SieveReport,
 };
 pub use watershed::watershed;

@@ -255,12 +255,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             ),
         }
     };
-    let particle = Zip::from(&smooth).and(&solid).map_collect(|&v, &s| {
-        s && match polarity {
-            Polarity::Dark => f64::from(v) < aggregate_threshold,
-            Polarity::Bright => f64::from(v) > aggregate_threshold,
-        }
-    });
+    let particle = aggregate_mask(&smooth, &solid, polarity, aggregate_threshold);
     let comps = match job.separation {
         Separation::Watershed { h_mm } => {
             let distance = labelling::distance_transform(&particle, grid.spacing);
@@ -294,12 +289,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         } else {
             scan.data.clone()
         };
-        let fine = Zip::from(&sharp).and(&solid).map_collect(|&v, &s| {
-            s && match polarity {
-                Polarity::Dark => f64::from(v) < aggregate_threshold,
-                Polarity::Bright => f64::from(v) > aggregate_threshold,
-            }
-        });
+        let fine = aggregate_mask(&sharp, &solid, polarity, aggregate_threshold);
         Zip::from(&mut data)
             .and(&fine)
             .and(&in_inner)
@@ -310,7 +300,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             });
         labelling::grow_particles(&mut data, &fine, 3);
     }
-    fill_rim(&mut data);
+    labelling::fill_undecided(&mut data, u32::MAX);
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
     let sieve_radius = job.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
@@ -329,70 +319,19 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     })
 }
 
-/// Rim voxels (marked `u32::MAX`) take the most common label among their decided
-/// 6-neighbours, layer by layer from the inside; what is left becomes matrix.
-fn fill_rim(data: &mut Array3<u32>) {
-    const UNDECIDED: u32 = u32::MAX;
-    let (nz, ny, nx) = data.dim();
-    let mut pending: Vec<[usize; 3]> = data
-        .indexed_iter()
-        .filter(|(_, &l)| l == UNDECIDED)
-        .map(|((z, y, x), _)| [z, y, x])
-        .collect();
-    while !pending.is_empty() {
-        let mut updates = Vec::new();
-        let mut still = Vec::new();
-        for &[z, y, x] in &pending {
-            let mut votes: Vec<u32> = Vec::with_capacity(6);
-            let mut look = |q: [usize; 3]| {
-                let v = data[q];
-                if v != UNDECIDED && v != OUTSIDE_LABEL {
-                    votes.push(v);
-                }
-            };
-            if z > 0 {
-                look([z - 1, y, x]);
-            }
-            if z + 1 < nz {
-                look([z + 1, y, x]);
-            }
-            if y > 0 {
-                look([z, y - 1, x]);
-            }
-            if y + 1 < ny {
-                look([z, y + 1, x]);
-            }
-            if x > 0 {
-                look([z, y, x - 1]);
-            }
-            if x + 1 < nx {
-                look([z, y, x + 1]);
-            }
-            if votes.is_empty() {
-                still.push([z, y, x]);
-                continue;
-            }
-            votes.sort_unstable();
-            let mut best = (0usize, votes[0]);
-            for run in votes.chunk_by(|a, b| a == b) {
-                if run.len() > best.0 {
-                    best = (run.len(), run[0]);
-                }
-            }
-            updates.push(([z, y, x], best.1));
+/// Voxels of `solid` on the aggregate side of `threshold`.
+fn aggregate_mask(
+    values: &Array3<f32>,
+    solid: &Array3<bool>,
+    polarity: Polarity,
+    threshold: f64,
+) -> Array3<bool> {
+    Zip::from(values).and(solid).par_map_collect(|&v, &s| {
+        s && match polarity {
+            Polarity::Dark => f64::from(v) < threshold,
+            Polarity::Bright => f64::from(v) > threshold,
         }
-        if updates.is_empty() {
-            break;
-        }
-        // Applied after the sweep, so the result does not depend on visiting order.
-        for (q, l) in updates {
-            data[q] = l;
-        }
-        pending = still;
-    }
-    for q in pending {
-        data[q] = MATRIX_LABEL;
-    }
+    })
 }
 
 /// From labels to a checked surface complex and a tet mesh, with the summary.
