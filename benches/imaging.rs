@@ -8,7 +8,9 @@ use std::process::Command;
 use std::time::Instant;
 
 use tomomesh::imageops::{gaussian_blur, histogram, median_filter, otsu};
-use tomomesh::labelling::{connected_components, distance_transform, measure_labels, watershed};
+use tomomesh::labelling::{
+    connected_components, distance_transform, measure_labels, watershed, Connectivity,
+};
 use tomomesh::model::{LabelVolume, Volume};
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{label_scan, MeshJob};
@@ -127,7 +129,7 @@ fn bench(size: usize) {
         distance_transform(&mask, grey.grid.spacing)
     });
     time(&mut rows, "connected components (6)", || {
-        connected_components(&mask)
+        connected_components(&mask, Connectivity::Six)
     });
     let ws = time(&mut rows, "watershed", || {
         watershed(&mask, &dist, 0.5 * grey.grid.spacing[0] as f32)

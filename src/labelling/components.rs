@@ -1,4 +1,5 @@
 use ndarray::Array3;
+use rayon::prelude::*;
 
 /// Connected components of a mask.
 pub struct Components {
@@ -8,56 +9,86 @@ pub struct Components {
     pub count: u32,
 }
 
-const NEIGHBOURS_6: [[i64; 3]; 6] = [
-    [-1, 0, 0],
-    [1, 0, 0],
-    [0, -1, 0],
-    [0, 1, 0],
-    [0, 0, -1],
-    [0, 0, 1],
-];
+/// Which neighbours are connected: sharing a face (6), a face or an edge (18), or
+/// any contact (26).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum Connectivity {
+    #[default]
+    Six,
+    Eighteen,
+    TwentySix,
+}
 
-/// 6-connected components of the voxels where `same(a, b)` joins neighbours `a`, `b`
-/// and `include(v)` holds, by flood fill in raster order (deterministic).
+impl Connectivity {
+    /// All neighbour offsets `[dz, dy, dx]`.
+    pub fn offsets(self) -> Vec<[i64; 3]> {
+        let mut out = Vec::new();
+        for dz in -1i64..=1 {
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let n = dz.abs() + dy.abs() + dx.abs();
+                    let keep = match self {
+                        Connectivity::Six => n == 1,
+                        Connectivity::Eighteen => n == 1 || n == 2,
+                        Connectivity::TwentySix => n >= 1,
+                    };
+                    if keep {
+                        out.push([dz, dy, dx]);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The offsets that come earlier in raster order.
+    fn backward(self) -> Vec<[i64; 3]> {
+        self.offsets()
+            .into_iter()
+            .filter(|d| (d[0], d[1], d[2]) < (0, 0, 0))
+            .collect()
+    }
+}
+
+/// Components of the voxels where `include(v)` holds, joining neighbours `a`, `b`
+/// where `same(a, b)`, by flood fill in raster order. General and simple: the
+/// reference for [`connected_components`].
 pub fn components_by<T: Copy>(
     values: &Array3<T>,
+    connectivity: Connectivity,
     include: impl Fn(T) -> bool,
     same: impl Fn(T, T) -> bool,
 ) -> Components {
     let (nz, ny, nx) = values.dim();
+    let offsets = connectivity.offsets();
     let mut ids = Array3::<u32>::zeros((nz, ny, nx));
     let mut count = 0u32;
     let mut stack: Vec<[usize; 3]> = Vec::new();
-    for z in 0..nz {
-        for y in 0..ny {
-            for x in 0..nx {
-                let v = values[[z, y, x]];
-                if ids[[z, y, x]] != 0 || !include(v) {
+    for ((z, y, x), &v) in values.indexed_iter() {
+        if ids[[z, y, x]] != 0 || !include(v) {
+            continue;
+        }
+        count += 1;
+        ids[[z, y, x]] = count;
+        stack.push([z, y, x]);
+        while let Some([cz, cy, cx]) = stack.pop() {
+            let cv = values[[cz, cy, cx]];
+            for d in &offsets {
+                let (qz, qy, qx) = (cz as i64 + d[0], cy as i64 + d[1], cx as i64 + d[2]);
+                if qz < 0
+                    || qy < 0
+                    || qx < 0
+                    || qz >= nz as i64
+                    || qy >= ny as i64
+                    || qx >= nx as i64
+                {
                     continue;
                 }
-                count += 1;
-                ids[[z, y, x]] = count;
-                stack.push([z, y, x]);
-                while let Some([cz, cy, cx]) = stack.pop() {
-                    let cv = values[[cz, cy, cx]];
-                    for d in NEIGHBOURS_6 {
-                        let (qz, qy, qx) = (cz as i64 + d[0], cy as i64 + d[1], cx as i64 + d[2]);
-                        if qz < 0
-                            || qy < 0
-                            || qx < 0
-                            || qz >= nz as i64
-                            || qy >= ny as i64
-                            || qx >= nx as i64
-                        {
-                            continue;
-                        }
-                        let q = [qz as usize, qy as usize, qx as usize];
-                        let qv = values[q];
-                        if ids[q] == 0 && include(qv) && same(cv, qv) {
-                            ids[q] = count;
-                            stack.push(q);
-                        }
-                    }
+                let q = [qz as usize, qy as usize, qx as usize];
+                let qv = values[q];
+                if ids[q] == 0 && include(qv) && same(cv, qv) {
+                    ids[q] = count;
+                    stack.push(q);
                 }
             }
         }
@@ -65,9 +96,107 @@ pub fn components_by<T: Copy>(
     Components { ids, count }
 }
 
-/// 6-connected components of a binary mask.
-pub fn connected_components(mask: &Array3<bool>) -> Components {
-    components_by(mask, |v| v, |_, _| true)
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let up = parent[parent[i as usize] as usize];
+        parent[i as usize] = up;
+        i = up;
+    }
+    i
+}
+
+/// Joins two trees; the root is always the smaller voxel index, so each root is its
+/// component's first voxel in raster order.
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra < rb {
+        parent[rb as usize] = ra;
+    } else if rb < ra {
+        parent[ra as usize] = rb;
+    }
+}
+
+/// Connected components of a binary mask, in parallel: union-find within z slabs
+/// (each slab owns its part of the parent array), then across slab boundaries,
+/// then one raster pass numbers components by their first voxel. The result is the
+/// same for any thread count, and equal to [`components_by`]'s.
+pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> Components {
+    let (nz, ny, nx) = mask.dim();
+    let n = nz * ny * nx;
+    assert!(
+        n < u32::MAX as usize,
+        "volume too large for 32-bit voxel indices"
+    );
+    let inside = mask.as_slice().expect("standard layout");
+    let backward = connectivity.backward();
+    let plane = ny * nx;
+    let slab_planes = nz.div_ceil(rayon::current_num_threads().max(1) * 4).max(1);
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+
+    // Unions of the voxels of plane z with their backward neighbours in planes
+    // z_from..=z; indices are shifted by `offset` (the first voxel of `parent`).
+    let link = |parent: &mut [u32], offset: usize, z: usize, z_from: usize| {
+        for y in 0..ny {
+            for x in 0..nx {
+                let i = (z * ny + y) * nx + x;
+                if !inside[i] {
+                    continue;
+                }
+                for d in &backward {
+                    let (qz, qy, qx) = (z as i64 + d[0], y as i64 + d[1], x as i64 + d[2]);
+                    if qz < z_from as i64 || qy < 0 || qx < 0 || qy >= ny as i64 || qx >= nx as i64
+                    {
+                        continue;
+                    }
+                    let j = (qz as usize * ny + qy as usize) * nx + qx as usize;
+                    if inside[j] {
+                        union(parent, (i - offset) as u32, (j - offset) as u32);
+                    }
+                }
+            }
+        }
+    };
+    parent
+        .par_chunks_mut(slab_planes * plane)
+        .enumerate()
+        .for_each(|(s, chunk)| {
+            let offset = s * slab_planes * plane;
+            // Local indices: shift the slab's parent entries to start at 0.
+            for (k, p) in chunk.iter_mut().enumerate() {
+                *p = k as u32;
+            }
+            let z0 = s * slab_planes;
+            for z in z0..(z0 + slab_planes).min(nz) {
+                link(chunk, offset, z, z0);
+            }
+            for p in chunk.iter_mut() {
+                *p += offset as u32;
+            }
+        });
+    // Slab boundaries: the first plane of each slab against the slab before.
+    // (Links within the plane are repeated; they are already joined.)
+    for z in (slab_planes..nz).step_by(slab_planes) {
+        link(&mut parent, 0, z, z - 1);
+    }
+    // Parents always point to smaller indices: one forward pass flattens every tree.
+    let mut ids = Array3::<u32>::zeros((nz, ny, nx));
+    let out = ids.as_slice_mut().expect("standard layout");
+    let mut count = 0u32;
+    for i in 0..n {
+        if !inside[i] {
+            continue;
+        }
+        let p = parent[i] as usize;
+        if p == i {
+            count += 1;
+            out[i] = count;
+        } else {
+            let root = parent[p] as usize;
+            parent[i] = root as u32;
+            out[i] = out[root];
+        }
+    }
+    Components { ids, count }
 }
 
 #[cfg(test)]
@@ -75,14 +204,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn diagonal_voxels_are_separate_components() {
+    fn diagonal_voxels_are_separate_only_in_6_connectivity() {
         let mut m = Array3::from_elem((3, 3, 3), false);
         m[[0, 0, 0]] = true;
-        m[[1, 1, 0]] = true;
+        m[[1, 1, 0]] = true; // edge contact with [0, 0, 0]
+        m[[2, 2, 1]] = true; // corner contact with [1, 1, 0]
         m[[2, 2, 2]] = true;
-        m[[2, 2, 1]] = true;
-        let c = connected_components(&m);
-        assert_eq!(c.count, 3);
-        assert_eq!(c.ids[[2, 2, 1]], c.ids[[2, 2, 2]]);
+        assert_eq!(connected_components(&m, Connectivity::Six).count, 3);
+        assert_eq!(connected_components(&m, Connectivity::Eighteen).count, 2);
+        assert_eq!(connected_components(&m, Connectivity::TwentySix).count, 1);
+    }
+
+    #[test]
+    fn union_find_equals_flood_fill_for_every_connectivity_and_thread_count() {
+        let mut state = 99u64;
+        for trial in 0..12 {
+            let shape = (5 + trial % 9, 6 + trial % 4, 7 + trial % 5);
+            let density = 0.2 + 0.05 * (trial % 6) as f64;
+            let mask = Array3::from_shape_fn(shape, |_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((state >> 33) as f64 / (1u64 << 31) as f64) < density
+            });
+            for c in [
+                Connectivity::Six,
+                Connectivity::Eighteen,
+                Connectivity::TwentySix,
+            ] {
+                let reference = components_by(&mask, c, |v| v, |_, _| true);
+                for threads in [1, 2, 5] {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    let fast = pool.install(|| connected_components(&mask, c));
+                    assert_eq!(fast.count, reference.count, "trial {trial} {c:?}");
+                    assert_eq!(
+                        fast.ids, reference.ids,
+                        "trial {trial} {c:?} threads {threads}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -6,10 +6,10 @@ mod edt;
 mod measures;
 mod watershed;
 
-pub use components::{components_by, connected_components, Components};
+pub use components::{components_by, connected_components, Components, Connectivity};
 pub use edt::distance_transform;
 pub use measures::{
     downscale_labels, fill_enclosed_matrix, fill_undecided, grow_particles, measure_labels,
-    neighbour_majority, renumber_by_volume, sieve, LabelMeasure, SieveReport,
+    neighbour_majority, renumber_by_volume, sieve, size_distribution, LabelMeasure, SieveReport,
 };
 pub use watershed::watershed;

@@ -151,7 +151,11 @@ mod tests {
     fn touching_balls_are_split_and_a_single_ball_is_not() {
         let mask = two_balls(8.0, 14.0);
         let dist = distance_transform(&mask, [1.0; 3]);
-        assert_eq!(crate::labelling::connected_components(&mask).count, 1);
+        assert_eq!(
+            crate::labelling::connected_components(&mask, crate::labelling::Connectivity::Six)
+                .count,
+            1
+        );
         let split = watershed(&mask, &dist, 1.0);
         assert_eq!(split.count, 2);
         // Each ball keeps about half the voxels.

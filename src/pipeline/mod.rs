@@ -263,7 +263,9 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
                 h_mm.unwrap_or(0.5 * grid.spacing.iter().copied().fold(f64::INFINITY, f64::min));
             labelling::watershed(&particle, &distance, h as f32)
         }
-        Separation::Components => labelling::connected_components(&particle),
+        Separation::Components => {
+            labelling::connected_components(&particle, labelling::Connectivity::Six)
+        }
     };
     let mut data = Array3::<u32>::zeros(smooth.dim());
     Zip::from(&mut data)

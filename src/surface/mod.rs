@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 
-use crate::labelling::components_by;
+use crate::labelling::{components_by, Connectivity};
 use crate::model::{
     FaceTag, LabelVolume, SurfaceComplex, SurfaceTriangle, MATRIX_LABEL, OUTSIDE_LABEL,
 };
@@ -108,7 +108,12 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> SurfaceComplex {
 
 /// One voxel centre per 6-connected component of every label except the outside.
 fn region_seeds(labels: &LabelVolume) -> Vec<(u32, [f64; 3])> {
-    let comps = components_by(&labels.data, |l| l != OUTSIDE_LABEL, |a, b| a == b);
+    let comps = components_by(
+        &labels.data,
+        Connectivity::Six,
+        |l| l != OUTSIDE_LABEL,
+        |a, b| a == b,
+    );
     let mut seen = vec![false; comps.count as usize + 1];
     let mut seeds = Vec::new();
     for ((z, y, x), &c) in comps.ids.indexed_iter() {
