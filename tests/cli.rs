@@ -112,3 +112,69 @@ fn info_reports_shape_type_and_voxel_size() {
     assert!(text.contains("0.250000 x 0.250000 x 0.250000 mm"), "{text}");
     assert!(text.contains("percentiles: p1 "), "{text}");
 }
+
+#[test]
+fn label_writes_labels_on_the_scan_grid_with_tables_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "48",
+        "--seed",
+        "3",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = d.join("labels.tif");
+    let o = tomomesh(&[
+        "label",
+        d.join("scan.tif").to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--sieve-radius",
+        "1.5",
+        "--polarity",
+        "dark",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in [
+        "labels.tif",
+        "labels.csv",
+        "labels.json",
+        "labels_sieve.csv",
+        "labels_sieve.svg",
+        "labels_histogram.csv",
+        "labels_histogram.svg",
+    ] {
+        assert!(d.join(name).exists(), "{name} missing");
+    }
+    let scan = tomomesh::io::read_volume(&d.join("scan.tif"), &Default::default()).unwrap();
+    let labels = tomomesh::io::read_volume(&out, &Default::default()).unwrap();
+    assert_eq!(labels.data.shape(), scan.data.shape());
+    assert_eq!(labels.voxel_size, scan.voxel_size);
+    let tomomesh::model::AnyVolume::U16(l) = labels.data else {
+        panic!("u16 labels")
+    };
+    let particles: std::collections::BTreeSet<u16> =
+        l.iter().copied().filter(|&v| v >= 2).collect();
+    let csv = std::fs::read_to_string(d.join("labels.csv")).unwrap();
+    assert_eq!(csv.lines().count() - 1, particles.len());
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("labels.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["particles"].as_u64().unwrap() as usize,
+        particles.len()
+    );
+    assert_eq!(report["polarity_inferred"], false);
+    for svg in ["labels_sieve.svg", "labels_histogram.svg"] {
+        let text = std::fs::read_to_string(d.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg")
+                && text.trim_end().ends_with("</svg>")
+                && text.contains("<polyline"),
+            "{svg}"
+        );
+    }
+}

@@ -64,35 +64,8 @@ enum Command {
         /// Output mesh, e.g. sample.msh.
         #[arg(short, long)]
         output: PathBuf,
-        /// Voxel edge in mm; overrides the file's metadata.
-        #[arg(long)]
-        voxel_size: Option<f64>,
-        /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value.
-        #[arg(long, default_value = "auto")]
-        threshold: String,
-        /// Aggregates darker (neutrons) or brighter (x-rays) than mortar; inferred if omitted.
-        #[arg(long, value_enum)]
-        polarity: Option<PolarityArg>,
-        /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
-        #[arg(long)]
-        sieve_radius: Option<f64>,
-        /// Gaussian denoising sigma in voxels (0 for none).
-        #[arg(long, default_value_t = 1.0)]
-        denoise_sigma: f64,
-        /// 3D median filter radius in voxels before the Gaussian (0 for none).
-        #[arg(long, default_value_t = 0)]
-        median_radius: usize,
-        /// Particle extent from the scan smoothed with this sigma in voxels (0: raw scan;
-        /// "none": keep the denoised extent). Raise it for noisy scans.
-        #[arg(long, default_value = "0")]
-        refine_sigma: String,
-        /// Watershed depth in mm: touching particles stay apart if both rise this much
-        /// above their contact on the distance map [default: half a voxel].
-        #[arg(long)]
-        watershed_h: Option<f64>,
-        /// Plain connected components: touching particles stay one.
-        #[arg(long, conflicts_with = "watershed_h")]
-        no_watershed: bool,
+        #[command(flatten)]
+        imaging: ImagingArgs,
         /// Integer downscaling of the labels before meshing (majority vote).
         #[arg(long, default_value_t = 1)]
         downscale: usize,
@@ -102,12 +75,103 @@ enum Command {
         #[command(flatten)]
         raw: RawArgs,
     },
+    /// From a grey scan to labelled particles: writes LABELS.tif (u16 or u32, on the
+    /// scan's grid), LABELS.csv (measures per particle), LABELS.json (the report),
+    /// LABELS_sieve.csv/.svg (size distribution before and after sieving) and
+    /// LABELS_histogram.csv/.svg (grey values in the sample with the thresholds).
+    Label {
+        /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+        scan: PathBuf,
+        /// Output label volume, e.g. labels.tif.
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        imaging: ImagingArgs,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+}
+
+/// Imaging and labelling parameters shared by `mesh` and `label`.
+#[derive(clap::Args)]
+struct ImagingArgs {
+    /// Voxel edge in mm; overrides the file's metadata.
+    #[arg(long)]
+    voxel_size: Option<f64>,
+    /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value.
+    #[arg(long, default_value = "auto")]
+    threshold: String,
+    /// Aggregates darker (neutrons) or brighter (x-rays) than mortar, or auto
+    /// (inferred as the minority phase, and reported).
+    #[arg(long, value_enum, default_value = "auto")]
+    polarity: PolarityArg,
+    /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
+    #[arg(long)]
+    sieve_radius: Option<f64>,
+    /// Gaussian denoising sigma in voxels (0 for none).
+    #[arg(long, default_value_t = 1.0)]
+    denoise_sigma: f64,
+    /// 3D median filter radius in voxels before the Gaussian (0 for none).
+    #[arg(long, default_value_t = 0)]
+    median_radius: usize,
+    /// Particle extent from the scan smoothed with this sigma in voxels (0: raw scan;
+    /// "none": keep the denoised extent). Raise it for noisy scans.
+    #[arg(long, default_value = "0")]
+    refine_sigma: String,
+    /// Watershed depth in mm: touching particles stay apart if both rise this much
+    /// above their contact on the distance map [default: half a voxel].
+    #[arg(long)]
+    watershed_h: Option<f64>,
+    /// Plain connected components: touching particles stay one.
+    #[arg(long, conflicts_with = "watershed_h")]
+    no_watershed: bool,
+}
+
+impl ImagingArgs {
+    fn job(&self) -> Result<MeshJob> {
+        let refine_sigma_vox =
+            match self.refine_sigma.as_str() {
+                "none" => None,
+                text => Some(
+                    text.parse::<f64>()
+                        .ok()
+                        .filter(|v| *v >= 0.0)
+                        .ok_or_else(|| {
+                            Error::parameter(
+                    format!("--refine-sigma '{text}' is neither 'none' nor a sigma in voxels"),
+                    "use e.g. --refine-sigma 0.5",
+                )
+                        })?,
+                ),
+            };
+        Ok(MeshJob {
+            threshold: parse_threshold(&self.threshold)?,
+            polarity: match self.polarity {
+                PolarityArg::Dark => Some(Polarity::Dark),
+                PolarityArg::Bright => Some(Polarity::Bright),
+                PolarityArg::Auto => None,
+            },
+            sieve_radius_mm: self.sieve_radius,
+            denoise_sigma_vox: self.denoise_sigma,
+            median_radius_vox: self.median_radius,
+            refine_sigma_vox,
+            separation: if self.no_watershed {
+                Separation::Components
+            } else {
+                Separation::Watershed {
+                    h_mm: self.watershed_h,
+                }
+            },
+            ..MeshJob::default()
+        })
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
 enum PolarityArg {
     Dark,
     Bright,
+    Auto,
 }
 
 #[derive(clap::Args)]
@@ -234,53 +298,28 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Mesh {
             scan,
             output,
-            voxel_size,
-            threshold,
-            polarity,
-            sieve_radius,
-            denoise_sigma,
-            median_radius,
-            refine_sigma,
-            watershed_h,
-            no_watershed,
+            imaging,
             downscale,
             max_tet_volume,
             raw,
         } => {
-            let threshold = parse_threshold(&threshold)?;
-            let refine_sigma_vox =
-                match refine_sigma.as_str() {
-                    "none" => None,
-                    text => Some(text.parse::<f64>().ok().filter(|v| *v >= 0.0).ok_or_else(
-                        || {
-                            Error::parameter(
-                        format!("--refine-sigma '{text}' is neither 'none' nor a sigma in voxels"),
-                        "use e.g. --refine-sigma 0.5",
-                    )
-                        },
-                    )?),
-                };
             let job = MeshJob {
-                threshold,
-                polarity: polarity.map(|p| match p {
-                    PolarityArg::Dark => Polarity::Dark,
-                    PolarityArg::Bright => Polarity::Bright,
-                }),
-                sieve_radius_mm: sieve_radius,
-                denoise_sigma_vox: denoise_sigma,
-                median_radius_vox: median_radius,
-                refine_sigma_vox,
-                separation: if no_watershed {
-                    Separation::Components
-                } else {
-                    Separation::Watershed { h_mm: watershed_h }
-                },
                 downscale,
                 max_tet_volume_mm3: max_tet_volume,
-                ..MeshJob::default()
+                ..imaging.job()?
             };
             let scan = read_volume(&scan, &raw.read_options()?)?;
-            mesh(&scan, voxel_size, &job, &output)
+            mesh(&scan, imaging.voxel_size, &job, &output)
+        }
+        Command::Label {
+            scan,
+            output,
+            imaging,
+            raw,
+        } => {
+            let job = imaging.job()?;
+            let scan = read_volume(&scan, &raw.read_options()?)?;
+            label(&scan, imaging.voxel_size, &job, &output)
         }
     }
 }
@@ -331,6 +370,97 @@ fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> R
         vtu.display(),
         json_path.display()
     );
+    Ok(())
+}
+
+/// `base` with its extension replaced by `suffix` (which may carry one).
+fn sibling(base: &Path, suffix: &str) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    base.with_file_name(format!("{stem}{suffix}"))
+}
+
+fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
+    let grid = scan.grid(voxel_size)?;
+    let start = Instant::now();
+    let volume = Volume::new(grid, scan.data.to_f32());
+    let l = pipeline::label_scan(&volume, job)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let max = l.labels.data.iter().copied().max().unwrap_or(0);
+    if max <= u32::from(u16::MAX) {
+        tomomesh::io::write_tiff_stack(output, &l.labels.data.mapv(|v| v as u16), grid.spacing)?;
+    } else {
+        tomomesh::io::write_tiff_stack(output, &l.labels.data, grid.spacing)?;
+    }
+    let measures = tomomesh::labelling::measure_labels(&l.labels);
+    tomomesh::report::write_measures_csv(&sibling(output, ".csv"), &measures)?;
+    tomomesh::report::write_sieve_curve(
+        &sibling(output, "_sieve.csv"),
+        &sibling(output, "_sieve.svg"),
+        &l.measures_before_sieve,
+        &measures,
+        l.sieve.cutoff_radius_mm,
+    )?;
+    tomomesh::report::write_histogram(
+        &sibling(output, "_histogram.csv"),
+        &sibling(output, "_histogram.svg"),
+        &l.sample_histogram,
+        &[(
+            l.aggregate_threshold,
+            format!("aggregate {:.1} ({:?})", l.aggregate_threshold, l.polarity),
+        )],
+    )?;
+    let sample_voxels = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
+    let particle_voxels = l.labels.data.iter().filter(|&&v| v >= 2).count() as f64;
+    let report = serde_json::json!({
+        "grid": grid,
+        "cylinder": l.cylinder,
+        "air_threshold": l.air_threshold,
+        "aggregate_threshold": l.aggregate_threshold,
+        "polarity": l.polarity,
+        "polarity_inferred": l.polarity_inferred,
+        "particles_labelled": l.particles_labelled,
+        "islands": l.islands,
+        "enclosed_voxels_filled": l.enclosed_voxels_filled,
+        "sieve": l.sieve,
+        "particles": measures.len(),
+        "aggregate_volume_fraction": particle_voxels / sample_voxels.max(1.0),
+        "seconds": seconds,
+    });
+    let json = serde_json::to_vec_pretty(&report).expect("report serialises");
+    tomomesh::io::write_atomic(&sibling(output, ".json"), |w| {
+        std::io::Write::write_all(w, &json)
+    })?;
+    let mut out = String::new();
+    outln!(
+        out,
+        "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; aggregate threshold {:.1}",
+        l.cylinder.radius,
+        l.cylinder.z_min,
+        l.cylinder.z_max,
+        l.polarity,
+        if l.polarity_inferred { " (inferred)" } else { "" },
+        l.aggregate_threshold
+    );
+    outln!(
+        out,
+        "particles: {} labelled, {} fragments reassigned, {} removed by the {:.3} mm sieve, {} kept; aggregate fraction {:.4} ({:.1} s)",
+        l.particles_labelled,
+        l.islands.fragments,
+        l.sieve.particles_removed,
+        l.sieve.cutoff_radius_mm,
+        measures.len(),
+        particle_voxels / sample_voxels.max(1.0),
+        seconds
+    );
+    outln!(
+        out,
+        "wrote {} and its .csv, .json, _sieve.csv/.svg, _histogram.csv/.svg",
+        output.display()
+    );
+    print_out(&out);
     Ok(())
 }
 

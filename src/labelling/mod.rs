@@ -1,11 +1,13 @@
 //! From a binary particle mask to a stable label volume: connected components,
 //! per-label measures, sieving, hole filling, downscaling, renumbering.
 
+mod clean;
 mod components;
 mod edt;
 mod measures;
 mod watershed;
 
+pub use clean::{remove_islands, IslandReport};
 pub use components::{components_by, connected_components, Components, Connectivity};
 pub use edt::distance_transform;
 pub use measures::{

@@ -116,6 +116,7 @@ pub struct MeshSummary {
     pub polarity_inferred: bool,
     pub cylinder: Cylinder,
     pub particles_labelled: usize,
+    pub islands: labelling::IslandReport,
     pub enclosed_voxels_filled: u64,
     pub sieve: SieveReport,
     /// Particles that went into surface extraction (after sieving).
@@ -170,8 +171,14 @@ pub struct Labelling {
     pub polarity_inferred: bool,
     pub cylinder: Cylinder,
     pub particles_labelled: usize,
+    /// Fragments of particles given to a neighbour or to the matrix.
+    pub islands: labelling::IslandReport,
     pub enclosed_voxels_filled: u64,
+    /// Particles as labelled, before sieving (for the sieve curve).
+    pub measures_before_sieve: Vec<labelling::LabelMeasure>,
     pub sieve: SieveReport,
+    /// Denoised values inside the sample, where the aggregate threshold was chosen.
+    pub sample_histogram: crate::imageops::Histogram,
 }
 
 /// Rim of the sample (in voxels) where partial volume with the air makes grey values
@@ -303,8 +310,10 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         labelling::grow_particles(&mut data, &fine, 3);
     }
     labelling::fill_undecided(&mut data, u32::MAX);
+    let islands = labelling::remove_islands(&mut data);
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
+    let measures_before_sieve = labelling::measure_labels(&labels);
     let sieve_radius = job.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
     let sieve = labelling::sieve(&mut labels, sieve_radius);
     labelling::renumber_by_volume(&mut labels);
@@ -316,8 +325,11 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         polarity_inferred,
         cylinder,
         particles_labelled: comps.count as usize,
+        islands,
         enclosed_voxels_filled,
+        measures_before_sieve,
         sieve,
+        sample_histogram: hist,
     })
 }
 
@@ -451,6 +463,7 @@ fn summarize(
         polarity_inferred: labelling.polarity_inferred,
         cylinder: labelling.cylinder,
         particles_labelled: labelling.particles_labelled,
+        islands: labelling.islands.clone(),
         enclosed_voxels_filled: labelling.enclosed_voxels_filled,
         sieve: labelling.sieve.clone(),
         particles_in,

@@ -1,5 +1,8 @@
-//! Fidelity of results to the image and to ground truth.
+//! Reports: fidelity of results to the image and to ground truth, tables and plots.
 
 mod fidelity;
+pub mod plot;
+mod tables;
 
 pub use fidelity::{match_labels, LabelMatch};
+pub use tables::{write_histogram, write_measures_csv, write_sieve_curve};

@@ -1,0 +1,203 @@
+//! Small, dependency-free SVG line plots for histograms and sieve curves.
+
+use std::fmt::Write;
+
+/// One named polyline.
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A plot with axes, ticks, a legend and optional vertical marker lines.
+pub struct Plot<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub log_x: bool,
+    pub series: Vec<Series>,
+    /// Vertical lines at x with a label (e.g. thresholds, the sieve size).
+    pub markers: Vec<(f64, String)>,
+}
+
+const COLOURS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
+
+fn ticks(lo: f64, hi: f64, log: bool) -> Vec<f64> {
+    if log {
+        let (a, b) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        return (a..=b)
+            .flat_map(|e| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(e)))
+            .filter(|&t| t >= lo * 0.999 && t <= hi * 1.001)
+            .collect();
+    }
+    let span = (hi - lo).max(f64::MIN_POSITIVE);
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|&s| s >= raw)
+        .unwrap_or(raw);
+    let mut t = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while t <= hi + 1e-9 * span {
+        out.push(t);
+        t += step;
+    }
+    out
+}
+
+impl Plot<'_> {
+    pub fn to_svg(&self) -> String {
+        let (w, h, left, right, top, bottom) = (720.0, 450.0, 70.0, 20.0, 58.0, 55.0);
+        let all: Vec<(f64, f64)> = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .filter(|p| !self.log_x || p.0 > 0.0)
+            .collect();
+        let xs = all.iter().map(|p| p.0).chain(
+            self.markers
+                .iter()
+                .map(|m| m.0)
+                .filter(|&x| !self.log_x || x > 0.0),
+        );
+        let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+        let y1 = all
+            .iter()
+            .map(|p| p.1)
+            .fold(0.0f64, f64::max)
+            .max(f64::MIN_POSITIVE)
+            * 1.05;
+        if !(x0 < x1) {
+            x0 = if x0.is_finite() { x0 - 1.0 } else { 0.0 };
+            x1 = x0 + 2.0;
+        }
+        if self.log_x {
+            x0 = x0.max(1e-9);
+        }
+        let fx = |x: f64| {
+            let t = if self.log_x {
+                (x.log10() - x0.log10()) / (x1.log10() - x0.log10())
+            } else {
+                (x - x0) / (x1 - x0)
+            };
+            left + t * (w - left - right)
+        };
+        let fy = |y: f64| h - bottom - y / y1 * (h - top - bottom);
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#,
+            w / 2.0,
+            escape(self.title)
+        );
+        let _ = writeln!(
+            s,
+            r#"<line x1="{left}" y1="{}" x2="{}" y2="{}" stroke="black"/>"#,
+            h - bottom,
+            w - right,
+            h - bottom
+        );
+        let _ = writeln!(
+            s,
+            r#"<line x1="{left}" y1="{top}" x2="{left}" y2="{}" stroke="black"/>"#,
+            h - bottom
+        );
+        for t in ticks(x0, x1, self.log_x) {
+            let x = fx(t);
+            let _ = writeln!(
+                s,
+                r#"<line x1="{x:.1}" y1="{}" x2="{x:.1}" y2="{}" stroke="black"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"#,
+                h - bottom,
+                h - bottom + 5.0,
+                h - bottom + 19.0,
+                fmt_tick(t)
+            );
+        }
+        for t in ticks(0.0, y1, false) {
+            let y = fy(t);
+            let _ = writeln!(
+                s,
+                r#"<line x1="{}" y1="{y:.1}" x2="{left}" y2="{y:.1}" stroke="black"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"#,
+                left - 5.0,
+                left - 8.0,
+                y + 4.0,
+                fmt_tick(t)
+            );
+        }
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+            (left + w - right) / 2.0,
+            h - 12.0,
+            escape(self.x_label)
+        );
+        let _ = writeln!(
+            s,
+            r#"<text transform="translate(18 {}) rotate(-90)" text-anchor="middle">{}</text>"#,
+            (top + h - bottom) / 2.0,
+            escape(self.y_label)
+        );
+        for (i, series) in self.series.iter().enumerate() {
+            let colour = COLOURS[i % COLOURS.len()];
+            let pts: Vec<String> = series
+                .points
+                .iter()
+                .filter(|p| !self.log_x || p.0 > 0.0)
+                .map(|&(x, y)| format!("{:.2},{:.2}", fx(x), fy(y)))
+                .collect();
+            let _ = writeln!(
+                s,
+                r#"<polyline fill="none" stroke="{colour}" stroke-width="1.5" points="{}"/>"#,
+                pts.join(" ")
+            );
+            // Legend in a row between the title and the plot.
+            let lx = left + 170.0 * i as f64;
+            let _ = writeln!(
+                s,
+                r#"<line x1="{lx}" y1="40" x2="{}" y2="40" stroke="{colour}" stroke-width="2"/><text x="{}" y="44">{}</text>"#,
+                lx + 20.0,
+                lx + 25.0,
+                escape(&series.name)
+            );
+        }
+        for (x, name) in &self.markers {
+            if self.log_x && *x <= 0.0 {
+                continue;
+            }
+            let px = fx(*x);
+            let _ = writeln!(
+                s,
+                r#"<line x1="{px:.1}" y1="{top}" x2="{px:.1}" y2="{}" stroke="grey" stroke-dasharray="4 3"/><text x="{:.1}" y="{}" fill="grey">{}</text>"#,
+                h - bottom,
+                px + 3.0,
+                top + 12.0,
+                escape(name)
+            );
+        }
+        s.push_str("</svg>\n");
+        s
+    }
+}
+
+fn fmt_tick(t: f64) -> String {
+    if t != 0.0 && (t.abs() >= 1e5 || t.abs() < 1e-2) {
+        format!("{t:.1e}")
+    } else {
+        let s = format!("{t:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}

@@ -1,0 +1,103 @@
+//! CSV and SVG outputs of the labelling stage.
+
+use std::path::Path;
+
+use super::plot::{Plot, Series};
+use crate::error::Result;
+use crate::imageops::Histogram;
+use crate::io::write_atomic;
+use crate::labelling::{size_distribution, LabelMeasure};
+
+/// One row per particle with its measures.
+pub fn write_measures_csv(path: &Path, measures: &[LabelMeasure]) -> Result<()> {
+    let mut text = String::from(
+        "label,voxels,volume_mm3,equivalent_radius_mm,centroid_x_mm,centroid_y_mm,centroid_z_mm,\
+         semi_axis_1_mm,semi_axis_2_mm,semi_axis_3_mm,surface_area_mm2,z0,y0,x0,z1,y1,x1,touches_outside\n",
+    );
+    for m in measures {
+        let [cx, cy, cz] = m.centroid_mm;
+        let [a, b, c] = m.inertia_semi_axes_mm;
+        let bb = m.bbox;
+        text.push_str(&format!(
+            "{},{},{:.6},{:.6},{cx:.6},{cy:.6},{cz:.6},{a:.6},{b:.6},{c:.6},{:.6},{},{},{},{},{},{},{}\n",
+            m.label, m.voxels, m.volume_mm3, m.equivalent_radius_mm, m.surface_area_mm2, bb[0], bb[1], bb[2], bb[3], bb[4], bb[5], m.touches_outside
+        ));
+    }
+    write_atomic(path, |w| std::io::Write::write_all(w, text.as_bytes()))
+}
+
+/// The sieve curve before and after sieving, as CSV and as an SVG plot.
+pub fn write_sieve_curve(
+    csv: &Path,
+    svg: &Path,
+    before: &[LabelMeasure],
+    after: &[LabelMeasure],
+    cutoff_radius_mm: f64,
+) -> Result<()> {
+    let curves = [
+        ("before sieving", size_distribution(before)),
+        ("after sieving", size_distribution(after)),
+    ];
+    let mut text = String::from("stage,equivalent_diameter_mm,fraction_passing_by_volume\n");
+    for (stage, curve) in &curves {
+        for (d, f) in curve {
+            text.push_str(&format!("{stage},{d:.6},{f:.6}\n"));
+        }
+    }
+    write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    let plot = Plot {
+        title: "Particle size distribution",
+        x_label: "equivalent-sphere diameter (mm)",
+        y_label: "fraction passing by volume",
+        log_x: true,
+        series: curves
+            .into_iter()
+            .map(|(name, points)| Series {
+                name: name.into(),
+                points,
+            })
+            .collect(),
+        markers: vec![(
+            2.0 * cutoff_radius_mm,
+            format!("sieve {:.2} mm", 2.0 * cutoff_radius_mm),
+        )],
+    };
+    write_atomic(svg, |w| {
+        std::io::Write::write_all(w, plot.to_svg().as_bytes())
+    })
+}
+
+/// The grey-value histogram inside the sample with the chosen thresholds.
+pub fn write_histogram(
+    csv: &Path,
+    svg: &Path,
+    hist: &Histogram,
+    thresholds: &[(f64, String)],
+) -> Result<()> {
+    let width = (hist.hi - hist.lo) / hist.counts.len() as f64;
+    let mut text = String::from("bin_low,bin_high,count\n");
+    let mut points = Vec::with_capacity(hist.counts.len());
+    for (i, &c) in hist.counts.iter().enumerate() {
+        let lo = hist.lo + i as f64 * width;
+        text.push_str(&format!("{lo},{},{c}\n", lo + width));
+        points.push((lo + 0.5 * width, c as f64));
+    }
+    for (t, name) in thresholds {
+        text.push_str(&format!("# threshold {name}: {t}\n"));
+    }
+    write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    let plot = Plot {
+        title: "Grey values inside the sample",
+        x_label: "grey value",
+        y_label: "voxels",
+        log_x: false,
+        series: vec![Series {
+            name: "histogram".into(),
+            points,
+        }],
+        markers: thresholds.to_vec(),
+    };
+    write_atomic(svg, |w| {
+        std::io::Write::write_all(w, plot.to_svg().as_bytes())
+    })
+}
