@@ -70,7 +70,7 @@ impl Plot<'_> {
             .fold(0.0f64, f64::max)
             .max(f64::MIN_POSITIVE)
             * 1.05;
-        if !(x0 < x1) {
+        if x0.is_nan() || x1.is_nan() || x0 >= x1 {
             x0 = if x0.is_finite() { x0 - 1.0 } else { 0.0 };
             x1 = x0 + 2.0;
         }
