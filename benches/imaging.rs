@@ -121,10 +121,11 @@ fn bench(size: usize) {
         gaussian_blur(&grey.data, [1.0; 3])
     });
     time(&mut rows, "median r=1", || median_filter(&grey.data, 1));
-    let t = time(&mut rows, "histogram + otsu", || {
+    time(&mut rows, "histogram + otsu", || {
         otsu(&histogram(&blurred, None, 256))
     });
-    let mask = blurred.mapv(|v| f64::from(v) < t && f64::from(v) > 8000.0);
+    // The true aggregate mask: a realistic input for the distance map and labelling.
+    let mask = p.labels.data.mapv(|l| l >= 2);
     let dist = time(&mut rows, "EDT", || {
         distance_transform(&mask, grey.grid.spacing)
     });

@@ -136,6 +136,29 @@ pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> 
     // Unions of the voxels of plane z with their backward neighbours in planes
     // z_from..=z; indices are shifted by `offset` (the first voxel of `parent`).
     let link = |parent: &mut [u32], offset: usize, z: usize, z_from: usize| {
+        if connectivity == Connectivity::Six {
+            // Fast path: the three backward face neighbours by index arithmetic.
+            for y in 0..ny {
+                let row = (z * ny + y) * nx;
+                for x in 0..nx {
+                    let i = row + x;
+                    if !inside[i] {
+                        continue;
+                    }
+                    let local = (i - offset) as u32;
+                    if x > 0 && inside[i - 1] {
+                        union(parent, local, local - 1);
+                    }
+                    if y > 0 && inside[i - nx] {
+                        union(parent, local, local - nx as u32);
+                    }
+                    if z > z_from && inside[i - plane] {
+                        union(parent, local, local - plane as u32);
+                    }
+                }
+            }
+            return;
+        }
         for y in 0..ny {
             for x in 0..nx {
                 let i = (z * ny + y) * nx + x;

@@ -8,18 +8,50 @@ use rayon::prelude::*;
 /// `f32::INFINITY` everywhere.
 ///
 /// Felzenszwalb and Huttenlocher's separable algorithm: one lower envelope of
-/// parabolas per line and axis, lines in parallel; exact in f64, stored as f32.
+/// parabolas per line and axis (a two-scan pass along x first), lines in parallel;
+/// each line is computed in f64, squared distances are stored as f32.
 pub fn distance_transform(mask: &Array3<bool>, spacing: [f64; 3]) -> Array3<f32> {
-    let mut sq = mask.mapv(|m| if m { f64::INFINITY } else { 0.0 });
-    // Index axis k has world spacing spacing[2 - k].
-    for axis in [2usize, 1, 0] {
+    let (nz, ny, nx) = mask.dim();
+    // Squared distances in mm^2, f32 to halve the memory; each line is computed in f64.
+    let mut sq = Array3::<f32>::zeros((nz, ny, nx));
+    // Along x: distance to the nearest background voxel of the row, by two scans.
+    let wx = spacing[0];
+    sq.axis_iter_mut(Axis(0))
+        .into_par_iter()
+        .zip(mask.axis_iter(Axis(0)))
+        .for_each(|(mut out, m)| {
+            for (mut row, mrow) in out.rows_mut().into_iter().zip(m.rows()) {
+                let mut last: Option<usize> = None;
+                for x in 0..nx {
+                    if !mrow[x] {
+                        last = Some(x);
+                    }
+                    row[x] = last.map_or(f32::INFINITY, |l| (((x - l) as f64 * wx).powi(2)) as f32);
+                }
+                let mut next: Option<usize> = None;
+                for x in (0..nx).rev() {
+                    if !mrow[x] {
+                        next = Some(x);
+                    }
+                    if let Some(n) = next {
+                        let d = (((n - x) as f64 * wx).powi(2)) as f32;
+                        if d < row[x] {
+                            row[x] = d;
+                        }
+                    }
+                }
+            }
+        });
+    // Along y and z: lower envelopes of parabolas.
+    for axis in [1usize, 0] {
         let w = spacing[2 - axis];
         transform_axis(&mut sq, axis, w * w);
     }
-    sq.mapv(|d| d.sqrt() as f32)
+    sq.par_mapv_inplace(f32::sqrt);
+    sq
 }
 
-fn transform_axis(data: &mut Array3<f64>, axis: usize, w2: f64) {
+fn transform_axis(data: &mut Array3<f32>, axis: usize, w2: f64) {
     let outer = if axis == 0 { 1 } else { 0 };
     let inner_axis = if axis > outer { axis - 1 } else { axis };
     data.axis_iter_mut(Axis(outer))
@@ -40,10 +72,10 @@ struct Scratch {
 }
 
 /// d(p) = min_q w2 (p - q)^2 + f(q) over one line.
-fn envelope(mut lane: ArrayViewMut1<f64>, w2: f64, s: &mut Scratch) {
+fn envelope(mut lane: ArrayViewMut1<f32>, w2: f64, s: &mut Scratch) {
     let n = lane.len();
     s.f.clear();
-    s.f.extend(lane.iter().copied());
+    s.f.extend(lane.iter().map(|&v| f64::from(v)));
     if s.f.iter().all(|v| v.is_infinite()) {
         return;
     }
@@ -81,7 +113,7 @@ fn envelope(mut lane: ArrayViewMut1<f64>, w2: f64, s: &mut Scratch) {
         }
         let q = s.v[k];
         let d = p as f64 - q as f64;
-        lane[p] = w2 * d * d + s.f[q];
+        lane[p] = (w2 * d * d + s.f[q]) as f32;
     }
 }
 
