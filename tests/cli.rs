@@ -178,3 +178,114 @@ fn label_writes_labels_on_the_scan_grid_with_tables_and_plots() {
         );
     }
 }
+
+#[test]
+fn printed_config_reads_back_and_bad_keys_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let o = tomomesh(&["config"]);
+    assert!(o.status.success());
+    let config = d.join("job.toml");
+    std::fs::write(&config, &o.stdout).unwrap();
+    let parsed: tomomesh::pipeline::MeshJob =
+        toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    assert_eq!(parsed.downscale, 1);
+    assert_eq!(
+        parsed.separation,
+        tomomesh::pipeline::Separation::Watershed { h_mm: None }
+    );
+
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "40",
+        "--seed",
+        "4",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scan = d.join("scan.tif");
+    let out = d.join("l.tif");
+    let o = tomomesh(&[
+        "label",
+        scan.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let bad = d.join("bad.toml");
+    std::fs::write(&bad, "sieve_radius = 2.0\n").unwrap();
+    let o = tomomesh(&[
+        "label",
+        scan.to_str().unwrap(),
+        "-o",
+        d.join("m.tif").to_str().unwrap(),
+        "--config",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(
+        stderr(&o).contains("bad.toml") && stderr(&o).contains("sieve_radius"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.join("m.tif").exists());
+}
+
+#[test]
+fn given_cylinder_and_margin_set_the_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "40",
+        "--seed",
+        "6",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).unwrap()).unwrap();
+    let c = &truth["cylinder"];
+    let arg = format!(
+        "{},{},{},{},{}",
+        c["centre_mm"][0], c["centre_mm"][1], c["radius_mm"], c["z_min_mm"], c["z_max_mm"]
+    );
+    let scan = d.join("scan.tif");
+    let run = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let mut args = vec![
+            "label",
+            scan.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--cylinder",
+            &arg,
+        ];
+        args.extend_from_slice(extra);
+        let o = tomomesh(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
+                .unwrap();
+        report["cylinder"]["radius"].as_f64().unwrap()
+    };
+    let r = c["radius_mm"].as_f64().unwrap();
+    assert!((run("a.tif", &[]) - r).abs() < 1e-9);
+    assert!((run("b.tif", &["--sample-margin", "1.0"]) - (r - 1.0)).abs() < 1e-9);
+    let o = tomomesh(&[
+        "label",
+        scan.to_str().unwrap(),
+        "-o",
+        d.join("c.tif").to_str().unwrap(),
+        "--cylinder",
+        "1,2,3",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}

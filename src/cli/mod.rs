@@ -4,10 +4,11 @@ use std::time::Instant;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use tomomesh::error::{Error, Result};
+use tomomesh::imageops::Cylinder;
 use tomomesh::io::{read_volume, Endian, RawSpec, ReadOptions, Scan};
 use tomomesh::model::{AnyVolume, Volume};
 use tomomesh::phantom::{self, PhantomOptions};
-use tomomesh::pipeline::{self, MeshJob, MeshSummary, Polarity, Separation, Threshold};
+use tomomesh::pipeline::{self, MeshJob, MeshSummary, Polarity, SampleSpec, Separation, Threshold};
 
 /// Tomography scan to conformal multi-region tetrahedral mesh.
 #[derive(Parser)]
@@ -26,6 +27,9 @@ enum Command {
         #[command(flatten)]
         raw: RawArgs,
     },
+    /// Prints every parameter of the mesh and label jobs with its default, as TOML
+    /// for `--config`.
+    Config,
     /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
     Phantom {
         /// Edge of the cubic volume in voxels.
@@ -66,9 +70,9 @@ enum Command {
         output: PathBuf,
         #[command(flatten)]
         imaging: ImagingArgs,
-        /// Integer downscaling of the labels before meshing (majority vote).
-        #[arg(long, default_value_t = 1)]
-        downscale: usize,
+        /// Integer downscaling of the labels before meshing (majority vote) [default: 1].
+        #[arg(long)]
+        downscale: Option<usize>,
         /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
         #[arg(long)]
         max_tet_volume: Option<f64>,
@@ -92,32 +96,36 @@ enum Command {
     },
 }
 
-/// Imaging and labelling parameters shared by `mesh` and `label`.
+/// Imaging and labelling parameters shared by `mesh` and `label`. A flag given here
+/// wins over the same key in `--config`; keys in neither take the defaults.
 #[derive(clap::Args)]
 struct ImagingArgs {
+    /// TOML file with the job's parameters (`tomomesh config` prints every key).
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Voxel edge in mm; overrides the file's metadata.
     #[arg(long)]
     voxel_size: Option<f64>,
-    /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value.
-    #[arg(long, default_value = "auto")]
-    threshold: String,
+    /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value [default: auto].
+    #[arg(long)]
+    threshold: Option<String>,
     /// Aggregates darker (neutrons) or brighter (x-rays) than mortar, or auto
-    /// (inferred as the minority phase, and reported).
-    #[arg(long, value_enum, default_value = "auto")]
-    polarity: PolarityArg,
+    /// (inferred as the minority phase, and reported) [default: auto].
+    #[arg(long, value_enum)]
+    polarity: Option<PolarityArg>,
     /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
     #[arg(long)]
     sieve_radius: Option<f64>,
-    /// Gaussian denoising sigma in voxels (0 for none).
-    #[arg(long, default_value_t = 1.0)]
-    denoise_sigma: f64,
-    /// 3D median filter radius in voxels before the Gaussian (0 for none).
-    #[arg(long, default_value_t = 0)]
-    median_radius: usize,
+    /// Gaussian denoising sigma in voxels, 0 for none [default: 1].
+    #[arg(long)]
+    denoise_sigma: Option<f64>,
+    /// 3D median filter radius in voxels before the Gaussian, 0 for none [default: 0].
+    #[arg(long)]
+    median_radius: Option<usize>,
     /// Particle extent from the scan smoothed with this sigma in voxels (0: raw scan;
-    /// "none": keep the denoised extent). Raise it for noisy scans.
-    #[arg(long, default_value = "0")]
-    refine_sigma: String,
+    /// "none": keep the denoised extent). Raise it for noisy scans [default: 0].
+    #[arg(long)]
+    refine_sigma: Option<String>,
     /// Watershed depth in mm: touching particles stay apart if both rise this much
     /// above their contact on the distance map [default: half a voxel].
     #[arg(long)]
@@ -125,46 +133,102 @@ struct ImagingArgs {
     /// Plain connected components: touching particles stay one.
     #[arg(long, conflicts_with = "watershed_h")]
     no_watershed: bool,
+    /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
+    #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',')]
+    cylinder: Option<Vec<f64>>,
+    /// Removed from the sample radius, in mm (e.g. a container wall) [default: 0].
+    #[arg(long)]
+    sample_margin: Option<f64>,
 }
 
 impl ImagingArgs {
     fn job(&self) -> Result<MeshJob> {
-        let refine_sigma_vox =
-            match self.refine_sigma.as_str() {
-                "none" => None,
-                text => Some(
-                    text.parse::<f64>()
-                        .ok()
-                        .filter(|v| *v >= 0.0)
-                        .ok_or_else(|| {
-                            Error::parameter(
-                    format!("--refine-sigma '{text}' is neither 'none' nor a sigma in voxels"),
-                    "use e.g. --refine-sigma 0.5",
-                )
-                        })?,
-                ),
-            };
-        Ok(MeshJob {
-            threshold: parse_threshold(&self.threshold)?,
-            polarity: match self.polarity {
+        let mut job = match &self.config {
+            Some(path) => read_config(path)?,
+            None => MeshJob::default(),
+        };
+        if let Some(t) = &self.threshold {
+            job.threshold = parse_threshold(t)?;
+        }
+        if let Some(p) = self.polarity {
+            job.polarity = match p {
                 PolarityArg::Dark => Some(Polarity::Dark),
                 PolarityArg::Bright => Some(Polarity::Bright),
                 PolarityArg::Auto => None,
-            },
-            sieve_radius_mm: self.sieve_radius,
-            denoise_sigma_vox: self.denoise_sigma,
-            median_radius_vox: self.median_radius,
-            refine_sigma_vox,
-            separation: if self.no_watershed {
-                Separation::Components
-            } else {
-                Separation::Watershed {
-                    h_mm: self.watershed_h,
-                }
-            },
-            ..MeshJob::default()
-        })
+            };
+        }
+        if self.sieve_radius.is_some() {
+            job.sieve_radius_mm = self.sieve_radius;
+        }
+        if let Some(v) = self.denoise_sigma {
+            job.denoise_sigma_vox = v;
+        }
+        if let Some(v) = self.median_radius {
+            job.median_radius_vox = v;
+        }
+        if let Some(text) = &self.refine_sigma {
+            job.refine_sigma_vox =
+                match text.as_str() {
+                    "none" => None,
+                    text => Some(text.parse::<f64>().ok().filter(|v| *v >= 0.0).ok_or_else(
+                        || {
+                            Error::parameter(
+                        format!("--refine-sigma '{text}' is neither 'none' nor a sigma in voxels"),
+                        "use e.g. --refine-sigma 0.5",
+                    )
+                        },
+                    )?),
+                };
+        }
+        if self.no_watershed {
+            job.separation = Separation::Components;
+        } else if self.watershed_h.is_some() {
+            job.separation = Separation::Watershed {
+                h_mm: self.watershed_h,
+            };
+        }
+        if let Some(c) = &self.cylinder {
+            let [x, y, radius, z_min, z_max] = c[..] else {
+                return Err(Error::parameter(
+                    format!("--cylinder takes five numbers, got {}", c.len()),
+                    "pass --cylinder X,Y,RADIUS,ZMIN,ZMAX in mm",
+                ));
+            };
+            if !(radius > 0.0 && z_max > z_min) {
+                return Err(Error::parameter(
+                    format!("--cylinder radius {radius} mm and z {z_min}..{z_max} mm do not make a cylinder"),
+                    "give a positive radius and ZMIN < ZMAX",
+                ));
+            }
+            job.sample = SampleSpec::Cylinder(Cylinder {
+                centre: [x, y],
+                radius,
+                z_min,
+                z_max,
+            });
+        }
+        if let Some(m) = self.sample_margin {
+            job.sample_margin_mm = m;
+        }
+        Ok(job)
     }
+}
+
+fn read_config(path: &Path) -> Result<MeshJob> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        Error::input(
+            path,
+            format!("cannot read the config: {e}"),
+            "check the path",
+        )
+    })?;
+    toml::from_str(&text).map_err(|e| {
+        Error::input(
+            path,
+            format!("invalid config: {}", e.to_string().trim()),
+            "run `tomomesh config` for every key with its default",
+        )
+    })
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -295,6 +359,16 @@ fn dispatch(command: Command) -> Result<()> {
             Ok(())
         }
         Command::Demo { out, size, seed } => demo(&out, size, seed),
+        Command::Config => {
+            let text = toml::to_string_pretty(&MeshJob::default()).expect("the job serialises");
+            print_out(&format!(
+                "# tomomesh job parameters with their defaults (lengths in mm).\n\
+                 # threshold: \"auto\" or a grey value; polarity: \"dark\" or \"bright\" (omit to infer);\n\
+                 # sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
+                 # sample: \"fit\" or {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }}.\n{text}"
+            ));
+            Ok(())
+        }
         Command::Mesh {
             scan,
             output,
@@ -303,11 +377,13 @@ fn dispatch(command: Command) -> Result<()> {
             max_tet_volume,
             raw,
         } => {
-            let job = MeshJob {
-                downscale,
-                max_tet_volume_mm3: max_tet_volume,
-                ..imaging.job()?
-            };
+            let mut job = imaging.job()?;
+            if let Some(d) = downscale {
+                job.downscale = d;
+            }
+            if max_tet_volume.is_some() {
+                job.mesh.max_tet_volume = max_tet_volume;
+            }
             let scan = read_volume(&scan, &raw.read_options()?)?;
             mesh(&scan, imaging.voxel_size, &job, &output)
         }

@@ -4,7 +4,8 @@ use serde::Serialize;
 use crate::model::Grid;
 
 /// A cylindrical sample, axis along z, in world coordinates (mm).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Cylinder {
     pub centre: [f64; 2],
     pub radius: f64,

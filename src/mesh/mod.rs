@@ -9,13 +9,15 @@ use crate::error::{Error, Result};
 use crate::model::{SurfaceComplex, TetMesh};
 
 /// Options common to the mesh backends.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MeshOptions {
     /// Upper bound on a tet's circumradius / shortest edge (TetGen `-q`), default 1.5.
     pub max_radius_edge_ratio: f64,
     /// Lower bound on dihedral angles TetGen aims for, degrees, default 10.
     pub min_dihedral_deg: f64,
-    /// Upper bound on tet volume in mm^3 (TetGen `-a`); `None` for no bound.
+    /// Upper bound on tet volume in mm^3 (TetGen `-a`). `None`: no bound here; the
+    /// pipeline then uses a regular tet with edges of 3 voxels.
     pub max_tet_volume: Option<f64>,
 }
 

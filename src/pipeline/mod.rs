@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use ndarray::{Array3, Zip};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::imageops::{
@@ -17,7 +17,7 @@ use crate::repair::{check_complex, ComplexCheck};
 use crate::surface::extract_voxel_faces;
 
 /// Which phase the aggregates are, relative to the mortar.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Polarity {
     /// Aggregates darker than mortar (neutron imaging of concrete).
@@ -27,7 +27,8 @@ pub enum Polarity {
 }
 
 /// How touching particles are told apart.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Separation {
     /// 6-connected components: touching particles stay one.
     Components,
@@ -36,8 +37,9 @@ pub enum Separation {
     Watershed { h_mm: Option<f64> },
 }
 
-/// The aggregate/mortar threshold.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The aggregate/mortar threshold; in TOML `"auto"` or a number.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "ThresholdRepr", into = "ThresholdRepr")]
 pub enum Threshold {
     /// Otsu on the smoothed values inside the fitted sample.
     Auto,
@@ -45,8 +47,51 @@ pub enum Threshold {
     Value(f64),
 }
 
-/// Every parameter of the scan-to-mesh job, with documented defaults.
-#[derive(Debug, Clone)]
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum ThresholdRepr {
+    Word(AutoWord),
+    Value(f64),
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum AutoWord {
+    Auto,
+}
+
+impl From<ThresholdRepr> for Threshold {
+    fn from(r: ThresholdRepr) -> Self {
+        match r {
+            ThresholdRepr::Word(AutoWord::Auto) => Threshold::Auto,
+            ThresholdRepr::Value(v) => Threshold::Value(v),
+        }
+    }
+}
+
+impl From<Threshold> for ThresholdRepr {
+    fn from(t: Threshold) -> Self {
+        match t {
+            Threshold::Auto => ThresholdRepr::Word(AutoWord::Auto),
+            Threshold::Value(v) => ThresholdRepr::Value(v),
+        }
+    }
+}
+
+/// Where the sample is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleSpec {
+    /// A z-axis cylinder fitted to the scan (see [`fit_cylinder`]).
+    Fit,
+    /// A given cylinder, in mm.
+    Cylinder(Cylinder),
+}
+
+/// Every parameter of the scan-to-mesh job, with documented defaults. Read from
+/// TOML with `--config` (unknown keys are refused); `tomomesh config` prints it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MeshJob {
     pub threshold: Threshold,
     /// None: inferred (aggregates are the minority phase of the sample).
@@ -66,10 +111,13 @@ pub struct MeshJob {
     pub refine_sigma_vox: Option<f64>,
     /// How the particle mask becomes particles (default: watershed, h = half a voxel).
     pub separation: Separation,
+    /// The sample cylinder: fitted (default) or given.
+    pub sample: SampleSpec,
+    /// Removed from the sample radius, in mm: a container wall, or a damaged skin
+    /// (default 0).
+    pub sample_margin_mm: f64,
     /// Integer downscaling of the labels before surface extraction (default 1).
     pub downscale: usize,
-    /// Largest tet volume in mm^3. Default: a tet of edge 3 (downscaled) voxels.
-    pub max_tet_volume_mm3: Option<f64>,
     pub mesh: MeshOptions,
 }
 
@@ -83,8 +131,9 @@ impl Default for MeshJob {
             median_radius_vox: 0,
             refine_sigma_vox: Some(0.0),
             separation: Separation::Watershed { h_mm: None },
+            sample: SampleSpec::Fit,
+            sample_margin_mm: 0.0,
             downscale: 1,
-            max_tet_volume_mm3: None,
             mesh: MeshOptions::default(),
         }
     }
@@ -207,13 +256,32 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     };
     let edge_threshold = 0.5 * (classes[0].0 + mortar_level);
     let sample_mask = smooth.mapv(|v| f64::from(v) > edge_threshold);
-    let cylinder = fit_cylinder(&sample_mask, &grid).ok_or_else(|| {
-        Error::stage(
-            "sample mask",
-            "no voxel is brighter than the air threshold",
-            "check that the scan contains a sample",
-        )
-    })?;
+    let found = match job.sample {
+        SampleSpec::Fit => fit_cylinder(&sample_mask, &grid).ok_or_else(|| {
+            Error::stage(
+                "sample mask",
+                "no voxel is brighter than the air threshold",
+                "check that the scan contains a sample",
+            )
+        })?,
+        SampleSpec::Cylinder(c) => c,
+    };
+    if job.sample_margin_mm.is_nan()
+        || job.sample_margin_mm < 0.0
+        || job.sample_margin_mm >= found.radius
+    {
+        return Err(Error::parameter(
+            format!(
+                "sample margin {} mm does not fit the sample radius {:.3} mm",
+                job.sample_margin_mm, found.radius
+            ),
+            "give a margin of 0 or more and below the radius",
+        ));
+    }
+    let cylinder = Cylinder {
+        radius: found.radius - job.sample_margin_mm,
+        ..found
+    };
     let inner = Cylinder {
         radius: cylinder.radius - RIM_VOXELS * grid.spacing[0],
         z_min: cylinder.z_min + RIM_VOXELS * grid.spacing[2],
@@ -377,8 +445,10 @@ pub fn mesh_labels(
     timer.lap("surface check (CGAL)");
     let edge = 3.0 * meshed_labels.grid.spacing[0];
     let mut options = job.mesh.clone();
+    // Default volume bound: a regular tet with edges of 3 (downscaled) voxels.
     options.max_tet_volume = Some(
-        job.max_tet_volume_mm3
+        job.mesh
+            .max_tet_volume
             .unwrap_or(edge.powi(3) / (6.0 * std::f64::consts::SQRT_2)),
     );
     let mesh = mesh_complex(&complex, &options, &Tetgen)?;
