@@ -15,12 +15,12 @@ use tomomesh::model::{LabelVolume, Volume};
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{label_scan, MeshJob};
 
-/// Peak resident memory since the last reset, in MB (Linux).
-fn peak_mb() -> f64 {
+/// A field of /proc/self/status in MB (Linux): VmHWM is the peak since the last reset.
+fn status_mb(field: &str) -> f64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     status
         .lines()
-        .find(|l| l.starts_with("VmHWM:"))
+        .find(|l| l.starts_with(field))
         .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
@@ -32,17 +32,20 @@ fn reset_peak() {
 struct Row {
     stage: &'static str,
     seconds: f64,
-    peak_mb: f64,
+    /// Peak memory of the stage above what was resident before it (inputs excluded).
+    extra_mb: f64,
 }
 
 fn time<T>(rows: &mut Vec<Row>, stage: &'static str, f: impl FnOnce() -> T) -> T {
     reset_peak();
+    let before = status_mb("VmRSS:");
     let start = Instant::now();
     let out = f();
+    let seconds = start.elapsed().as_secs_f64();
     rows.push(Row {
         stage,
-        seconds: start.elapsed().as_secs_f64(),
-        peak_mb: peak_mb(),
+        seconds,
+        extra_mb: status_mb("VmHWM:") - before,
     });
     out
 }
@@ -154,18 +157,21 @@ fn bench(size: usize) {
         rayon::current_num_threads()
     );
     println!(
-        "{:<28} {:>9} {:>9} {:>10}",
-        "stage", "seconds", "Mvox/s", "peak MB"
+        "{:<28} {:>9} {:>9} {:>10} {:>9}",
+        "stage", "seconds", "Mvox/s", "extra MB", "B/voxel"
     );
     for r in &rows {
+        let per_voxel = r.extra_mb * 1024.0 * 1024.0 / (mvox * 1e6);
         println!(
-            "{:<28} {:>9.3} {:>9.1} {:>10.0}",
+            "{:<28} {:>9.3} {:>9.1} {:>10.0} {:>9.1}",
             r.stage,
             r.seconds,
             mvox / r.seconds,
-            r.peak_mb
+            r.extra_mb,
+            per_voxel
         );
     }
+    println!("(extra MB: peak resident memory of the stage above what was resident before it)");
     let ours = |stage: &str| rows.iter().find(|r| r.stage == stage).map(|r| r.seconds);
     let pairs = [
         ("EDT", "scipy.ndimage EDT"),

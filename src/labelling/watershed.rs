@@ -105,27 +105,23 @@ pub fn watershed(mask: &Array3<bool>, distance: &Array3<f32>, h_mm: f32) -> Comp
         }
         basin_of[i] = dominant;
     }
-    // Final ids 1.. in raster order of each grain's first voxel.
+    // Final ids 1.. in raster order of each grain's first voxel, written over the
+    // basin indices (one volume less at the peak).
     let mut id_of_root = vec![0u32; parent.len()];
     let mut count = 0u32;
-    let mut ids = Array3::<u32>::zeros((nz, ny, nx));
-    for (i, out) in ids
-        .as_slice_mut()
-        .expect("standard layout")
-        .iter_mut()
-        .enumerate()
-    {
-        let b = basin_of[i];
-        if b == UNSEEN {
+    for b in basin_of.iter_mut() {
+        if *b == UNSEEN {
+            *b = 0;
             continue;
         }
-        let r = find(&mut parent, b) as usize;
+        let r = find(&mut parent, *b) as usize;
         if id_of_root[r] == 0 {
             count += 1;
             id_of_root[r] = count;
         }
-        *out = id_of_root[r];
+        *b = id_of_root[r];
     }
+    let ids = Array3::from_shape_vec((nz, ny, nx), basin_of).expect("one id per voxel");
     Components { ids, count }
 }
 

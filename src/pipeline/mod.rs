@@ -236,12 +236,17 @@ const RIM_VOXELS: f64 = 2.0;
 
 pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let grid = scan.grid;
-    let median = median_filter(&scan.data, job.median_radius_vox);
+    // Intermediate volumes are dropped as soon as they are used: peak memory matters
+    // at 512^3 and beyond.
+    let median =
+        (job.median_radius_vox > 0).then(|| median_filter(&scan.data, job.median_radius_vox));
+    let filtered = median.as_ref().unwrap_or(&scan.data);
     let smooth = if job.denoise_sigma_vox > 0.0 {
-        gaussian_blur(&median, [job.denoise_sigma_vox; 3])
+        gaussian_blur(filtered, [job.denoise_sigma_vox; 3])
     } else {
-        median
+        filtered.clone()
     };
+    drop(median);
     // Air is the lowest of three classes in the whole volume, for either contrast;
     // the mortar is the more populous of the other two. The sample surface is where
     // the smoothed value crosses halfway from air to mortar, which is unbiased for a
@@ -255,15 +260,15 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         classes[2].0
     };
     let edge_threshold = 0.5 * (classes[0].0 + mortar_level);
-    let sample_mask = smooth.mapv(|v| f64::from(v) > edge_threshold);
     let found = match job.sample {
-        SampleSpec::Fit => fit_cylinder(&sample_mask, &grid).ok_or_else(|| {
-            Error::stage(
-                "sample mask",
-                "no voxel is brighter than the air threshold",
-                "check that the scan contains a sample",
-            )
-        })?,
+        SampleSpec::Fit => fit_cylinder(&smooth.mapv(|v| f64::from(v) > edge_threshold), &grid)
+            .ok_or_else(|| {
+                Error::stage(
+                    "sample mask",
+                    "no voxel is brighter than the air threshold",
+                    "check that the scan contains a sample",
+                )
+            })?,
         SampleSpec::Cylinder(c) => c,
     };
     if job.sample_margin_mm.is_nan()
@@ -331,6 +336,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         }
     };
     let particle = aggregate_mask(&smooth, &solid, polarity, aggregate_threshold);
+    drop(smooth);
     let comps = match job.separation {
         Separation::Watershed { h_mm } => {
             let distance = labelling::distance_transform(&particle, grid.spacing);
@@ -342,12 +348,15 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             labelling::connected_components(&particle, labelling::Connectivity::Six)
         }
     };
-    let mut data = Array3::<u32>::zeros(smooth.dim());
+    drop(particle);
+    let particles_labelled = comps.count as usize;
+    // The component ids become the labels in place.
+    let mut data = comps.ids;
     Zip::from(&mut data)
-        .and(&comps.ids)
         .and(&in_sample)
         .and(&in_inner)
-        .par_for_each(|l, &c, &s, &i| {
+        .par_for_each(|l, &s, &i| {
+            let c = *l;
             *l = if !s {
                 OUTSIDE_LABEL
             } else if !i {
@@ -358,15 +367,20 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
                 c + 1
             };
         });
+    drop(in_sample);
     if let Some(sigma) = job.refine_sigma_vox {
         // The smoothed image decides which particles exist and where they touch; a
         // less smoothed one decides their extent (smoothing shrinks curved bodies).
-        let sharp = if sigma > 0.0 {
-            gaussian_blur(&scan.data, [sigma; 3])
+        let fine = if sigma > 0.0 {
+            aggregate_mask(
+                &gaussian_blur(&scan.data, [sigma; 3]),
+                &solid,
+                polarity,
+                aggregate_threshold,
+            )
         } else {
-            scan.data.clone()
+            aggregate_mask(&scan.data, &solid, polarity, aggregate_threshold)
         };
-        let fine = aggregate_mask(&sharp, &solid, polarity, aggregate_threshold);
         Zip::from(&mut data)
             .and(&fine)
             .and(&in_inner)
@@ -392,7 +406,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         polarity,
         polarity_inferred,
         cylinder,
-        particles_labelled: comps.count as usize,
+        particles_labelled,
         islands,
         enclosed_voxels_filled,
         measures_before_sieve,
