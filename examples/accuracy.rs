@@ -66,7 +66,7 @@ fn main() {
         println!(
             "{:>8} {:>7} {:>7.1}% {:>6.1}% {:>5.1}% {:>6.1}% {:>7.3} {:>8.4} {:>8.2}",
             h.map_or("cc".to_string(), |h| h.to_string()),
-            l.sieve.particles_kept,
+            l.report.sieve.particles_kept,
             pct(m.matched),
             pct(m.merged),
             pct(m.split),

@@ -167,7 +167,7 @@ fn label_writes_labels_on_the_scan_grid_with_tables_and_plots() {
         report["particles"].as_u64().unwrap() as usize,
         particles.len()
     );
-    assert_eq!(report["polarity_inferred"], false);
+    assert_eq!(report["labelling"]["polarity_inferred"], false);
     for svg in ["labels_sieve.svg", "labels_histogram.svg"] {
         let text = std::fs::read_to_string(d.join(svg)).unwrap();
         assert!(
@@ -274,7 +274,7 @@ fn given_cylinder_and_margin_set_the_sample() {
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
                 .unwrap();
-        report["cylinder"]["radius"].as_f64().unwrap()
+        report["labelling"]["cylinder"]["radius"].as_f64().unwrap()
     };
     let r = c["radius_mm"].as_f64().unwrap();
     assert!((run("a.tif", &[]) - r).abs() < 1e-9);

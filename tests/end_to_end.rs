@@ -142,14 +142,20 @@ fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {
 #[test]
 fn neutron_phantom_meshes_conformally() {
     let (p, out) = common::neutron_case();
-    assert_eq!(out.summary.polarity, tomomesh::pipeline::Polarity::Dark);
+    assert_eq!(
+        out.summary.labelling.polarity,
+        tomomesh::pipeline::Polarity::Dark
+    );
     check_mesh(out, truth_sample_volume(p));
 }
 
 #[test]
 fn xray_phantom_meshes_conformally() {
     let (p, out) = common::xray_case();
-    assert_eq!(out.summary.polarity, tomomesh::pipeline::Polarity::Bright);
+    assert_eq!(
+        out.summary.labelling.polarity,
+        tomomesh::pipeline::Polarity::Bright
+    );
     check_mesh(out, truth_sample_volume(p));
 }
 
@@ -158,7 +164,7 @@ fn fitted_cylinder_matches_the_phantom() {
     let (p, out) = common::neutron_case();
     let (t, c, vs) = (
         &p.truth.cylinder,
-        &out.summary.cylinder,
+        &out.summary.labelling.cylinder,
         p.truth.voxel_size_mm,
     );
     assert!(
@@ -176,9 +182,9 @@ fn summary_snapshot() {
     let (_, out) = common::neutron_case();
     let s = &out.summary;
     let summary = serde_json::json!({
-        "polarity": s.polarity,
-        "particles_labelled": s.particles_labelled,
-        "particles_removed_by_sieve": s.sieve.particles_removed,
+        "polarity": s.labelling.polarity,
+        "particles_labelled": s.labelling.particles_labelled,
+        "particles_removed_by_sieve": s.labelling.sieve.particles_removed,
         "particles_meshed": s.particles_meshed,
         "regions": s.regions,
         "face_tags": s.face_tags.len(),

@@ -477,30 +477,26 @@ fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> 
         &sibling(output, "_sieve.svg"),
         &l.measures_before_sieve,
         &measures,
-        l.sieve.cutoff_radius_mm,
+        l.report.sieve.cutoff_radius_mm,
     )?;
     tomomesh::report::write_histogram(
         &sibling(output, "_histogram.csv"),
         &sibling(output, "_histogram.svg"),
         &l.sample_histogram,
         &[(
-            l.aggregate_threshold,
-            format!("aggregate {:.1} ({:?})", l.aggregate_threshold, l.polarity),
+            l.report.aggregate_threshold,
+            format!(
+                "aggregate {:.1} ({:?})",
+                l.report.aggregate_threshold, l.report.polarity
+            ),
         )],
     )?;
     let sample_voxels = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
     let particle_voxels = l.labels.data.iter().filter(|&&v| v >= 2).count() as f64;
+    let r = &l.report;
     let report = serde_json::json!({
         "grid": grid,
-        "cylinder": l.cylinder,
-        "air_threshold": l.air_threshold,
-        "aggregate_threshold": l.aggregate_threshold,
-        "polarity": l.polarity,
-        "polarity_inferred": l.polarity_inferred,
-        "particles_labelled": l.particles_labelled,
-        "islands": l.islands,
-        "enclosed_voxels_filled": l.enclosed_voxels_filled,
-        "sieve": l.sieve,
+        "labelling": r,
         "particles": measures.len(),
         "aggregate_volume_fraction": particle_voxels / sample_voxels.max(1.0),
         "seconds": seconds,
@@ -513,20 +509,20 @@ fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> 
     outln!(
         out,
         "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; aggregate threshold {:.1}",
-        l.cylinder.radius,
-        l.cylinder.z_min,
-        l.cylinder.z_max,
-        l.polarity,
-        if l.polarity_inferred { " (inferred)" } else { "" },
-        l.aggregate_threshold
+        r.cylinder.radius,
+        r.cylinder.z_min,
+        r.cylinder.z_max,
+        r.polarity,
+        if r.polarity_inferred { " (inferred)" } else { "" },
+        r.aggregate_threshold
     );
     outln!(
         out,
         "particles: {} labelled, {} fragments reassigned, {} removed by the {:.3} mm sieve, {} kept; aggregate fraction {:.4} ({:.1} s)",
-        l.particles_labelled,
-        l.islands.fragments,
-        l.sieve.particles_removed,
-        l.sieve.cutoff_radius_mm,
+        r.particles_labelled,
+        r.islands.fragments,
+        r.sieve.particles_removed,
+        r.sieve.cutoff_radius_mm,
         measures.len(),
         particle_voxels / sample_voxels.max(1.0),
         seconds
@@ -545,20 +541,20 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
     outln!(
         out,
         "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
-        s.cylinder.radius,
-        s.cylinder.z_min,
-        s.cylinder.z_max,
-        s.polarity,
-        if s.polarity_inferred { " (inferred)" } else { "" },
-        s.air_threshold,
-        s.aggregate_threshold
+        s.labelling.cylinder.radius,
+        s.labelling.cylinder.z_min,
+        s.labelling.cylinder.z_max,
+        s.labelling.polarity,
+        if s.labelling.polarity_inferred { " (inferred)" } else { "" },
+        s.labelling.air_threshold,
+        s.labelling.aggregate_threshold
     );
     outln!(
         out,
         "particles: {} labelled, {} removed by the {:.3} mm sieve, {} in, {} meshed",
-        s.particles_labelled,
-        s.sieve.particles_removed,
-        s.sieve.cutoff_radius_mm,
+        s.labelling.particles_labelled,
+        s.labelling.sieve.particles_removed,
+        s.labelling.sieve.cutoff_radius_mm,
         s.particles_in,
         s.particles_meshed
     );

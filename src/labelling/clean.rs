@@ -3,7 +3,7 @@ use std::collections::HashMap;
 use ndarray::Array3;
 use serde::Serialize;
 
-use super::{components_by, Connectivity};
+use super::{components_by, face_neighbours, Connectivity};
 use crate::model::MATRIX_LABEL;
 
 /// What island removal changed.
@@ -43,7 +43,6 @@ pub fn remove_islands(labels: &mut Array3<u32>) -> IslandReport {
             *best = c;
         }
     }
-    let (nz, ny, nx) = labels.dim();
     // Faces shared by each fragment with other labels.
     let mut contacts: HashMap<u32, HashMap<u32, u64>> = HashMap::new();
     for ((z, y, x), &c) in comps.ids.indexed_iter() {
@@ -52,15 +51,7 @@ pub fn remove_islands(labels: &mut Array3<u32>) -> IslandReport {
         }
         let own = label_of[c as usize];
         let entry = contacts.entry(c).or_default();
-        let neighbours = [
-            (z > 0).then(|| [z - 1, y, x]),
-            (z + 1 < nz).then(|| [z + 1, y, x]),
-            (y > 0).then(|| [z, y - 1, x]),
-            (y + 1 < ny).then(|| [z, y + 1, x]),
-            (x > 0).then(|| [z, y, x - 1]),
-            (x + 1 < nx).then(|| [z, y, x + 1]),
-        ];
-        for q in neighbours.into_iter().flatten() {
+        for q in face_neighbours(labels.dim(), [z, y, x]) {
             let l = labels[q];
             if l > MATRIX_LABEL && l != own {
                 *entry.entry(l).or_insert(0) += 1;

@@ -96,6 +96,25 @@ pub fn components_by<T: Copy>(
     Components { ids, count }
 }
 
+/// The in-bounds face neighbours of voxel `q` in a volume of shape `dim`.
+pub fn face_neighbours(
+    dim: (usize, usize, usize),
+    q: [usize; 3],
+) -> impl Iterator<Item = [usize; 3]> {
+    let (nz, ny, nx) = dim;
+    let [z, y, x] = q;
+    [
+        (z > 0).then(|| [z - 1, y, x]),
+        (z + 1 < nz).then(|| [z + 1, y, x]),
+        (y > 0).then(|| [z, y - 1, x]),
+        (y + 1 < ny).then(|| [z, y + 1, x]),
+        (x > 0).then(|| [z, y, x - 1]),
+        (x + 1 < nx).then(|| [z, y, x + 1]),
+    ]
+    .into_iter()
+    .flatten()
+}
+
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
     while parent[i as usize] != i {
         let up = parent[parent[i as usize] as usize];

@@ -419,19 +419,9 @@ pub fn neighbour_majority(
     q: [usize; 3],
     accept: impl Fn(u32) -> bool,
 ) -> Option<u32> {
-    let (nz, ny, nx) = labels.dim();
-    let [z, y, x] = q;
     let mut votes = [0u32; 6];
     let mut n = 0;
-    let neighbours = [
-        (z > 0).then(|| [z - 1, y, x]),
-        (z + 1 < nz).then(|| [z + 1, y, x]),
-        (y > 0).then(|| [z, y - 1, x]),
-        (y + 1 < ny).then(|| [z, y + 1, x]),
-        (x > 0).then(|| [z, y, x - 1]),
-        (x + 1 < nx).then(|| [z, y, x + 1]),
-    ];
-    for p in neighbours.into_iter().flatten() {
+    for p in super::face_neighbours(labels.dim(), q) {
         let v = labels[p];
         if accept(v) {
             votes[n] = v;

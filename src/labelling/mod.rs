@@ -8,7 +8,9 @@ mod measures;
 mod watershed;
 
 pub use clean::{remove_islands, IslandReport};
-pub use components::{components_by, connected_components, Components, Connectivity};
+pub use components::{
+    components_by, connected_components, face_neighbours, Components, Connectivity,
+};
 pub use edt::distance_transform;
 pub use measures::{
     downscale_labels, fill_enclosed_matrix, fill_undecided, grow_particles, measure_labels,

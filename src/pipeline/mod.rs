@@ -159,15 +159,8 @@ pub struct RegionVolume {
 #[derive(Debug, Clone, Serialize)]
 pub struct MeshSummary {
     pub grid: Grid,
-    pub air_threshold: f64,
-    pub aggregate_threshold: f64,
-    pub polarity: Polarity,
-    pub polarity_inferred: bool,
-    pub cylinder: Cylinder,
-    pub particles_labelled: usize,
-    pub islands: labelling::IslandReport,
-    pub enclosed_voxels_filled: u64,
-    pub sieve: SieveReport,
+    #[serde(flatten)]
+    pub labelling: LabellingReport,
     /// Particles that went into surface extraction (after sieving).
     pub particles_in: usize,
     /// Particles present as a region of their own in the mesh.
@@ -214,6 +207,16 @@ impl Timer {
 /// filling, sieving, stable renumbering.
 pub struct Labelling {
     pub labels: LabelVolume,
+    pub report: LabellingReport,
+    /// Particles as labelled, before sieving (for the sieve curve).
+    pub measures_before_sieve: Vec<labelling::LabelMeasure>,
+    /// Denoised values inside the sample, where the aggregate threshold was chosen.
+    pub sample_histogram: crate::imageops::Histogram,
+}
+
+/// What the labelling stages decided and changed, for the JSON reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct LabellingReport {
     pub air_threshold: f64,
     pub aggregate_threshold: f64,
     pub polarity: Polarity,
@@ -223,11 +226,7 @@ pub struct Labelling {
     /// Fragments of particles given to a neighbour or to the matrix.
     pub islands: labelling::IslandReport,
     pub enclosed_voxels_filled: u64,
-    /// Particles as labelled, before sieving (for the sieve curve).
-    pub measures_before_sieve: Vec<labelling::LabelMeasure>,
     pub sieve: SieveReport,
-    /// Denoised values inside the sample, where the aggregate threshold was chosen.
-    pub sample_histogram: crate::imageops::Histogram,
 }
 
 /// Rim of the sample (in voxels) where partial volume with the air makes grey values
@@ -401,16 +400,18 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     labelling::renumber_by_volume(&mut labels);
     Ok(Labelling {
         labels,
-        air_threshold,
-        aggregate_threshold,
-        polarity,
-        polarity_inferred,
-        cylinder,
-        particles_labelled,
-        islands,
-        enclosed_voxels_filled,
+        report: LabellingReport {
+            air_threshold,
+            aggregate_threshold,
+            polarity,
+            polarity_inferred,
+            cylinder,
+            particles_labelled,
+            islands,
+            enclosed_voxels_filled,
+            sieve,
+        },
         measures_before_sieve,
-        sieve,
         sample_histogram: hist,
     })
 }
@@ -541,15 +542,7 @@ fn summarize(
         .sum();
     MeshSummary {
         grid: labelling.labels.grid,
-        air_threshold: labelling.air_threshold,
-        aggregate_threshold: labelling.aggregate_threshold,
-        polarity: labelling.polarity,
-        polarity_inferred: labelling.polarity_inferred,
-        cylinder: labelling.cylinder,
-        particles_labelled: labelling.particles_labelled,
-        islands: labelling.islands.clone(),
-        enclosed_voxels_filled: labelling.enclosed_voxels_filled,
-        sieve: labelling.sieve.clone(),
+        labelling: labelling.report.clone(),
         particles_in,
         particles_meshed,
         downscale: job.downscale.max(1),
@@ -559,7 +552,7 @@ fn summarize(
         boundary_faces: mesh.faces.len(),
         regions: region_volumes.len(),
         quality,
-        sample_volume_mm3: labelling.cylinder.volume(),
+        sample_volume_mm3: labelling.report.cylinder.volume(),
         mesh_volume_mm3: mesh_volume_total,
         aggregate_volume_fraction: particle_volume / mesh_volume_total.max(f64::MIN_POSITIVE),
         region_volumes,
