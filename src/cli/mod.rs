@@ -116,6 +116,13 @@ struct ImagingArgs {
     /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
     #[arg(long)]
     sieve_radius: Option<f64>,
+    /// Also sieve particles smaller than this volume in mm^3 [default: 0].
+    #[arg(long)]
+    sieve_volume: Option<f64>,
+    /// Open every particle with a ball of this radius in mm, cutting off thin
+    /// appendages and grains attached to larger ones [default: 0, none].
+    #[arg(long)]
+    open_radius: Option<f64>,
     /// Gaussian denoising sigma in voxels, 0 for none [default: 1].
     #[arg(long)]
     denoise_sigma: Option<f64>,
@@ -159,6 +166,12 @@ impl ImagingArgs {
         }
         if self.sieve_radius.is_some() {
             job.sieve_radius_mm = self.sieve_radius;
+        }
+        if let Some(v) = self.sieve_volume {
+            job.sieve_volume_mm3 = v;
+        }
+        if let Some(v) = self.open_radius {
+            job.opening_radius_mm = v;
         }
         if let Some(v) = self.denoise_sigma {
             job.denoise_sigma_vox = v;

@@ -190,18 +190,20 @@ pub fn size_distribution(measures: &[LabelMeasure]) -> Vec<(f64, f64)> {
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct SieveReport {
     pub cutoff_radius_mm: f64,
+    pub cutoff_volume_mm3: f64,
     pub particles_before: usize,
     pub particles_kept: usize,
     pub particles_removed: usize,
     pub volume_removed_mm3: f64,
 }
 
-/// Turns particles with an equivalent radius below `min_radius_mm` into matrix.
-pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64) -> SieveReport {
+/// Turns particles with an equivalent radius below `min_radius_mm`, or a volume
+/// below `min_volume_mm3`, into matrix.
+pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64, min_volume_mm3: f64) -> SieveReport {
     let measures = measure_labels(labels);
     let removed: std::collections::HashSet<u32> = measures
         .iter()
-        .filter(|m| m.equivalent_radius_mm < min_radius_mm)
+        .filter(|m| m.equivalent_radius_mm < min_radius_mm || m.volume_mm3 < min_volume_mm3)
         .map(|m| m.label)
         .collect();
     let volume_removed = measures
@@ -220,6 +222,7 @@ pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64) -> SieveReport {
     }
     SieveReport {
         cutoff_radius_mm: min_radius_mm,
+        cutoff_volume_mm3: min_volume_mm3,
         particles_before: measures.len(),
         particles_kept: measures.len() - removed.len(),
         particles_removed: removed.len(),
@@ -545,6 +548,21 @@ mod tests {
         for k in 0..3 {
             assert!((a[k] - expect[k]).abs() < 1e-6, "{a:?} vs {expect:?}");
         }
+    }
+
+    #[test]
+    fn sieve_removes_by_radius_or_volume_into_matrix() {
+        let data = Array3::from_shape_fn((4, 4, 12), |(_, _, x)| match x {
+            0..=1 => 2, // 32 voxels
+            4..=8 => 3, // 80 voxels
+            _ => 1,
+        });
+        let mut labels = LabelVolume::new(Grid::new([4, 4, 12], [1.0; 3]), data);
+        let r = sieve(&mut labels.clone(), 0.0, 50.0);
+        assert_eq!((r.particles_removed, r.volume_removed_mm3), (1, 32.0));
+        let r = sieve(&mut labels, equivalent_radius(81.0), 0.0);
+        assert_eq!((r.particles_before, r.particles_kept), (2, 0));
+        assert!(labels.data.iter().all(|&l| l == MATRIX_LABEL));
     }
 
     #[test]

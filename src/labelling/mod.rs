@@ -7,7 +7,7 @@ mod edt;
 mod measures;
 mod watershed;
 
-pub use clean::{remove_islands, IslandReport};
+pub use clean::{open_particles, remove_islands, IslandReport, OpeningReport};
 pub use components::{
     components_by, connected_components, face_neighbours, Components, Connectivity,
 };

@@ -111,6 +111,11 @@ pub struct MeshJob {
     pub refine_sigma_vox: Option<f64>,
     /// How the particle mask becomes particles (default: watershed, h = half a voxel).
     pub separation: Separation,
+    /// Also sieve particles smaller than this volume, in mm^3 (default 0).
+    pub sieve_volume_mm3: f64,
+    /// Opening of every particle by a ball of this radius in mm, which cuts off thin
+    /// appendages and small grains attached to large ones (default 0: none).
+    pub opening_radius_mm: f64,
     /// The sample cylinder: fitted (default) or given.
     pub sample: SampleSpec,
     /// Removed from the sample radius, in mm: a container wall, or a damaged skin
@@ -131,6 +136,8 @@ impl Default for MeshJob {
             median_radius_vox: 0,
             refine_sigma_vox: Some(0.0),
             separation: Separation::Watershed { h_mm: None },
+            sieve_volume_mm3: 0.0,
+            opening_radius_mm: 0.0,
             sample: SampleSpec::Fit,
             sample_margin_mm: 0.0,
             downscale: 1,
@@ -223,6 +230,7 @@ pub struct LabellingReport {
     pub polarity_inferred: bool,
     pub cylinder: Cylinder,
     pub particles_labelled: usize,
+    pub opening: labelling::OpeningReport,
     /// Fragments of particles given to a neighbour or to the matrix.
     pub islands: labelling::IslandReport,
     pub enclosed_voxels_filled: u64,
@@ -391,12 +399,13 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         labelling::grow_particles(&mut data, &fine, 3);
     }
     labelling::fill_undecided(&mut data, u32::MAX);
+    let opening = labelling::open_particles(&mut data, grid.spacing, job.opening_radius_mm);
     let islands = labelling::remove_islands(&mut data);
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
     let measures_before_sieve = labelling::measure_labels(&labels);
     let sieve_radius = job.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
-    let sieve = labelling::sieve(&mut labels, sieve_radius);
+    let sieve = labelling::sieve(&mut labels, sieve_radius, job.sieve_volume_mm3);
     labelling::renumber_by_volume(&mut labels);
     Ok(Labelling {
         labels,
@@ -407,6 +416,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             polarity_inferred,
             cylinder,
             particles_labelled,
+            opening,
             islands,
             enclosed_voxels_filled,
             sieve,
