@@ -124,21 +124,26 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
     i
 }
 
-/// Joins two trees; the root is always the smaller voxel index, so each root is its
-/// component's first voxel in raster order.
-fn union(parent: &mut [u32], a: u32, b: u32) {
+/// Joins two label trees; the smaller label becomes the root.
+fn union(parent: &mut [u32], a: u32, b: u32) -> u32 {
     let (ra, rb) = (find(parent, a), find(parent, b));
     if ra < rb {
         parent[rb as usize] = ra;
-    } else if rb < ra {
+        ra
+    } else {
         parent[ra as usize] = rb;
+        rb
     }
 }
 
-/// Connected components of a binary mask, in parallel: union-find within z slabs
-/// (each slab owns its part of the parent array), then across slab boundaries,
-/// then one raster pass numbers components by their first voxel. The result is the
-/// same for any thread count, and equal to [`components_by`]'s.
+/// Connected components of a binary mask, in parallel and deterministic.
+///
+/// Each z slab is scanned in raster order: a voxel copies the provisional label of
+/// a backward neighbour, or opens a new one, and equivalences are recorded between
+/// labels (not voxels), as cc3d and the classic two-pass algorithms do. Slabs are
+/// joined across their boundary planes, then components are numbered by their first
+/// voxel in raster order, so the result equals [`components_by`]'s for any thread
+/// count.
 pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> Components {
     let (nz, ny, nx) = mask.dim();
     let n = nz * ny * nx;
@@ -149,96 +154,169 @@ pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> 
     let inside = mask.as_slice().expect("standard layout");
     let backward = connectivity.backward();
     let plane = ny * nx;
-    let slab_planes = nz.div_ceil(rayon::current_num_threads().max(1) * 4).max(1);
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let slab_planes = nz.div_ceil(rayon::current_num_threads().max(1) * 2).max(1);
+    let mut ids = Array3::<u32>::zeros((nz, ny, nx));
+    // Touch every page up front: page faults taken by the slab threads at once
+    // contend in the kernel and made the parallel scan slower than a serial one.
+    ids.par_mapv_inplace(|_| 0);
 
-    // Unions of the voxels of plane z with their backward neighbours in planes
-    // z_from..=z; indices are shifted by `offset` (the first voxel of `parent`).
-    let link = |parent: &mut [u32], offset: usize, z: usize, z_from: usize| {
+    // Backward neighbours of voxel (z, y, x) within planes z_from..=z, as indices.
+    let neighbours = |z: usize, y: usize, x: usize, z_from: usize, out: &mut Vec<usize>| {
+        out.clear();
         if connectivity == Connectivity::Six {
-            // Fast path: the three backward face neighbours by index arithmetic.
-            for y in 0..ny {
-                let row = (z * ny + y) * nx;
-                for x in 0..nx {
-                    let i = row + x;
-                    if !inside[i] {
-                        continue;
-                    }
-                    let local = (i - offset) as u32;
-                    if x > 0 && inside[i - 1] {
-                        union(parent, local, local - 1);
-                    }
-                    if y > 0 && inside[i - nx] {
-                        union(parent, local, local - nx as u32);
-                    }
-                    if z > z_from && inside[i - plane] {
-                        union(parent, local, local - plane as u32);
-                    }
-                }
+            let i = (z * ny + y) * nx + x;
+            if x > 0 {
+                out.push(i - 1);
+            }
+            if y > 0 {
+                out.push(i - nx);
+            }
+            if z > z_from {
+                out.push(i - plane);
             }
             return;
         }
+        for d in &backward {
+            let (qz, qy, qx) = (z as i64 + d[0], y as i64 + d[1], x as i64 + d[2]);
+            if qz < z_from as i64 || qy < 0 || qx < 0 || qy >= ny as i64 || qx >= nx as i64 {
+                continue;
+            }
+            out.push((qz as usize * ny + qy as usize) * nx + qx as usize);
+        }
+    };
+
+    // Per slab: provisional labels 1.. (local), their equivalences, and the raster
+    // index of each label's first voxel.
+    struct Slab {
+        parent: Vec<u32>,
+        first: Vec<usize>,
+    }
+    let slabs: Vec<Slab> = ids
+        .as_slice_mut()
+        .expect("standard layout")
+        .par_chunks_mut(slab_planes * plane)
+        .enumerate()
+        .map(|(s, out)| {
+            let z0 = s * slab_planes;
+            let offset = z0 * plane;
+            let mut parent: Vec<u32> = vec![0];
+            let mut first: Vec<usize> = vec![0];
+            let mut near = Vec::with_capacity(13);
+            for z in z0..(z0 + slab_planes).min(nz) {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let i = (z * ny + y) * nx + x;
+                        if !inside[i] {
+                            continue;
+                        }
+                        let mut label = 0u32;
+                        // Neighbours mostly carry the same label: no union then.
+                        let mut join = |l: u32, parent: &mut Vec<u32>| {
+                            if l != 0 && l != label {
+                                label = if label == 0 {
+                                    l
+                                } else {
+                                    union(parent, label, l)
+                                };
+                            }
+                        };
+                        if connectivity == Connectivity::Six {
+                            let local = i - offset;
+                            if x > 0 {
+                                join(out[local - 1], &mut parent);
+                            }
+                            if y > 0 {
+                                join(out[local - nx], &mut parent);
+                            }
+                            if z > z0 {
+                                join(out[local - plane], &mut parent);
+                            }
+                        } else {
+                            neighbours(z, y, x, z0, &mut near);
+                            for &j in &near {
+                                join(out[j - offset], &mut parent);
+                            }
+                        }
+                        if label == 0 {
+                            label = parent.len() as u32;
+                            parent.push(label);
+                            first.push(i);
+                        }
+                        out[i - offset] = label;
+                    }
+                }
+            }
+            Slab { parent, first }
+        })
+        .collect();
+
+    // One label space: slab s's labels shifted past those of the slabs before it.
+    let mut shift = Vec::with_capacity(slabs.len());
+    let mut parent: Vec<u32> = vec![0];
+    let mut first: Vec<usize> = vec![0];
+    for slab in &slabs {
+        let base = parent.len() as u32 - 1;
+        shift.push(base);
+        parent.extend(slab.parent[1..].iter().map(|&p| p + base));
+        first.extend_from_slice(&slab.first[1..]);
+    }
+    drop(slabs);
+    let out = ids.as_slice_mut().expect("standard layout");
+    let global = |out: &[u32], j: usize| {
+        if out[j] == 0 {
+            0
+        } else {
+            out[j] + shift[j / (slab_planes * plane)]
+        }
+    };
+    // Slab boundaries: the first plane of each slab against the plane before it.
+    let mut near = Vec::with_capacity(13);
+    for z in (slab_planes..nz).step_by(slab_planes) {
         for y in 0..ny {
             for x in 0..nx {
                 let i = (z * ny + y) * nx + x;
                 if !inside[i] {
                     continue;
                 }
-                for d in &backward {
-                    let (qz, qy, qx) = (z as i64 + d[0], y as i64 + d[1], x as i64 + d[2]);
-                    if qz < z_from as i64 || qy < 0 || qx < 0 || qy >= ny as i64 || qx >= nx as i64
-                    {
-                        continue;
-                    }
-                    let j = (qz as usize * ny + qy as usize) * nx + qx as usize;
-                    if inside[j] {
-                        union(parent, (i - offset) as u32, (j - offset) as u32);
+                neighbours(z, y, x, z - 1, &mut near);
+                for &j in &near {
+                    if j < z * plane && out[j] != 0 {
+                        union(&mut parent, global(out, i), global(out, j));
                     }
                 }
             }
         }
-    };
-    parent
-        .par_chunks_mut(slab_planes * plane)
+    }
+    // Number the roots by their component's first voxel in raster order.
+    let labels = parent.len();
+    let mut root_first = vec![usize::MAX; labels];
+    for l in 1..labels as u32 {
+        let r = find(&mut parent, l) as usize;
+        root_first[r] = root_first[r].min(first[l as usize]);
+    }
+    let mut roots: Vec<u32> = (1..labels as u32)
+        .filter(|&l| parent[l as usize] == l)
+        .collect();
+    roots.sort_by_key(|&r| root_first[r as usize]);
+    let mut final_id = vec![0u32; labels];
+    for (k, &r) in roots.iter().enumerate() {
+        final_id[r as usize] = k as u32 + 1;
+    }
+    for l in 1..labels {
+        final_id[l] = final_id[parent[l] as usize];
+    }
+    out.par_chunks_mut(slab_planes * plane)
         .enumerate()
         .for_each(|(s, chunk)| {
-            let offset = s * slab_planes * plane;
-            // Local indices: shift the slab's parent entries to start at 0.
-            for (k, p) in chunk.iter_mut().enumerate() {
-                *p = k as u32;
-            }
-            let z0 = s * slab_planes;
-            for z in z0..(z0 + slab_planes).min(nz) {
-                link(chunk, offset, z, z0);
-            }
-            for p in chunk.iter_mut() {
-                *p += offset as u32;
+            let base = shift[s];
+            for l in chunk.iter_mut().filter(|l| **l != 0) {
+                *l = final_id[(*l + base) as usize];
             }
         });
-    // Slab boundaries: the first plane of each slab against the slab before.
-    // (Links within the plane are repeated; they are already joined.)
-    for z in (slab_planes..nz).step_by(slab_planes) {
-        link(&mut parent, 0, z, z - 1);
+    Components {
+        ids,
+        count: roots.len() as u32,
     }
-    // Parents always point to smaller indices: one forward pass flattens every tree.
-    let mut ids = Array3::<u32>::zeros((nz, ny, nx));
-    let out = ids.as_slice_mut().expect("standard layout");
-    let mut count = 0u32;
-    for i in 0..n {
-        if !inside[i] {
-            continue;
-        }
-        let p = parent[i] as usize;
-        if p == i {
-            count += 1;
-            out[i] = count;
-        } else {
-            let root = parent[p] as usize;
-            parent[i] = root as u32;
-            out[i] = out[root];
-        }
-    }
-    Components { ids, count }
 }
 
 #[cfg(test)]
