@@ -75,18 +75,7 @@ fn main() {
             fraction,
             seconds
         );
-        let label_of = |t: u32| {
-            let mut counts: HashMap<u32, u64> = HashMap::new();
-            for (&a, &b) in p.labels.data.iter().zip(l.labels.data.iter()) {
-                if a == t && b >= 2 {
-                    *counts.entry(b).or_insert(0) += 1;
-                }
-            }
-            counts
-                .into_iter()
-                .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
-                .map(|(l, _)| l)
-        };
+        let label_of = |t: u32| tomomesh::report::dominant_label(&p.labels.data, &l.labels.data, t);
         let separated = p
             .truth
             .near_touching_pairs

@@ -42,18 +42,7 @@ fn assert_accurate(size: usize, seed: u64, xray: bool) {
     );
     // Touching pairs in the truth end up as two labels.
     for pair in &p.truth.near_touching_pairs {
-        let label_of = |t: u32| {
-            let mut counts = std::collections::HashMap::new();
-            for (&a, &b) in p.labels.data.iter().zip(l.labels.data.iter()) {
-                if a == t && b >= 2 {
-                    *counts.entry(b).or_insert(0u64) += 1;
-                }
-            }
-            counts
-                .into_iter()
-                .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
-                .map(|(l, _)| l)
-        };
+        let label_of = |t: u32| tomomesh::report::dominant_label(&p.labels.data, &l.labels.data, t);
         assert_ne!(
             label_of(pair.a),
             label_of(pair.b),

@@ -98,6 +98,35 @@ pub fn read_volume(path: &Path, options: &ReadOptions) -> Result<Scan> {
     }
 }
 
+/// 16-bit samples from raw bytes in the given byte order.
+pub(crate) fn decode_u16(bytes: &[u8], big_endian: bool) -> Vec<u16> {
+    bytes
+        .chunks_exact(2)
+        .map(|c| {
+            if big_endian {
+                u16::from_be_bytes([c[0], c[1]])
+            } else {
+                u16::from_le_bytes([c[0], c[1]])
+            }
+        })
+        .collect()
+}
+
+/// 32-bit float samples from raw bytes in the given byte order.
+pub(crate) fn decode_f32(bytes: &[u8], big_endian: bool) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| {
+            let b = [c[0], c[1], c[2], c[3]];
+            if big_endian {
+                f32::from_be_bytes(b)
+            } else {
+                f32::from_le_bytes(b)
+            }
+        })
+        .collect()
+}
+
 /// Refuses allocations that cannot fit in the memory available now.
 pub(crate) fn check_allocation(path: &Path, bytes: u64, what: &str) -> Result<()> {
     if let Some(available) = available_memory() {

@@ -98,35 +98,10 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
     let data = match bytes_per_sample {
         1 => AnyVolume::U8(Array3::from_shape_vec(shape, buf).expect("size checked")),
         2 => AnyVolume::U16(
-            Array3::from_shape_vec(
-                shape,
-                buf.chunks_exact(2)
-                    .map(|c| {
-                        if big {
-                            u16::from_be_bytes([c[0], c[1]])
-                        } else {
-                            u16::from_le_bytes([c[0], c[1]])
-                        }
-                    })
-                    .collect(),
-            )
-            .expect("size checked"),
+            Array3::from_shape_vec(shape, super::decode_u16(&buf, big)).expect("size checked"),
         ),
         _ => AnyVolume::F32(
-            Array3::from_shape_vec(
-                shape,
-                buf.chunks_exact(4)
-                    .map(|c| {
-                        let b = [c[0], c[1], c[2], c[3]];
-                        if big {
-                            f32::from_be_bytes(b)
-                        } else {
-                            f32::from_le_bytes(b)
-                        }
-                    })
-                    .collect(),
-            )
-            .expect("size checked"),
+            Array3::from_shape_vec(shape, super::decode_f32(&buf, big)).expect("size checked"),
         ),
     };
     Ok(Scan {

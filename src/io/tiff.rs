@@ -287,29 +287,8 @@ fn read_imagej_contiguous(
             .map_err(|e| tiff_error(path, e))?;
         pages.push(match bytes_per {
             1 => Page::U8(buf.clone()),
-            2 => Page::U16(
-                buf.chunks_exact(2)
-                    .map(|c| {
-                        if big_endian {
-                            u16::from_be_bytes([c[0], c[1]])
-                        } else {
-                            u16::from_le_bytes([c[0], c[1]])
-                        }
-                    })
-                    .collect(),
-            ),
-            _ => Page::F32(
-                buf.chunks_exact(4)
-                    .map(|c| {
-                        let b = [c[0], c[1], c[2], c[3]];
-                        if big_endian {
-                            f32::from_be_bytes(b)
-                        } else {
-                            f32::from_le_bytes(b)
-                        }
-                    })
-                    .collect(),
-            ),
+            2 => Page::U16(super::decode_u16(&buf, big_endian)),
+            _ => Page::F32(super::decode_f32(&buf, big_endian)),
         });
     }
     Ok(pages)

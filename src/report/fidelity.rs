@@ -20,6 +20,20 @@ pub struct LabelMatch {
     pub median_iou: f64,
 }
 
+/// The predicted particle label (>= 2) holding most of reference particle `label`.
+pub fn dominant_label(reference: &Array3<u32>, predicted: &Array3<u32>, label: u32) -> Option<u32> {
+    let mut counts: HashMap<u32, u64> = HashMap::new();
+    Zip::from(reference).and(predicted).for_each(|&r, &p| {
+        if r == label && p >= 2 {
+            *counts.entry(p).or_insert(0) += 1;
+        }
+    });
+    counts
+        .into_iter()
+        .max_by_key(|&(l, c)| (c, std::cmp::Reverse(l)))
+        .map(|(l, _)| l)
+}
+
 /// Compares particle labels (>= 2 in both volumes); `include` selects the reference
 /// particles to score (e.g. those above the sieve size).
 pub fn match_labels(

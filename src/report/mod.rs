@@ -4,5 +4,5 @@ mod fidelity;
 pub mod plot;
 mod tables;
 
-pub use fidelity::{match_labels, LabelMatch};
+pub use fidelity::{dominant_label, match_labels, LabelMatch};
 pub use tables::{write_histogram, write_measures_csv, write_sieve_curve};
