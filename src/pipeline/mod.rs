@@ -388,11 +388,19 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         } else {
             aggregate_mask(&scan.data, &solid, polarity, aggregate_threshold)
         };
+        // Clip each particle to the sharper mask, unless nothing of it would remain:
+        // a particle is never lost here.
+        let mut retained = vec![false; particles_labelled + 2];
+        Zip::from(&data).and(&fine).for_each(|&l, &f| {
+            if f && l > MATRIX_LABEL && l != u32::MAX {
+                retained[l as usize] = true;
+            }
+        });
         Zip::from(&mut data)
             .and(&fine)
             .and(&in_inner)
             .for_each(|l, &f, &i| {
-                if i && !f && *l > MATRIX_LABEL {
+                if i && !f && *l > MATRIX_LABEL && *l != u32::MAX && retained[*l as usize] {
                     *l = MATRIX_LABEL;
                 }
             });
