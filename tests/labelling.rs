@@ -65,6 +65,10 @@ fn xray_phantom_particles_match_the_truth() {
 fn labels_are_numbered_by_decreasing_volume() {
     let (_, l, _) = score(64, 7, false);
     let measures = tomomesh::labelling::measure_labels(&l.labels);
+    // The measures carried through sieving and renumbering equal fresh ones.
+    let carried: Vec<(u32, u64)> = l.measures.iter().map(|m| (m.label, m.voxels)).collect();
+    let fresh: Vec<(u32, u64)> = measures.iter().map(|m| (m.label, m.voxels)).collect();
+    assert_eq!(carried, fresh);
     assert!(measures.windows(2).all(|w| w[0].voxels >= w[1].voxels));
     assert_eq!(measures.first().map(|m| m.label), Some(2));
     assert_eq!(

@@ -483,13 +483,13 @@ fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> 
     } else {
         tomomesh::io::write_tiff_stack(output, &l.labels.data, grid.spacing)?;
     }
-    let measures = tomomesh::labelling::measure_labels(&l.labels);
-    tomomesh::report::write_measures_csv(&sibling(output, ".csv"), &measures)?;
+    let measures = &l.measures;
+    tomomesh::report::write_measures_csv(&sibling(output, ".csv"), measures)?;
     tomomesh::report::write_sieve_curve(
         &sibling(output, "_sieve.csv"),
         &sibling(output, "_sieve.svg"),
         &l.measures_before_sieve,
-        &measures,
+        measures,
         l.report.sieve.cutoff_radius_mm,
     )?;
     tomomesh::report::write_histogram(

@@ -147,7 +147,7 @@ pub fn open_particles(
     }
     let (nz, ny, nx) = labels.dim();
     let grid = crate::model::Grid::new([nz, ny, nx], spacing);
-    let measures = super::measure_labels(&crate::model::LabelVolume::new(grid, labels.clone()));
+    let measures = super::measure_array(labels, &grid);
     let pad = [2, 1, 0].map(|k| (radius_mm / spacing[k]).ceil() as usize + 1);
     let view = labels.view();
     // Per particle: the voxels the opening removes (indices in the whole volume).

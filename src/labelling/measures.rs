@@ -69,6 +69,11 @@ fn symmetric_eigenvalues(mut a: [[f64; 3]; 3]) -> [f64; 3] {
 
 /// Measures every particle (label >= 2), in label order.
 pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
+    measure_array(&labels.data, &labels.grid)
+}
+
+/// [`measure_labels`] on a bare label array with its grid.
+pub fn measure_array(data: &Array3<u32>, grid: &Grid) -> Vec<LabelMeasure> {
     struct Acc {
         n: u64,
         sum: [f64; 3],
@@ -79,12 +84,12 @@ pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
         first: usize,
         outside: bool,
     }
-    let (nz, ny, nx) = labels.data.dim();
-    let [sx, sy, sz] = labels.grid.spacing;
+    let (nz, ny, nx) = data.dim();
+    let [sx, sy, sz] = grid.spacing;
     // Face areas across index axes z, y, x.
     let face_area = [sx * sy, sx * sz, sy * sz];
     let mut acc: BTreeMap<u32, Acc> = BTreeMap::new();
-    for ((z, y, x), &l) in labels.data.indexed_iter() {
+    for ((z, y, x), &l) in data.indexed_iter() {
         if l <= MATRIX_LABEL {
             continue;
         }
@@ -120,7 +125,7 @@ pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
             if qz < 0 || qy < 0 || qx < 0 || qz >= nz as i64 || qy >= ny as i64 || qx >= nx as i64 {
                 OUTSIDE_LABEL
             } else {
-                labels.data[[qz as usize, qy as usize, qx as usize]]
+                data[[qz as usize, qy as usize, qx as usize]]
             }
         };
         for (axis, d) in [[1i64, 0, 0], [0, 1, 0], [0, 0, 1]].into_iter().enumerate() {
@@ -133,7 +138,7 @@ pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
             }
         }
     }
-    let vv = labels.grid.voxel_volume();
+    let vv = grid.voxel_volume();
     acc.into_iter()
         .map(|(label, a)| {
             let n = a.n as f64;
@@ -156,7 +161,7 @@ pub fn measure_labels(labels: &LabelVolume) -> Vec<LabelMeasure> {
                 voxels: a.n,
                 volume_mm3: volume,
                 equivalent_radius_mm: equivalent_radius(volume),
-                centroid_mm: labels.grid.world_f(c),
+                centroid_mm: grid.world_f(c),
                 bbox: a.bbox,
                 inertia_semi_axes_mm: semi,
                 surface_area_mm2: a.area / 1.5,
@@ -198,9 +203,14 @@ pub struct SieveReport {
 }
 
 /// Turns particles with an equivalent radius below `min_radius_mm`, or a volume
-/// below `min_volume_mm3`, into matrix.
-pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64, min_volume_mm3: f64) -> SieveReport {
-    let measures = measure_labels(labels);
+/// below `min_volume_mm3`, into matrix. `measures` are those of `labels`; returns
+/// what was removed and the measures of the particles kept.
+pub fn sieve(
+    labels: &mut LabelVolume,
+    measures: &[LabelMeasure],
+    min_radius_mm: f64,
+    min_volume_mm3: f64,
+) -> (SieveReport, Vec<LabelMeasure>) {
     let removed: std::collections::HashSet<u32> = measures
         .iter()
         .filter(|m| m.equivalent_radius_mm < min_radius_mm || m.volume_mm3 < min_volume_mm3)
@@ -220,19 +230,28 @@ pub fn sieve(labels: &mut LabelVolume, min_radius_mm: f64, min_volume_mm3: f64) 
             }
         });
     }
-    SieveReport {
+    let report = SieveReport {
         cutoff_radius_mm: min_radius_mm,
         cutoff_volume_mm3: min_volume_mm3,
         particles_before: measures.len(),
         particles_kept: measures.len() - removed.len(),
         particles_removed: removed.len(),
         volume_removed_mm3: volume_removed,
-    }
+    };
+    let kept = measures
+        .iter()
+        .filter(|m| !removed.contains(&m.label))
+        .cloned()
+        .collect();
+    (report, kept)
 }
 
 /// Renumbers particles 2.. by decreasing volume, ties by first voxel in raster order.
-pub fn renumber_by_volume(labels: &mut LabelVolume) {
-    let mut measures = measure_labels(labels);
+/// `measures` are those of `labels`; they come back renumbered, in label order.
+pub fn renumber_by_volume(
+    labels: &mut LabelVolume,
+    mut measures: Vec<LabelMeasure>,
+) -> Vec<LabelMeasure> {
     measures.sort_by(|a, b| {
         b.voxels
             .cmp(&a.voxels)
@@ -248,6 +267,10 @@ pub fn renumber_by_volume(labels: &mut LabelVolume) {
         map[m.label as usize] = i as u32 + 2;
     }
     labels.data.mapv_inplace(|l| map[l as usize]);
+    for m in &mut measures {
+        m.label = map[m.label as usize];
+    }
+    measures
 }
 
 /// Gives matrix pockets enclosed by a single particle (holes from noise) to that
@@ -558,9 +581,11 @@ mod tests {
             _ => 1,
         });
         let mut labels = LabelVolume::new(Grid::new([4, 4, 12], [1.0; 3]), data);
-        let r = sieve(&mut labels.clone(), 0.0, 50.0);
+        let measures = measure_labels(&labels);
+        let (r, kept) = sieve(&mut labels.clone(), &measures, 0.0, 50.0);
         assert_eq!((r.particles_removed, r.volume_removed_mm3), (1, 32.0));
-        let r = sieve(&mut labels, equivalent_radius(81.0), 0.0);
+        assert_eq!(kept.iter().map(|m| m.label).collect::<Vec<_>>(), vec![3]);
+        let (r, _) = sieve(&mut labels, &measures, equivalent_radius(81.0), 0.0);
         assert_eq!((r.particles_before, r.particles_kept), (2, 0));
         assert!(labels.data.iter().all(|&l| l == MATRIX_LABEL));
     }

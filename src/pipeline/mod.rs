@@ -217,6 +217,8 @@ pub struct Labelling {
     pub report: LabellingReport,
     /// Particles as labelled, before sieving (for the sieve curve).
     pub measures_before_sieve: Vec<labelling::LabelMeasure>,
+    /// The particles of `labels`, in label order.
+    pub measures: Vec<labelling::LabelMeasure>,
     /// Denoised values inside the sample, where the aggregate threshold was chosen.
     pub sample_histogram: crate::imageops::Histogram,
 }
@@ -413,8 +415,13 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
     let measures_before_sieve = labelling::measure_labels(&labels);
     let sieve_radius = job.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
-    let sieve = labelling::sieve(&mut labels, sieve_radius, job.sieve_volume_mm3);
-    labelling::renumber_by_volume(&mut labels);
+    let (sieve, kept) = labelling::sieve(
+        &mut labels,
+        &measures_before_sieve,
+        sieve_radius,
+        job.sieve_volume_mm3,
+    );
+    let measures = labelling::renumber_by_volume(&mut labels, kept);
     Ok(Labelling {
         labels,
         report: LabellingReport {
@@ -430,6 +437,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             sieve,
         },
         measures_before_sieve,
+        measures,
         sample_histogram: hist,
     })
 }
@@ -459,7 +467,7 @@ pub fn mesh_labels(
         times: std::mem::take(&mut timer_laps),
         start: Instant::now(),
     };
-    let particles_in = labelling::measure_labels(&labelling.labels).len();
+    let particles_in = labelling.measures.len();
     let meshed_labels = labelling::downscale_labels(&labelling.labels, job.downscale.max(1));
     timer.lap("downscale");
     let complex = extract_voxel_faces(&meshed_labels);
