@@ -4,11 +4,12 @@ use std::time::Instant;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use tomomesh::error::{Error, Result};
-use tomomesh::imageops::Cylinder;
+use tomomesh::imageops::{fit_cylinder, Cylinder};
 use tomomesh::io::{read_volume, Endian, RawSpec, ReadOptions, Scan};
-use tomomesh::model::{AnyVolume, Volume};
+use tomomesh::model::{AnyVolume, LabelVolume, SampleBox, SampleShape, Volume};
 use tomomesh::phantom::{self, PhantomOptions};
 use tomomesh::pipeline::{self, MeshJob, MeshSummary, Polarity, SampleSpec, Separation, Threshold};
+use tomomesh::surface::{build_surface, Smoothing, SurfaceOptions};
 
 /// Tomography scan to conformal multi-region tetrahedral mesh.
 #[derive(Parser)]
@@ -76,6 +77,43 @@ enum Command {
         /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
         #[arg(long)]
         max_tet_volume: Option<f64>,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+    /// From a label volume (0 outside, 1 matrix, particles from 2, as `label` writes
+    /// it) to the smoothed surface complex: writes SURF.ply (label pair and tag per
+    /// face), SURF.json (the report) and, with --stl-dir, one closed STL per particle.
+    Surface {
+        /// The label volume: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+        labels: PathBuf,
+        /// Output surface, e.g. surface.ply.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// TOML file with the job's parameters; its [surface] table is used.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Voxel edge in mm; overrides the file's metadata.
+        #[arg(long)]
+        voxel_size: Option<f64>,
+        /// Smoothing filter [default: taubin].
+        #[arg(long, value_enum)]
+        smooth: Option<SmoothArg>,
+        /// Smoothing iterations [default: 10].
+        #[arg(long)]
+        iterations: Option<usize>,
+        /// Smoothing step lambda in (0, 1] [default: 0.5].
+        #[arg(long)]
+        strength: Option<f64>,
+        /// The analytic sample surface the outer faces are projected onto: a
+        /// cylinder fitted to the labelled sample, its bounding box, or none.
+        #[arg(long, value_enum, default_value = "cylinder")]
+        sample: SampleArg,
+        /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
+        #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',')]
+        cylinder: Option<Vec<f64>>,
+        /// Also write every particle as DIR/particle_<label>.stl.
+        #[arg(long)]
+        stl_dir: Option<PathBuf>,
         #[command(flatten)]
         raw: RawArgs,
     },
@@ -201,30 +239,36 @@ impl ImagingArgs {
             };
         }
         if let Some(c) = &self.cylinder {
-            let [x, y, radius, z_min, z_max] = c[..] else {
-                return Err(Error::parameter(
-                    format!("--cylinder takes five numbers, got {}", c.len()),
-                    "pass --cylinder X,Y,RADIUS,ZMIN,ZMAX in mm",
-                ));
-            };
-            if !(radius > 0.0 && z_max > z_min) {
-                return Err(Error::parameter(
-                    format!("--cylinder radius {radius} mm and z {z_min}..{z_max} mm do not make a cylinder"),
-                    "give a positive radius and ZMIN < ZMAX",
-                ));
-            }
-            job.sample = SampleSpec::Cylinder(Cylinder {
-                centre: [x, y],
-                radius,
-                z_min,
-                z_max,
-            });
+            job.sample = SampleSpec::Cylinder(parse_cylinder(c)?);
         }
         if let Some(m) = self.sample_margin {
             job.sample_margin_mm = m;
         }
         Ok(job)
     }
+}
+
+fn parse_cylinder(c: &[f64]) -> Result<Cylinder> {
+    let [x, y, radius, z_min, z_max] = c[..] else {
+        return Err(Error::parameter(
+            format!("--cylinder takes five numbers, got {}", c.len()),
+            "pass --cylinder X,Y,RADIUS,ZMIN,ZMAX in mm",
+        ));
+    };
+    if !(radius > 0.0 && z_max > z_min) {
+        return Err(Error::parameter(
+            format!(
+                "--cylinder radius {radius} mm and z {z_min}..{z_max} mm do not make a cylinder"
+            ),
+            "give a positive radius and ZMIN < ZMAX",
+        ));
+    }
+    Ok(Cylinder {
+        centre: [x, y],
+        radius,
+        z_min,
+        z_max,
+    })
 }
 
 fn read_config(path: &Path) -> Result<MeshJob> {
@@ -242,6 +286,21 @@ fn read_config(path: &Path) -> Result<MeshJob> {
             "run `tomomesh config` for every key with its default",
         )
     })
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SmoothArg {
+    Taubin,
+    Hc,
+    Laplace,
+    None,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum SampleArg {
+    Cylinder,
+    Box,
+    None,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -400,6 +459,65 @@ fn dispatch(command: Command) -> Result<()> {
             let scan = read_volume(&scan, &raw.read_options()?)?;
             mesh(&scan, imaging.voxel_size, &job, &output)
         }
+        Command::Surface {
+            labels,
+            output,
+            config,
+            voxel_size,
+            smooth,
+            iterations,
+            strength,
+            sample,
+            cylinder,
+            stl_dir,
+            raw,
+        } => {
+            let mut options = match &config {
+                Some(path) => read_config(path)?.surface,
+                None => SurfaceOptions::default(),
+            };
+            if let Some(s) = smooth {
+                options.smoothing = match s {
+                    SmoothArg::Taubin => Smoothing::Taubin,
+                    SmoothArg::Hc => Smoothing::Hc,
+                    SmoothArg::Laplace => Smoothing::Laplace,
+                    SmoothArg::None => Smoothing::None,
+                };
+            }
+            if let Some(n) = iterations {
+                options.iterations = n;
+            }
+            if let Some(v) = strength {
+                options.strength = v;
+            }
+            let cylinder = cylinder.as_deref().map(parse_cylinder).transpose()?;
+            if cylinder.is_some() && sample != SampleArg::Cylinder {
+                return Err(Error::parameter(
+                    "--cylinder goes with --sample cylinder",
+                    "drop --sample, or --cylinder",
+                ));
+            }
+            let scan = read_volume(&labels, &raw.read_options()?)?;
+            let grid = scan.grid(voxel_size)?;
+            let labels = label_volume(&scan, grid)?;
+            let shape = match (sample, cylinder) {
+                (_, Some(c)) => Some(SampleShape::Cylinder(c)),
+                (SampleArg::Cylinder, None) => Some(SampleShape::Cylinder(
+                    fit_cylinder(&labels.data.mapv(|l| l != 0), &grid).ok_or_else(|| {
+                        Error::input(
+                            &scan.path,
+                            "no voxel is in the sample (every label is 0)",
+                            "label the scan first with `tomomesh label`",
+                        )
+                    })?,
+                )),
+                (SampleArg::Box, None) => {
+                    Some(SampleShape::Box(labelled_box(&labels, &scan.path)?))
+                }
+                (SampleArg::None, None) => None,
+            };
+            surface(&labels, shape, &options, &output, stl_dir.as_deref())
+        }
         Command::Label {
             scan,
             output,
@@ -411,6 +529,127 @@ fn dispatch(command: Command) -> Result<()> {
             label(&scan, imaging.voxel_size, &job, &output)
         }
     }
+}
+
+/// The labels of a label volume file (any integer-valued sample type).
+fn label_volume(scan: &Scan, grid: tomomesh::model::Grid) -> Result<LabelVolume> {
+    let data = match &scan.data {
+        AnyVolume::U8(a) => a.mapv(u32::from),
+        AnyVolume::U16(a) => a.mapv(u32::from),
+        AnyVolume::F32(a) => {
+            if let Some(v) = a
+                .iter()
+                .find(|v| !(v.fract() == 0.0 && **v >= 0.0 && **v < 16_777_216.0))
+            {
+                return Err(Error::input(
+                    &scan.path,
+                    format!("{v} is not a label: labels are whole numbers from 0"),
+                    "give the label volume written by `tomomesh label`, not the grey scan",
+                ));
+            }
+            a.mapv(|v| v as u32)
+        }
+    };
+    if !data.iter().any(|&l| l == tomomesh::model::MATRIX_LABEL) {
+        return Err(Error::input(
+            &scan.path,
+            "no voxel has label 1 (the matrix)",
+            "labels must be 0 outside, 1 matrix, 2.. particles, as `tomomesh label` writes them",
+        ));
+    }
+    Ok(LabelVolume::new(grid, data))
+}
+
+/// The box spanned by the voxels of the labelled sample (labels other than 0).
+fn labelled_box(labels: &LabelVolume, path: &Path) -> Result<SampleBox> {
+    let mut lo = [usize::MAX; 3];
+    let mut hi = [0usize; 3];
+    for ((z, y, x), &l) in labels.data.indexed_iter() {
+        if l != 0 {
+            for (k, i) in [z, y, x].into_iter().enumerate() {
+                lo[k] = lo[k].min(i);
+                hi[k] = hi[k].max(i);
+            }
+        }
+    }
+    if lo[0] == usize::MAX {
+        return Err(Error::input(
+            path,
+            "no voxel is in the sample (every label is 0)",
+            "label the scan first with `tomomesh label`",
+        ));
+    }
+    let g = labels.grid;
+    let min = g.world_f(lo.map(|i| i as f64 - 0.5));
+    let max = g.world_f(hi.map(|i| i as f64 + 0.5));
+    Ok(SampleBox { min, max })
+}
+
+fn surface(
+    labels: &LabelVolume,
+    shape: Option<SampleShape>,
+    options: &SurfaceOptions,
+    output: &Path,
+    stl_dir: Option<&Path>,
+) -> Result<()> {
+    let start = Instant::now();
+    let (complex, report) = build_surface(
+        labels,
+        shape,
+        options,
+        &tomomesh::repair::cgal::offending_triangles,
+    )?;
+    let check = tomomesh::repair::check_complex(&complex)?;
+    let seconds = start.elapsed().as_secs_f64();
+    tomomesh::export::write_ply(output, &complex)?;
+    let stls = match stl_dir {
+        Some(dir) => tomomesh::export::write_particle_stls(dir, &complex)?,
+        None => Vec::new(),
+    };
+    let json_path = output.with_extension("json");
+    let json = serde_json::to_vec_pretty(&serde_json::json!({
+        "grid": labels.grid,
+        "sample": shape,
+        "surface": report,
+        "check": check,
+        "seconds": seconds,
+    }))
+    .expect("report serialises");
+    tomomesh::io::write_atomic(&json_path, |w| std::io::Write::write_all(w, &json))?;
+    let s = &report.smoothing;
+    let mut out = String::new();
+    outln!(
+        out,
+        "surface: {} vertices, {} triangles, {} junction curves; {:?} x{}, largest move {:.2} voxel, particle volumes within {:.3} %, {} vertices backed off",
+        report.vertices,
+        report.triangles,
+        report.junction_curves,
+        options.smoothing,
+        options.iterations,
+        s.max_displacement_vox,
+        100.0 * s.max_particle_volume_error,
+        s.backed_off_vertices
+    );
+    outln!(
+        out,
+        "check: open regions {}, {} degenerate, {} duplicated, {} intersecting pairs ({:.1} s)",
+        check.open_regions.len(),
+        check.degenerate_triangles,
+        check.duplicated_triangles,
+        check.self_intersections,
+        seconds
+    );
+    outln!(out, "wrote {}, {}", output.display(), json_path.display());
+    if let Some(dir) = stl_dir {
+        outln!(
+            out,
+            "wrote {} particle STL files to {}",
+            stls.len(),
+            dir.display()
+        );
+    }
+    print_out(&out);
+    Ok(())
 }
 
 fn parse_threshold(text: &str) -> Result<Threshold> {

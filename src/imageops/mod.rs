@@ -4,6 +4,7 @@ mod filter;
 mod sample;
 mod threshold;
 
+pub use crate::model::Cylinder;
 pub use filter::{gaussian_blur, median_filter};
-pub use sample::{fit_cylinder, Cylinder};
+pub use sample::fit_cylinder;
 pub use threshold::{class_stats, histogram, multi_otsu3, otsu, percentile, Histogram};

@@ -1,30 +1,5 @@
+use crate::model::{Cylinder, Grid};
 use ndarray::{Array2, Array3, Axis};
-use serde::Serialize;
-
-use crate::model::Grid;
-
-/// A cylindrical sample, axis along z, in world coordinates (mm).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Cylinder {
-    pub centre: [f64; 2],
-    pub radius: f64,
-    pub z_min: f64,
-    pub z_max: f64,
-}
-
-impl Cylinder {
-    /// Whether the world point `(x, y, z)` lies inside.
-    pub fn contains(&self, p: [f64; 3]) -> bool {
-        let dx = p[0] - self.centre[0];
-        let dy = p[1] - self.centre[1];
-        dx * dx + dy * dy <= self.radius * self.radius && p[2] >= self.z_min && p[2] <= self.z_max
-    }
-
-    pub fn volume(&self) -> f64 {
-        std::f64::consts::PI * self.radius * self.radius * (self.z_max - self.z_min)
-    }
-}
 
 /// Fits a z-axis cylinder to a mask of sample voxels (anything denser than air).
 ///

@@ -18,4 +18,7 @@ pub struct SurfaceComplex {
     pub triangles: Vec<SurfaceTriangle>,
     /// For every region label, one point strictly inside it (world coordinates).
     pub region_seeds: Vec<(u32, [f64; 3])>,
+    /// Junction curves (where three or more regions, or two boundary parts, meet)
+    /// as polylines of vertex ids; a closed curve repeats its first vertex.
+    pub junctions: Vec<Vec<u32>>,
 }

@@ -12,9 +12,9 @@ use crate::imageops::{
 };
 use crate::labelling::{self, SieveReport};
 use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
-use crate::model::{Grid, LabelVolume, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{Grid, LabelVolume, SampleShape, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
 use crate::repair::{check_complex, ComplexCheck};
-use crate::surface::extract_voxel_faces;
+use crate::surface::{build_surface, SurfaceOptions, SurfaceReport};
 
 /// Which phase the aggregates are, relative to the mortar.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -123,6 +123,8 @@ pub struct MeshJob {
     pub sample_margin_mm: f64,
     /// Integer downscaling of the labels before surface extraction (default 1).
     pub downscale: usize,
+    /// Surface extraction and smoothing.
+    pub surface: SurfaceOptions,
     pub mesh: MeshOptions,
 }
 
@@ -141,6 +143,7 @@ impl Default for MeshJob {
             sample: SampleSpec::Fit,
             sample_margin_mm: 0.0,
             downscale: 1,
+            surface: SurfaceOptions::default(),
             mesh: MeshOptions::default(),
         }
     }
@@ -173,6 +176,9 @@ pub struct MeshSummary {
     /// Particles present as a region of their own in the mesh.
     pub particles_meshed: usize,
     pub downscale: usize,
+    /// What extraction and smoothing did.
+    pub surface_stage: SurfaceReport,
+    /// The final checks of the complex that went to TetGen.
     pub surface: ComplexCheck,
     pub nodes: usize,
     pub tets: usize,
@@ -470,8 +476,13 @@ pub fn mesh_labels(
     let particles_in = labelling.measures.len();
     let meshed_labels = labelling::downscale_labels(&labelling.labels, job.downscale.max(1));
     timer.lap("downscale");
-    let complex = extract_voxel_faces(&meshed_labels);
-    timer.lap("surface extraction");
+    let (complex, surface_stage) = build_surface(
+        &meshed_labels,
+        Some(SampleShape::Cylinder(labelling.report.cylinder)),
+        &job.surface,
+        &crate::repair::cgal::offending_triangles,
+    )?;
+    timer.lap("surface (extraction, smoothing, CGAL checks)");
     let surface = check_complex(&complex)?;
     if !surface.is_valid() {
         return Err(Error::stage(
@@ -500,6 +511,7 @@ pub fn mesh_labels(
         &meshed_labels,
         &mesh,
         quality,
+        surface_stage,
         surface,
         particles_in,
         job,
@@ -528,6 +540,7 @@ fn summarize(
     meshed_labels: &LabelVolume,
     mesh: &TetMesh,
     quality: MeshQuality,
+    surface_stage: SurfaceReport,
     surface: ComplexCheck,
     particles_in: usize,
     job: &MeshJob,
@@ -572,6 +585,7 @@ fn summarize(
         particles_in,
         particles_meshed,
         downscale: job.downscale.max(1),
+        surface_stage,
         surface,
         nodes: mesh.points.len(),
         tets: mesh.tets.len(),

@@ -1,134 +1,211 @@
 //! Multi-label surface extraction: from a label volume to one conforming complex.
 //!
-//! This first extractor emits the voxel faces between different labels ("cuberille"):
-//! every interface exists exactly once and is shared by its two regions, surfaces
-//! meet only along shared grid edges and vertices, so the complex is closed and free
-//! of intersections by construction, and each region's enclosed volume equals its
-//! voxel volume exactly. Non-manifold edges (diagonal voxel contacts) are allowed in a
-//! TetGen PLC. Smoothing and remeshing will build on this complex.
+//! The complex is a multi-label surface net. Its topology is the voxel faces between
+//! different labels (see [`extract`]): every interface exists exactly once, shared by
+//! the two regions it separates, and where three or more regions meet the junction
+//! is an explicit polyline of shared edges. Its geometry is then smoothed ([`smooth`])
+//! with every vertex kept within half a voxel of its voxel corner, junctions smoothed
+//! as curves, outer faces projected exactly onto the analytic sample surface, and
+//! each particle's volume restored to its voxel volume. Surface nets rather than
+//! marching cubes because the dual topology is the same for any number of labels
+//! and is valid before any geometry is chosen: the smoother can only move vertices,
+//! and any move that flips or intersects a triangle is undone locally.
 
-use std::collections::HashMap;
+mod extract;
+mod net;
+mod seeds;
+mod smooth;
 
-use crate::labelling::{components_by, Connectivity};
-use crate::model::{
-    FaceTag, LabelVolume, SurfaceComplex, SurfaceTriangle, MATRIX_LABEL, OUTSIDE_LABEL,
-};
+use serde::Serialize;
 
-/// The tag of a face between `inside` and `outside` (outside < inside, or 0) whose
-/// outward normal points along `axis` (0 z, 1 y, 2 x) with sign `positive`.
-fn face_tag(inside: u32, outside: u32, axis: usize, positive: bool) -> FaceTag {
-    match (inside, outside) {
-        (MATRIX_LABEL, OUTSIDE_LABEL) => match (axis, positive) {
-            (0, true) => FaceTag::Top,
-            (0, false) => FaceTag::Bottom,
-            _ => FaceTag::Lateral,
-        },
-        (l, OUTSIDE_LABEL) => FaceTag::Cut(l),
-        (l, MATRIX_LABEL) => FaceTag::Interface(l),
-        (b, a) => FaceTag::Contact(a, b),
-    }
+use crate::error::{Error, Result};
+use crate::model::{LabelVolume, SampleShape, SurfaceComplex, SurfaceTriangle};
+use net::{Net, VertexKind};
+pub use smooth::{IntersectionCheck, Smoothing, SmoothingReport, SurfaceOptions};
+
+/// What the surface stage built.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SurfaceReport {
+    pub vertices: usize,
+    pub triangles: usize,
+    pub junction_curves: usize,
+    /// Vertices on junction curves, and fixed ones (curve ends and branch points).
+    pub curve_vertices: usize,
+    pub corner_vertices: usize,
+    /// Largest move of a voxel corner onto the analytic sample surface, in voxels.
+    pub max_projection_vox: f64,
+    pub smoothing: SmoothingReport,
 }
 
-/// Extracts the voxel-face surface complex of `labels`, with one seed point per
-/// 6-connected component of every label (TetGen floods regions from seeds).
-pub fn extract_voxel_faces(labels: &LabelVolume) -> SurfaceComplex {
-    let (nz, ny, nx) = labels.data.dim();
+/// Rounds of volume correction followed by a back-off.
+const VOLUME_BACKOFF_PASSES: usize = 4;
+
+/// A projection farther than this means the sample shape does not fit the labels.
+const MAX_PROJECTION_VOX: f64 = 2.0;
+
+/// Builds the smoothed, checked surface complex of `labels`. Outer faces are
+/// projected onto `shape` when given. `check` finds intersecting triangles (the
+/// CGAL check, from the caller); steps that create any are backed off.
+pub fn build_surface(
+    labels: &LabelVolume,
+    shape: Option<SampleShape>,
+    options: &SurfaceOptions,
+    check: IntersectionCheck,
+) -> Result<(SurfaceComplex, SurfaceReport)> {
+    validate(options)?;
     let grid = labels.grid;
-    let at = |z: i64, y: i64, x: i64| -> u32 {
-        if z < 0 || y < 0 || x < 0 || z >= nz as i64 || y >= ny as i64 || x >= nx as i64 {
-            OUTSIDE_LABEL
-        } else {
-            labels.data[[z as usize, y as usize, x as usize]]
+    let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
+    let net = Net::new(
+        extract::voxel_faces(labels),
+        &grid,
+        shape,
+        options.constraint_vox,
+    );
+    let max_projection = (0..net.len())
+        .map(|v| distance(net.anchors[v], net.voxel_positions[v]))
+        .fold(0.0, f64::max)
+        / voxel;
+    if max_projection > MAX_PROJECTION_VOX {
+        return Err(Error::stage(
+            "surface",
+            format!(
+                "the sample surface is {max_projection:.1} voxels away from the labelled sample's outer faces"
+            ),
+            "give the cylinder or box the labels were made with (the one in the labelling report)",
+        ));
+    }
+    let max_label = labels.data.iter().copied().max().unwrap_or(0) as usize;
+    let mut voxel_volume = vec![0.0f64; max_label + 1];
+    for &l in labels.data.iter() {
+        voxel_volume[l as usize] += grid.voxel_volume();
+    }
+    let centre = grid.world_f(grid.shape.map(|n| (n as f64 - 1.0) / 2.0));
+    let correct = options.preserve_volume && options.smoothing != Smoothing::None;
+    let mut pos = smooth::smooth_positions(
+        &net,
+        options,
+        correct.then_some((&voxel_volume[..], centre)),
+    );
+    // Volume correction and back-off alternate: vertices backed off are frozen, and
+    // the other vertices of their particle make up the volume. The last step is
+    // always a checked back-off.
+    let mut frozen = vec![false; net.len()];
+    let (mut backed_off, mut rounds) = (0, 0);
+    let mut triangles = Vec::new();
+    for _ in 0..VOLUME_BACKOFF_PASSES {
+        if correct {
+            smooth::correct_volumes(
+                &net,
+                &mut pos,
+                &voxel_volume,
+                centre,
+                &frozen,
+                smooth::VOLUME_PASSES,
+            );
         }
-    };
-    let mut complex = SurfaceComplex::default();
-    let mut corner_index: HashMap<[u32; 3], u32> = HashMap::new();
-    let mut corner = |c: [u32; 3], complex: &mut SurfaceComplex| -> u32 {
-        *corner_index.entry(c).or_insert_with(|| {
-            complex.vertices.push(grid.world_f([
-                c[0] as f64 - 0.5,
-                c[1] as f64 - 0.5,
-                c[2] as f64 - 0.5,
-            ]));
-            complex.vertices.len() as u32 - 1
-        })
-    };
-    // Faces between voxel v and its neighbour at +1 along each axis, including the
-    // outside padding at index -1.
-    for z in -1..nz as i64 {
-        for y in -1..ny as i64 {
-            for x in -1..nx as i64 {
-                let a = at(z, y, x);
-                for axis in 0..3 {
-                    let d = [(axis == 0) as i64, (axis == 1) as i64, (axis == 2) as i64];
-                    let b = at(z + d[0], y + d[1], x + d[2]);
-                    if a == b {
-                        continue;
-                    }
-                    // Voxel v spans grid corners v..v+1 (corner k sits at index k - 0.5),
-                    // so this face starts at corner v + d and spans the other two axes.
-                    let c0 = [(z + d[0]) as u32, (y + d[1]) as u32, (x + d[2]) as u32];
-                    // Index directions (u, w) whose world cross product is +axis.
-                    let (u, w) = match axis {
-                        0 => ([0, 0, 1], [0, 1, 0]),
-                        1 => ([1, 0, 0], [0, 0, 1]),
-                        _ => ([0, 1, 0], [1, 0, 0]),
-                    };
-                    let add = |c: [u32; 3], e: [u32; 3]| [c[0] + e[0], c[1] + e[1], c[2] + e[2]];
-                    let quad = [c0, add(c0, u), add(add(c0, u), w), add(c0, w)];
-                    // In this order the quad's normal points along +axis.
-                    let (inside, outside) = if b == OUTSIDE_LABEL || (a != OUTSIDE_LABEL && a > b) {
-                        (a, b)
-                    } else {
-                        (b, a)
-                    };
-                    let normal_positive = inside == a;
-                    let tag = face_tag(inside, outside, axis, normal_positive);
-                    let ids = quad.map(|c| corner(c, &mut complex));
-                    let tris = if normal_positive {
-                        [[ids[0], ids[1], ids[2]], [ids[0], ids[2], ids[3]]]
-                    } else {
-                        [[ids[0], ids[2], ids[1]], [ids[0], ids[3], ids[2]]]
-                    };
-                    for vertices in tris {
-                        complex.triangles.push(SurfaceTriangle {
-                            vertices,
-                            inside,
-                            outside,
-                            tag,
-                        });
-                    }
-                }
-            }
+        let (t, touched, r) = smooth::back_off(&net, &mut pos, check)?;
+        triangles = t;
+        rounds += r;
+        for &v in &touched {
+            backed_off += usize::from(!frozen[v as usize]);
+            frozen[v as usize] = true;
+        }
+        if touched.is_empty() || !correct {
+            break;
         }
     }
-    complex.region_seeds = region_seeds(labels);
-    complex
+    let volumes = smooth::region_volumes(&net, &pos, &triangles, max_label, centre);
+    let relative =
+        |l: usize| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l].max(f64::MIN_POSITIVE);
+    let max_particle_volume_error = (2..=max_label)
+        .filter(|&l| voxel_volume[l] > 0.0)
+        .map(relative)
+        .fold(0.0, f64::max);
+    let matrix_volume_error = if max_label >= 1 { relative(1) } else { 0.0 };
+    let max_displacement_vox = (0..net.len())
+        .map(|v| distance(pos[v], net.voxel_positions[v]))
+        .fold(0.0, f64::max)
+        / voxel;
+    let junctions = net.junction_curves();
+    let mut complex = SurfaceComplex {
+        triangles: triangles
+            .iter()
+            .enumerate()
+            .map(|(t, &vertices)| {
+                let quad = &net.quads[t / 2];
+                SurfaceTriangle {
+                    vertices,
+                    inside: quad.inside,
+                    outside: quad.outside,
+                    tag: quad.tag,
+                }
+            })
+            .collect(),
+        vertices: pos,
+        region_seeds: Vec::new(),
+        junctions,
+    };
+    complex.region_seeds = seeds::region_seeds(labels, &complex)?;
+    let count = |kind| net.kinds.iter().filter(|&&k| k == kind).count();
+    let report = SurfaceReport {
+        vertices: complex.vertices.len(),
+        triangles: complex.triangles.len(),
+        junction_curves: complex.junctions.len(),
+        curve_vertices: count(VertexKind::Curve),
+        corner_vertices: count(VertexKind::Corner),
+        max_projection_vox: max_projection,
+        smoothing: SmoothingReport {
+            smoothing: Some(options.smoothing),
+            iterations: options.iterations,
+            max_displacement_vox,
+            max_particle_volume_error,
+            matrix_volume_error,
+            backed_off_vertices: backed_off,
+            backoff_rounds: rounds,
+        },
+    };
+    Ok((complex, report))
 }
 
-/// One voxel centre per 6-connected component of every label except the outside.
-fn region_seeds(labels: &LabelVolume) -> Vec<(u32, [f64; 3])> {
-    let comps = components_by(
-        &labels.data,
-        Connectivity::Six,
-        |l| l != OUTSIDE_LABEL,
-        |a, b| a == b,
-    );
-    let mut seen = vec![false; comps.count as usize + 1];
-    let mut seeds = Vec::new();
-    for ((z, y, x), &c) in comps.ids.indexed_iter() {
-        if c != 0 && !seen[c as usize] {
-            seen[c as usize] = true;
-            seeds.push((labels.data[[z, y, x]], labels.grid.world([z, y, x])));
-        }
+/// The unsmoothed voxel-face complex (staircase surfaces, exact voxel volumes).
+pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
+    let options = SurfaceOptions {
+        smoothing: Smoothing::None,
+        preserve_volume: false,
+        ..SurfaceOptions::default()
+    };
+    let no_check = |_: &[[f64; 3]], _: &[[u32; 3]]| Ok(Vec::new());
+    build_surface(labels, None, &options, &no_check).map(|(c, _)| c)
+}
+
+fn validate(options: &SurfaceOptions) -> Result<()> {
+    if !(options.strength > 0.0 && options.strength <= 1.0) {
+        return Err(Error::parameter(
+            format!("smoothing strength {} is outside (0, 1]", options.strength),
+            "use a strength between 0.1 and 1 (default 0.5)",
+        ));
     }
-    seeds
+    if !(options.constraint_vox >= 0.0 && options.constraint_vox <= 1.0) {
+        return Err(Error::parameter(
+            format!(
+                "the smoothing constraint {} voxels is outside [0, 1]",
+                options.constraint_vox
+            ),
+            "use 0.5 (the surface-nets cell) or less",
+        ));
+    }
+    Ok(())
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::mesh_math::{cross, dot};
+    use crate::model::FaceTag;
     use crate::model::Grid;
     use ndarray::Array3;
 
@@ -165,7 +242,7 @@ mod tests {
             origin: [1.0, -2.0, 3.0],
         };
         let labels = LabelVolume::new(grid, data.clone());
-        let c = extract_voxel_faces(&labels);
+        let c = extract_voxel_faces(&labels).unwrap();
         for label in 1..=5u32 {
             let voxels = data.iter().filter(|&&l| l == label).count() as f64;
             let v = enclosed_volume(&c, label);

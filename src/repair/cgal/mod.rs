@@ -40,3 +40,14 @@ pub fn check_triangle_soup(
         degenerate: out.degenerate,
     })
 }
+
+/// Every triangle that is degenerate or intersects another one: what the surface
+/// stage must back off.
+pub fn offending_triangles(points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u32>> {
+    let report = check_triangle_soup(points, triangles, usize::MAX)?;
+    let mut offending = report.degenerate;
+    offending.extend(report.pairs.iter().flat_map(|&(a, b)| [a, b]));
+    offending.sort_unstable();
+    offending.dedup();
+    Ok(offending)
+}

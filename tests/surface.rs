@@ -1,0 +1,321 @@
+//! The surface stage on labelled phantoms of both contrasts: one closed, intersection-
+//! free complex with every particle, volumes kept, the sample surface exact.
+
+mod common;
+
+use std::collections::HashMap;
+use std::sync::OnceLock;
+
+use tomomesh::model::mesh_math::{cross, dot, sub};
+use tomomesh::model::{
+    Cylinder, FaceTag, LabelVolume, SampleShape, SurfaceComplex, MATRIX_LABEL, OUTSIDE_LABEL,
+};
+use tomomesh::pipeline::{label_scan, Labelling};
+use tomomesh::repair::{cgal::offending_triangles, check_complex};
+use tomomesh::surface::{build_surface, Smoothing, SurfaceOptions, SurfaceReport};
+
+/// Labels of a 96^3 phantom (neutron seed 5, x-ray seed 6) with its fitted cylinder.
+fn labelled(xray: bool) -> &'static Labelling {
+    static NEUTRON: OnceLock<Labelling> = OnceLock::new();
+    static XRAY: OnceLock<Labelling> = OnceLock::new();
+    let cell = if xray { &XRAY } else { &NEUTRON };
+    cell.get_or_init(|| {
+        let p = common::phantom(96, if xray { 6 } else { 5 }, xray);
+        label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling")
+    })
+}
+
+fn surface(l: &Labelling, options: &SurfaceOptions) -> (SurfaceComplex, SurfaceReport) {
+    build_surface(
+        &l.labels,
+        Some(SampleShape::Cylinder(l.report.cylinder)),
+        options,
+        &offending_triangles,
+    )
+    .expect("surface")
+}
+
+fn voxel_volumes(labels: &LabelVolume) -> Vec<f64> {
+    let max = labels.data.iter().copied().max().unwrap() as usize;
+    let mut v = vec![0.0; max + 1];
+    for &l in labels.data.iter() {
+        v[l as usize] += labels.grid.voxel_volume();
+    }
+    v
+}
+
+/// Volume enclosed by each label's faces (outward normals), index = label.
+fn enclosed_volumes(c: &SurfaceComplex, max_label: usize) -> Vec<f64> {
+    let mut v = vec![0.0; max_label + 1];
+    for t in &c.triangles {
+        let [a, b, d] = t.vertices.map(|i| c.vertices[i as usize]);
+        let tet = dot(a, cross(b, d)) / 6.0;
+        v[t.inside as usize] += tet;
+        v[t.outside as usize] -= tet;
+    }
+    v
+}
+
+/// Every property the issue asks of a smoothed complex.
+fn assert_valid_complex(
+    l: &Labelling,
+    c: &SurfaceComplex,
+    report: &SurfaceReport,
+    volume_tolerance: f64,
+) {
+    let check = check_complex(c).unwrap();
+    assert!(check.is_valid(), "{check:?}");
+    // Every particle that went in is a closed region with a seed.
+    let particles = l.measures.len();
+    assert!(particles > 20, "{particles} particles");
+    let max_label = particles + 1;
+    let mut present = vec![false; max_label + 1];
+    for t in &c.triangles {
+        present[t.inside as usize] = true;
+    }
+    for label in MATRIX_LABEL..=max_label as u32 {
+        assert!(present[label as usize], "region {label} lost");
+        assert!(
+            c.region_seeds.iter().any(|(s, _)| *s == label),
+            "region {label} has no seed"
+        );
+    }
+    // Volumes within the tolerance (1 % for Taubin and HC) of the voxel volumes, for
+    // every particle and the matrix.
+    let target = voxel_volumes(&l.labels);
+    let got = enclosed_volumes(c, max_label);
+    for label in MATRIX_LABEL as usize..=max_label {
+        let e = (got[label] - target[label]).abs() / target[label];
+        assert!(
+            e < volume_tolerance,
+            "region {label}: {} vs {} mm^3",
+            got[label],
+            target[label]
+        );
+    }
+    // Within a voxel of the voxel boundary.
+    assert!(
+        report.smoothing.max_displacement_vox <= 1.0,
+        "{}",
+        report.smoothing.max_displacement_vox
+    );
+    // Outer vertices on the analytic cylinder: radius exact to 1e-6 relative on the
+    // lateral faces, top and bottom planar.
+    let cyl = l.report.cylinder;
+    let radius =
+        |p: [f64; 3]| ((p[0] - cyl.centre[0]).powi(2) + (p[1] - cyl.centre[1]).powi(2)).sqrt();
+    let mut cut_on_lateral = 0;
+    let mut cut_on_caps = 0;
+    for t in c.triangles.iter().filter(|t| t.outside == OUTSIDE_LABEL) {
+        let p = t.vertices.map(|v| c.vertices[v as usize]);
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        let vertical = n[2].abs() > 0.9 * dot(n, n).sqrt();
+        for q in p {
+            if vertical {
+                assert!(
+                    q[2] == cyl.z_max || q[2] == cyl.z_min,
+                    "cap vertex at z {} not on {}/{}",
+                    q[2],
+                    cyl.z_min,
+                    cyl.z_max
+                );
+            } else {
+                let on_cap = q[2] == cyl.z_max || q[2] == cyl.z_min;
+                assert!(
+                    on_cap || (radius(q) - cyl.radius).abs() <= 1e-6 * cyl.radius,
+                    "lateral vertex at radius {} vs {}",
+                    radius(q),
+                    cyl.radius
+                );
+            }
+        }
+        if let FaceTag::Cut(_) = t.tag {
+            if vertical {
+                cut_on_caps += 1;
+            } else {
+                cut_on_lateral += 1;
+            }
+        }
+    }
+    assert!(
+        cut_on_lateral > 0 && cut_on_caps > 0,
+        "particles cut by the lateral surface and the caps"
+    );
+    // Junction curves run along edges where the patches change.
+    let mut edge_tags: HashMap<(u32, u32), Vec<(FaceTag, bool)>> = HashMap::new();
+    for t in &c.triangles {
+        let n = cross(
+            sub(
+                c.vertices[t.vertices[1] as usize],
+                c.vertices[t.vertices[0] as usize],
+            ),
+            sub(
+                c.vertices[t.vertices[2] as usize],
+                c.vertices[t.vertices[0] as usize],
+            ),
+        );
+        for k in 0..3 {
+            let (a, b) = (t.vertices[k], t.vertices[(k + 1) % 3]);
+            edge_tags
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push((t.tag, n[2].abs() > 0.9 * dot(n, n).sqrt()));
+        }
+    }
+    assert!(!c.junctions.is_empty());
+    for curve in &c.junctions {
+        for w in curve.windows(2) {
+            let tags = &edge_tags[&(w[0].min(w[1]), w[0].max(w[1]))];
+            assert!(
+                tags.len() != 2 || tags[0].0 != tags[1].0 || tags[0].1 != tags[1].1,
+                "junction edge {w:?} inside one patch: {tags:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn taubin_complex_is_closed_exact_and_keeps_volumes_neutron() {
+    let l = labelled(false);
+    let (c, report) = surface(l, &SurfaceOptions::default());
+    assert_valid_complex(l, &c, &report, 0.01);
+    assert!(report.smoothing.max_displacement_vox > 0.3, "it smoothed");
+}
+
+#[test]
+fn taubin_complex_is_closed_exact_and_keeps_volumes_xray() {
+    let l = labelled(true);
+    let (c, report) = surface(l, &SurfaceOptions::default());
+    assert_valid_complex(l, &c, &report, 0.01);
+}
+
+#[test]
+fn hc_and_laplace_complexes_are_valid_too() {
+    let l = labelled(false);
+    // Laplace shrinks; the correction cannot always make it up where a particle's
+    // surface is mostly contacts and junctions (3.4 % worst here).
+    for (smoothing, tolerance) in [(Smoothing::Hc, 0.01), (Smoothing::Laplace, 0.05)] {
+        let options = SurfaceOptions {
+            smoothing,
+            ..SurfaceOptions::default()
+        };
+        let (c, report) = surface(l, &options);
+        assert_valid_complex(l, &c, &report, tolerance);
+    }
+}
+
+#[test]
+fn unsmoothed_faces_carry_the_labels_on_either_side() {
+    let l = labelled(true);
+    let options = SurfaceOptions {
+        smoothing: Smoothing::None,
+        ..SurfaceOptions::default()
+    };
+    // Without a sample shape the faces stay on the voxel boundary: half a voxel
+    // along the normal on either side is a voxel centre.
+    let (c, _) = build_surface(&l.labels, None, &options, &offending_triangles).unwrap();
+    let grid = l.labels.grid;
+    let label_at = |p: [f64; 3]| -> u32 {
+        let idx = [2, 1, 0].map(|k| ((p[k] - grid.origin[k]) / grid.spacing[k]).round() as i64);
+        if (0..3).any(|a| idx[a] < 0 || idx[a] >= grid.shape[a] as i64) {
+            OUTSIDE_LABEL
+        } else {
+            l.labels.data[[idx[0] as usize, idx[1] as usize, idx[2] as usize]]
+        }
+    };
+    for t in &c.triangles {
+        let p = t.vertices.map(|v| c.vertices[v as usize]);
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        let len = dot(n, n).sqrt();
+        let centroid = [0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) / 3.0);
+        let step = |s: f64| [0, 1, 2].map(|k| centroid[k] + s * 0.5 * grid.spacing[k] * n[k] / len);
+        assert_eq!(label_at(step(-1.0)), t.inside, "{t:?}");
+        assert_eq!(label_at(step(1.0)), t.outside, "{t:?}");
+    }
+}
+
+#[test]
+fn same_surface_whatever_the_thread_count() {
+    let l = labelled(false);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| surface(l, &SurfaceOptions::default()).0)
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.vertices, b.vertices);
+    assert_eq!(a.triangles, b.triangles);
+    assert_eq!(a.region_seeds, b.region_seeds);
+}
+
+#[test]
+fn a_box_sample_keeps_planar_cut_faces() {
+    // Three particles in a box of matrix, two of them cut by the box faces.
+    let mut data = ndarray::Array3::from_elem((20, 22, 24), MATRIX_LABEL);
+    let grid = tomomesh::model::Grid::new([20, 22, 24], [0.5, 0.5, 0.5]);
+    for ((z, y, x), v) in data.indexed_iter_mut() {
+        let d = |c: [f64; 3]| {
+            ((z as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2) + (x as f64 - c[2]).powi(2))
+                .sqrt()
+        };
+        if d([10.0, 11.0, 12.0]) < 5.0 {
+            *v = 2;
+        } else if d([2.0, 4.0, 20.0]) < 4.5 {
+            *v = 3;
+        } else if d([18.0, 18.0, 3.0]) < 4.0 {
+            *v = 4;
+        }
+    }
+    let labels = LabelVolume::new(grid, data);
+    let lo = grid.world_f([-0.5; 3]);
+    let hi = grid.world_f([19.5, 21.5, 23.5]);
+    let shape = SampleShape::Box(tomomesh::model::SampleBox { min: lo, max: hi });
+    let (c, report) = build_surface(
+        &labels,
+        Some(shape),
+        &SurfaceOptions::default(),
+        &offending_triangles,
+    )
+    .unwrap();
+    assert!(check_complex(&c).unwrap().is_valid());
+    assert!(
+        report.smoothing.max_particle_volume_error < 0.01,
+        "{report:?}"
+    );
+    for t in c.triangles.iter().filter(|t| t.outside == OUTSIDE_LABEL) {
+        for v in t.vertices {
+            let p = c.vertices[v as usize];
+            assert!(
+                (0..3).any(|k| p[k] == lo[k] || p[k] == hi[k]),
+                "outer vertex {p:?} off the box"
+            );
+        }
+    }
+    let cut: std::collections::BTreeSet<u32> = c
+        .triangles
+        .iter()
+        .filter_map(|t| match t.tag {
+            FaceTag::Cut(l) => Some(l),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(cut, [3, 4].into_iter().collect());
+}
+
+#[test]
+fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
+    let l = labelled(false);
+    let mut wrong: Cylinder = l.report.cylinder;
+    wrong.radius *= 0.8;
+    let err = build_surface(
+        &l.labels,
+        Some(SampleShape::Cylinder(wrong)),
+        &SurfaceOptions::default(),
+        &offending_triangles,
+    )
+    .unwrap_err();
+    assert_eq!(err.exit_code(), 4, "{err}");
+    assert!(err.to_string().contains("voxels away"), "{err}");
+}
