@@ -113,12 +113,12 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     assert_eq!(out.summary.particles_meshed, particles.len());
     assert!(particles.len() >= 5, "only {} particles", particles.len());
 
-    // Volumes: each region equals its voxel volume (the surface is the voxel
-    // boundary), and the total is within 3 % of the sample.
+    // Volumes: each region within 1 % of its voxel volume (the smoothed surface
+    // keeps them), and the total within 3 % of the sample.
     for r in &out.summary.region_volumes {
         let rel = (r.mesh_volume_mm3 - r.voxel_volume_mm3).abs() / r.voxel_volume_mm3;
         assert!(
-            rel < 1e-9,
+            rel < 0.01,
             "{}: mesh {} vs voxels {}",
             r.name,
             r.mesh_volume_mm3,
@@ -189,7 +189,9 @@ fn summary_snapshot() {
         "regions": s.regions,
         "face_tags": s.face_tags.len(),
         "aggregate_volume_fraction": (s.aggregate_volume_fraction * 1000.0).round() / 1000.0,
-        "min_dihedral_at_least_10": s.quality.min_dihedral_deg >= 10.0 - 1e-6,
+        "smoothing": s.surface_stage.smoothing.smoothing,
+        "surface_vertices_backed_off": s.surface_stage.smoothing.backed_off_vertices,
+        "particle_volumes_within_1_percent": s.surface_stage.smoothing.max_particle_volume_error < 0.01,
     });
     insta::assert_json_snapshot!(summary);
 }
@@ -302,4 +304,103 @@ print(json.dumps({
         names.keys().any(|n| n.ends_with("_cut")),
         "some particle is cut by the sample surface"
     );
+}
+
+/// `label` then `surface`: plyfile (PyPI) reads the complex with its label pairs and
+/// tags, meshio reads every particle STL, and each STL is closed.
+#[test]
+fn cli_surface_files_read_back_by_plyfile_and_meshio() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_tomomesh");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let o = Command::new(exe).args(args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let d = dir.path();
+    run(&[
+        "phantom".as_ref(),
+        "--size".as_ref(),
+        "56".as_ref(),
+        "--seed".as_ref(),
+        "9".as_ref(),
+        "--out".as_ref(),
+        d.as_os_str(),
+    ]);
+    let labels = d.join("labels.tif");
+    run(&[
+        "label".as_ref(),
+        d.join("scan.tif").as_os_str(),
+        "-o".as_ref(),
+        labels.as_os_str(),
+        "--sieve-radius".as_ref(),
+        "1.5".as_ref(),
+    ]);
+    let ply = d.join("surface.ply");
+    let stl = d.join("stl");
+    run(&[
+        "surface".as_ref(),
+        labels.as_os_str(),
+        "-o".as_ref(),
+        ply.as_os_str(),
+        "--stl-dir".as_ref(),
+        stl.as_os_str(),
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("surface.json")).unwrap()).unwrap();
+    let script = r#"
+import glob, json, sys
+import numpy as np, meshio
+from plyfile import PlyData
+ply = PlyData.read(sys.argv[1])
+faces = ply["face"]
+pairs = sorted({(int(a), int(b)) for a, b in zip(faces["inside"], faces["outside"])})
+stls = {}
+for path in sorted(glob.glob(sys.argv[2] + "/particle_*.stl")):
+    m = meshio.read(path)
+    tris = m.cells_dict["triangle"]
+    # meshio merges nothing in STL: match corners by coordinates.
+    _, ids = np.unique(np.round(m.points, 9), axis=0, return_inverse=True)
+    t = ids.reshape(-1)[tris]
+    edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    directed = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    p = m.points[tris]
+    volume = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6
+    stls[path.rsplit("/", 1)[1]] = {"triangles": len(tris), "odd_edges": int((counts % 2).sum()), "volume": float(volume)}
+print(json.dumps({"vertices": len(ply["vertex"]), "faces": len(faces), "pairs": pairs, "stls": stls}))
+"#;
+    let py = Command::new("python3")
+        .args(["-c", script])
+        .arg(&ply)
+        .arg(&stl)
+        .output()
+        .expect("python3 is needed for this test (with meshio and plyfile from PyPI)");
+    assert!(
+        py.status.success(),
+        "reader failed: {}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    assert_eq!(read["vertices"], report["surface"]["vertices"]);
+    assert_eq!(read["faces"], report["surface"]["triangles"]);
+    // Label pairs: (matrix, outside), and particles against matrix, outside, each other.
+    let pairs: Vec<(u64, u64)> = read["pairs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_u64().unwrap(), p[1].as_u64().unwrap()))
+        .collect();
+    assert!(pairs.contains(&(1, 0)));
+    assert!(pairs.iter().all(|&(i, o)| i > o || o == 0), "{pairs:?}");
+    let particles: std::collections::BTreeSet<u64> =
+        pairs.iter().map(|p| p.0).filter(|&l| l >= 2).collect();
+    let stls = read["stls"].as_object().unwrap();
+    assert_eq!(stls.len(), particles.len(), "one STL per particle");
+    for (name, s) in stls {
+        assert_eq!(s["odd_edges"], 0, "{name} is not closed");
+        assert!(
+            s["volume"].as_f64().unwrap() > 0.0,
+            "{name} is not oriented outward"
+        );
+    }
 }

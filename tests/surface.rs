@@ -319,3 +319,57 @@ fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
     assert_eq!(err.exit_code(), 4, "{err}");
     assert!(err.to_string().contains("voxels away"), "{err}");
 }
+
+#[test]
+fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
+    use tomomesh::mesh::{mesh_complex, tetgen::Tetgen, MeshOptions};
+    let l = labelled(true);
+    let (c, _) = surface(l, &SurfaceOptions::default());
+    let edge = 3.0 * l.labels.grid.spacing[0];
+    let options = MeshOptions {
+        max_tet_volume: Some(edge.powi(3) / (6.0 * 2f64.sqrt())),
+        ..MeshOptions::default()
+    };
+    let mesh = mesh_complex(&c, &options, &Tetgen).expect("TetGen meshes the complex");
+    let regions: std::collections::BTreeSet<u32> = mesh.tet_region.iter().copied().collect();
+    assert_eq!(
+        regions.len(),
+        l.measures.len() + 1,
+        "one region per particle and the matrix"
+    );
+    // Every surface triangle is a mesh face with its tag, between tets of its two sides.
+    let mut tet_sides: HashMap<[u32; 3], Vec<u32>> = HashMap::new();
+    for (t, tet) in mesh.tets.iter().enumerate() {
+        for skip in 0..4 {
+            let mut f: Vec<u32> = (0..4).filter(|&k| k != skip).map(|k| tet[k]).collect();
+            f.sort_unstable();
+            tet_sides
+                .entry([f[0], f[1], f[2]])
+                .or_default()
+                .push(mesh.tet_region[t]);
+        }
+    }
+    let mut face_tags: HashMap<[u32; 3], u32> = HashMap::new();
+    for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let mut k = *f;
+        k.sort_unstable();
+        face_tags.insert(k, id);
+    }
+    // TetGen keeps the input points first, in order (-Y adds none on the surface).
+    for t in &c.triangles {
+        let mut k = t.vertices;
+        k.sort_unstable();
+        let id = face_tags
+            .get(&k)
+            .unwrap_or_else(|| panic!("triangle {k:?} lost"));
+        assert_eq!(mesh.tags.face_tag(*id), Some(t.tag));
+        let mut sides = tet_sides[&k].clone();
+        sides.sort_unstable();
+        let mut expected: Vec<u32> = [t.inside, t.outside]
+            .into_iter()
+            .filter(|&l| l != 0)
+            .collect();
+        expected.sort_unstable();
+        assert_eq!(sides, expected, "triangle {k:?} ({:?})", t.tag);
+    }
+}

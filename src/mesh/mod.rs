@@ -19,6 +19,15 @@ pub struct MeshOptions {
     /// Upper bound on tet volume in mm^3 (TetGen `-a`). `None`: no bound here; the
     /// pipeline then uses a regular tet with edges of 3 voxels.
     pub max_tet_volume: Option<f64>,
+    /// Keep the surface triangles as they are (TetGen `-Y`): no point is added on a
+    /// surface, so the mesh's boundary is exactly the complex (default true).
+    /// Letting TetGen split the smoothed surfaces makes it refine without end
+    /// into the thin matrix wedges between touching particles (measured on the
+    /// 128^3 demo: over 15 min and 11 M tets, against 40-60 s and 2.8 M tets).
+    pub preserve_surface: bool,
+    /// TetGen's mesh optimisation level (`-O`, 0-10, all operations): higher
+    /// removes more slivers, at some cost in time (default 2, TetGen's own).
+    pub optimization_level: u8,
 }
 
 impl Default for MeshOptions {
@@ -27,6 +36,8 @@ impl Default for MeshOptions {
             max_radius_edge_ratio: 1.5,
             min_dihedral_deg: 10.0,
             max_tet_volume: None,
+            preserve_surface: true,
+            optimization_level: 2,
         }
     }
 }
@@ -119,6 +130,15 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
                 options.max_radius_edge_ratio
             ),
             "use a ratio of 1.2 or more (default 1.5)",
+        ));
+    }
+    if options.optimization_level > 10 {
+        return Err(Error::parameter(
+            format!(
+                "optimisation level {} is beyond TetGen's 10",
+                options.optimization_level
+            ),
+            "use a level from 0 (none) to 10 (default 2)",
         ));
     }
     if let Some(v) = options.max_tet_volume {

@@ -13,7 +13,7 @@ use crate::imageops::{
 use crate::labelling::{self, SieveReport};
 use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
 use crate::model::{Grid, LabelVolume, SampleShape, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
-use crate::repair::{check_complex, ComplexCheck};
+use crate::repair::{check_topology, ComplexCheck};
 use crate::surface::{build_surface, SurfaceOptions, SurfaceReport};
 
 /// Which phase the aggregates are, relative to the mortar.
@@ -483,7 +483,9 @@ pub fn mesh_labels(
         &crate::repair::cgal::offending_triangles,
     )?;
     timer.lap("surface (extraction, smoothing, CGAL checks)");
-    let surface = check_complex(&complex)?;
+    // The surface stage's last step was a CGAL check that found no intersecting or
+    // degenerate triangle; what is left to check is the topology.
+    let surface = check_topology(&complex);
     if !surface.is_valid() {
         return Err(Error::stage(
             "surface check",
@@ -494,7 +496,7 @@ pub fn mesh_labels(
             "this is a bug in surface extraction; please report it with the input",
         ));
     }
-    timer.lap("surface check (CGAL)");
+    timer.lap("surface topology check");
     let edge = 3.0 * meshed_labels.grid.spacing[0];
     let mut options = job.mesh.clone();
     // Default volume bound: a regular tet with edges of 3 (downscaled) voxels.

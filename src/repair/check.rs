@@ -38,13 +38,28 @@ impl ComplexCheck {
 /// too), that no triangle is degenerate or duplicated, and, through CGAL, that no
 /// two triangles intersect.
 pub fn check_complex(complex: &SurfaceComplex) -> Result<ComplexCheck> {
+    let mut check = check_topology(complex);
+    let tris: Vec<[u32; 3]> = complex.triangles.iter().map(|t| t.vertices).collect();
+    let report = cgal::check_triangle_soup(&complex.vertices, &tris, 10)?;
+    check.degenerate_triangles = report.degenerate.len();
+    check.self_intersections = report.count;
+    check.intersecting_pairs = report.pairs;
+    Ok(check)
+}
+
+/// The checks of [`check_complex`] that need no geometry: closed regions, no
+/// duplicated triangles, no triangle repeating a vertex (counted as degenerate).
+/// For a complex whose geometry the surface stage has just checked with CGAL.
+pub fn check_topology(complex: &SurfaceComplex) -> ComplexCheck {
+    let mut repeated = 0;
     let mut edge_balance: HashMap<(u32, u32, u32), i32> = HashMap::new();
     let mut seen: HashMap<[u32; 3], usize> = HashMap::new();
     let mut duplicated = 0;
     for tri in &complex.triangles {
         let v = tri.vertices;
         if v[0] == v[1] || v[1] == v[2] || v[0] == v[2] {
-            continue; // reported by the CGAL check as degenerate
+            repeated += 1;
+            continue;
         }
         let mut key = v;
         key.sort_unstable();
@@ -76,15 +91,13 @@ pub fn check_complex(complex: &SurfaceComplex) -> Result<ComplexCheck> {
     open_regions.sort_unstable();
     open_regions.dedup();
 
-    let tris: Vec<[u32; 3]> = complex.triangles.iter().map(|t| t.vertices).collect();
-    let report = cgal::check_triangle_soup(&complex.vertices, &tris, 10)?;
-    Ok(ComplexCheck {
+    ComplexCheck {
         triangles: complex.triangles.len(),
         vertices: complex.vertices.len(),
         open_regions,
-        degenerate_triangles: report.degenerate.len(),
+        degenerate_triangles: repeated,
         duplicated_triangles: duplicated,
-        self_intersections: report.count,
-        intersecting_pairs: report.pairs,
-    })
+        self_intersections: 0,
+        intersecting_pairs: Vec::new(),
+    }
 }

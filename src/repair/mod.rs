@@ -3,4 +3,4 @@
 pub mod cgal;
 mod check;
 
-pub use check::{check_complex, ComplexCheck};
+pub use check::{check_complex, check_topology, ComplexCheck};

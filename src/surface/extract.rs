@@ -50,43 +50,55 @@ fn face_tag(inside: u32, outside: u32, axis: usize, positive: bool) -> FaceTag {
     }
 }
 
-/// Label at a voxel index, `OUTSIDE_LABEL` beyond the volume.
-#[inline]
-fn label_at(data: &ArrayView3<u32>, z: i64, y: i64, x: i64) -> u32 {
+/// Voxel plane `z` with a border of `OUTSIDE_LABEL`: `(ny + 2) x (nx + 2)`, voxel
+/// `[y, x]` at `(y + 1) * (nx + 2) + x + 1`; all outside beyond the volume.
+fn padded_plane(data: &ArrayView3<u32>, z: i64) -> Vec<u32> {
     let (nz, ny, nx) = data.dim();
-    if z < 0 || y < 0 || x < 0 || z >= nz as i64 || y >= ny as i64 || x >= nx as i64 {
-        OUTSIDE_LABEL
-    } else {
-        data[[z as usize, y as usize, x as usize]]
-    }
-}
-
-/// Whether corner `[cz, cy, cx]` is a vertex: the eight voxels around it differ.
-#[inline]
-fn corner_used(data: &ArrayView3<u32>, cz: i64, cy: i64, cx: i64) -> bool {
-    let first = label_at(data, cz - 1, cy - 1, cx - 1);
-    for dz in -1..=0 {
-        for dy in -1..=0 {
-            for dx in -1..=0 {
-                if label_at(data, cz + dz, cy + dy, cx + dx) != first {
-                    return true;
-                }
+    let width = nx + 2;
+    let mut plane = vec![OUTSIDE_LABEL; (ny + 2) * width];
+    if z >= 0 && (z as usize) < nz {
+        for y in 0..ny {
+            let row = &mut plane[(y + 1) * width + 1..(y + 1) * width + 1 + nx];
+            for (out, &l) in row
+                .iter_mut()
+                .zip(data.slice(ndarray::s![z as usize, y, ..]))
+            {
+                *out = l;
             }
         }
     }
-    false
+    plane
 }
 
-/// Local vertex numbers of one corner plane (`u32::MAX` where no vertex).
-fn plane_ids(data: &ArrayView3<u32>, cz: i64) -> (Vec<u32>, Vec<[u32; 3]>) {
-    let (_, ny, nx) = data.dim();
+/// Vertex numbers local to corner plane `cz` (`u32::MAX` where none) and the
+/// vertices' corner indices, from the padded voxel planes `cz - 1` and `cz`. A
+/// corner is a vertex when the eight voxels around it are not all equal.
+fn plane_vertices(
+    below: &[u32],
+    above: &[u32],
+    cz: u32,
+    ny: usize,
+    nx: usize,
+) -> (Vec<u32>, Vec<[u32; 3]>) {
+    let width = nx + 2;
     let mut ids = vec![u32::MAX; (ny + 1) * (nx + 1)];
     let mut corners = Vec::new();
     for cy in 0..=ny {
+        // Corner (cy, cx) touches padded voxels (cy..cy+1, cx..cx+1) in both planes.
+        let r0 = cy * width;
+        let r1 = r0 + width;
         for cx in 0..=nx {
-            if corner_used(data, cz, cy as i64, cx as i64) {
+            let first = below[r0 + cx];
+            let differs = below[r0 + cx + 1] != first
+                || below[r1 + cx] != first
+                || below[r1 + cx + 1] != first
+                || above[r0 + cx] != first
+                || above[r0 + cx + 1] != first
+                || above[r1 + cx] != first
+                || above[r1 + cx + 1] != first;
+            if differs {
                 ids[cy * (nx + 1) + cx] = corners.len() as u32;
-                corners.push([cz as u32, cy as u32, cx as u32]);
+                corners.push([cz, cy as u32, cx as u32]);
             }
         }
     }
@@ -97,11 +109,25 @@ fn plane_ids(data: &ArrayView3<u32>, cz: i64) -> (Vec<u32>, Vec<[u32; 3]>) {
 pub(crate) fn voxel_faces(labels: &LabelVolume) -> VoxelFaces {
     let data = labels.data.view();
     let (nz, ny, nx) = data.dim();
+    let width = nx + 2;
     let row = nx + 1;
     // Pass 1: vertices of every corner plane, in parallel, then global offsets.
+    // Runs of consecutive planes per task, so each padded plane is built once per run.
+    let run = (nz + 1).div_ceil(4 * rayon::current_num_threads()).max(1);
     let planes: Vec<(Vec<u32>, Vec<[u32; 3]>)> = (0..=nz as i64)
+        .step_by(run)
+        .collect::<Vec<_>>()
         .into_par_iter()
-        .map(|cz| plane_ids(&data, cz))
+        .flat_map_iter(|first| {
+            let last = (first + run as i64).min(nz as i64 + 1);
+            let mut below = padded_plane(&data, first - 1);
+            (first..last).map(move |cz| {
+                let above = padded_plane(&data, cz);
+                let out = plane_vertices(&below, &above, cz as u32, ny, nx);
+                below = above;
+                out
+            })
+        })
         .collect();
     let mut offsets = Vec::with_capacity(planes.len());
     let mut total = 0u32;
@@ -115,56 +141,67 @@ pub(crate) fn voxel_faces(labels: &LabelVolume) -> VoxelFaces {
         debug_assert_ne!(local, u32::MAX, "a face corner is always a vertex");
         offsets[c[0] as usize] + local
     };
-    // Pass 2: faces of voxel plane z (with their +1 neighbours), in parallel.
+    // Pass 2: faces of voxel plane z with its +1 neighbours along each axis, in
+    // parallel; voxel plane -1 is the outside padding below the volume.
     let per_plane: Vec<Vec<Quad>> = (-1..nz as i64)
+        .step_by(run)
+        .collect::<Vec<_>>()
         .into_par_iter()
-        .map(|z| {
-            let mut quads = Vec::new();
-            for y in -1..ny as i64 {
-                for x in -1..nx as i64 {
-                    let a = label_at(&data, z, y, x);
-                    for axis in 0..3usize {
-                        let d = [(axis == 0) as i64, (axis == 1) as i64, (axis == 2) as i64];
-                        let b = label_at(&data, z + d[0], y + d[1], x + d[2]);
-                        if a == b {
-                            continue;
-                        }
-                        // Voxel v spans corners v..v+1, so this face starts at corner
-                        // v + d and spans the other two axes, in index directions
-                        // (u, w) whose world cross product is +axis.
-                        let c0 = [z + d[0], y + d[1], x + d[2]];
-                        let (u, w) = match axis {
-                            0 => ([0, 0, 1], [0, 1, 0]),
-                            1 => ([1, 0, 0], [0, 0, 1]),
-                            _ => ([0, 1, 0], [1, 0, 0]),
-                        };
-                        let add =
-                            |c: [i64; 3], e: [i64; 3]| [c[0] + e[0], c[1] + e[1], c[2] + e[2]];
-                        let ring = [c0, add(c0, u), add(add(c0, u), w), add(c0, w)].map(id);
-                        let (inside, outside) =
-                            if b == OUTSIDE_LABEL || (a != OUTSIDE_LABEL && a > b) {
-                                (a, b)
-                            } else {
-                                (b, a)
+        .flat_map_iter(|first| {
+            let last = (first + run as i64).min(nz as i64);
+            let mut here = padded_plane(&data, first);
+            (first..last).map(move |z| {
+                let next = padded_plane(&data, z + 1);
+                let mut quads = Vec::new();
+                for py in 0..=ny {
+                    for px in 0..=nx {
+                        let at = py * width + px;
+                        let a = here[at];
+                        let neighbours = [next[at], here[at + width], here[at + 1]];
+                        for (axis, &b) in neighbours.iter().enumerate() {
+                            if a == b {
+                                continue;
+                            }
+                            let (y, x) = (py as i64 - 1, px as i64 - 1);
+                            let d = [(axis == 0) as i64, (axis == 1) as i64, (axis == 2) as i64];
+                            // Voxel v spans corners v..v+1, so this face starts at corner
+                            // v + d and spans the other two axes, in index directions
+                            // (u, w) whose world cross product is +axis.
+                            let c0 = [z + d[0], y + d[1], x + d[2]];
+                            let (u, w) = match axis {
+                                0 => ([0, 0, 1], [0, 1, 0]),
+                                1 => ([1, 0, 0], [0, 0, 1]),
+                                _ => ([0, 1, 0], [1, 0, 0]),
                             };
-                        let positive = inside == a;
-                        let corners = if positive {
-                            ring
-                        } else {
-                            [ring[0], ring[3], ring[2], ring[1]]
-                        };
-                        quads.push(Quad {
-                            corners,
-                            inside,
-                            outside,
-                            tag: face_tag(inside, outside, axis, positive),
-                            axis: axis as u8,
-                            positive,
-                        });
+                            let add =
+                                |c: [i64; 3], e: [i64; 3]| [c[0] + e[0], c[1] + e[1], c[2] + e[2]];
+                            let ring = [c0, add(c0, u), add(add(c0, u), w), add(c0, w)].map(id);
+                            let (inside, outside) =
+                                if b == OUTSIDE_LABEL || (a != OUTSIDE_LABEL && a > b) {
+                                    (a, b)
+                                } else {
+                                    (b, a)
+                                };
+                            let positive = inside == a;
+                            let corners = if positive {
+                                ring
+                            } else {
+                                [ring[0], ring[3], ring[2], ring[1]]
+                            };
+                            quads.push(Quad {
+                                corners,
+                                inside,
+                                outside,
+                                tag: face_tag(inside, outside, axis, positive),
+                                axis: axis as u8,
+                                positive,
+                            });
+                        }
                     }
                 }
-            }
-            quads
+                here = next;
+                quads
+            })
         })
         .collect();
     let mut corners = Vec::with_capacity(total as usize);

@@ -4,7 +4,7 @@
 //! different labels (see [`extract`]): every interface exists exactly once, shared by
 //! the two regions it separates, and where three or more regions meet the junction
 //! is an explicit polyline of shared edges. Its geometry is then smoothed ([`smooth`])
-//! with every vertex kept within half a voxel of its voxel corner, junctions smoothed
+//! with every vertex kept in a box around its voxel corner, junctions smoothed
 //! as curves, outer faces projected exactly onto the analytic sample surface, and
 //! each particle's volume restored to its voxel volume. Surface nets rather than
 //! marching cubes because the dual topology is the same for any number of labels
@@ -35,6 +35,9 @@ pub struct SurfaceReport {
     /// Largest move of a voxel corner onto the analytic sample surface, in voxels.
     pub max_projection_vox: f64,
     pub smoothing: SmoothingReport,
+    /// Seconds per step: extraction, classification, smoothing (with volume
+    /// correction), checks and back-off, seeds.
+    pub seconds: Vec<(&'static str, f64)>,
 }
 
 /// Rounds of volume correction followed by a back-off.
@@ -55,12 +58,16 @@ pub fn build_surface(
     validate(options)?;
     let grid = labels.grid;
     let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
-    let net = Net::new(
-        extract::voxel_faces(labels),
-        &grid,
-        shape,
-        options.constraint_vox,
-    );
+    let mut clock = std::time::Instant::now();
+    let mut seconds = Vec::new();
+    let mut lap = |step: &'static str| {
+        seconds.push((step, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
+    let faces = extract::voxel_faces(labels);
+    lap("extraction");
+    let net = Net::new(faces, &grid, shape, options.constraint_vox);
+    lap("classification");
     let max_projection = (0..net.len())
         .map(|v| distance(net.anchors[v], net.voxel_positions[v]))
         .fold(0.0, f64::max)
@@ -81,11 +88,8 @@ pub fn build_surface(
     }
     let centre = grid.world_f(grid.shape.map(|n| (n as f64 - 1.0) / 2.0));
     let correct = options.preserve_volume && options.smoothing != Smoothing::None;
-    let mut pos = smooth::smooth_positions(
-        &net,
-        options,
-        correct.then_some((&voxel_volume[..], centre)),
-    );
+    let mut pos = smooth::smooth_positions(&net, options);
+    lap("smoothing");
     // Volume correction and back-off alternate: vertices backed off are frozen, and
     // the other vertices of their particle make up the volume. The last step is
     // always a checked back-off.
@@ -114,6 +118,7 @@ pub fn build_surface(
             break;
         }
     }
+    lap("checks and back-off");
     let volumes = smooth::region_volumes(&net, &pos, &triangles, max_label, centre);
     let relative =
         |l: usize| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l].max(f64::MIN_POSITIVE);
@@ -146,6 +151,7 @@ pub fn build_surface(
         junctions,
     };
     complex.region_seeds = seeds::region_seeds(labels, &complex)?;
+    lap("seeds");
     let count = |kind| net.kinds.iter().filter(|&&k| k == kind).count();
     let report = SurfaceReport {
         vertices: complex.vertices.len(),
@@ -163,6 +169,7 @@ pub fn build_surface(
             backed_off_vertices: backed_off,
             backoff_rounds: rounds,
         },
+        seconds,
     };
     Ok((complex, report))
 }
@@ -185,13 +192,13 @@ fn validate(options: &SurfaceOptions) -> Result<()> {
             "use a strength between 0.1 and 1 (default 0.5)",
         ));
     }
-    if !(options.constraint_vox >= 0.0 && options.constraint_vox <= 1.0) {
+    if !(options.constraint_vox >= 0.0 && options.constraint_vox <= 0.5) {
         return Err(Error::parameter(
             format!(
-                "the smoothing constraint {} voxels is outside [0, 1]",
+                "the smoothing constraint {} voxels is outside [0, 0.5]",
                 options.constraint_vox
             ),
-            "use 0.5 (the surface-nets cell) or less",
+            "use 0.35 (the default) or anything up to 0.5 (the surface-nets cell)",
         ));
     }
     Ok(())

@@ -219,11 +219,11 @@ impl Net {
                 p
             }
             (Some(SampleShape::Box(b)), _) => {
-                for axis in 0..3 {
+                for (axis, c) in p.iter_mut().enumerate() {
                     if parts & (1 << (2 * axis + 1)) != 0 {
-                        p[axis] = b.max[axis];
+                        *c = b.max[axis];
                     } else if parts & (1 << (2 * axis)) != 0 {
-                        p[axis] = b.min[axis];
+                        *c = b.min[axis];
                     }
                 }
                 p

@@ -43,9 +43,12 @@ pub struct SurfaceOptions {
     /// The Laplace step lambda, in (0, 1]; default 0.5.
     pub strength: f64,
     /// Every vertex stays within this many voxels of its voxel corner along each
-    /// axis (default 0.5, the surface-nets cell): the smoothed surface is then
-    /// within sqrt(3)/2 voxel of the voxel boundary, plus the projection of outer
-    /// faces onto the analytic sample surface.
+    /// axis, so the smoothed surface is within sqrt(3) times that of the voxel
+    /// boundary (plus the projection of outer faces onto the sample surface), and
+    /// no edge is shorter than 1 - 2 x that (in voxels). Default 0.35: planes at
+    /// any angle still come out flat, and edges stay over 0.3 voxel, which keeps
+    /// TetGen from refining around needles (0.5, the surface-nets cell, lets
+    /// neighbours meet).
     pub constraint_vox: f64,
     /// Move particle surfaces along their normals so that every particle keeps
     /// its voxel volume (default true).
@@ -58,7 +61,7 @@ impl Default for SurfaceOptions {
             smoothing: Smoothing::Taubin,
             iterations: 10,
             strength: 0.5,
-            constraint_vox: 0.5,
+            constraint_vox: 0.35,
             preserve_volume: true,
         }
     }
@@ -158,17 +161,10 @@ fn hc_step(net: &Net, pos: &mut Vec<[f64; 3]>, lambda: f64) {
         .collect();
 }
 
-/// The smoothed positions. With `volumes` (voxel volume per label, centre for the
-/// volume sums), every iteration ends with a volume-correction pass, so that
-/// shrinkage never accumulates into the constraint boxes.
-pub(crate) fn smooth_positions(
-    net: &Net,
-    options: &SurfaceOptions,
-    volumes: Option<(&[f64], [f64; 3])>,
-) -> Vec<[f64; 3]> {
+/// The smoothed positions, before volume correction.
+pub(crate) fn smooth_positions(net: &Net, options: &SurfaceOptions) -> Vec<[f64; 3]> {
     let mut pos = net.anchors.clone();
     let lambda = options.strength;
-    let frozen = vec![false; net.len()];
     for _ in 0..options.iterations {
         match options.smoothing {
             Smoothing::None => break,
@@ -179,9 +175,6 @@ pub(crate) fn smooth_positions(
                 laplace_step(net, &mut pos, mu);
             }
             Smoothing::Hc => hc_step(net, &mut pos, lambda),
-        }
-        if let Some((target, centre)) = volumes {
-            correct_volumes(net, &mut pos, target, centre, &frozen, 1);
         }
     }
     pos

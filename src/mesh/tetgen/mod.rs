@@ -74,6 +74,10 @@ fn switches(options: &MeshOptions) -> String {
     if let Some(v) = options.max_tet_volume {
         s.push_str(&format!("a{v:.9}"));
     }
+    if options.preserve_surface {
+        s.push('Y');
+    }
+    s.push_str(&format!("O{}/7", options.optimization_level));
     s.push_str("Az");
     s
 }

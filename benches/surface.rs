@@ -1,0 +1,66 @@
+//! Surface-stage throughput on labelled phantoms: extraction in Mvox/s and every
+//! step of the stage. Prints a table; no timing assertions.
+//!
+//! `cargo bench --bench surface -- [SIZE ...]` (default 256)
+
+use std::time::Instant;
+
+use tomomesh::model::SampleShape;
+use tomomesh::phantom::{generate, PhantomOptions};
+use tomomesh::pipeline::{label_scan, MeshJob};
+use tomomesh::repair::cgal::offending_triangles;
+use tomomesh::surface::{build_surface, SurfaceOptions};
+
+fn main() {
+    let sizes: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
+    let sizes = if sizes.is_empty() { vec![256] } else { sizes };
+    println!(
+        "machine: {} threads; surface stage, Taubin x10 (defaults)",
+        rayon::current_num_threads()
+    );
+    for size in sizes {
+        let p = generate(&PhantomOptions {
+            size,
+            seed: 1,
+            ..PhantomOptions::default()
+        })
+        .expect("phantom");
+        let scan = tomomesh::model::Volume::new(p.scan.grid, p.scan.data.mapv(f32::from));
+        let job = MeshJob {
+            sieve_radius_mm: Some(p.truth.sieve_radius_mm),
+            ..MeshJob::default()
+        };
+        let labelling = label_scan(&scan, &job).expect("labelling");
+        let start = Instant::now();
+        let (complex, report) = build_surface(
+            &labelling.labels,
+            Some(SampleShape::Cylinder(labelling.report.cylinder)),
+            &SurfaceOptions::default(),
+            &offending_triangles,
+        )
+        .expect("surface");
+        let total = start.elapsed().as_secs_f64();
+        let mvox = (size * size * size) as f64 / 1e6;
+        println!(
+            "\n{size}^3 ({mvox:.1} Mvox), {} particles: {} vertices, {} triangles",
+            labelling.measures.len(),
+            complex.vertices.len(),
+            complex.triangles.len()
+        );
+        println!("| step | s | Mvox/s |");
+        println!("|---|---:|---:|");
+        for (step, s) in &report.seconds {
+            println!("| {step} | {s:.3} | {:.0} |", mvox / s);
+        }
+        println!("| whole surface stage | {total:.3} | {:.0} |", mvox / total);
+        println!(
+            "largest move {:.2} voxel, particle volumes within {:.3} %, {} vertices backed off",
+            report.smoothing.max_displacement_vox,
+            100.0 * report.smoothing.max_particle_volume_error,
+            report.smoothing.backed_off_vertices
+        );
+    }
+}
