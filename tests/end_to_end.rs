@@ -404,3 +404,31 @@ print(json.dumps({"vertices": len(ply["vertex"]), "faces": len(faces), "pairs": 
         );
     }
 }
+
+/// Downscaled labels keep every particle and flat caps on the analytic cylinder.
+#[test]
+fn downscaled_mesh_keeps_every_particle_and_the_sample() {
+    let p = common::phantom(64, 7, false);
+    let job = tomomesh::pipeline::MeshJob {
+        downscale: 2,
+        ..common::job_for(&p)
+    };
+    let out = tomomesh::pipeline::run_mesh_job(&common::grey(&p), &job).expect("mesh job");
+    assert_eq!(out.summary.particles_meshed, out.summary.particles_in);
+    assert!(out.summary.particles_in >= 5);
+    let sample = truth_sample_volume(&p);
+    assert!((out.summary.mesh_volume_mm3 / sample - 1.0).abs() < 0.03);
+    let c = out.summary.labelling.cylinder;
+    let top: Vec<f64> = out
+        .mesh
+        .faces
+        .iter()
+        .zip(&out.mesh.face_tag)
+        .filter(|(_, &id)| out.mesh.tags.face_name(id) == Some("top"))
+        .flat_map(|(f, _)| f.map(|v| out.mesh.points[v as usize][2]))
+        .collect();
+    assert!(
+        !top.is_empty() && top.iter().all(|&z| z == c.z_max),
+        "top cap not flat"
+    );
+}

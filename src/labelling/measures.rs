@@ -372,6 +372,19 @@ fn break_tie(
 /// the neighbourhood, see `break_tie`). A particle that would vanish keeps the block where it has
 /// the most voxels, so no particle is lost.
 pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
+    downscale_labels_within(labels, factor, None)
+}
+
+/// [`downscale_labels`] for a sample with an analytic shape: a block is outside
+/// exactly when its centre is not `in_sample`, and inside it the outside label
+/// takes no part in the vote (an inside block of only outside voxels becomes
+/// matrix). The outer faces then stay a voxelisation of the shape, with flat caps,
+/// however the shape's planes fall within the blocks.
+pub fn downscale_labels_within(
+    labels: &LabelVolume,
+    factor: usize,
+    in_sample: Option<&dyn Fn([f64; 3]) -> bool>,
+) -> LabelVolume {
     if factor <= 1 {
         return labels.clone();
     }
@@ -381,6 +394,13 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
         ny.div_ceil(factor),
         nx.div_ceil(factor),
     );
+    let f = factor as f64;
+    let grid = Grid {
+        shape: [shape.0, shape.1, shape.2],
+        spacing: labels.grid.spacing.map(|s| s * f),
+        // The centre of block 0 sits at the mean of its voxel centres.
+        origin: [0, 1, 2].map(|k| labels.grid.origin[k] + 0.5 * (f - 1.0) * labels.grid.spacing[k]),
+    };
     let mut out = Array3::<u32>::zeros(shape);
     // Best block per label: (count, block index).
     let mut best: BTreeMap<u32, (usize, [usize; 3])> = BTreeMap::new();
@@ -396,6 +416,15 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
                         }
                     }
                 }
+                if let Some(inside) = in_sample {
+                    if !inside(grid.world([bz, by, bx])) {
+                        continue;
+                    }
+                    counts.remove(&OUTSIDE_LABEL);
+                    if counts.is_empty() {
+                        counts.insert(MATRIX_LABEL, 1);
+                    }
+                }
                 let mut winner = (0usize, 0u32);
                 let mut tied = false;
                 for (&l, &c) in &counts {
@@ -405,17 +434,21 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
                     } else if c == winner.0 {
                         tied = true;
                     }
-                    if l > MATRIX_LABEL {
+                }
+                if tied {
+                    winner.1 = break_tie(labels, [bz, by, bx], factor, &counts, winner.0);
+                }
+                out[[bz, by, bx]] = winner.1;
+                // A vanished particle comes back only inside the sample: a block
+                // that went to the outside would leave it floating in the air.
+                if winner.1 != OUTSIDE_LABEL {
+                    for (&l, &c) in counts.range(MATRIX_LABEL + 1..) {
                         let e = best.entry(l).or_insert((0, [bz, by, bx]));
                         if c > e.0 {
                             *e = (c, [bz, by, bx]);
                         }
                     }
                 }
-                if tied {
-                    winner.1 = break_tie(labels, [bz, by, bx], factor, &counts, winner.0);
-                }
-                out[[bz, by, bx]] = winner.1;
             }
         }
     }
@@ -428,13 +461,6 @@ pub fn downscale_labels(labels: &LabelVolume, factor: usize) -> LabelVolume {
             out[block] = l;
         }
     }
-    let f = factor as f64;
-    let grid = Grid {
-        shape: [shape.0, shape.1, shape.2],
-        spacing: labels.grid.spacing.map(|s| s * f),
-        // The centre of block 0 sits at the mean of its voxel centres.
-        origin: [0, 1, 2].map(|k| labels.grid.origin[k] + 0.5 * (f - 1.0) * labels.grid.spacing[k]),
-    };
     LabelVolume::new(grid, out)
 }
 

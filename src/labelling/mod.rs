@@ -13,8 +13,8 @@ pub use components::{
 };
 pub use edt::distance_transform;
 pub use measures::{
-    downscale_labels, fill_enclosed_matrix, fill_undecided, grow_particles, measure_array,
-    measure_labels, neighbour_majority, renumber_by_volume, sieve, size_distribution, LabelMeasure,
-    SieveReport,
+    downscale_labels, downscale_labels_within, fill_enclosed_matrix, fill_undecided,
+    grow_particles, measure_array, measure_labels, neighbour_majority, renumber_by_volume, sieve,
+    size_distribution, LabelMeasure, SieveReport,
 };
 pub use watershed::watershed;

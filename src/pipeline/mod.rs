@@ -474,11 +474,16 @@ pub fn mesh_labels(
         start: Instant::now(),
     };
     let particles_in = labelling.measures.len();
-    let meshed_labels = labelling::downscale_labels(&labelling.labels, job.downscale.max(1));
+    let cylinder = labelling.report.cylinder;
+    let meshed_labels = labelling::downscale_labels_within(
+        &labelling.labels,
+        job.downscale.max(1),
+        Some(&|p| cylinder.contains(p)),
+    );
     timer.lap("downscale");
     let (complex, surface_stage) = build_surface(
         &meshed_labels,
-        Some(SampleShape::Cylinder(labelling.report.cylinder)),
+        Some(SampleShape::Cylinder(cylinder)),
         &job.surface,
         &crate::repair::cgal::offending_triangles,
     )?;

@@ -68,15 +68,16 @@ pub fn build_surface(
     lap("extraction");
     let net = Net::new(faces, &grid, shape, options.constraint_vox);
     lap("classification");
-    let max_projection = (0..net.len())
-        .map(|v| distance(net.anchors[v], net.voxel_positions[v]))
-        .fold(0.0, f64::max)
-        / voxel;
+    let (worst, max_projection) = (0..net.len())
+        .map(|v| (v, distance(net.anchors[v], net.voxel_positions[v]) / voxel))
+        .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
     if max_projection > MAX_PROJECTION_VOX {
+        let p = net.voxel_positions[worst];
         return Err(Error::stage(
             "surface",
             format!(
-                "the sample surface is {max_projection:.1} voxels away from the labelled sample's outer faces"
+                "the sample surface is {max_projection:.1} voxels away from the labelled sample's outer faces (at x {:.3}, y {:.3}, z {:.3} mm)",
+                p[0], p[1], p[2]
             ),
             "give the cylinder or box the labels were made with (the one in the labelling report)",
         ));

@@ -51,17 +51,44 @@ pub(crate) struct Net {
     pub shape: Option<SampleShape>,
 }
 
-/// The boundary part of a face between a label and the outside.
-fn quad_part(quad: &Quad, shape: &SampleShape) -> Parts {
+/// The boundary part of a face between a label and the outside: the part its
+/// normal looks at (for a cap or box face, the nearer side along that axis), if the
+/// face lies within 1.5 voxels of it. Other outer faces (a step in a ragged cap, an
+/// enclosed void) are not on the analytic surface and are left unprojected.
+fn quad_part(quad: &Quad, centre: [f64; 3], shape: &SampleShape, voxel: f64) -> Parts {
     if quad.outside != OUTSIDE_LABEL {
         return 0;
     }
+    let near = 1.5 * voxel;
     // Quad axis 0 z, 1 y, 2 x; part planes are indexed by world axis x 0, y 1, z 2.
-    let world_axis = 2 - quad.axis as u32;
-    match shape {
-        // One lateral part, whichever way the voxel face looks.
-        SampleShape::Cylinder(_) if world_axis < 2 => XY_PARTS,
-        _ => 1 << (2 * world_axis + quad.positive as u32),
+    let world_axis = 2 - quad.axis as usize;
+    let (distance, part) = match shape {
+        SampleShape::Cylinder(c) if world_axis < 2 => {
+            let r = (centre[0] - c.centre[0]).hypot(centre[1] - c.centre[1]);
+            ((r - c.radius).abs(), XY_PARTS)
+        }
+        SampleShape::Cylinder(c) => {
+            let (top, bottom) = ((centre[2] - c.z_max).abs(), (centre[2] - c.z_min).abs());
+            if top <= bottom {
+                (top, Z_MAX)
+            } else {
+                (bottom, Z_MIN)
+            }
+        }
+        SampleShape::Box(b) => {
+            let k = world_axis;
+            let (lo, hi) = ((centre[k] - b.min[k]).abs(), (centre[k] - b.max[k]).abs());
+            if hi <= lo {
+                (hi, 1 << (2 * k + 1))
+            } else {
+                (lo, 1 << (2 * k))
+            }
+        }
+    };
+    if distance <= near {
+        part
+    } else {
+        0
     }
 }
 
@@ -78,8 +105,16 @@ impl Net {
             .par_iter()
             .map(|c| grid.world_f([c[0] as f64 - 0.5, c[1] as f64 - 0.5, c[2] as f64 - 0.5]))
             .collect();
+        let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
         let quad_parts: Vec<Parts> = match &shape {
-            Some(shape) => quads.iter().map(|q| quad_part(q, shape)).collect(),
+            Some(shape) => quads
+                .par_iter()
+                .map(|q| {
+                    let c = q.corners.map(|v| voxel_positions[v as usize]);
+                    let centre = [0, 1, 2].map(|k| (c[0][k] + c[1][k] + c[2][k] + c[3][k]) / 4.0);
+                    quad_part(q, centre, shape, voxel)
+                })
+                .collect(),
             None => vec![0; quads.len()],
         };
         // Every quad edge once per quad, grouped by edge.
