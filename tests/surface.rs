@@ -101,6 +101,7 @@ fn assert_valid_complex(
     );
     // Outer vertices on the analytic cylinder: radius exact to 1e-6 relative on the
     // lateral faces, top and bottom planar.
+    assert_eq!(report.outer_faces_off_shape, 0, "every outer face on the cylinder");
     let cyl = l.report.cylinder;
     let radius =
         |p: [f64; 3]| ((p[0] - cyl.centre[0]).powi(2) + (p[1] - cyl.centre[1]).powi(2)).sqrt();
@@ -317,7 +318,7 @@ fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
     )
     .unwrap_err();
     assert_eq!(err.exit_code(), 4, "{err}");
-    assert!(err.to_string().contains("voxels away"), "{err}");
+    assert!(err.to_string().contains("from the sample shape"), "{err}");
 }
 
 #[test]

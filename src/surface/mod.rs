@@ -34,6 +34,9 @@ pub struct SurfaceReport {
     pub corner_vertices: usize,
     /// Largest move of a voxel corner onto the analytic sample surface, in voxels.
     pub max_projection_vox: f64,
+    /// Faces against the outside that are not on the sample shape (voids of label
+    /// 0 inside the sample, steps in a ragged cap): left where the voxels put them.
+    pub outer_faces_off_shape: usize,
     pub smoothing: SmoothingReport,
     /// Seconds per step: extraction, classification, smoothing (with volume
     /// correction), checks and back-off, seeds.
@@ -71,6 +74,16 @@ pub fn build_surface(
     let (worst, max_projection) = (0..net.len())
         .map(|v| (v, distance(net.anchors[v], net.voxel_positions[v]) / voxel))
         .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+    if net.outer_faces_off_shape * 20 > net.outer_faces {
+        return Err(Error::stage(
+            "surface",
+            format!(
+                "{} of the {} faces against the outside are farther than 1.5 voxels from the sample shape",
+                net.outer_faces_off_shape, net.outer_faces
+            ),
+            "give the cylinder or box the labels were made with (the one in the labelling report)",
+        ));
+    }
     if max_projection > MAX_PROJECTION_VOX {
         let p = net.voxel_positions[worst];
         return Err(Error::stage(
@@ -161,6 +174,7 @@ pub fn build_surface(
         curve_vertices: count(VertexKind::Curve),
         corner_vertices: count(VertexKind::Corner),
         max_projection_vox: max_projection,
+        outer_faces_off_shape: net.outer_faces_off_shape,
         smoothing: SmoothingReport {
             smoothing: Some(options.smoothing),
             iterations: options.iterations,

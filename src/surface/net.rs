@@ -49,6 +49,9 @@ pub(crate) struct Net {
     /// Half-width of the box each vertex stays in around its voxel corner, (x, y, z) mm.
     pub half_box: [f64; 3],
     pub shape: Option<SampleShape>,
+    /// Faces against the outside, and those of them not on the analytic surface.
+    pub outer_faces: usize,
+    pub outer_faces_off_shape: usize,
 }
 
 /// The boundary part of a face between a label and the outside: the part its
@@ -188,6 +191,16 @@ impl Net {
         }
         let neighbours: Vec<u32> = pairs.iter().map(|&(_, b)| b).collect();
 
+        let outer_faces = quads.iter().filter(|q| q.outside == OUTSIDE_LABEL).count();
+        let outer_faces_off_shape = if shape.is_some() {
+            quads
+                .iter()
+                .zip(&quad_parts)
+                .filter(|(q, &p)| q.outside == OUTSIDE_LABEL && p == 0)
+                .count()
+        } else {
+            0
+        };
         let mut parts = vec![0 as Parts; n];
         // None: no quad seen yet; Some(None): quads of different tags.
         let mut tags: Vec<Option<Option<FaceTag>>> = vec![None; n];
@@ -216,6 +229,8 @@ impl Net {
             feature_edges,
             half_box,
             shape,
+            outer_faces,
+            outer_faces_off_shape,
         };
         net.anchors = (0..n)
             .into_par_iter()
