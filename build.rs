@@ -39,6 +39,7 @@ fn main() {
         "cpp/tetgen/bridge.cpp",
         "cpp/cgal/bridge.h",
         "cpp/cgal/bridge.cpp",
+        "cpp/cgal/remesh.cpp",
         "src/mesh/tetgen/ffi.rs",
         "src/repair/cgal/ffi.rs",
     ] {
@@ -58,6 +59,7 @@ fn main() {
 
     cxx_build::bridge("src/repair/cgal/ffi.rs")
         .file("cpp/cgal/bridge.cpp")
+        .file("cpp/cgal/remesh.cpp")
         .include("cpp")
         .std("c++17")
         .define("CGAL_DISABLE_ROUNDING_MATH_CHECK", None)

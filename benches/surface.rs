@@ -1,5 +1,5 @@
 //! Surface-stage throughput on labelled phantoms: extraction in Mvox/s and every
-//! step of the stage. Prints a table; no timing assertions.
+//! step of the stage, with the defaults and remeshed to two voxel edges. Prints a table; no timing assertions.
 //!
 //! `cargo bench --bench surface -- [SIZE ...]` (default 256)
 
@@ -8,7 +8,7 @@ use std::time::Instant;
 use tomomesh::model::SampleShape;
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{label_scan, MeshJob};
-use tomomesh::repair::cgal::offending_triangles;
+use tomomesh::repair::cgal::{offending_triangles, remesh_patch};
 use tomomesh::surface::{build_surface, SurfaceOptions};
 
 fn main() {
@@ -34,33 +34,54 @@ fn main() {
             ..MeshJob::default()
         };
         let labelling = label_scan(&scan, &job).expect("labelling");
-        let start = Instant::now();
-        let (complex, report) = build_surface(
-            &labelling.labels,
-            Some(SampleShape::Cylinder(labelling.report.cylinder)),
-            &SurfaceOptions::default(),
-            &offending_triangles,
-        )
-        .expect("surface");
-        let total = start.elapsed().as_secs_f64();
-        let mvox = (size * size * size) as f64 / 1e6;
-        println!(
-            "\n{size}^3 ({mvox:.1} Mvox), {} particles: {} vertices, {} triangles",
-            labelling.measures.len(),
-            complex.vertices.len(),
-            complex.triangles.len()
-        );
-        println!("| step | s | Mvox/s |");
-        println!("|---|---:|---:|");
-        for (step, s) in &report.seconds {
-            println!("| {step} | {s:.3} | {:.0} |", mvox / s);
+        let voxel = labelling.labels.grid.spacing[0];
+        for (name, edge) in [
+            ("defaults", None),
+            ("remeshed to 2 voxels", Some(2.0 * voxel)),
+        ] {
+            let options = SurfaceOptions {
+                edge_length_mm: edge,
+                ..SurfaceOptions::default()
+            };
+            let start = Instant::now();
+            let (complex, report) = build_surface(
+                &labelling.labels,
+                Some(SampleShape::Cylinder(labelling.report.cylinder)),
+                &options,
+                &offending_triangles,
+                Some(&remesh_patch),
+            )
+            .expect("surface");
+            let total = start.elapsed().as_secs_f64();
+            let mvox = (size * size * size) as f64 / 1e6;
+            println!(
+                "\n{size}^3 ({mvox:.1} Mvox), {} particles, {name}: {} vertices, {} triangles",
+                labelling.measures.len(),
+                complex.vertices.len(),
+                complex.triangles.len()
+            );
+            println!("| step | s | Mvox/s |");
+            println!("|---|---:|---:|");
+            for (step, s) in &report.seconds {
+                println!("| {step} | {s:.3} | {:.0} |", mvox / s);
+            }
+            println!("| whole surface stage | {total:.3} | {:.0} |", mvox / total);
+            println!(
+                "largest move {:.2} voxel, particle volumes within {:.3} %, {} vertices backed off",
+                report.smoothing.max_displacement_vox,
+                100.0 * report.smoothing.max_particle_volume_error,
+                report.smoothing.backed_off_vertices
+            );
+            if let Some(r) = &report.remesh {
+                println!(
+                    "remeshing: {} -> {} triangles, {} of {} patches kept smoothed, failed: {:?}",
+                    r.triangles_before,
+                    r.triangles_after,
+                    r.patches_kept_smoothed,
+                    r.patches,
+                    r.failed
+                );
+            }
         }
-        println!("| whole surface stage | {total:.3} | {:.0} |", mvox / total);
-        println!(
-            "largest move {:.2} voxel, particle volumes within {:.3} %, {} vertices backed off",
-            report.smoothing.max_displacement_vox,
-            100.0 * report.smoothing.max_particle_volume_error,
-            report.smoothing.backed_off_vertices
-        );
     }
 }

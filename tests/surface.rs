@@ -11,7 +11,10 @@ use tomomesh::model::{
     Cylinder, FaceTag, LabelVolume, SampleShape, SurfaceComplex, MATRIX_LABEL, OUTSIDE_LABEL,
 };
 use tomomesh::pipeline::{label_scan, Labelling};
-use tomomesh::repair::{cgal::offending_triangles, check_complex};
+use tomomesh::repair::{
+    cgal::{offending_triangles, remesh_patch},
+    check_complex,
+};
 use tomomesh::surface::{build_surface, Smoothing, SurfaceOptions, SurfaceReport};
 
 /// Labels of a 96^3 phantom (neutron seed 5, x-ray seed 6) with its fitted cylinder.
@@ -31,6 +34,7 @@ fn surface(l: &Labelling, options: &SurfaceOptions) -> (SurfaceComplex, SurfaceR
         Some(SampleShape::Cylinder(l.report.cylinder)),
         options,
         &offending_triangles,
+        Some(&remesh_patch),
     )
     .expect("surface")
 }
@@ -101,7 +105,10 @@ fn assert_valid_complex(
     );
     // Outer vertices on the analytic cylinder: radius exact to 1e-6 relative on the
     // lateral faces, top and bottom planar.
-    assert_eq!(report.outer_faces_off_shape, 0, "every outer face on the cylinder");
+    assert_eq!(
+        report.outer_faces_off_shape, 0,
+        "every outer face on the cylinder"
+    );
     let cyl = l.report.cylinder;
     let radius =
         |p: [f64; 3]| ((p[0] - cyl.centre[0]).powi(2) + (p[1] - cyl.centre[1]).powi(2)).sqrt();
@@ -109,31 +116,24 @@ fn assert_valid_complex(
     let mut cut_on_caps = 0;
     for t in c.triangles.iter().filter(|t| t.outside == OUTSIDE_LABEL) {
         let p = t.vertices.map(|v| c.vertices[v as usize]);
-        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
-        let vertical = n[2].abs() > 0.9 * dot(n, n).sqrt();
+        let on_cap = |q: [f64; 3]| q[2] == cyl.z_max || q[2] == cyl.z_min;
+        let on_lateral = |q: [f64; 3]| (radius(q) - cyl.radius).abs() <= 1e-6 * cyl.radius;
         for q in p {
-            if vertical {
-                assert!(
-                    q[2] == cyl.z_max || q[2] == cyl.z_min,
-                    "cap vertex at z {} not on {}/{}",
-                    q[2],
-                    cyl.z_min,
-                    cyl.z_max
-                );
-            } else {
-                let on_cap = q[2] == cyl.z_max || q[2] == cyl.z_min;
-                assert!(
-                    on_cap || (radius(q) - cyl.radius).abs() <= 1e-6 * cyl.radius,
-                    "lateral vertex at radius {} vs {}",
-                    radius(q),
-                    cyl.radius
-                );
-            }
+            assert!(
+                on_cap(q) || on_lateral(q),
+                "outer vertex {q:?} of {:?} at radius {} (cylinder {}), z {} ({}..{})",
+                t.tag,
+                radius(q),
+                cyl.radius,
+                q[2],
+                cyl.z_min,
+                cyl.z_max
+            );
         }
         if let FaceTag::Cut(_) = t.tag {
-            if vertical {
+            if p.iter().all(|&q| on_cap(q)) {
                 cut_on_caps += 1;
-            } else {
+            } else if p.iter().all(|&q| on_lateral(q)) {
                 cut_on_lateral += 1;
             }
         }
@@ -214,7 +214,7 @@ fn unsmoothed_faces_carry_the_labels_on_either_side() {
     };
     // Without a sample shape the faces stay on the voxel boundary: half a voxel
     // along the normal on either side is a voxel centre.
-    let (c, _) = build_surface(&l.labels, None, &options, &offending_triangles).unwrap();
+    let (c, _) = build_surface(&l.labels, None, &options, &offending_triangles, None).unwrap();
     let grid = l.labels.grid;
     let label_at = |p: [f64; 3]| -> u32 {
         let idx = [2, 1, 0].map(|k| ((p[k] - grid.origin[k]) / grid.spacing[k]).round() as i64);
@@ -238,17 +238,23 @@ fn unsmoothed_faces_carry_the_labels_on_either_side() {
 #[test]
 fn same_surface_whatever_the_thread_count() {
     let l = labelled(false);
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| surface(l, &SurfaceOptions::default()).0)
+    let remeshed = SurfaceOptions {
+        edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
+        ..SurfaceOptions::default()
     };
-    let (a, b) = (run(1), run(2));
-    assert_eq!(a.vertices, b.vertices);
-    assert_eq!(a.triangles, b.triangles);
-    assert_eq!(a.region_seeds, b.region_seeds);
+    for options in [SurfaceOptions::default(), remeshed] {
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| surface(l, &options).0)
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.vertices, b.vertices);
+        assert_eq!(a.triangles, b.triangles);
+        assert_eq!(a.region_seeds, b.region_seeds);
+    }
 }
 
 #[test]
@@ -278,6 +284,7 @@ fn a_box_sample_keeps_planar_cut_faces() {
         Some(shape),
         &SurfaceOptions::default(),
         &offending_triangles,
+        None,
     )
     .unwrap();
     assert!(check_complex(&c).unwrap().is_valid());
@@ -315,6 +322,7 @@ fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
         Some(SampleShape::Cylinder(wrong)),
         &SurfaceOptions::default(),
         &offending_triangles,
+        None,
     )
     .unwrap_err();
     assert_eq!(err.exit_code(), 4, "{err}");
@@ -372,5 +380,28 @@ fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
             .collect();
         expected.sort_unstable();
         assert_eq!(sides, expected, "triangle {k:?} ({:?})", t.tag);
+    }
+}
+
+#[test]
+fn remeshed_complex_stays_closed_exact_and_keeps_volumes() {
+    for xray in [false, true] {
+        let l = labelled(xray);
+        let options = SurfaceOptions {
+            edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
+            ..SurfaceOptions::default()
+        };
+        let (c, report) = surface(l, &options);
+        let remesh = report.remesh.as_ref().expect("remeshing report");
+        assert!(remesh.failed.is_none(), "{remesh:?}");
+        assert!(
+            remesh.triangles_after * 2 < remesh.triangles_before,
+            "remeshing to two voxels halves the triangles at least: {remesh:?}"
+        );
+        assert!(
+            remesh.patches_kept_smoothed * 10 < remesh.patches,
+            "{remesh:?}"
+        );
+        assert_valid_complex(l, &c, &report, 0.01);
     }
 }

@@ -77,6 +77,10 @@ enum Command {
         /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
         #[arg(long)]
         max_tet_volume: Option<f64>,
+        /// Remesh the surface to this edge length in mm before TetGen (CGAL
+        /// isotropic remeshing, junction curves kept) [default: none].
+        #[arg(long)]
+        edge_length: Option<f64>,
         #[command(flatten)]
         raw: RawArgs,
     },
@@ -104,6 +108,10 @@ enum Command {
         /// Smoothing step lambda in (0, 1] [default: 0.5].
         #[arg(long)]
         strength: Option<f64>,
+        /// Remesh the surface to this edge length in mm (CGAL isotropic remeshing,
+        /// junction curves kept) [default: none, one vertex per voxel corner].
+        #[arg(long)]
+        edge_length: Option<f64>,
         /// The analytic sample surface the outer faces are projected onto: a
         /// cylinder fitted to the labelled sample, its bounding box, or none.
         #[arg(long, value_enum, default_value = "cylinder")]
@@ -447,9 +455,13 @@ fn dispatch(command: Command) -> Result<()> {
             imaging,
             downscale,
             max_tet_volume,
+            edge_length,
             raw,
         } => {
             let mut job = imaging.job()?;
+            if edge_length.is_some() {
+                job.surface.edge_length_mm = edge_length;
+            }
             if let Some(d) = downscale {
                 job.downscale = d;
             }
@@ -467,6 +479,7 @@ fn dispatch(command: Command) -> Result<()> {
             smooth,
             iterations,
             strength,
+            edge_length,
             sample,
             cylinder,
             stl_dir,
@@ -489,6 +502,9 @@ fn dispatch(command: Command) -> Result<()> {
             }
             if let Some(v) = strength {
                 options.strength = v;
+            }
+            if edge_length.is_some() {
+                options.edge_length_mm = edge_length;
             }
             let cylinder = cylinder.as_deref().map(parse_cylinder).transpose()?;
             if cylinder.is_some() && sample != SampleArg::Cylinder {
@@ -598,6 +614,7 @@ fn surface(
         shape,
         options,
         &tomomesh::repair::cgal::offending_triangles,
+        Some(&tomomesh::repair::cgal::remesh_patch),
     )?;
     let check = tomomesh::repair::check_complex(&complex)?;
     let seconds = start.elapsed().as_secs_f64();

@@ -13,6 +13,7 @@
 
 mod extract;
 mod net;
+mod remesh;
 mod seeds;
 mod smooth;
 
@@ -21,6 +22,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::model::{LabelVolume, SampleShape, SurfaceComplex, SurfaceTriangle};
 use net::{Net, VertexKind};
+pub use remesh::{PatchRemesher, RemeshReport};
 pub use smooth::{IntersectionCheck, Smoothing, SmoothingReport, SurfaceOptions};
 
 /// What the surface stage built.
@@ -38,6 +40,8 @@ pub struct SurfaceReport {
     /// 0 inside the sample, steps in a ragged cap): left where the voxels put them.
     pub outer_faces_off_shape: usize,
     pub smoothing: SmoothingReport,
+    /// What remeshing did, when asked for.
+    pub remesh: Option<RemeshReport>,
     /// Seconds per step: extraction, classification, smoothing (with volume
     /// correction), checks and back-off, seeds.
     pub seconds: Vec<(&'static str, f64)>,
@@ -51,12 +55,15 @@ const MAX_PROJECTION_VOX: f64 = 2.0;
 
 /// Builds the smoothed, checked surface complex of `labels`. Outer faces are
 /// projected onto `shape` when given. `check` finds intersecting triangles (the
-/// CGAL check, from the caller); steps that create any are backed off.
+/// CGAL check, from the caller); steps that create any are backed off. `remesher`
+/// (the CGAL remeshing, from the caller) is needed when `options.edge_length_mm`
+/// asks for remeshing.
 pub fn build_surface(
     labels: &LabelVolume,
     shape: Option<SampleShape>,
     options: &SurfaceOptions,
     check: IntersectionCheck,
+    remesher: Option<PatchRemesher>,
 ) -> Result<(SurfaceComplex, SurfaceReport)> {
     validate(options)?;
     let grid = labels.grid;
@@ -145,21 +152,61 @@ pub fn build_surface(
         .map(|v| distance(pos[v], net.voxel_positions[v]))
         .fold(0.0, f64::max)
         / voxel;
-    let junctions = net.junction_curves();
-    let mut complex = SurfaceComplex {
-        triangles: triangles
-            .iter()
-            .enumerate()
-            .map(|(t, &vertices)| {
-                let quad = &net.quads[t / 2];
-                SurfaceTriangle {
-                    vertices,
-                    inside: quad.inside,
-                    outside: quad.outside,
-                    tag: quad.tag,
+    let mut junctions = net.junction_curves();
+    let mut complex_triangles: Vec<SurfaceTriangle> = triangles
+        .iter()
+        .enumerate()
+        .map(|(t, &vertices)| {
+            let quad = &net.quads[t / 2];
+            SurfaceTriangle {
+                vertices,
+                inside: quad.inside,
+                outside: quad.outside,
+                tag: quad.tag,
+            }
+        })
+        .collect();
+    let mut remesh_report = None;
+    if let Some(edge) = options.edge_length_mm {
+        let remesher = remesher.ok_or_else(|| {
+            Error::parameter(
+                "remeshing was asked for without a remesher",
+                "call build_surface with the CGAL remesher (tomomesh::repair::cgal::remesh_patch)",
+            )
+        })?;
+        let remeshed = remesh::remesh(
+            &net,
+            &pos,
+            &triangles,
+            edge,
+            options.remesh_iterations,
+            &voxel_volume,
+            remesher,
+            check,
+        )?;
+        lap("remeshing (CGAL)");
+        if remeshed.report.failed.is_none() {
+            pos = remeshed.positions;
+            complex_triangles = remeshed
+                .triangles
+                .iter()
+                .map(|t| SurfaceTriangle {
+                    vertices: t.vertices,
+                    inside: t.inside,
+                    outside: t.outside,
+                    tag: t.tag,
+                })
+                .collect();
+            for curve in &mut junctions {
+                for v in curve.iter_mut() {
+                    *v = remeshed.new_ids[*v as usize];
                 }
-            })
-            .collect(),
+            }
+        }
+        remesh_report = Some(remeshed.report);
+    }
+    let mut complex = SurfaceComplex {
+        triangles: complex_triangles,
         vertices: pos,
         region_seeds: Vec::new(),
         junctions,
@@ -184,6 +231,7 @@ pub fn build_surface(
             backed_off_vertices: backed_off,
             backoff_rounds: rounds,
         },
+        remesh: remesh_report,
         seconds,
     };
     Ok((complex, report))
@@ -197,7 +245,7 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
         ..SurfaceOptions::default()
     };
     let no_check = |_: &[[f64; 3]], _: &[[u32; 3]]| Ok(Vec::new());
-    build_surface(labels, None, &options, &no_check).map(|(c, _)| c)
+    build_surface(labels, None, &options, &no_check, None).map(|(c, _)| c)
 }
 
 fn validate(options: &SurfaceOptions) -> Result<()> {
@@ -206,6 +254,14 @@ fn validate(options: &SurfaceOptions) -> Result<()> {
             format!("smoothing strength {} is outside (0, 1]", options.strength),
             "use a strength between 0.1 and 1 (default 0.5)",
         ));
+    }
+    if let Some(e) = options.edge_length_mm {
+        if !(e.is_finite() && e > 0.0) {
+            return Err(Error::parameter(
+                format!("edge length {e} mm is not positive"),
+                "give a target edge length in mm, e.g. two voxel edges",
+            ));
+        }
     }
     if !(options.constraint_vox >= 0.0 && options.constraint_vox <= 0.5) {
         return Err(Error::parameter(

@@ -32,6 +32,7 @@ pub(crate) enum VertexKind {
 
 pub(crate) struct Net {
     pub quads: Vec<Quad>,
+    pub quad_parts: Vec<Parts>,
     /// Voxel-corner positions, world mm: the unsmoothed surface.
     pub voxel_positions: Vec<[f64; 3]>,
     /// Valid fallback positions: voxel corners, projected onto the sample boundary.
@@ -219,6 +220,7 @@ impl Net {
         let half_box = grid.spacing.map(|s| s * constraint_vox);
         let mut net = Net {
             quads,
+            quad_parts,
             anchors: Vec::new(),
             voxel_positions,
             kinds,
@@ -248,8 +250,12 @@ impl Net {
     }
 
     /// `p` moved onto the analytic surfaces vertex `v` lies on.
-    pub fn project(&self, v: usize, mut p: [f64; 3]) -> [f64; 3] {
-        let parts = self.parts[v];
+    pub fn project(&self, v: usize, p: [f64; 3]) -> [f64; 3] {
+        self.project_onto(self.parts[v], p)
+    }
+
+    /// `p` moved onto the analytic surfaces of `parts`.
+    pub fn project_onto(&self, parts: Parts, mut p: [f64; 3]) -> [f64; 3] {
         match (self.shape, parts) {
             (_, 0) | (None, _) => p,
             (Some(SampleShape::Cylinder(c)), _) => {

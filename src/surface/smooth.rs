@@ -53,6 +53,11 @@ pub struct SurfaceOptions {
     /// Move particle surfaces along their normals so that every particle keeps
     /// its voxel volume (default true).
     pub preserve_volume: bool,
+    /// Remesh every patch to this edge length in mm (CGAL isotropic remeshing,
+    /// junction curves kept); None (default) keeps one vertex per voxel corner.
+    pub edge_length_mm: Option<f64>,
+    /// Iterations of the remeshing (default 3).
+    pub remesh_iterations: u32,
 }
 
 impl Default for SurfaceOptions {
@@ -63,6 +68,8 @@ impl Default for SurfaceOptions {
             strength: 0.5,
             constraint_vox: 0.35,
             preserve_volume: true,
+            edge_length_mm: None,
+            remesh_iterations: 3,
         }
     }
 }

@@ -10,6 +10,15 @@ pub(super) mod bridge {
         degenerate: Vec<u32>,
     }
 
+    struct RemeshedPatch {
+        /// Flattened coordinates of the remeshed patch's vertices.
+        points: Vec<f64>,
+        triangles: Vec<u32>,
+        /// Per vertex: the input vertex it still is (kept in place), or -1 for a
+        /// new or moved vertex.
+        kept: Vec<i64>,
+    }
+
     unsafe extern "C++" {
         include!("cgal/bridge.h");
 
@@ -18,5 +27,13 @@ pub(super) mod bridge {
             triangles: &[u32],
             max_reported: u64,
         ) -> Result<SoupCheck>;
+
+        fn cgal_remesh_patch(
+            points: &[f64],
+            triangles: &[u32],
+            constrained: &[u8],
+            target_edge_length: f64,
+            iterations: u32,
+        ) -> Result<RemeshedPatch>;
     }
 }

@@ -107,6 +107,9 @@ pub fn check_triangle_soup(
     })
 }
 
+/// Points, triangles and the kept input vertex of each point.
+pub type RemeshedPatchParts = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>);
+
 /// Every triangle that is degenerate or intersects another one: what the surface
 /// stage must back off.
 pub fn offending_triangles(points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u32>> {
@@ -116,4 +119,44 @@ pub fn offending_triangles(points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Resul
     offending.sort_unstable();
     offending.dedup();
     Ok(offending)
+}
+
+/// CGAL isotropic remeshing of one consistently oriented patch to a target edge
+/// length. Border edges and `constrained` vertices are neither moved, split nor
+/// collapsed; every border edge must be shorter than 4/3 of the target. Returns the
+/// vertex positions, the triangles, and per vertex the input vertex it still is
+/// (same position) or `None` for a new or moved vertex.
+pub fn remesh_patch(
+    points: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    constrained: &[bool],
+    target_edge_length: f64,
+    iterations: u32,
+) -> Result<RemeshedPatchParts> {
+    let flat_points: Vec<f64> = points.iter().flatten().copied().collect();
+    let flat_tris: Vec<u32> = triangles.iter().flatten().copied().collect();
+    let flags: Vec<u8> = constrained.iter().map(|&c| u8::from(c)).collect();
+    let out = ffi::bridge::cgal_remesh_patch(
+        &flat_points,
+        &flat_tris,
+        &flags,
+        target_edge_length,
+        iterations,
+    )
+    .map_err(|e| Error::Backend {
+        backend: "CGAL",
+        reason: e.what().to_string(),
+        details: String::new(),
+    })?;
+    Ok((
+        out.points
+            .chunks_exact(3)
+            .map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        out.triangles
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect(),
+        out.kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
+    ))
 }

@@ -1,0 +1,398 @@
+//! Remeshing of the smoothed complex to a target edge length, patch by patch.
+//!
+//! A patch is every triangle of one tag on one part of the sample boundary. Each
+//! patch is remeshed on its own (CGAL isotropic remeshing, passed in by the caller)
+//! with its border, the junction curves, kept exactly: patches that share a curve
+//! still share every vertex and edge of it, so the complex stays conforming. New
+//! vertices on the sample boundary are projected back onto the analytic surface,
+//! particle volumes are corrected again along the normals, and the result is checked
+//! like the smoothed complex; if the check fails, the smoothed complex is kept.
+
+use std::collections::BTreeMap;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::net::{Net, Parts, VertexKind};
+use super::smooth::IntersectionCheck;
+use crate::error::Result;
+use crate::model::mesh_math::{cross, dot, sub};
+use crate::model::{FaceTag, MATRIX_LABEL, OUTSIDE_LABEL};
+
+/// Remeshes one patch: `(points, triangles, constrained, target, iterations)` to
+/// `(points, triangles, kept)`, `kept[i]` naming the input vertex an output vertex
+/// still is (same position), `None` for new or moved ones. The CGAL bridge, from the
+/// caller.
+pub type PatchRemesher<'a> = &'a (dyn Fn(
+    &[[f64; 3]],
+    &[[u32; 3]],
+    &[bool],
+    f64,
+    u32,
+) -> Result<(Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>)>
+         + Sync);
+
+/// What remeshing did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RemeshReport {
+    /// The edge length asked for and the one used (raised to 3/4 of the longest
+    /// junction edge, which cannot be split).
+    pub target_edge_length_mm: f64,
+    pub used_edge_length_mm: f64,
+    pub patches: usize,
+    /// Patches put back to their smoothed triangles because their remeshed ones
+    /// intersected another patch.
+    pub patches_kept_smoothed: usize,
+    pub triangles_before: usize,
+    pub triangles_after: usize,
+    /// Largest |volume - voxel volume| / voxel volume over particles, after the
+    /// volume correction of the remeshed surface.
+    pub max_particle_volume_error: f64,
+    /// Why the remeshed complex was not kept, if it was not.
+    pub failed: Option<String>,
+}
+
+/// A triangle of the working complex with its quad's patch.
+#[derive(Clone, Copy)]
+pub(crate) struct PatchTriangle {
+    pub vertices: [u32; 3],
+    pub inside: u32,
+    pub outside: u32,
+    pub tag: FaceTag,
+    pub parts: Parts,
+    /// Index of the patch in the remeshing's list.
+    pub patch: u32,
+}
+
+pub(crate) struct Remeshed {
+    pub positions: Vec<[f64; 3]>,
+    pub triangles: Vec<PatchTriangle>,
+    /// New id of every input vertex that is still there (`u32::MAX` if gone).
+    pub new_ids: Vec<u32>,
+    pub report: RemeshReport,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn remesh(
+    net: &Net,
+    positions: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    target: f64,
+    iterations: u32,
+    voxel_volume: &[f64],
+    remesher: PatchRemesher,
+    check: IntersectionCheck,
+) -> Result<Remeshed> {
+    let triangles: Vec<PatchTriangle> = triangles
+        .iter()
+        .enumerate()
+        .map(|(t, &vertices)| {
+            let q = t / 2;
+            let quad = &net.quads[q];
+            PatchTriangle {
+                vertices,
+                inside: quad.inside,
+                outside: quad.outside,
+                tag: quad.tag,
+                parts: net.quad_parts[q],
+                patch: 0,
+            }
+        })
+        .collect();
+    // Junction edges cannot be split: the target may not be below 3/4 of them.
+    let longest_junction = net
+        .feature_edges
+        .iter()
+        .map(|&(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
+        .fold(0.0, f64::max);
+    let used = target.max(0.76 * longest_junction);
+    let constrained: Vec<bool> = (0..net.len())
+        .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
+        .collect();
+    let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
+    for (t, tri) in triangles.iter().enumerate() {
+        patches.entry((tri.tag, tri.parts)).or_default().push(t);
+    }
+    let patch_list: Vec<(&(FaceTag, Parts), &Vec<usize>)> = patches.iter().collect();
+    let results: Vec<Result<RemeshedPatch>> = patch_list
+        .par_iter()
+        .map(|(_, members)| {
+            let mut local: BTreeMap<u32, u32> = BTreeMap::new();
+            let mut global = Vec::new();
+            let mut tris = Vec::with_capacity(members.len());
+            for &t in members.iter() {
+                tris.push(triangles[t].vertices.map(|v| {
+                    *local.entry(v).or_insert_with(|| {
+                        global.push(v);
+                        global.len() as u32 - 1
+                    })
+                }));
+            }
+            let pts: Vec<[f64; 3]> = global.iter().map(|&v| positions[v as usize]).collect();
+            let fixed: Vec<bool> = global.iter().map(|&v| constrained[v as usize]).collect();
+            let (p, t, kept) = remesher(&pts, &tris, &fixed, used, iterations)?;
+            Ok((p, t, kept, global))
+        })
+        .collect();
+    let results: Vec<RemeshedPatch> = results.into_iter().collect::<Result<_>>()?;
+    // Patches whose remeshed triangles intersect another's go back to their
+    // smoothed triangles (their borders are the same, so the complex stays
+    // conforming), round by round, until the check passes.
+    let mut reverted = vec![false; patch_list.len()];
+    for round in 0..=MAX_REVERT_ROUNDS {
+        let assembled = assemble(
+            net,
+            positions,
+            &constrained,
+            &triangles,
+            &patch_list,
+            &results,
+            &reverted,
+        );
+        let Assembled {
+            positions: mut out_positions,
+            fixed,
+            triangles: out_triangles,
+            mut new_ids,
+        } = assembled;
+        new_ids.truncate(positions.len());
+        let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles);
+        correct_volumes(&mut out_positions, &out_triangles, &movable, voxel_volume);
+        let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
+        let mut bad = check(&out_positions, &flat)?;
+        bad.extend(
+            flat.iter()
+                .enumerate()
+                .filter(|(_, t)| t[0] == t[1] || t[1] == t[2] || t[0] == t[2])
+                .map(|(i, _)| i as u32),
+        );
+        if bad.is_empty() {
+            let volumes = region_volumes(&out_positions, &out_triangles, voxel_volume.len());
+            let max_particle_volume_error = (2..voxel_volume.len())
+                .filter(|&l| voxel_volume[l] > 0.0)
+                .map(|l| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l])
+                .fold(0.0, f64::max);
+            let report = RemeshReport {
+                target_edge_length_mm: target,
+                used_edge_length_mm: used,
+                patches: patch_list.len(),
+                patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+                triangles_before: triangles.len(),
+                triangles_after: out_triangles.len(),
+                max_particle_volume_error,
+                failed: None,
+            };
+            return Ok(Remeshed {
+                positions: out_positions,
+                triangles: out_triangles,
+                new_ids,
+                report,
+            });
+        }
+        if round == MAX_REVERT_ROUNDS {
+            break;
+        }
+        for t in bad {
+            reverted[out_triangles[t as usize].patch as usize] = true;
+        }
+    }
+    Ok(Remeshed {
+        positions: Vec::new(),
+        triangles: Vec::new(),
+        new_ids: Vec::new(),
+        report: RemeshReport {
+            target_edge_length_mm: target,
+            used_edge_length_mm: used,
+            patches: patch_list.len(),
+            patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+            triangles_before: triangles.len(),
+            triangles_after: triangles.len(),
+            max_particle_volume_error: f64::NAN,
+            failed: Some(format!(
+                "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"
+            )),
+        },
+    })
+}
+
+const MAX_REVERT_ROUNDS: usize = 4;
+
+type RemeshedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>, Vec<u32>);
+
+struct Assembled {
+    positions: Vec<[f64; 3]>,
+    fixed: Vec<bool>,
+    triangles: Vec<PatchTriangle>,
+    new_ids: Vec<u32>,
+}
+
+/// The complex from the remeshed patches, or the smoothed triangles of the
+/// `reverted` ones: input vertices keep their ids, new ones are appended, then
+/// the unused are dropped.
+fn assemble(
+    net: &Net,
+    positions: &[[f64; 3]],
+    constrained: &[bool],
+    triangles: &[PatchTriangle],
+    patch_list: &[(&(FaceTag, Parts), &Vec<usize>)],
+    results: &[RemeshedPatch],
+    reverted: &[bool],
+) -> Assembled {
+    let mut out_positions = positions.to_vec();
+    let mut fixed = constrained.to_vec();
+    let mut out_triangles = Vec::new();
+    for (patch, ((&(tag, parts), members), (p, t, kept, global))) in
+        patch_list.iter().zip(results).enumerate()
+    {
+        if reverted[patch] {
+            out_triangles.extend(members.iter().map(|&m| PatchTriangle {
+                patch: patch as u32,
+                ..triangles[m]
+            }));
+            continue;
+        }
+        let sample = triangles[members[0]];
+        let ids: Vec<u32> = p
+            .iter()
+            .zip(kept)
+            .map(|(&point, k)| match k {
+                Some(local) => global[*local as usize],
+                None => {
+                    out_positions.push(net.project_onto(parts, point));
+                    fixed.push(false);
+                    out_positions.len() as u32 - 1
+                }
+            })
+            .collect();
+        out_triangles.extend(t.iter().map(|tri| PatchTriangle {
+            vertices: tri.map(|v| ids[v as usize]),
+            inside: sample.inside,
+            outside: sample.outside,
+            tag,
+            parts,
+            patch: patch as u32,
+        }));
+    }
+    let (positions, fixed, triangles, new_ids) = compact(out_positions, fixed, out_triangles);
+    Assembled {
+        positions,
+        fixed,
+        triangles,
+        new_ids,
+    }
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Drops vertices no triangle uses, keeping the order of the others.
+fn compact(
+    positions: Vec<[f64; 3]>,
+    fixed: Vec<bool>,
+    mut triangles: Vec<PatchTriangle>,
+) -> (Vec<[f64; 3]>, Vec<bool>, Vec<PatchTriangle>, Vec<u32>) {
+    let mut used = vec![false; positions.len()];
+    for t in &triangles {
+        for v in t.vertices {
+            used[v as usize] = true;
+        }
+    }
+    let mut new_id = vec![u32::MAX; positions.len()];
+    let mut out_positions = Vec::new();
+    let mut out_fixed = Vec::new();
+    for (v, &u) in used.iter().enumerate() {
+        if u {
+            new_id[v] = out_positions.len() as u32;
+            out_positions.push(positions[v]);
+            out_fixed.push(fixed[v]);
+        }
+    }
+    for t in &mut triangles {
+        t.vertices = t.vertices.map(|v| new_id[v as usize]);
+    }
+    (out_positions, out_fixed, triangles, new_id)
+}
+
+/// The particle whose interface with the matrix alone a free vertex lies on.
+fn movable_vertices(n: usize, fixed: &[bool], triangles: &[PatchTriangle]) -> Vec<Option<u32>> {
+    // None: unseen; Some(Some(l)): only Interface(l); Some(None): anything else.
+    let mut seen: Vec<Option<Option<u32>>> = vec![None; n];
+    for t in triangles {
+        let own = match (t.tag, t.parts) {
+            (FaceTag::Interface(l), 0) => Some(l),
+            _ => None,
+        };
+        for v in t.vertices {
+            let s = &mut seen[v as usize];
+            *s = match *s {
+                None => Some(own),
+                Some(prev) if prev == own => Some(own),
+                _ => Some(None),
+            };
+        }
+    }
+    seen.iter()
+        .zip(fixed)
+        .map(|(s, &f)| if f { None } else { s.flatten() })
+        .collect()
+}
+
+/// Volume enclosed by each label's triangles (index = label).
+fn region_volumes(positions: &[[f64; 3]], triangles: &[PatchTriangle], labels: usize) -> Vec<f64> {
+    let centre = positions
+        .iter()
+        .fold([0.0; 3], |a, p| [a[0] + p[0], a[1] + p[1], a[2] + p[2]])
+        .map(|c| c / positions.len().max(1) as f64);
+    let mut volumes = vec![0.0; labels];
+    for t in triangles {
+        let [a, b, c] = t.vertices.map(|v| sub(positions[v as usize], centre));
+        let v = dot(a, cross(b, c)) / 6.0;
+        volumes[t.inside as usize] += v;
+        if t.outside != OUTSIDE_LABEL {
+            volumes[t.outside as usize] -= v;
+        }
+    }
+    volumes
+}
+
+/// Moves the movable vertices of each particle along their normals so that its
+/// volume returns to its voxel volume (a few passes).
+fn correct_volumes(
+    positions: &mut [[f64; 3]],
+    triangles: &[PatchTriangle],
+    movable: &[Option<u32>],
+    target: &[f64],
+) {
+    for _ in 0..4 {
+        let volumes = region_volumes(positions, triangles, target.len());
+        let mut gradient = vec![[0.0f64; 3]; positions.len()];
+        for t in triangles {
+            let [a, b, c] = t.vertices.map(|v| positions[v as usize]);
+            let n = cross(sub(b, a), sub(c, a));
+            for v in t.vertices {
+                if movable[v as usize].is_some() {
+                    let g = &mut gradient[v as usize];
+                    *g = [0, 1, 2].map(|k| g[k] + n[k] / 6.0);
+                }
+            }
+        }
+        let mut area = vec![0.0f64; target.len()];
+        for (v, m) in movable.iter().enumerate() {
+            if let Some(l) = m {
+                area[*l as usize] += norm(gradient[v]);
+            }
+        }
+        for (v, m) in movable.iter().enumerate() {
+            let Some(l) = *m else { continue };
+            let l = l as usize;
+            let g = gradient[v];
+            let len = norm(g);
+            if l as u32 <= MATRIX_LABEL || area[l] == 0.0 || len == 0.0 {
+                continue;
+            }
+            let d = (target[l] - volumes[l]) / area[l] / len;
+            positions[v] = [0, 1, 2].map(|k| positions[v][k] + d * g[k]);
+        }
+    }
+}
