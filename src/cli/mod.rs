@@ -647,6 +647,21 @@ fn surface(
         100.0 * s.max_particle_volume_error,
         s.backed_off_vertices
     );
+    if let Some(r) = &report.remesh {
+        match &r.failed {
+            None => outln!(
+                out,
+                "remeshing: {} -> {} triangles at {:.3} mm edges ({} of {} patches kept smoothed), particle volumes within {:.3} %",
+                r.triangles_before,
+                r.triangles_after,
+                r.used_edge_length_mm,
+                r.patches_kept_smoothed,
+                r.patches,
+                100.0 * r.max_particle_volume_error
+            ),
+            Some(why) => outln!(out, "remeshing not applied: {why}"),
+        }
+    }
     outln!(
         out,
         "check: open regions {}, {} degenerate, {} duplicated, {} intersecting pairs ({:.1} s)",
@@ -805,6 +820,10 @@ fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> 
     Ok(())
 }
 
+fn options_smoothing(report: &tomomesh::surface::SurfaceReport) -> Smoothing {
+    report.smoothing.smoothing.unwrap_or(Smoothing::None)
+}
+
 fn print_summary(s: &MeshSummary, seconds: f64) {
     let mut out = String::new();
     outln!(
@@ -826,6 +845,27 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
         s.labelling.sieve.cutoff_radius_mm,
         s.particles_in,
         s.particles_meshed
+    );
+    let ss = &s.surface_stage;
+    let volume_error = match &ss.remesh {
+        Some(r) if r.failed.is_none() => r.max_particle_volume_error,
+        _ => ss.smoothing.max_particle_volume_error,
+    };
+    let remeshed = match &ss.remesh {
+        Some(r) if r.failed.is_none() => {
+            format!(", remeshed to {:.3} mm edges", r.used_edge_length_mm)
+        }
+        Some(_) => ", remeshing not applied (see the JSON summary)".to_string(),
+        None => String::new(),
+    };
+    outln!(
+        out,
+        "surface: {} triangles, {:?} smoothing, largest move {:.2} voxel, particle volumes within {:.3} %{}",
+        ss.triangles,
+        options_smoothing(ss),
+        ss.smoothing.max_displacement_vox,
+        100.0 * volume_error,
+        remeshed
     );
     outln!(
         out,
