@@ -84,6 +84,16 @@ fn assert_valid_complex(
             "region {label} has no seed"
         );
     }
+    // The per-particle report covers every particle, each with real triangles.
+    assert_eq!(
+        report.particles.len(),
+        particles,
+        "one surface report per particle"
+    );
+    assert!(report
+        .particles
+        .iter()
+        .all(|p| p.triangles >= 4 && p.min_angle_deg > 0.0 && p.label >= 2));
     // Volumes within the tolerance (1 % for Taubin and HC) of the voxel volumes, for
     // every particle and the matrix.
     let target = voxel_volumes(&l.labels);

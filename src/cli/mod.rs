@@ -647,6 +647,19 @@ fn surface(
         100.0 * s.max_particle_volume_error,
         s.backed_off_vertices
     );
+    let needles: usize = report.particles.iter().map(|p| p.needles).sum();
+    let worst = report
+        .particles
+        .iter()
+        .map(|p| p.min_angle_deg)
+        .fold(180.0, f64::min);
+    outln!(
+        out,
+        "particles: {} closed surfaces, smallest angle {:.1} deg, {} triangles below 5 deg (per particle in the JSON)",
+        report.particles.len(),
+        worst,
+        needles
+    );
     if let Some(r) = &report.remesh {
         match &r.failed {
             None => outln!(

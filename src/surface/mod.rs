@@ -42,6 +42,8 @@ pub struct SurfaceReport {
     pub smoothing: SmoothingReport,
     /// What remeshing did, when asked for.
     pub remesh: Option<RemeshReport>,
+    /// Per particle: triangles, worst angle, needles, back-offs, remeshing.
+    pub particles: Vec<ParticleSurface>,
     /// Seconds per step: extraction, classification, smoothing (with volume
     /// correction), checks and back-off, seeds.
     pub seconds: Vec<(&'static str, f64)>,
@@ -49,6 +51,97 @@ pub struct SurfaceReport {
 
 /// Rounds of volume correction followed by a back-off.
 const VOLUME_BACKOFF_PASSES: usize = 4;
+
+/// The surface of one particle: its size, its worst triangle and what the checks
+/// changed on it.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ParticleSurface {
+    pub label: u32,
+    pub triangles: usize,
+    pub min_angle_deg: f64,
+    /// Triangles with an angle below 5 degrees.
+    pub needles: usize,
+    /// Its vertices moved back towards the voxel surface by the back-off.
+    pub backed_off_vertices: usize,
+    /// Whether any of its patches kept its smoothed triangles when remeshing.
+    pub kept_smoothed: bool,
+}
+
+/// Triangles with an angle below this are needles.
+const NEEDLE_DEG: f64 = 5.0;
+
+/// Smallest angle of a triangle, degrees.
+fn min_angle_deg(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    use crate::model::mesh_math::{dot, sub};
+    let angle = |p: [f64; 3], q: [f64; 3], r: [f64; 3]| {
+        let (u, v) = (sub(q, p), sub(r, p));
+        let d = (dot(u, u) * dot(v, v)).sqrt();
+        if d == 0.0 {
+            0.0
+        } else {
+            (dot(u, v) / d).clamp(-1.0, 1.0).acos().to_degrees()
+        }
+    };
+    angle(a, b, c).min(angle(b, c, a)).min(angle(c, a, b))
+}
+
+/// The per-particle part of the report.
+fn particle_surfaces(
+    complex: &SurfaceComplex,
+    net: &Net,
+    frozen: &[bool],
+    kept_smoothed: &[crate::model::FaceTag],
+    max_label: usize,
+) -> Vec<ParticleSurface> {
+    use crate::model::FaceTag;
+    let mut out: Vec<ParticleSurface> = (0..=max_label as u32)
+        .map(|label| ParticleSurface {
+            label,
+            min_angle_deg: 180.0,
+            ..ParticleSurface::default()
+        })
+        .collect();
+    for t in &complex.triangles {
+        let [a, b, c] = t.vertices.map(|v| complex.vertices[v as usize]);
+        let angle = min_angle_deg(a, b, c);
+        for l in [t.inside, t.outside] {
+            if l as usize >= 2 && (l as usize) <= max_label {
+                let p = &mut out[l as usize];
+                p.triangles += 1;
+                p.min_angle_deg = p.min_angle_deg.min(angle);
+                p.needles += usize::from(angle < NEEDLE_DEG);
+            }
+        }
+    }
+    let mut backed: std::collections::BTreeSet<(u32, u32)> = std::collections::BTreeSet::new();
+    for quad in &net.quads {
+        for &v in &quad.corners {
+            if frozen[v as usize] {
+                for l in [quad.inside, quad.outside] {
+                    if l >= 2 {
+                        backed.insert((l, v));
+                    }
+                }
+            }
+        }
+    }
+    for (l, _) in backed {
+        out[l as usize].backed_off_vertices += 1;
+    }
+    for tag in kept_smoothed {
+        let labels = match *tag {
+            FaceTag::Interface(l) | FaceTag::Cut(l) => vec![l],
+            FaceTag::Contact(a, b) => vec![a, b],
+            _ => vec![],
+        };
+        for l in labels {
+            out[l as usize].kept_smoothed = true;
+        }
+    }
+    out.drain(..2.min(out.len()));
+    out.retain(|p| p.triangles > 0);
+    out
+}
 
 /// A projection farther than this means the sample shape does not fit the labels.
 const MAX_PROJECTION_VOX: f64 = 2.0;
@@ -213,6 +306,12 @@ pub fn build_surface(
     };
     complex.region_seeds = seeds::region_seeds(labels, &complex)?;
     lap("seeds");
+    let kept_smoothed: Vec<crate::model::FaceTag> = remesh_report
+        .as_ref()
+        .filter(|r| r.failed.is_none())
+        .map(|r| r.kept_smoothed_tags.clone())
+        .unwrap_or_default();
+    let particles = particle_surfaces(&complex, &net, &frozen, &kept_smoothed, max_label);
     let count = |kind| net.kinds.iter().filter(|&&k| k == kind).count();
     let report = SurfaceReport {
         vertices: complex.vertices.len(),
@@ -232,6 +331,7 @@ pub fn build_surface(
             backoff_rounds: rounds,
         },
         remesh: remesh_report,
+        particles,
         seconds,
     };
     Ok((complex, report))

@@ -41,8 +41,10 @@ pub struct RemeshReport {
     pub used_edge_length_mm: f64,
     pub patches: usize,
     /// Patches put back to their smoothed triangles because their remeshed ones
-    /// intersected another patch.
+    /// intersected another patch, and their tags.
     pub patches_kept_smoothed: usize,
+    #[serde(skip)]
+    pub kept_smoothed_tags: Vec<FaceTag>,
     pub triangles_before: usize,
     pub triangles_after: usize,
     /// Largest |volume - voxel volume| / voxel volume over particles, after the
@@ -177,6 +179,12 @@ pub(crate) fn remesh(
                 used_edge_length_mm: used,
                 patches: patch_list.len(),
                 patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+                kept_smoothed_tags: patch_list
+                    .iter()
+                    .zip(&reverted)
+                    .filter(|(_, &r)| r)
+                    .map(|((key, _), _)| key.0)
+                    .collect(),
                 triangles_before: triangles.len(),
                 triangles_after: out_triangles.len(),
                 max_particle_volume_error,
@@ -205,6 +213,7 @@ pub(crate) fn remesh(
             used_edge_length_mm: used,
             patches: patch_list.len(),
             patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+            kept_smoothed_tags: Vec::new(),
             triangles_before: triangles.len(),
             triangles_after: triangles.len(),
             max_particle_volume_error: f64::NAN,
