@@ -94,8 +94,8 @@ fn assert_valid_complex(
         .particles
         .iter()
         .all(|p| p.triangles >= 4 && p.min_angle_deg > 0.0 && p.label >= 2));
-    // Volumes within the tolerance (1 % for Taubin and HC) of the voxel volumes, for
-    // every particle and the matrix.
+    // Volumes within the tolerance (1 %) of the voxel volumes, for every particle
+    // and the matrix.
     let target = voxel_volumes(&l.labels);
     let got = enclosed_volumes(c, max_label);
     for label in MATRIX_LABEL as usize..=max_label {
@@ -203,9 +203,8 @@ fn taubin_complex_is_closed_exact_and_keeps_volumes_xray() {
 #[test]
 fn hc_and_laplace_complexes_are_valid_too() {
     let l = labelled(false);
-    // Laplace shrinks; the correction cannot always make it up where a particle's
-    // surface is mostly contacts and junctions (3.4 % worst here).
-    for (smoothing, tolerance) in [(Smoothing::Hc, 0.01), (Smoothing::Laplace, 0.05)] {
+    // Laplace shrinks most; the correction (contacts included) makes it up too.
+    for (smoothing, tolerance) in [(Smoothing::Hc, 0.01), (Smoothing::Laplace, 0.01)] {
         let options = SurfaceOptions {
             smoothing,
             ..SurfaceOptions::default()

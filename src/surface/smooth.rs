@@ -253,29 +253,42 @@ pub(crate) fn correct_volumes(
     frozen: &[bool],
     passes: usize,
 ) {
-    // Vertices a particle may move: free, not on the boundary, not frozen by a
-    // back-off, and only on that particle's interface with the matrix (moving
-    // contacts would trade volume between particles).
-    let movable: Vec<Option<u32>> = (0..net.len())
+    // Vertices that may move: free, not on the boundary, not frozen by a back-off,
+    // and on one particle's interface with the matrix (owned by that particle) or
+    // on a contact between two particles (shared: its move is half the difference
+    // of what the two need, along the normal from the inside one to the outside).
+    #[derive(Clone, Copy)]
+    enum Mover {
+        Own(u32),
+        Shared { inside: u32, outside: u32 },
+    }
+    let movers: Vec<Option<Mover>> = (0..net.len())
         .map(|v| match (net.kinds[v], net.parts[v], net.single_tag[v]) {
-            (VertexKind::Free, 0, Some(FaceTag::Interface(l))) if !frozen[v] => Some(l),
+            (VertexKind::Free, 0, Some(FaceTag::Interface(l))) if !frozen[v] => Some(Mover::Own(l)),
+            (VertexKind::Free, 0, Some(FaceTag::Contact(a, b))) if !frozen[v] => {
+                Some(Mover::Shared {
+                    inside: b,
+                    outside: a,
+                })
+            }
             _ => None,
         })
         .collect();
     for _ in 0..passes {
         let triangles = triangulate(net, pos);
         let volumes = region_volumes(net, pos, &triangles, target.len() - 1, centre);
-        // Volume gradient of every vertex: a third of its triangles' area vectors.
+        // Volume gradient of every vertex (of the inside region): a third of its
+        // triangles' area vectors.
         let mut gradient = vec![[0.0f64; 3]; net.len()];
         for (t, tri) in triangles.iter().enumerate() {
             let quad = &net.quads[t / 2];
-            if !matches!(quad.tag, FaceTag::Interface(_)) {
+            if !matches!(quad.tag, FaceTag::Interface(_) | FaceTag::Contact(..)) {
                 continue;
             }
             let [a, b, c] = tri.map(|v| pos[v as usize]);
             let n = cross(sub(b, a), sub(c, a));
             for &v in tri {
-                if movable[v as usize].is_some() {
+                if movers[v as usize].is_some() {
                     let g = &mut gradient[v as usize];
                     *g = [0, 1, 2].map(|k| g[k] + n[k] / 6.0);
                 }
@@ -283,8 +296,14 @@ pub(crate) fn correct_volumes(
         }
         let mut area = vec![0.0f64; target.len()];
         for v in 0..net.len() {
-            if let Some(l) = movable[v] {
-                area[l as usize] += dot(gradient[v], gradient[v]).sqrt();
+            let g = dot(gradient[v], gradient[v]).sqrt();
+            match movers[v] {
+                Some(Mover::Own(l)) => area[l as usize] += g,
+                Some(Mover::Shared { inside, outside }) => {
+                    area[inside as usize] += 0.5 * g;
+                    area[outside as usize] += 0.5 * g;
+                }
+                None => {}
             }
         }
         let offset: Vec<f64> = (0..target.len())
@@ -297,13 +316,18 @@ pub(crate) fn correct_volumes(
             })
             .collect();
         pos.par_iter_mut().enumerate().for_each(|(v, p)| {
-            if let Some(l) = movable[v] {
-                let g = gradient[v];
-                let norm = dot(g, g).sqrt();
-                if norm > 0.0 {
-                    let d = offset[l as usize] / norm;
-                    *p = net.constrain(v, [0, 1, 2].map(|k| p[k] + d * g[k]));
+            let step = match movers[v] {
+                Some(Mover::Own(l)) => offset[l as usize],
+                Some(Mover::Shared { inside, outside }) => {
+                    0.5 * (offset[inside as usize] - offset[outside as usize])
                 }
+                None => return,
+            };
+            let g = gradient[v];
+            let norm = dot(g, g).sqrt();
+            if norm > 0.0 {
+                let d = step / norm;
+                *p = net.constrain(v, [0, 1, 2].map(|k| p[k] + d * g[k]));
             }
         });
     }
