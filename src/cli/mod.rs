@@ -445,7 +445,9 @@ fn dispatch(command: Command) -> Result<()> {
                 "# tomomesh job parameters with their defaults (lengths in mm).\n\
                  # threshold: \"auto\" or a grey value; polarity: \"dark\" or \"bright\" (omit to infer);\n\
                  # sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
-                 # sample: \"fit\" or {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }}.\n{text}"
+                 # sample: \"fit\" or {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }};\n\
+                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; edge_length_mm: omit for no remeshing;\n\
+                 # [mesh] max_tet_volume: omit for a regular tet of edge 3 voxels.\n{text}"
             ));
             Ok(())
         }
