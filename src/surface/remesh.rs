@@ -36,7 +36,7 @@ pub type PatchRemesher<'a> = &'a (dyn Fn(
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RemeshReport {
     /// The edge length asked for and the one used (raised to 3/4 of the longest
-    /// junction edge, which cannot be split).
+    /// held edge, at a junction or a held vertex, which cannot be split).
     pub target_edge_length_mm: f64,
     pub used_edge_length_mm: f64,
     pub patches: usize,
@@ -101,16 +101,18 @@ pub(crate) fn remesh(
             }
         })
         .collect();
-    // Junction edges cannot be split: the target may not be below 3/4 of them.
-    let longest_junction = net
-        .feature_edges
-        .iter()
-        .map(|&(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
-        .fold(0.0, f64::max);
-    let used = target.max(0.76 * longest_junction);
     let constrained: Vec<bool> = (0..net.len())
         .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
         .collect();
+    // Held edges (junctions, and every edge at a held vertex) cannot be split: the
+    // target may not be below 3/4 of the longest, or CGAL's refinement may not end.
+    let longest_held = triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| (t.vertices[k], t.vertices[(k + 1) % 3])))
+        .filter(|&(a, b)| constrained[a as usize] || constrained[b as usize])
+        .map(|(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
+        .fold(0.0, f64::max);
+    let used = target.max(0.76 * longest_held);
     let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
     for (t, tri) in triangles.iter().enumerate() {
         patches.entry((tri.tag, tri.parts)).or_default().push(t);
