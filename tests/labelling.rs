@@ -76,3 +76,37 @@ fn labels_are_numbered_by_decreasing_volume() {
         Some(measures.len() + 1)
     );
 }
+
+/// With a minimum gap of one voxel no two particles touch, even across an edge or a
+/// corner, and no particle is lost to it.
+#[test]
+fn min_gap_keeps_particles_apart() {
+    let p = common::phantom(64, 7, false);
+    let job = tomomesh::pipeline::MeshJob {
+        min_gap_vox: 1,
+        ..common::job_for(&p)
+    };
+    let l = tomomesh::pipeline::label_scan(&common::grey(&p), &job).expect("labelling");
+    let d = &l.labels.data;
+    let (nz, ny, nx) = d.dim();
+    for ((z, y, x), &a) in d.indexed_iter() {
+        if a < 2 {
+            continue;
+        }
+        for (dz, dy, dx) in (0..27).map(|k| (k / 9 - 1, k / 3 % 3 - 1, k % 3 - 1)) {
+            let (zz, yy, xx) = (z as i64 + dz, y as i64 + dy, x as i64 + dx);
+            if zz < 0 || yy < 0 || xx < 0 || zz >= nz as i64 || yy >= ny as i64 || xx >= nx as i64 {
+                continue;
+            }
+            let b = d[[zz as usize, yy as usize, xx as usize]];
+            assert!(
+                b < 2 || b == a,
+                "particles {a} and {b} touch at {z},{y},{x}"
+            );
+        }
+    }
+    // Specks wholly within the gap of a larger particle are kept (and reported), then
+    // sieved: what is left touches nothing, as checked above.
+    let gap = &l.report.gap;
+    assert!(gap.voxels_to_matrix > 0, "{gap:?}");
+}

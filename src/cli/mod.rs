@@ -169,6 +169,10 @@ struct ImagingArgs {
     /// appendages and grains attached to larger ones [default: 0, none].
     #[arg(long)]
     open_radius: Option<f64>,
+    /// Leave at least this many voxels of matrix between any two particles; the
+    /// smaller one gives way [default: 0, none].
+    #[arg(long)]
+    min_gap: Option<usize>,
     /// Gaussian denoising sigma in voxels, 0 for none [default: 1].
     #[arg(long)]
     denoise_sigma: Option<f64>,
@@ -218,6 +222,9 @@ impl ImagingArgs {
         }
         if let Some(v) = self.open_radius {
             job.opening_radius_mm = v;
+        }
+        if let Some(v) = self.min_gap {
+            job.min_gap_vox = v;
         }
         if let Some(v) = self.denoise_sigma {
             job.denoise_sigma_vox = v;

@@ -232,3 +232,137 @@ mod opening_tests {
         assert_eq!(l.iter().filter(|&&v| v == 3).count(), 27);
     }
 }
+
+/// What enforcing a minimum gap between particles changed.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct GapReport {
+    pub gap_voxels: usize,
+    /// Particle voxels given to the matrix.
+    pub voxels_to_matrix: u64,
+    /// Particles left as they were because the gap would have removed all of them.
+    pub particles_too_close_to_keep_apart: Vec<u32>,
+}
+
+/// Leaves at least `gap` voxels of matrix between any two particles (chessboard
+/// distance, so also across edges and corners): a particle voxel within `gap`
+/// voxels of a larger particle (more voxels; on a tie, the smaller label) becomes
+/// matrix. A particle that would vanish is left whole and reported. Fragments it
+/// leaves are for [`remove_islands`].
+pub fn enforce_gap(labels: &mut Array3<u32>, gap: usize) -> GapReport {
+    let mut report = GapReport {
+        gap_voxels: gap,
+        ..GapReport::default()
+    };
+    if gap == 0 {
+        return report;
+    }
+    let max = labels.iter().copied().max().unwrap_or(0) as usize;
+    let mut voxels = vec![0u64; max + 1];
+    labels.iter().for_each(|&l| voxels[l as usize] += 1);
+    // a outranks b: more voxels, or as many and a smaller label.
+    let outranks = |a: u32, b: u32| {
+        (voxels[a as usize], std::cmp::Reverse(a)) > (voxels[b as usize], std::cmp::Reverse(b))
+    };
+    let (nz, ny, nx) = labels.dim();
+    let g = gap as i64;
+    let original = labels.view();
+    let yield_voxel = ndarray::Zip::indexed(original).par_map_collect(|(z, y, x), &l| {
+        if l <= MATRIX_LABEL {
+            return false;
+        }
+        let range = |c: usize, n: usize| {
+            (c as i64 - g).max(0) as usize..=((c as i64 + g).min(n as i64 - 1)) as usize
+        };
+        for a in range(z, nz) {
+            for b in range(y, ny) {
+                for c in range(x, nx) {
+                    let other = original[[a, b, c]];
+                    if other > MATRIX_LABEL && other != l && outranks(other, l) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    });
+    let mut left = voxels.clone();
+    ndarray::Zip::from(&yield_voxel)
+        .and(labels.view())
+        .for_each(|&y, &l| {
+            if y {
+                left[l as usize] -= 1;
+            }
+        });
+    for l in (MATRIX_LABEL as usize + 1)..=max {
+        if voxels[l] > 0 && left[l] == 0 {
+            report.particles_too_close_to_keep_apart.push(l as u32);
+        }
+    }
+    ndarray::Zip::from(labels)
+        .and(&yield_voxel)
+        .for_each(|l, &y| {
+            if y && left[*l as usize] > 0 {
+                *l = MATRIX_LABEL;
+                report.voxels_to_matrix += 1;
+            }
+        });
+    report
+}
+
+#[cfg(test)]
+mod gap_tests {
+    use super::*;
+
+    /// Chessboard distance between the nearest voxels of two labels.
+    fn gap_between(labels: &Array3<u32>, a: u32, b: u32) -> i64 {
+        let of = |l| -> Vec<[i64; 3]> {
+            labels
+                .indexed_iter()
+                .filter(|(_, &v)| v == l)
+                .map(|((z, y, x), _)| [z as i64, y as i64, x as i64])
+                .collect()
+        };
+        let (pa, pb) = (of(a), of(b));
+        pa.iter()
+            .flat_map(|p| {
+                pb.iter()
+                    .map(move |q| (0..3).map(|k| (p[k] - q[k]).abs()).max().unwrap())
+            })
+            .min()
+            .unwrap()
+    }
+
+    #[test]
+    fn the_smaller_particle_gives_way_and_none_vanishes() {
+        let mut labels = Array3::from_elem((12, 12, 20), MATRIX_LABEL);
+        // A big block (2), a smaller one touching it (3), and a speck (4) in the gap.
+        for ((z, y, x), v) in labels.indexed_iter_mut() {
+            if (2..10).contains(&z) && (2..10).contains(&y) && (2..10).contains(&x) {
+                *v = 2;
+            } else if (3..8).contains(&z) && (3..8).contains(&y) && (10..15).contains(&x) {
+                *v = 3;
+            } else if z == 10 && y == 10 && x == 10 {
+                *v = 4;
+            }
+        }
+        let before_big = labels.iter().filter(|&&l| l == 2).count();
+        let report = enforce_gap(&mut labels, 2);
+        assert_eq!(
+            labels.iter().filter(|&&l| l == 2).count(),
+            before_big,
+            "the big one keeps all"
+        );
+        assert!(
+            gap_between(&labels, 2, 3) > 2,
+            "{}",
+            gap_between(&labels, 2, 3)
+        );
+        assert!(labels.iter().any(|&l| l == 3));
+        assert_eq!(report.particles_too_close_to_keep_apart, vec![4]);
+        assert!(
+            labels.iter().any(|&l| l == 4),
+            "the speck is kept, not lost"
+        );
+        assert_eq!(report.voxels_to_matrix, 2 * 25);
+    }
+}

@@ -7,7 +7,9 @@ mod edt;
 mod measures;
 mod watershed;
 
-pub use clean::{open_particles, remove_islands, IslandReport, OpeningReport};
+pub use clean::{
+    enforce_gap, open_particles, remove_islands, GapReport, IslandReport, OpeningReport,
+};
 pub use components::{
     components_by, connected_components, face_neighbours, Components, Connectivity,
 };

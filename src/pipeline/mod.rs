@@ -116,6 +116,9 @@ pub struct MeshJob {
     /// Opening of every particle by a ball of this radius in mm, which cuts off thin
     /// appendages and small grains attached to large ones (default 0: none).
     pub opening_radius_mm: f64,
+    /// Leave at least this many voxels of matrix between any two particles (across
+    /// faces, edges and corners); the smaller particle gives way (default 0: none).
+    pub min_gap_vox: usize,
     /// The sample cylinder: fitted (default) or given.
     pub sample: SampleSpec,
     /// Removed from the sample radius, in mm: a container wall, or a damaged skin
@@ -140,6 +143,7 @@ impl Default for MeshJob {
             separation: Separation::Watershed { h_mm: None },
             sieve_volume_mm3: 0.0,
             opening_radius_mm: 0.0,
+            min_gap_vox: 0,
             sample: SampleSpec::Fit,
             sample_margin_mm: 0.0,
             downscale: 1,
@@ -239,6 +243,7 @@ pub struct LabellingReport {
     pub cylinder: Cylinder,
     pub particles_labelled: usize,
     pub opening: labelling::OpeningReport,
+    pub gap: labelling::GapReport,
     /// Fragments of particles given to a neighbour or to the matrix.
     pub islands: labelling::IslandReport,
     pub enclosed_voxels_filled: u64,
@@ -416,6 +421,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     }
     labelling::fill_undecided(&mut data, u32::MAX);
     let opening = labelling::open_particles(&mut data, grid.spacing, job.opening_radius_mm);
+    let gap = labelling::enforce_gap(&mut data, job.min_gap_vox);
     let islands = labelling::remove_islands(&mut data);
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = labelling::fill_enclosed_matrix(&mut labels);
@@ -438,6 +444,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             cylinder,
             particles_labelled,
             opening,
+            gap,
             islands,
             enclosed_voxels_filled,
             sieve,
