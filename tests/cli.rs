@@ -289,3 +289,29 @@ fn given_cylinder_and_margin_set_the_sample() {
     ]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_zero_downscaling_factor_exits_2_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "32",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("m.msh");
+    let scan = dir.path().join("scan.tif");
+    let o = tomomesh(&[
+        "mesh",
+        scan.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--grey-downscale",
+        "0",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--grey-downscale"), "{}", stderr(&o));
+    assert!(!out.exists());
+}

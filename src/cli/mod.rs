@@ -77,6 +77,10 @@ enum Command {
         /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
         #[arg(long)]
         max_tet_volume: Option<f64>,
+        /// Downscale the grey scan by this integer factor (block mean) before
+        /// labelling, for scans finer than the mesh needs [default: 1].
+        #[arg(long)]
+        grey_downscale: Option<usize>,
         /// Remesh the surface to this edge length in mm before TetGen (CGAL
         /// isotropic remeshing, junction curves kept) [default: none].
         #[arg(long)]
@@ -464,10 +468,14 @@ fn dispatch(command: Command) -> Result<()> {
             imaging,
             downscale,
             max_tet_volume,
+            grey_downscale,
             edge_length,
             raw,
         } => {
             let mut job = imaging.job()?;
+            if let Some(g) = grey_downscale {
+                job.grey_downscale = g;
+            }
             if edge_length.is_some() {
                 job.surface.edge_length_mm = edge_length;
             }
@@ -723,10 +731,10 @@ fn parse_threshold(text: &str) -> Result<Threshold> {
 }
 
 fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
-    if job.downscale == 0 {
+    if job.downscale == 0 || job.grey_downscale == 0 {
         return Err(Error::parameter(
-            "--downscale 0 is not a factor",
-            "use --downscale 1 (none), 2, 3...",
+            "a downscaling factor of 0 is not a factor",
+            "use --downscale / --grey-downscale 1 (none), 2, 3...",
         ));
     }
     let grid = scan.grid(voxel_size)?;

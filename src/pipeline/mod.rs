@@ -126,6 +126,10 @@ pub struct MeshJob {
     pub sample_margin_mm: f64,
     /// Integer downscaling of the labels before surface extraction (default 1).
     pub downscale: usize,
+    /// Integer downscaling of the grey scan (block mean) before everything else,
+    /// for scans larger than the mesh needs; lengths in voxels then count coarse
+    /// voxels (default 1).
+    pub grey_downscale: usize,
     /// Surface extraction and smoothing.
     pub surface: SurfaceOptions,
     pub mesh: MeshOptions,
@@ -147,6 +151,7 @@ impl Default for MeshJob {
             sample: SampleSpec::Fit,
             sample_margin_mm: 0.0,
             downscale: 1,
+            grey_downscale: 1,
             surface: SurfaceOptions::default(),
             mesh: MeshOptions::default(),
         }
@@ -619,6 +624,13 @@ fn summarize(
 /// The whole job on a grey scan.
 pub fn run_mesh_job(scan: &Volume<f32>, job: &MeshJob) -> Result<MeshOutput> {
     let start = Instant::now();
+    let coarse;
+    let scan = if job.grey_downscale > 1 {
+        coarse = crate::imageops::downscale_mean(scan, job.grey_downscale);
+        &coarse
+    } else {
+        scan
+    };
     let labelling = label_scan(scan, job)?;
     let laps = vec![StageTime {
         stage: "imaging and labelling",
