@@ -8,7 +8,7 @@ use std::time::Instant;
 use tomomesh::model::SampleShape;
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{label_scan, MeshJob};
-use tomomesh::repair::cgal::{offending_triangles, remesh_patch};
+use tomomesh::repair::cgal::{offending_triangles, remesh_patches};
 use tomomesh::surface::{build_surface, SurfaceOptions};
 
 fn main() {
@@ -49,7 +49,7 @@ fn main() {
                 Some(SampleShape::Cylinder(labelling.report.cylinder)),
                 &options,
                 &offending_triangles,
-                Some(&remesh_patch),
+                Some(&remesh_patches),
             )
             .expect("surface");
             let total = start.elapsed().as_secs_f64();

@@ -12,7 +12,7 @@ use tomomesh::model::{
 };
 use tomomesh::pipeline::{label_scan, Labelling};
 use tomomesh::repair::{
-    cgal::{offending_triangles, remesh_patch},
+    cgal::{offending_triangles, remesh_patches},
     check_complex,
 };
 use tomomesh::surface::{build_surface, Smoothing, SurfaceOptions, SurfaceReport};
@@ -34,7 +34,7 @@ fn surface(l: &Labelling, options: &SurfaceOptions) -> (SurfaceComplex, SurfaceR
         Some(SampleShape::Cylinder(l.report.cylinder)),
         options,
         &offending_triangles,
-        Some(&remesh_patch),
+        Some(&remesh_patches),
     )
     .expect("surface")
 }

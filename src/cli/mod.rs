@@ -631,7 +631,7 @@ fn surface(
         shape,
         options,
         &tomomesh::repair::cgal::offending_triangles,
-        Some(&tomomesh::repair::cgal::remesh_patch),
+        Some(&tomomesh::repair::cgal::remesh_patches),
     )?;
     let check = tomomesh::repair::check_complex(&complex)?;
     let seconds = start.elapsed().as_secs_f64();

@@ -498,7 +498,7 @@ pub fn mesh_labels(
         Some(SampleShape::Cylinder(cylinder)),
         &job.surface,
         &crate::repair::cgal::offending_triangles,
-        Some(&crate::repair::cgal::remesh_patch),
+        Some(&crate::repair::cgal::remesh_patches),
     )?;
     timer.lap("surface (extraction, smoothing, CGAL checks)");
     // The surface stage's last step was a CGAL check that found no intersecting or

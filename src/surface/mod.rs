@@ -264,7 +264,7 @@ pub fn build_surface(
         let remesher = remesher.ok_or_else(|| {
             Error::parameter(
                 "remeshing was asked for without a remesher",
-                "call build_surface with the CGAL remesher (tomomesh::repair::cgal::remesh_patch)",
+                "call build_surface with the CGAL remesher (tomomesh::repair::cgal::remesh_patches)",
             )
         })?;
         let remeshed = remesh::remesh(

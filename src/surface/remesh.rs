@@ -19,17 +19,18 @@ use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::{FaceTag, MATRIX_LABEL, OUTSIDE_LABEL};
 
-/// Remeshes one patch: `(points, triangles, constrained, target, iterations)` to
-/// `(points, triangles, kept)`, `kept[i]` naming the input vertex an output vertex
-/// still is (same position), `None` for new or moved ones. The CGAL bridge, from the
-/// caller.
+/// One patch to remesh: points, triangles, and which points must stay.
+pub type PatchInput = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<bool>);
+
+/// Remeshes patches `(points, triangles, constrained)` at `(target, iterations)`
+/// to `(points, triangles, kept)` each, `kept[i]` naming the input vertex an output
+/// vertex still is (same position), `None` for new or moved ones. The CGAL bridge
+/// (isolated in child processes), from the caller.
 pub type PatchRemesher<'a> = &'a (dyn Fn(
-    &[[f64; 3]],
-    &[[u32; 3]],
-    &[bool],
+    &[PatchInput],
     f64,
     u32,
-) -> Result<(Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>)>
+) -> Result<Vec<(Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>)>>
          + Sync);
 
 /// What remeshing did.
@@ -118,7 +119,8 @@ pub(crate) fn remesh(
         patches.entry((tri.tag, tri.parts)).or_default().push(t);
     }
     let patch_list: Vec<(&(FaceTag, Parts), &Vec<usize>)> = patches.iter().collect();
-    let results: Vec<Result<RemeshedPatch>> = patch_list
+    // Per patch: its vertices in a local numbering, and the global id of each.
+    let (inputs, globals): (Vec<PatchInput>, Vec<Vec<u32>>) = patch_list
         .par_iter()
         .map(|(_, members)| {
             let mut local: BTreeMap<u32, u32> = BTreeMap::new();
@@ -134,9 +136,14 @@ pub(crate) fn remesh(
             }
             let pts: Vec<[f64; 3]> = global.iter().map(|&v| positions[v as usize]).collect();
             let fixed: Vec<bool> = global.iter().map(|&v| constrained[v as usize]).collect();
-            let (p, t, kept) = remesher(&pts, &tris, &fixed, used, iterations)?;
-            Ok((p, t, kept, global))
+            ((pts, tris, fixed), global)
         })
+        .unzip();
+    let remeshed = remesher(&inputs, used, iterations)?;
+    let results: Vec<Result<RemeshedPatch>> = remeshed
+        .into_iter()
+        .zip(globals)
+        .map(|((p, t, kept), global)| Ok((p, t, kept, global)))
         .collect();
     let results: Vec<RemeshedPatch> = results.into_iter().collect::<Result<_>>()?;
     // Patches whose remeshed triangles intersect another's go back to their

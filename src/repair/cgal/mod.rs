@@ -160,3 +160,125 @@ pub fn remesh_patch(
         out.kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
     ))
 }
+
+/// One patch to remesh: points, triangles, and which points must stay.
+pub type PatchInput = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<bool>);
+
+/// [`remesh_patch`] for every patch, in forked child processes (one per thread, the
+/// patches dealt out largest first), so that a crash inside CGAL comes back as an
+/// error and never ends the caller. Results are in the order of `patches`.
+pub fn remesh_patches(
+    patches: &[PatchInput],
+    target_edge_length: f64,
+    iterations: u32,
+) -> Result<Vec<RemeshedPatchParts>> {
+    let workers = rayon::current_num_threads().clamp(1, patches.len().max(1));
+    let mut order: Vec<usize> = (0..patches.len()).collect();
+    order.sort_by_key(|&i| (std::cmp::Reverse(patches[i].1.len()), i));
+    let groups: Vec<Vec<usize>> = (0..workers)
+        .map(|w| order.iter().copied().skip(w).step_by(workers).collect())
+        .collect();
+    let outputs: Vec<std::result::Result<Vec<u8>, String>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = groups
+            .iter()
+            .map(|group| {
+                scope.spawn(move || {
+                    ffi::run_isolated(|| {
+                        let mut bytes = Vec::new();
+                        for &i in group {
+                            let (points, triangles, fixed) = &patches[i];
+                            let (p, t, k) = remesh_patch(
+                                points,
+                                triangles,
+                                fixed,
+                                target_edge_length,
+                                iterations,
+                            )
+                            .map_err(|e| e.to_string())?;
+                            encode(&mut bytes, &p.concat(), &t.concat(), &k);
+                        }
+                        Ok(bytes)
+                    })
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("remeshing thread panicked".into()))
+            })
+            .collect()
+    });
+    let mut results: Vec<Option<RemeshedPatchParts>> = vec![None; patches.len()];
+    for (group, output) in groups.iter().zip(outputs) {
+        let bytes = output.map_err(|reason| Error::Backend {
+            backend: "CGAL",
+            reason: format!("isotropic remeshing failed: {reason}"),
+            details: String::new(),
+        })?;
+        let mut rest = &bytes[..];
+        for &i in group {
+            results[i] = Some(decode(&mut rest).ok_or_else(|| Error::Backend {
+                backend: "CGAL",
+                reason: "the remeshing process returned a truncated result".into(),
+                details: String::new(),
+            })?);
+        }
+    }
+    Ok(results
+        .into_iter()
+        .map(|r| r.expect("every patch decoded"))
+        .collect())
+}
+
+fn encode(out: &mut Vec<u8>, points: &[f64], triangles: &[u32], kept: &[Option<u32>]) {
+    out.extend_from_slice(&(points.len() as u64).to_le_bytes());
+    points
+        .iter()
+        .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+    out.extend_from_slice(&(triangles.len() as u64).to_le_bytes());
+    triangles
+        .iter()
+        .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+    out.extend_from_slice(&(kept.len() as u64).to_le_bytes());
+    kept.iter()
+        .for_each(|k| out.extend_from_slice(&k.map_or(-1i64, i64::from).to_le_bytes()));
+}
+
+fn decode(bytes: &mut &[u8]) -> Option<RemeshedPatchParts> {
+    fn take<'a>(bytes: &mut &'a [u8], n: usize) -> Option<&'a [u8]> {
+        if bytes.len() < n {
+            return None;
+        }
+        let (head, tail) = bytes.split_at(n);
+        *bytes = tail;
+        Some(head)
+    }
+    fn count(bytes: &mut &[u8]) -> Option<usize> {
+        usize::try_from(u64::from_le_bytes(take(bytes, 8)?.try_into().ok()?)).ok()
+    }
+    let n = count(bytes)?;
+    let points: Vec<f64> = take(bytes, n.checked_mul(8)?)?
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    let n = count(bytes)?;
+    let triangles: Vec<u32> = take(bytes, n.checked_mul(4)?)?
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    let n = count(bytes)?;
+    let kept: Vec<Option<u32>> = take(bytes, n.checked_mul(8)?)?
+        .chunks_exact(8)
+        .map(|c| u32::try_from(i64::from_le_bytes(c.try_into().unwrap())).ok())
+        .collect();
+    Some((
+        points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
+        triangles
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect(),
+        kept,
+    ))
+}
