@@ -140,12 +140,11 @@ pub(crate) fn remesh(
         })
         .unzip();
     let remeshed = remesher(&inputs, used, iterations)?;
-    let results: Vec<Result<RemeshedPatch>> = remeshed
+    let results: Vec<RemeshedPatch> = remeshed
         .into_iter()
         .zip(globals)
-        .map(|((p, t, kept), global)| Ok((p, t, kept, global)))
+        .map(|((p, t, kept), global)| (p, t, kept, global))
         .collect();
-    let results: Vec<RemeshedPatch> = results.into_iter().collect::<Result<_>>()?;
     // Patches whose remeshed triangles intersect another's go back to their
     // smoothed triangles (their borders are the same, so the complex stays
     // conforming), round by round, until the check passes.
