@@ -1,20 +1,17 @@
 use ndarray::{Array3, Zip};
 
-use crate::model::{Grid, Volume};
+use crate::model::Volume;
 
 /// Integer downscaling of a grey volume by the mean of each `factor^3` block (blocks
-/// at the far edges average the voxels they have). The coarse voxel centre is the
-/// mean of its voxels' centres. Parallel; the result does not depend on the threads.
+/// at the far edges average the voxels they have), on [`crate::model::Grid::downscaled`].
+/// Parallel; the result does not depend on the threads.
 pub fn downscale_mean(volume: &Volume<f32>, factor: usize) -> Volume<f32> {
     if factor <= 1 {
         return volume.clone();
     }
     let (nz, ny, nx) = volume.data.dim();
-    let shape = (
-        nz.div_ceil(factor),
-        ny.div_ceil(factor),
-        nx.div_ceil(factor),
-    );
+    let grid = volume.grid.downscaled(factor);
+    let shape = (grid.shape[0], grid.shape[1], grid.shape[2]);
     let data = Zip::indexed(&mut Array3::<f32>::zeros(shape)).par_map_collect(|(bz, by, bx), _| {
         let (mut sum, mut n) = (0.0f64, 0u32);
         for z in bz * factor..((bz + 1) * factor).min(nz) {
@@ -27,19 +24,13 @@ pub fn downscale_mean(volume: &Volume<f32>, factor: usize) -> Volume<f32> {
         }
         (sum / f64::from(n)) as f32
     });
-    let f = factor as f64;
-    let g = volume.grid;
-    let grid = Grid {
-        shape: [shape.0, shape.1, shape.2],
-        spacing: g.spacing.map(|s| s * f),
-        origin: [0, 1, 2].map(|k| g.origin[k] + 0.5 * (f - 1.0) * g.spacing[k]),
-    };
     Volume::new(grid, data)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::Grid;
 
     #[test]
     fn block_means_and_the_coarse_grid() {

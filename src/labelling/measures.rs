@@ -389,18 +389,8 @@ pub fn downscale_labels_within(
         return labels.clone();
     }
     let (nz, ny, nx) = labels.data.dim();
-    let shape = (
-        nz.div_ceil(factor),
-        ny.div_ceil(factor),
-        nx.div_ceil(factor),
-    );
-    let f = factor as f64;
-    let grid = Grid {
-        shape: [shape.0, shape.1, shape.2],
-        spacing: labels.grid.spacing.map(|s| s * f),
-        // The centre of block 0 sits at the mean of its voxel centres.
-        origin: [0, 1, 2].map(|k| labels.grid.origin[k] + 0.5 * (f - 1.0) * labels.grid.spacing[k]),
-    };
+    let grid = labels.grid.downscaled(factor);
+    let shape = (grid.shape[0], grid.shape[1], grid.shape[2]);
     let mut out = Array3::<u32>::zeros(shape);
     // Best block per label: (count, block index).
     let mut best: BTreeMap<u32, (usize, [usize; 3])> = BTreeMap::new();

@@ -22,6 +22,17 @@ impl Grid {
         self.shape.iter().product()
     }
 
+    /// The grid of blocks of `factor^3` voxels (partial blocks at the far edges
+    /// count): block 0's centre is the mean of its voxels' centres.
+    pub fn downscaled(&self, factor: usize) -> Grid {
+        let f = factor as f64;
+        Grid {
+            shape: self.shape.map(|n| n.div_ceil(factor)),
+            spacing: self.spacing.map(|s| s * f),
+            origin: [0, 1, 2].map(|k| self.origin[k] + 0.5 * (f - 1.0) * self.spacing[k]),
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
