@@ -173,6 +173,10 @@ struct ImagingArgs {
     /// appendages and grains attached to larger ones [default: 0, none].
     #[arg(long)]
     open_radius: Option<f64>,
+    /// Passes of a 3x3x3 majority vote of the labels (despeckle): removes specks and
+    /// spurs, fills pinholes, never erases a particle [default: 0, none].
+    #[arg(long)]
+    despeckle: Option<usize>,
     /// Leave at least this many voxels of matrix between any two particles; the
     /// smaller one gives way [default: 0, none].
     #[arg(long)]
@@ -226,6 +230,9 @@ impl ImagingArgs {
         }
         if let Some(v) = self.open_radius {
             job.opening_radius_mm = v;
+        }
+        if let Some(v) = self.despeckle {
+            job.despeckle_passes = v;
         }
         if let Some(v) = self.min_gap {
             job.min_gap_vox = v;

@@ -116,6 +116,9 @@ pub struct MeshJob {
     /// Opening of every particle by a ball of this radius in mm, which cuts off thin
     /// appendages and small grains attached to large ones (default 0: none).
     pub opening_radius_mm: f64,
+    /// Passes of a 3x3x3 majority vote of the label map (despeckle), which removes
+    /// specks and spurs and fills pinholes; no particle is erased (default 0).
+    pub despeckle_passes: usize,
     /// Leave at least this many voxels of matrix between any two particles (across
     /// faces, edges and corners); the smaller particle gives way (default 0: none).
     pub min_gap_vox: usize,
@@ -148,6 +151,7 @@ impl Default for MeshJob {
             sieve_volume_mm3: 0.0,
             opening_radius_mm: 0.0,
             min_gap_vox: 0,
+            despeckle_passes: 0,
             sample: SampleSpec::Fit,
             sample_margin_mm: 0.0,
             downscale: 1,
@@ -249,6 +253,7 @@ pub struct LabellingReport {
     pub particles_labelled: usize,
     pub opening: labelling::OpeningReport,
     pub gap: labelling::GapReport,
+    pub despeckle: labelling::DespeckleReport,
     /// Fragments of particles given to a neighbour or to the matrix.
     pub islands: labelling::IslandReport,
     pub enclosed_voxels_filled: u64,
@@ -425,6 +430,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         labelling::grow_particles(&mut data, &fine, 3);
     }
     labelling::fill_undecided(&mut data, u32::MAX);
+    let despeckle = labelling::despeckle(&mut data, job.despeckle_passes);
     let opening = labelling::open_particles(&mut data, grid.spacing, job.opening_radius_mm);
     let gap = labelling::enforce_gap(&mut data, job.min_gap_vox);
     let islands = labelling::remove_islands(&mut data);
@@ -450,6 +456,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             particles_labelled,
             opening,
             gap,
+            despeckle,
             islands,
             enclosed_voxels_filled,
             sieve,
