@@ -386,6 +386,9 @@ pub fn despeckle(labels: &mut Array3<u32>, passes: usize) -> DespeckleReport {
         passes,
         ..DespeckleReport::default()
     };
+    if passes == 0 {
+        return report;
+    }
     let (nz, ny, nx) = labels.dim();
     let before = labels.clone();
     for _ in 0..passes {
