@@ -640,7 +640,9 @@ fn surface(
         &tomomesh::repair::cgal::offending_triangles,
         Some(&tomomesh::repair::cgal::remesh_patches),
     )?;
-    let check = tomomesh::repair::check_complex(&complex)?;
+    // The stage's last step was a CGAL check that found no intersecting or
+    // degenerate triangle; what is left to check is the topology.
+    let check = tomomesh::repair::check_topology(&complex);
     let seconds = start.elapsed().as_secs_f64();
     tomomesh::export::write_ply(output, &complex)?;
     let stls = match stl_dir {
