@@ -1,4 +1,6 @@
-use ndarray::{Array3, ArrayViewMut1, Axis};
+use ndarray::{Array3, ArrayViewMut1, Axis, Zip};
+
+use crate::model::{Grid, SampleShape};
 use rayon::iter::IndexedParallelIterator;
 use rayon::prelude::*;
 
@@ -6,12 +8,60 @@ use rayon::prelude::*;
 /// replicated. Parallel over lines; the result does not depend on the thread count.
 pub fn gaussian_blur(input: &Array3<f32>, sigma: [f64; 3]) -> Array3<f32> {
     let mut out = input.clone();
+    blur_in_place(&mut out, sigma);
+    out
+}
+
+fn blur_in_place(data: &mut Array3<f32>, sigma: [f64; 3]) {
     for (axis, &s) in sigma.iter().enumerate() {
         if s > 0.0 {
-            blur_axis(&mut out, axis, &kernel(s));
+            blur_axis(data, axis, &kernel(s));
         }
     }
-    out
+}
+
+/// Gaussian blur of the values inside `shape` only (normalised convolution): each
+/// voxel is the weighted mean of the sample voxels around it, so the sample's
+/// surface is not darkened by the air beyond it. Outside the shape the result is
+/// `outside`. Takes the values to save a copy.
+pub fn gaussian_blur_within(
+    mut values: Array3<f32>,
+    grid: &Grid,
+    shape: &SampleShape,
+    sigma: [f64; 3],
+    outside: f32,
+) -> Array3<f32> {
+    let (nz, ny, nx) = values.dim();
+    let inside = |z: usize, y: usize, x: usize| shape.contains(grid.world([z, y, x]));
+    Zip::indexed(&mut values).par_for_each(|(z, y, x), v| {
+        if !inside(z, y, x) {
+            *v = 0.0;
+        }
+    });
+    blur_in_place(&mut values, sigma);
+    // The blurred indicator of a z-extruded shape is the product of its blurred
+    // footprint and its blurred z extent.
+    let (lo, hi) = shape.z_range();
+    let mut along_z = Array3::from_shape_fn((nz, 1, 1), |(z, _, _)| {
+        let p = grid.world([z, 0, 0])[2];
+        f32::from(u8::from(p >= lo && p <= hi))
+    });
+    blur_in_place(&mut along_z, [sigma[0], 0.0, 0.0]);
+    let mut footprint = Array3::from_shape_fn((1, ny, nx), |(_, y, x)| {
+        let mut p = grid.world([0, y, x]);
+        p[2] = 0.5 * (lo + hi);
+        f32::from(u8::from(shape.contains(p)))
+    });
+    blur_in_place(&mut footprint, [0.0, sigma[1], sigma[2]]);
+    Zip::indexed(&mut values).par_for_each(|(z, y, x), v| {
+        let weight = along_z[[z, 0, 0]] * footprint[[0, y, x]];
+        *v = if inside(z, y, x) && weight > 1e-6 {
+            *v / weight
+        } else {
+            outside
+        };
+    });
+    values
 }
 
 /// 3D median over the ball of `radius` voxels (radius 1: the 3x3x3 cube minus its

@@ -65,3 +65,98 @@ impl SampleShape {
         }
     }
 }
+
+impl SampleShape {
+    /// Distance in mm from `(x, y)` inward to the lateral surface (negative outside).
+    pub fn lateral_depth(&self, p: [f64; 3]) -> f64 {
+        match self {
+            SampleShape::Cylinder(c) => {
+                c.radius - ((p[0] - c.centre[0]).powi(2) + (p[1] - c.centre[1]).powi(2)).sqrt()
+            }
+            SampleShape::Box(b) => (0..2)
+                .map(|k| (p[k] - b.min[k]).min(b.max[k] - p[k]))
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+
+    /// Distance in mm from `z` inward to the nearer of the top and bottom faces.
+    pub fn axial_depth(&self, p: [f64; 3]) -> f64 {
+        let (lo, hi) = self.z_range();
+        (p[2] - lo).min(hi - p[2])
+    }
+
+    /// Distance in mm from the sample's axis (its centre in x, y).
+    pub fn axis_distance(&self, p: [f64; 3]) -> f64 {
+        let c = self.axis();
+        ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sqrt()
+    }
+
+    /// The centre of the sample in x, y.
+    pub fn axis(&self) -> [f64; 2] {
+        match self {
+            SampleShape::Cylinder(c) => c.centre,
+            SampleShape::Box(b) => [0.5 * (b.min[0] + b.max[0]), 0.5 * (b.min[1] + b.max[1])],
+        }
+    }
+
+    pub fn z_range(&self) -> (f64, f64) {
+        match self {
+            SampleShape::Cylinder(c) => (c.z_min, c.z_max),
+            SampleShape::Box(b) => (b.min[2], b.max[2]),
+        }
+    }
+
+    /// Half the smallest lateral width: the largest inward margin that leaves a sample.
+    pub fn lateral_half_width(&self) -> f64 {
+        match self {
+            SampleShape::Cylinder(c) => c.radius,
+            SampleShape::Box(b) => 0.5 * (b.max[0] - b.min[0]).min(b.max[1] - b.min[1]),
+        }
+    }
+
+    /// The shape moved inward by `lateral` mm on its sides and `axial` mm at top and
+    /// bottom; None if nothing would remain.
+    pub fn shrunk(&self, lateral: f64, axial: f64) -> Option<SampleShape> {
+        let (lo, hi) = self.z_range();
+        if lateral >= self.lateral_half_width() || lo + axial >= hi - axial {
+            return None;
+        }
+        Some(match *self {
+            SampleShape::Cylinder(c) => SampleShape::Cylinder(Cylinder {
+                radius: c.radius - lateral,
+                z_min: c.z_min + axial,
+                z_max: c.z_max - axial,
+                ..c
+            }),
+            SampleShape::Box(b) => SampleShape::Box(SampleBox {
+                min: [b.min[0] + lateral, b.min[1] + lateral, b.min[2] + axial],
+                max: [b.max[0] - lateral, b.max[1] - lateral, b.max[2] - axial],
+            }),
+        })
+    }
+
+    /// The same shape between `z_min` and `z_max`.
+    pub fn with_z_range(&self, z_min: f64, z_max: f64) -> SampleShape {
+        match *self {
+            SampleShape::Cylinder(c) => SampleShape::Cylinder(Cylinder { z_min, z_max, ..c }),
+            SampleShape::Box(b) => SampleShape::Box(SampleBox {
+                min: [b.min[0], b.min[1], z_min],
+                max: [b.max[0], b.max[1], z_max],
+            }),
+        }
+    }
+
+    /// One line for reports.
+    pub fn describe(&self) -> String {
+        match self {
+            SampleShape::Cylinder(c) => format!(
+                "cylinder centre ({:.3}, {:.3}) r = {:.3} mm, z {:.3}..{:.3} mm",
+                c.centre[0], c.centre[1], c.radius, c.z_min, c.z_max
+            ),
+            SampleShape::Box(b) => format!(
+                "box x {:.3}..{:.3}, y {:.3}..{:.3}, z {:.3}..{:.3} mm",
+                b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2]
+            ),
+        }
+    }
+}
