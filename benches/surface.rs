@@ -5,7 +5,6 @@
 
 use std::time::Instant;
 
-use tomomesh::model::SampleShape;
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{label_scan, MeshJob};
 use tomomesh::repair::cgal::{offending_triangles, remesh_patches};
@@ -46,7 +45,7 @@ fn main() {
             let start = Instant::now();
             let (complex, report) = build_surface(
                 &labelling.labels,
-                Some(SampleShape::Cylinder(labelling.report.cylinder)),
+                Some(labelling.report.sample),
                 &options,
                 &offending_triangles,
                 Some(&remesh_patches),

@@ -86,6 +86,19 @@ fn main() {
             "         touching pairs separated: {separated} of {}",
             p.truth.near_touching_pairs.len()
         );
+        if h.is_none() {
+            let c = &p.truth.cylinder;
+            println!(
+                "         threshold {:.0}; sample: {} (truth: centre ({:.3}, {:.3}) r = {:.3}, z {:.3}..{:.3} mm)",
+                l.report.aggregate_threshold,
+                l.report.sample.describe(),
+                c.centre_mm[0],
+                c.centre_mm[1],
+                c.radius_mm,
+                c.z_min_mm,
+                c.z_max_mm
+            );
+        }
         if list_missed && h == Some(1.0) {
             for a in p.truth.aggregates.iter().filter(|a| a.above_sieve) {
                 let mut counts: HashMap<u32, u64> = HashMap::new();

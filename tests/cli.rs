@@ -274,7 +274,9 @@ fn given_cylinder_and_margin_set_the_sample() {
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
                 .unwrap();
-        report["labelling"]["cylinder"]["radius"].as_f64().unwrap()
+        report["labelling"]["sample"]["cylinder"]["radius"]
+            .as_f64()
+            .unwrap()
     };
     let r = c["radius_mm"].as_f64().unwrap();
     assert!((run("a.tif", &[]) - r).abs() < 1e-9);

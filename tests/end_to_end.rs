@@ -164,7 +164,11 @@ fn fitted_cylinder_matches_the_phantom() {
     let (p, out) = common::neutron_case();
     let (t, c, vs) = (
         &p.truth.cylinder,
-        &out.summary.labelling.cylinder,
+        &out.summary
+            .labelling
+            .sample
+            .as_cylinder()
+            .expect("a cylinder"),
         p.truth.voxel_size_mm,
     );
     assert!(
@@ -418,7 +422,12 @@ fn downscaled_mesh_keeps_every_particle_and_the_sample() {
     assert!(out.summary.particles_in >= 5);
     let sample = truth_sample_volume(&p);
     assert!((out.summary.mesh_volume_mm3 / sample - 1.0).abs() < 0.03);
-    let c = out.summary.labelling.cylinder;
+    let c = out
+        .summary
+        .labelling
+        .sample
+        .as_cylinder()
+        .expect("a cylinder");
     let top: Vec<f64> = out
         .mesh
         .faces

@@ -105,8 +105,8 @@ fn min_gap_keeps_particles_apart() {
             );
         }
     }
-    // Specks wholly within the gap of a larger particle are kept (and reported), then
-    // sieved: what is left touches nothing, as checked above.
+    // A speck the gap would erase is kept whole and the larger particle gives way
+    // around it: nothing touches, as checked above.
     let gap = &l.report.gap;
     assert!(gap.voxels_to_matrix > 0, "{gap:?}");
 }

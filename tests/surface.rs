@@ -31,7 +31,7 @@ fn labelled(xray: bool) -> &'static Labelling {
 fn surface(l: &Labelling, options: &SurfaceOptions) -> (SurfaceComplex, SurfaceReport) {
     build_surface(
         &l.labels,
-        Some(SampleShape::Cylinder(l.report.cylinder)),
+        Some(l.report.sample),
         options,
         &offending_triangles,
         Some(&remesh_patches),
@@ -119,7 +119,7 @@ fn assert_valid_complex(
         report.outer_faces_off_shape, 0,
         "every outer face on the cylinder"
     );
-    let cyl = l.report.cylinder;
+    let cyl = l.report.sample.as_cylinder().expect("a cylinder");
     let radius =
         |p: [f64; 3]| ((p[0] - cyl.centre[0]).powi(2) + (p[1] - cyl.centre[1]).powi(2)).sqrt();
     let mut cut_on_lateral = 0;
@@ -324,7 +324,7 @@ fn a_box_sample_keeps_planar_cut_faces() {
 #[test]
 fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
     let l = labelled(false);
-    let mut wrong: Cylinder = l.report.cylinder;
+    let mut wrong: Cylinder = l.report.sample.as_cylinder().expect("a cylinder");
     wrong.radius *= 0.8;
     let err = build_surface(
         &l.labels,

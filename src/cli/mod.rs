@@ -198,12 +198,38 @@ struct ImagingArgs {
     /// Plain connected components: touching particles stay one.
     #[arg(long, conflicts_with = "watershed_h")]
     no_watershed: bool,
+    /// The shape fitted to the sample: the cylinder or the box that covers it
+    /// better, or the one named [default: auto].
+    #[arg(long, value_enum)]
+    sample_shape: Option<ShapeArg>,
     /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
-    #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',')]
+    #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',', conflicts_with_all = ["sample_shape", "sample_box"])]
     cylinder: Option<Vec<f64>>,
-    /// Removed from the sample radius, in mm (e.g. a container wall) [default: 0].
+    /// The sample box in mm instead of fitting it: XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX.
+    #[arg(
+        long = "box",
+        value_name = "X0,X1,Y0,Y1,Z0,Z1",
+        value_delimiter = ',',
+        conflicts_with = "sample_shape"
+    )]
+    sample_box: Option<Vec<f64>>,
+    /// Keep a homogeneous container wall found around the sample as part of it.
+    #[arg(long)]
+    keep_container: bool,
+    /// Removed from the sample's sides, in mm (e.g. a container wall the fit did
+    /// not find) [default: 0].
     #[arg(long)]
     sample_margin: Option<f64>,
+    /// Do not correct cupping and the blurred rim before thresholding.
+    #[arg(long)]
+    no_flatten: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ShapeArg {
+    Auto,
+    Cylinder,
+    Box,
 }
 
 impl ImagingArgs {
@@ -264,14 +290,50 @@ impl ImagingArgs {
                 h_mm: self.watershed_h,
             };
         }
+        if let Some(shape) = self.sample_shape {
+            job.sample = match shape {
+                ShapeArg::Auto => SampleSpec::Fit,
+                ShapeArg::Cylinder => SampleSpec::FitCylinder,
+                ShapeArg::Box => SampleSpec::FitBox,
+            };
+        }
         if let Some(c) = &self.cylinder {
             job.sample = SampleSpec::Cylinder(parse_cylinder(c)?);
+        }
+        if let Some(b) = &self.sample_box {
+            job.sample = SampleSpec::Box(parse_box(b)?);
+        }
+        if self.keep_container {
+            job.find_container_wall = false;
         }
         if let Some(m) = self.sample_margin {
             job.sample_margin_mm = m;
         }
+        if self.no_flatten {
+            job.flatten = false;
+        }
         Ok(job)
     }
+}
+
+fn parse_box(b: &[f64]) -> Result<SampleBox> {
+    if b.len() != 6 {
+        return Err(Error::parameter(
+            format!("--box takes six numbers, got {}", b.len()),
+            "pass --box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX in mm",
+        ));
+    }
+    let (min, max) = ([b[0], b[2], b[4]], [b[1], b[3], b[5]]);
+    if (0..3).any(|k| !min[k].is_finite() || !max[k].is_finite() || min[k] >= max[k]) {
+        return Err(Error::parameter(
+            format!(
+                "--box x {}..{}, y {}..{}, z {}..{} mm is not a box",
+                b[0], b[1], b[2], b[3], b[4], b[5]
+            ),
+            "give each minimum below its maximum",
+        ));
+    }
+    Ok(SampleBox { min, max })
 }
 
 fn parse_cylinder(c: &[f64]) -> Result<Cylinder> {
@@ -463,7 +525,8 @@ fn dispatch(command: Command) -> Result<()> {
                 "# tomomesh job parameters with their defaults (lengths in mm).\n\
                  # threshold: \"auto\" or a grey value; polarity: \"dark\" or \"bright\" (omit to infer);\n\
                  # sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
-                 # sample: \"fit\" or {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }};\n\
+                 # sample: \"fit\" (cylinder or box), \"fit_cylinder\", \"fit_box\",\n\
+                 #   {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }} or {{ box = {{ min = [x, y, z], max = [x, y, z] }} }};\n\
                  # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; edge_length_mm: omit for no remeshing;\n\
                  # [mesh] max_tet_volume: omit for a regular tet of edge 3 voxels.\n{text}"
             ));
@@ -831,12 +894,15 @@ fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> 
     let mut out = String::new();
     outln!(
         out,
-        "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; aggregate threshold {:.1}",
-        r.cylinder.radius,
-        r.cylinder.z_min,
-        r.cylinder.z_max,
+        "sample: {}{}; polarity {:?}{}; aggregate threshold {:.1}",
+        r.sample.describe(),
+        fit_note(r),
         r.polarity,
-        if r.polarity_inferred { " (inferred)" } else { "" },
+        if r.polarity_inferred {
+            " (inferred)"
+        } else {
+            ""
+        },
         r.aggregate_threshold
     );
     outln!(
@@ -859,6 +925,25 @@ fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> 
     Ok(())
 }
 
+/// What the fit and the flat-field correction found, for the one-line summary.
+fn fit_note(r: &pipeline::LabellingReport) -> String {
+    let mut note = String::new();
+    if let Some(f) = &r.sample_fit {
+        let walls = [
+            ("side", f.lateral_wall_mm),
+            ("bottom", f.bottom_wall_mm),
+            ("top", f.top_wall_mm),
+        ];
+        for (place, mm) in walls.iter().filter(|w| w.1 > 0.0) {
+            note += &format!(", container wall {mm:.2} mm at the {place} left out");
+        }
+    }
+    if r.flattening.cupping_percent != 0.0 {
+        note += &format!(", cupping {:+.1} % corrected", r.flattening.cupping_percent);
+    }
+    note
+}
+
 fn options_smoothing(report: &tomomesh::surface::SurfaceReport) -> Smoothing {
     report.smoothing.smoothing.unwrap_or(Smoothing::None)
 }
@@ -867,12 +952,15 @@ fn print_summary(s: &MeshSummary, seconds: f64) {
     let mut out = String::new();
     outln!(
         out,
-        "sample: cylinder r = {:.3} mm, z {:.3}..{:.3} mm; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
-        s.labelling.cylinder.radius,
-        s.labelling.cylinder.z_min,
-        s.labelling.cylinder.z_max,
+        "sample: {}{}; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
+        s.labelling.sample.describe(),
+        fit_note(&s.labelling),
         s.labelling.polarity,
-        if s.labelling.polarity_inferred { " (inferred)" } else { "" },
+        if s.labelling.polarity_inferred {
+            " (inferred)"
+        } else {
+            ""
+        },
         s.labelling.air_threshold,
         s.labelling.aggregate_threshold
     );

@@ -12,7 +12,8 @@ pub fn gaussian_blur(input: &Array3<f32>, sigma: [f64; 3]) -> Array3<f32> {
     out
 }
 
-fn blur_in_place(data: &mut Array3<f32>, sigma: [f64; 3]) {
+/// [`gaussian_blur`] without the copy.
+pub fn blur_in_place(data: &mut Array3<f32>, sigma: [f64; 3]) {
     for (axis, &s) in sigma.iter().enumerate() {
         if s > 0.0 {
             blur_axis(data, axis, &kernel(s));

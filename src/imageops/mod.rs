@@ -7,7 +7,7 @@ mod sample;
 mod threshold;
 
 pub use crate::model::Cylinder;
-pub use filter::{gaussian_blur, gaussian_blur_within, median_filter};
+pub use filter::{blur_in_place, gaussian_blur, gaussian_blur_within, median_filter};
 pub use flatten::{apply_flattening, measure_flattening, Flattening};
 pub use resample::downscale_mean;
 pub use sample::{fit_cylinder, fit_sample, SampleFit, ShapeKind};

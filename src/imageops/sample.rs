@@ -252,13 +252,14 @@ pub fn fit_cylinder(sample: &Array3<bool>, grid: &Grid) -> Option<Cylinder> {
 
 /// Fits the sample to a grey scan: voxels above `edge_threshold` are sample, the
 /// footprint gives a cylinder or a box (see [`ShapeKind`]), and a container wall is
-/// recognised by its homogeneity (see [`wall_depth`]) and cut off. Returns None when
-/// no voxel is above the threshold.
+/// recognised by its homogeneity (see [`wall_depth`]) and cut off if `find_wall`.
+/// Returns None when no voxel is above the threshold.
 pub fn fit_sample(
     values: &Array3<f32>,
     edge_threshold: f64,
     grid: &Grid,
     kind: ShapeKind,
+    find_wall: bool,
 ) -> Option<SampleFit> {
     let threshold = edge_threshold as f32;
     let fp = footprint(values.dim(), |z, y, x| values[[z, y, x]] > threshold)?;
@@ -274,7 +275,11 @@ pub fn fit_sample(
         ShapeKind::Auto if box_iou > cylinder_iou => rect,
         ShapeKind::Auto => cylinder,
     };
-    let [lateral_wall_mm, bottom_wall_mm, top_wall_mm] = container_wall(values, grid, &outer);
+    let [lateral_wall_mm, bottom_wall_mm, top_wall_mm] = if find_wall {
+        container_wall(values, grid, &outer)
+    } else {
+        [0.0; 3]
+    };
     let (lo, hi) = outer.z_range();
     let shape = outer
         .shrunk(lateral_wall_mm, 0.0)
@@ -486,6 +491,7 @@ mod tests {
             0.2,
             &grid(n),
             ShapeKind::Auto,
+            true,
         )
         .unwrap();
         let SampleShape::Box(found) = fit.shape else {
@@ -507,6 +513,7 @@ mod tests {
             0.2,
             &grid(n),
             ShapeKind::Auto,
+            true,
         )
         .unwrap();
         let SampleShape::Cylinder(found) = fit.shape else {
@@ -537,7 +544,14 @@ mod tests {
             r > 14.0 && r <= 16.0 && p[2] > 2.0 && p[2] < 38.0
         };
         let inside = |p: [f64; 3]| c.contains(p);
-        let fit = fit_sample(&scan(n, inside, touching), 0.2, &grid(n), ShapeKind::Auto).unwrap();
+        let fit = fit_sample(
+            &scan(n, inside, touching),
+            0.2,
+            &grid(n),
+            ShapeKind::Auto,
+            true,
+        )
+        .unwrap();
         let SampleShape::Cylinder(found) = fit.shape else {
             panic!("{:?}", fit.shape)
         };
@@ -548,7 +562,14 @@ mod tests {
             let r = radial(p);
             r > 15.0 && r <= 17.0
         };
-        let fit = fit_sample(&scan(n, inside, detached), 0.2, &grid(n), ShapeKind::Auto).unwrap();
+        let fit = fit_sample(
+            &scan(n, inside, detached),
+            0.2,
+            &grid(n),
+            ShapeKind::Auto,
+            true,
+        )
+        .unwrap();
         let SampleShape::Cylinder(found) = fit.shape else {
             panic!("{:?}", fit.shape)
         };
@@ -557,7 +578,14 @@ mod tests {
         assert_eq!(fit.lateral_wall_mm, 0.0);
         // A container floor under the sample: 3 mm thick.
         let floor = |p: [f64; 3]| radial(p) <= 14.0 && p[2] > 1.0 && p[2] <= 4.0;
-        let fit = fit_sample(&scan(n, inside, floor), 0.2, &grid(n), ShapeKind::Cylinder).unwrap();
+        let fit = fit_sample(
+            &scan(n, inside, floor),
+            0.2,
+            &grid(n),
+            ShapeKind::Cylinder,
+            true,
+        )
+        .unwrap();
         let (lo, hi) = fit.shape.z_range();
         assert!((fit.bottom_wall_mm - 3.0).abs() < 0.6, "{fit:?}");
         assert_eq!(fit.top_wall_mm, 0.0);

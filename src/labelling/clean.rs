@@ -239,15 +239,16 @@ pub struct GapReport {
     pub gap_voxels: usize,
     /// Particle voxels given to the matrix.
     pub voxels_to_matrix: u64,
-    /// Particles left as they were because the gap would have removed all of them.
+    /// Particles the gap would have removed entirely: kept whole, and their larger
+    /// neighbours gave way around them instead.
     pub particles_too_close_to_keep_apart: Vec<u32>,
 }
 
 /// Leaves at least `gap` voxels of matrix between any two particles (chessboard
 /// distance, so also across edges and corners): a particle voxel within `gap`
 /// voxels of a larger particle (more voxels; on a tie, the smaller label) becomes
-/// matrix. A particle that would vanish is left whole and reported. Fragments it
-/// leaves are for [`remove_islands`].
+/// matrix. A particle that would vanish is left whole and reported, and the other
+/// particles give way around it. Fragments it leaves are for [`remove_islands`].
 pub fn enforce_gap(labels: &mut Array3<u32>, gap: usize) -> GapReport {
     let mut report = GapReport {
         gap_voxels: gap,
@@ -266,25 +267,26 @@ pub fn enforce_gap(labels: &mut Array3<u32>, gap: usize) -> GapReport {
     let (nz, ny, nx) = labels.dim();
     let g = gap as i64;
     let original = labels.view();
-    let yield_voxel = ndarray::Zip::indexed(original).par_map_collect(|(z, y, x), &l| {
-        if l <= MATRIX_LABEL {
-            return false;
-        }
-        let range = |c: usize, n: usize| {
-            (c as i64 - g).max(0) as usize..=((c as i64 + g).min(n as i64 - 1)) as usize
-        };
-        for a in range(z, nz) {
-            for b in range(y, ny) {
-                for c in range(x, nx) {
-                    let other = original[[a, b, c]];
-                    if other > MATRIX_LABEL && other != l && outranks(other, l) {
-                        return true;
+    let range = |c: usize, n: usize| {
+        (c as i64 - g).max(0) as usize..=((c as i64 + g).min(n as i64 - 1)) as usize
+    };
+    // Whether another particle for which `gives_way(other, l)` lies within the gap.
+    let near =
+        |(z, y, x): (usize, usize, usize), l: u32, gives_way: &(dyn Fn(u32) -> bool + Sync)| {
+            for a in range(z, nz) {
+                for b in range(y, ny) {
+                    for c in range(x, nx) {
+                        let other = original[[a, b, c]];
+                        if other > MATRIX_LABEL && other != l && gives_way(other) {
+                            return true;
+                        }
                     }
                 }
             }
-        }
-        false
-    });
+            false
+        };
+    let yield_voxel = ndarray::Zip::indexed(original)
+        .par_map_collect(|i, &l| l > MATRIX_LABEL && near(i, l, &|other| outranks(other, l)));
     let mut left = voxels.clone();
     ndarray::Zip::from(&yield_voxel)
         .and(labels.view())
@@ -293,15 +295,33 @@ pub fn enforce_gap(labels: &mut Array3<u32>, gap: usize) -> GapReport {
                 left[l as usize] -= 1;
             }
         });
-    for l in (MATRIX_LABEL as usize + 1)..=max {
-        if voxels[l] > 0 && left[l] == 0 {
-            report.particles_too_close_to_keep_apart.push(l as u32);
-        }
+    let kept_whole: Vec<bool> = (0..=max).map(|l| voxels[l] > 0 && left[l] == 0).collect();
+    report.particles_too_close_to_keep_apart = (MATRIX_LABEL as usize + 1..=max)
+        .filter(|&l| kept_whole[l])
+        .map(|l| l as u32)
+        .collect();
+    let around_kept = if report.particles_too_close_to_keep_apart.is_empty() {
+        None
+    } else {
+        Some(ndarray::Zip::indexed(original).par_map_collect(|i, &l| {
+            l > MATRIX_LABEL
+                && !kept_whole[l as usize]
+                && near(i, l, &|other| kept_whole[other as usize])
+        }))
+    };
+    let mut to_matrix = yield_voxel;
+    ndarray::Zip::from(&mut to_matrix)
+        .and(labels.view())
+        .for_each(|t, &l| *t &= !kept_whole[l as usize]);
+    if let Some(around) = around_kept {
+        ndarray::Zip::from(&mut to_matrix)
+            .and(&around)
+            .for_each(|t, &a| *t |= a);
     }
     ndarray::Zip::from(labels)
-        .and(&yield_voxel)
-        .for_each(|l, &y| {
-            if y && left[*l as usize] > 0 {
+        .and(&to_matrix)
+        .for_each(|l, &t| {
+            if t {
                 *l = MATRIX_LABEL;
                 report.voxels_to_matrix += 1;
             }
@@ -334,6 +354,7 @@ mod gap_tests {
 
     #[test]
     fn the_smaller_particle_gives_way_and_none_vanishes() {
+        // The speck would vanish: it is kept and the big block gives way around it.
         let mut labels = Array3::from_elem((12, 12, 20), MATRIX_LABEL);
         // A big block (2), a smaller one touching it (3), and a speck (4) in the gap.
         for ((z, y, x), v) in labels.indexed_iter_mut() {
@@ -349,9 +370,10 @@ mod gap_tests {
         let report = enforce_gap(&mut labels, 2);
         assert_eq!(
             labels.iter().filter(|&&l| l == 2).count(),
-            before_big,
-            "the big one keeps all"
+            before_big - 8,
+            "the big one loses only the 2x2x2 corner near the speck"
         );
+        assert!(gap_between(&labels, 2, 4) > 2);
         assert!(
             gap_between(&labels, 2, 3) > 2,
             "{}",
@@ -363,7 +385,7 @@ mod gap_tests {
             labels.iter().any(|&l| l == 4),
             "the speck is kept, not lost"
         );
-        assert_eq!(report.voxels_to_matrix, 2 * 25);
+        assert_eq!(report.voxels_to_matrix, 2 * 25 + 8);
     }
 }
 

@@ -135,6 +135,13 @@ impl SampleShape {
         })
     }
 
+    pub fn as_cylinder(&self) -> Option<Cylinder> {
+        match self {
+            SampleShape::Cylinder(c) => Some(*c),
+            SampleShape::Box(_) => None,
+        }
+    }
+
     /// The same shape between `z_min` and `z_max`.
     pub fn with_z_range(&self, z_min: f64, z_max: f64) -> SampleShape {
         match *self {

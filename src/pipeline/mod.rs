@@ -8,11 +8,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::imageops::{
-    class_stats, fit_cylinder, gaussian_blur, histogram, median_filter, multi_otsu3, otsu, Cylinder,
+    apply_flattening, blur_in_place, class_stats, fit_sample, gaussian_blur_within, histogram,
+    measure_flattening, median_filter, multi_otsu3, otsu, Cylinder, Flattening, SampleFit,
+    ShapeKind,
 };
 use crate::labelling::{self, SieveReport};
 use crate::mesh::{mesh_complex, mesh_quality, tetgen::Tetgen, MeshOptions, MeshQuality};
-use crate::model::{Grid, LabelVolume, SampleShape, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{
+    Grid, LabelVolume, SampleBox, SampleShape, TetMesh, Volume, MATRIX_LABEL, OUTSIDE_LABEL,
+};
 use crate::repair::{check_topology, ComplexCheck};
 use crate::surface::{build_surface, SurfaceOptions, SurfaceReport};
 
@@ -80,12 +84,17 @@ impl From<Threshold> for ThresholdRepr {
 
 /// Where the sample is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum SampleSpec {
-    /// A z-axis cylinder fitted to the scan (see [`fit_cylinder`]).
+    /// Fitted to the scan (see [`fit_sample`]): a z-axis cylinder or an axis-aligned
+    /// box, whichever covers the sample's footprint better.
     Fit,
+    FitCylinder,
+    FitBox,
     /// A given cylinder, in mm.
     Cylinder(Cylinder),
+    /// A given box, in mm.
+    Box(SampleBox),
 }
 
 /// Every parameter of the scan-to-mesh job, with documented defaults. Read from
@@ -122,11 +131,19 @@ pub struct MeshJob {
     /// Leave at least this many voxels of matrix between any two particles (across
     /// faces, edges and corners); the smaller particle gives way (default 0: none).
     pub min_gap_vox: usize,
-    /// The sample cylinder: fitted (default) or given.
+    /// The sample: fitted (default) or given.
     pub sample: SampleSpec,
-    /// Removed from the sample radius, in mm: a container wall, or a damaged skin
-    /// (default 0).
+    /// When fitting, find a homogeneous container wall (a tube, its floor or lid)
+    /// inside the fitted shape and leave it out (default true).
+    pub find_container_wall: bool,
+    /// Removed from the sample's sides, in mm: a container wall the fit did not find,
+    /// or a damaged skin (default 0).
     pub sample_margin_mm: f64,
+    /// Correct cupping and the partial-volume rim at the sample surface by gains
+    /// measured on the scan's mean profiles (see [`Flattening`]) before denoising and
+    /// thresholding; the Gaussian denoising then ignores the air around the sample
+    /// (default true).
+    pub flatten: bool,
     /// Integer downscaling of the labels before surface extraction (default 1).
     pub downscale: usize,
     /// Integer downscaling of the grey scan (block mean) before everything else,
@@ -153,7 +170,9 @@ impl Default for MeshJob {
             min_gap_vox: 0,
             despeckle_passes: 0,
             sample: SampleSpec::Fit,
+            find_container_wall: true,
             sample_margin_mm: 0.0,
+            flatten: true,
             downscale: 1,
             grey_downscale: 1,
             surface: SurfaceOptions::default(),
@@ -249,7 +268,11 @@ pub struct LabellingReport {
     pub aggregate_threshold: f64,
     pub polarity: Polarity,
     pub polarity_inferred: bool,
-    pub cylinder: Cylinder,
+    /// The sample the labels fill.
+    pub sample: SampleShape,
+    /// How the sample was fitted (None: given).
+    pub sample_fit: Option<SampleFit>,
+    pub flattening: Flattening,
     pub particles_labelled: usize,
     pub opening: labelling::OpeningReport,
     pub gap: labelling::GapReport,
@@ -260,9 +283,12 @@ pub struct LabellingReport {
     pub sieve: SieveReport,
 }
 
-/// Rim of the sample (in voxels) where partial volume with the air makes grey values
-/// meaningless; its voxels take the labels of their inner neighbours.
+/// Rim of the sample (in voxels) where, without flattening, partial volume with the
+/// air makes grey values meaningless; its voxels take the labels of their inner
+/// neighbours.
 const RIM_VOXELS: f64 = 2.0;
+/// With flattening, the rim is where the flat-field gain is below this.
+const RIM_GAIN: f64 = 0.3;
 
 pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let grid = scan.grid;
@@ -271,17 +297,11 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let median =
         (job.median_radius_vox > 0).then(|| median_filter(&scan.data, job.median_radius_vox));
     let filtered = median.as_ref().unwrap_or(&scan.data);
-    let smooth = if job.denoise_sigma_vox > 0.0 {
-        gaussian_blur(filtered, [job.denoise_sigma_vox; 3])
-    } else {
-        filtered.clone()
-    };
-    drop(median);
     // Air is the lowest of three classes in the whole volume, for either contrast;
     // the mortar is the more populous of the other two. The sample surface is where
-    // the smoothed value crosses halfway from air to mortar, which is unbiased for a
-    // blurred edge (the air/solid Otsu threshold is not: it sits near the air).
-    let whole = histogram(&smooth, None, 256);
+    // the value crosses halfway from air to mortar, which is unbiased for a blurred
+    // edge (the air/solid Otsu threshold is not: it sits near the air).
+    let whole = histogram(filtered, None, 256);
     let (air_threshold, t2) = multi_otsu3(&whole);
     let classes = class_stats(&whole, &[air_threshold, t2]);
     let mortar_level = if classes[1].1 >= classes[2].1 {
@@ -289,55 +309,96 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     } else {
         classes[2].0
     };
-    let edge_threshold = 0.5 * (classes[0].0 + mortar_level);
-    let found = match job.sample {
-        SampleSpec::Fit => fit_cylinder(&smooth.mapv(|v| f64::from(v) > edge_threshold), &grid)
+    let air_level = classes[0].0;
+    let edge_threshold = 0.5 * (air_level + mortar_level);
+    let fit_kind = match job.sample {
+        SampleSpec::Fit => Some(ShapeKind::Auto),
+        SampleSpec::FitCylinder => Some(ShapeKind::Cylinder),
+        SampleSpec::FitBox => Some(ShapeKind::Box),
+        SampleSpec::Cylinder(_) | SampleSpec::Box(_) => None,
+    };
+    let (found, sample_fit) = match (fit_kind, job.sample) {
+        (Some(kind), _) => {
+            let fit = fit_sample(
+                filtered,
+                edge_threshold,
+                &grid,
+                kind,
+                job.find_container_wall,
+            )
             .ok_or_else(|| {
                 Error::stage(
                     "sample mask",
                     "no voxel is brighter than the air threshold",
                     "check that the scan contains a sample",
                 )
-            })?,
-        SampleSpec::Cylinder(c) => c,
+            })?;
+            (fit.shape, Some(fit))
+        }
+        (None, SampleSpec::Cylinder(c)) => (SampleShape::Cylinder(c), None),
+        (None, SampleSpec::Box(b)) => (SampleShape::Box(b), None),
+        (None, _) => unreachable!("every fitted spec has a kind"),
     };
-    if job.sample_margin_mm.is_nan()
-        || job.sample_margin_mm < 0.0
-        || job.sample_margin_mm >= found.radius
-    {
-        return Err(Error::parameter(
-            format!(
-                "sample margin {} mm does not fit the sample radius {:.3} mm",
-                job.sample_margin_mm, found.radius
-            ),
-            "give a margin of 0 or more and below the radius",
-        ));
-    }
-    let cylinder = Cylinder {
-        radius: found.radius - job.sample_margin_mm,
-        ..found
+    let sample = (job.sample_margin_mm >= 0.0)
+        .then(|| found.shrunk(job.sample_margin_mm, 0.0))
+        .flatten()
+        .ok_or_else(|| {
+            Error::parameter(
+                format!(
+                    "sample margin {} mm does not fit the sample ({})",
+                    job.sample_margin_mm,
+                    found.describe()
+                ),
+                "give a margin of 0 or more and below half the sample's width",
+            )
+        })?;
+    let flattening = if job.flatten {
+        measure_flattening(filtered, &grid, &sample, air_level)
+    } else {
+        Flattening::none(sample, &grid)
     };
-    let inner = Cylinder {
-        radius: cylinder.radius - RIM_VOXELS * grid.spacing[0],
-        z_min: cylinder.z_min + RIM_VOXELS * grid.spacing[2],
-        z_max: cylinder.z_max - RIM_VOXELS * grid.spacing[2],
-        ..cylinder
+    // Flattened (and, when flattening, set to air outside), then denoised; when
+    // flattening the blur averages sample voxels only.
+    let prepare = |values: &Array3<f32>, sigma: f64| {
+        let mut v = values.clone();
+        if job.flatten {
+            apply_flattening(&mut v, &grid, &flattening);
+        }
+        match (sigma > 0.0, job.flatten) {
+            (false, _) => v,
+            (true, true) => gaussian_blur_within(v, &grid, &sample, [sigma; 3], air_level as f32),
+            (true, false) => {
+                blur_in_place(&mut v, [sigma; 3]);
+                v
+            }
+        }
     };
-    if inner.radius <= 0.0 || inner.z_max <= inner.z_min {
+    let smooth = prepare(filtered, job.denoise_sigma_vox);
+    drop(median);
+    // The rim: voxels whose grey value says little (the outermost, mixed with air,
+    // where the flat-field gain is below 0.3; two voxels deep without flattening)
+    // take the labels of their inner neighbours.
+    let geometric_inner = sample.shrunk(RIM_VOXELS * grid.spacing[0], RIM_VOXELS * grid.spacing[2]);
+    let Some(geometric_inner) = geometric_inner else {
         return Err(Error::stage(
             "sample mask",
             "the fitted sample is only a few voxels across",
             "check the scan and its contrast",
         ));
-    }
+    };
     let mut in_inner = Array3::from_elem(smooth.dim(), false);
     let mut in_sample = Array3::from_elem(smooth.dim(), false);
     Zip::indexed(&mut in_sample)
         .and(&mut in_inner)
         .par_for_each(|(z, y, x), s, i| {
             let p = grid.world([z, y, x]);
-            *s = cylinder.contains(p);
-            *i = inner.contains(p);
+            *s = sample.contains(p);
+            *i = *s
+                && if job.flatten {
+                    flattening.rim_gain(p) >= RIM_GAIN
+                } else {
+                    geometric_inner.contains(p)
+                };
         });
     let solid = Zip::from(&smooth)
         .and(&in_inner)
@@ -403,13 +464,22 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         // less smoothed one decides their extent (smoothing shrinks curved bodies).
         let fine = if sigma > 0.0 {
             aggregate_mask(
-                &gaussian_blur(&scan.data, [sigma; 3]),
+                &prepare(&scan.data, sigma),
                 &solid,
                 polarity,
                 aggregate_threshold,
             )
         } else {
-            aggregate_mask(&scan.data, &solid, polarity, aggregate_threshold)
+            Zip::indexed(&scan.data)
+                .and(&solid)
+                .par_map_collect(|(z, y, x), &v, &s| {
+                    let v = if job.flatten {
+                        flattening.apply(v, grid.world([z, y, x]))
+                    } else {
+                        v
+                    };
+                    s && is_aggregate(v, polarity, aggregate_threshold)
+                })
         };
         // Clip each particle to the sharper mask, unless nothing of it would remain:
         // a particle is never lost here.
@@ -452,7 +522,9 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             aggregate_threshold,
             polarity,
             polarity_inferred,
-            cylinder,
+            sample,
+            sample_fit,
+            flattening,
             particles_labelled,
             opening,
             gap,
@@ -474,12 +546,16 @@ fn aggregate_mask(
     polarity: Polarity,
     threshold: f64,
 ) -> Array3<bool> {
-    Zip::from(values).and(solid).par_map_collect(|&v, &s| {
-        s && match polarity {
-            Polarity::Dark => f64::from(v) < threshold,
-            Polarity::Bright => f64::from(v) > threshold,
-        }
-    })
+    Zip::from(values)
+        .and(solid)
+        .par_map_collect(|&v, &s| s && is_aggregate(v, polarity, threshold))
+}
+
+fn is_aggregate(v: f32, polarity: Polarity, threshold: f64) -> bool {
+    match polarity {
+        Polarity::Dark => f64::from(v) < threshold,
+        Polarity::Bright => f64::from(v) > threshold,
+    }
 }
 
 /// From labels to a checked surface complex and a tet mesh, with the summary.
@@ -493,16 +569,16 @@ pub fn mesh_labels(
         start: Instant::now(),
     };
     let particles_in = labelling.measures.len();
-    let cylinder = labelling.report.cylinder;
+    let sample = labelling.report.sample;
     let meshed_labels = labelling::downscale_labels_within(
         &labelling.labels,
         job.downscale.max(1),
-        Some(&|p| cylinder.contains(p)),
+        Some(&|p| sample.contains(p)),
     );
     timer.lap("downscale");
     let (complex, surface_stage) = build_surface(
         &meshed_labels,
-        Some(SampleShape::Cylinder(cylinder)),
+        Some(sample),
         &job.surface,
         &crate::repair::cgal::offending_triangles,
         Some(&crate::repair::cgal::remesh_patches),
@@ -619,7 +695,7 @@ fn summarize(
         boundary_faces: mesh.faces.len(),
         regions: region_volumes.len(),
         quality,
-        sample_volume_mm3: labelling.report.cylinder.volume(),
+        sample_volume_mm3: labelling.report.sample.volume(),
         mesh_volume_mm3: mesh_volume_total,
         aggregate_volume_fraction: particle_volume / mesh_volume_total.max(f64::MIN_POSITIVE),
         region_volumes,

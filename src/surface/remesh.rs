@@ -8,7 +8,7 @@
 //! particle volumes are corrected again along the normals, and the result is checked
 //! like the smoothed complex; if the check fails, the smoothed complex is kept.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -149,6 +149,9 @@ pub(crate) fn remesh(
     // smoothed triangles (their borders are the same, so the complex stays
     // conforming), round by round, until the check passes.
     let mut reverted = vec![false; patch_list.len()];
+    // Patches put back that still intersect: the volume correction pushed their
+    // smoothed vertices into a neighbour, so it leaves them alone from then on.
+    let mut frozen = vec![false; patch_list.len()];
     for round in 0..=MAX_REVERT_ROUNDS {
         let assembled = assemble(
             net,
@@ -166,7 +169,7 @@ pub(crate) fn remesh(
             mut new_ids,
         } = assembled;
         new_ids.truncate(positions.len());
-        let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles);
+        let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles, &frozen);
         correct_volumes(&mut out_positions, &out_triangles, &movable, voxel_volume);
         let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
         let mut bad = check(&out_positions, &flat)?;
@@ -176,11 +179,34 @@ pub(crate) fn remesh(
                 .filter(|(_, t)| t[0] == t[1] || t[1] == t[2] || t[0] == t[2])
                 .map(|(i, _)| i as u32),
         );
+        let volumes = region_volumes(&out_positions, &out_triangles, voxel_volume.len());
+        let volume_error = |l: usize| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l];
         if bad.is_empty() {
-            let volumes = region_volumes(&out_positions, &out_triangles, voxel_volume.len());
+            // A particle whose volume the correction could not restore (its movable
+            // vertices were all frozen, or it has none: a particle inside another)
+            // gets its smoothed patches back.
+            let off: Vec<bool> = (0..voxel_volume.len())
+                .map(|l| {
+                    l > MATRIX_LABEL as usize
+                        && voxel_volume[l] > 0.0
+                        && volume_error(l) > VOLUME_TOLERANCE
+                })
+                .collect();
+            let to_revert: BTreeSet<usize> = out_triangles
+                .iter()
+                .filter(|t| off[t.inside as usize] || off[t.outside as usize])
+                .map(|t| t.patch as usize)
+                .filter(|&p| !reverted[p])
+                .collect();
+            if !to_revert.is_empty() && round < MAX_REVERT_ROUNDS {
+                for p in to_revert {
+                    reverted[p] = true;
+                }
+                continue;
+            }
             let max_particle_volume_error = (2..voxel_volume.len())
                 .filter(|&l| voxel_volume[l] > 0.0)
-                .map(|l| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l])
+                .map(volume_error)
                 .fold(0.0, f64::max);
             let report = RemeshReport {
                 target_edge_length_mm: target,
@@ -208,8 +234,13 @@ pub(crate) fn remesh(
         if round == MAX_REVERT_ROUNDS {
             break;
         }
-        for t in bad {
-            reverted[out_triangles[t as usize].patch as usize] = true;
+        let bad_patches: BTreeSet<usize> = bad
+            .iter()
+            .map(|&t| out_triangles[t as usize].patch as usize)
+            .collect();
+        for patch in bad_patches {
+            frozen[patch] = reverted[patch];
+            reverted[patch] = true;
         }
     }
     Ok(Remeshed {
@@ -232,7 +263,9 @@ pub(crate) fn remesh(
     })
 }
 
-const MAX_REVERT_ROUNDS: usize = 4;
+const MAX_REVERT_ROUNDS: usize = 6;
+/// Largest relative particle volume change remeshing may leave.
+const VOLUME_TOLERANCE: f64 = 0.005;
 
 type RemeshedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>, Vec<u32>);
 
@@ -332,12 +365,17 @@ fn compact(
 }
 
 /// The particle whose interface with the matrix alone a free vertex lies on.
-fn movable_vertices(n: usize, fixed: &[bool], triangles: &[PatchTriangle]) -> Vec<Option<u32>> {
+fn movable_vertices(
+    n: usize,
+    fixed: &[bool],
+    triangles: &[PatchTriangle],
+    frozen: &[bool],
+) -> Vec<Option<u32>> {
     // None: unseen; Some(Some(l)): only Interface(l); Some(None): anything else.
     let mut seen: Vec<Option<Option<u32>>> = vec![None; n];
     for t in triangles {
         let own = match (t.tag, t.parts) {
-            (FaceTag::Interface(l), 0) => Some(l),
+            (FaceTag::Interface(l), 0) if !frozen[t.patch as usize] => Some(l),
             _ => None,
         };
         for v in t.vertices {
