@@ -317,3 +317,54 @@ fn a_zero_downscaling_factor_exits_2_and_writes_nothing() {
     assert!(stderr(&o).contains("--grey-downscale"), "{}", stderr(&o));
     assert!(!out.exists());
 }
+
+/// A box sample given on the command line is the labels' sample; a malformed box,
+/// or a container wall that does not fit the phantom, exits 2 and writes nothing.
+#[test]
+fn given_box_sets_the_sample_and_bad_boxes_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let o = tomomesh(&["phantom", "--size", "32", "--out", d.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scan = d.join("scan.tif");
+    let out = d.join("boxed.tif");
+    let o = tomomesh(&[
+        "label",
+        scan.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--box",
+        "10,38,11,37,6,42",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
+            .unwrap();
+    let b = &report["labelling"]["sample"]["box"];
+    assert_eq!(b["min"][0].as_f64(), Some(10.0), "{report}");
+    assert_eq!(b["max"][2].as_f64(), Some(42.0), "{report}");
+    let before = files_in(d);
+    for bad in ["1,2,3", "10,5,11,37,6,42"] {
+        let o = tomomesh(&[
+            "label",
+            scan.to_str().unwrap(),
+            "-o",
+            d.join("bad.tif").to_str().unwrap(),
+            "--box",
+            bad,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("--box") && stderr(&o).contains("fix:"));
+    }
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "32",
+        "--container-wall",
+        "9",
+        "--out",
+        d.join("walled").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(files_in(d), before);
+}

@@ -110,3 +110,98 @@ fn min_gap_keeps_particles_apart() {
     let gap = &l.report.gap;
     assert!(gap.voxels_to_matrix > 0, "{gap:?}");
 }
+
+/// The two phantoms where cut particles just above the sieve size used to be lost
+/// at the sample surface.
+#[test]
+fn particles_cut_by_the_surface_are_kept_on_hard_seeds() {
+    assert_accurate(128, 2, false);
+    assert_accurate(96, 5, true);
+}
+
+/// A homogeneous container tube around the sample (touching it, the whole height of
+/// the scan) is found and left out, for either contrast: the fitted cylinder is the
+/// sample's within a voxel and the particles still match the truth.
+#[test]
+fn a_container_wall_is_left_out() {
+    for xray in [false, true] {
+        let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+            size: 96,
+            seed: 4,
+            xray,
+            container_wall_vox: 3.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let l = label_scan(&common::grey(&p), &common::job_for(&p)).unwrap();
+        let vs = p.truth.voxel_size_mm;
+        let fit = l.report.sample_fit.as_ref().expect("fitted");
+        assert!((fit.lateral_wall_mm - 3.0 * vs).abs() < vs, "{fit:?}");
+        let c = l.report.sample.as_cylinder().expect("a cylinder");
+        let t = &p.truth.cylinder;
+        assert!((c.radius - t.radius_mm).abs() < vs, "{c:?} vs {t:?}");
+        assert!((c.centre[0] - t.centre_mm[0]).abs() < vs, "{c:?} vs {t:?}");
+        assert!((c.centre[1] - t.centre_mm[1]).abs() < vs, "{c:?} vs {t:?}");
+        assert!((c.z_min - t.z_min_mm).abs() < vs && (c.z_max - t.z_max_mm).abs() < vs);
+        let above: HashSet<u32> = p
+            .truth
+            .aggregates
+            .iter()
+            .filter(|a| a.above_sieve)
+            .map(|a| a.label)
+            .collect();
+        let m = match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r));
+        assert!(
+            m.matched as f64 >= 0.95 * m.reference as f64,
+            "xray {xray}: {m:?}"
+        );
+        assert!(m.merged + m.split <= m.reference / 50, "xray {xray}: {m:?}");
+    }
+}
+
+/// A prism cut out of the middle of a scan (the sample fills the field of view
+/// sideways) is fitted as a box with the cut's own faces, and its particles match.
+#[test]
+fn a_box_sample_is_fitted_as_a_box() {
+    use ndarray::s;
+    let p = common::phantom(128, 6, true);
+    let grey = common::grey(&p);
+    let (y0, y1, x0, x1) = (30usize, 98usize, 24usize, 100usize);
+    let crop_grid = tomomesh::model::Grid {
+        shape: [128, y1 - y0, x1 - x0],
+        spacing: grey.grid.spacing,
+        origin: grey.grid.world([0, y0, x0]),
+    };
+    let scan = tomomesh::model::Volume::new(
+        crop_grid,
+        grey.data.slice(s![.., y0..y1, x0..x1]).to_owned(),
+    );
+    let truth = p.labels.data.slice(s![.., y0..y1, x0..x1]).to_owned();
+    let l = label_scan(&scan, &common::job_for(&p)).unwrap();
+    let tomomesh::model::SampleShape::Box(b) = l.report.sample else {
+        panic!("fitted {:?}", l.report.sample)
+    };
+    let vs = p.truth.voxel_size_mm;
+    let half = 0.5 * vs;
+    let lo = crop_grid.world([0, 0, 0]);
+    let hi = crop_grid.world([127, y1 - y0 - 1, x1 - x0 - 1]);
+    for k in 0..2 {
+        assert!((b.min[k] - (lo[k] - half)).abs() < 1e-9, "{b:?}");
+        assert!((b.max[k] - (hi[k] + half)).abs() < 1e-9, "{b:?}");
+    }
+    assert!((b.min[2] - p.truth.cylinder.z_min_mm).abs() < vs, "{b:?}");
+    assert!((b.max[2] - p.truth.cylinder.z_max_mm).abs() < vs, "{b:?}");
+    // Truth particles above the sieve by their part inside the prism.
+    let mut voxels = std::collections::HashMap::new();
+    for &t in truth.iter().filter(|&&t| t >= 2) {
+        *voxels.entry(t).or_insert(0u64) += 1;
+    }
+    let sieve_voxels = 4.0 / 3.0 * std::f64::consts::PI * (p.truth.sieve_radius_mm / vs).powi(3);
+    let above: HashSet<u32> = voxels
+        .iter()
+        .filter(|(_, &n)| n as f64 >= 1.2 * sieve_voxels)
+        .map(|(&t, _)| t)
+        .collect();
+    let m = match_labels(&truth, &l.labels.data, |r| above.contains(&r));
+    assert!(m.matched as f64 >= 0.95 * m.reference as f64, "{m:?}");
+}

@@ -50,6 +50,9 @@ enum Command {
         /// Let the sample fill the whole height (no air above and below).
         #[arg(long)]
         no_air_caps: bool,
+        /// A homogeneous container tube this many voxels thick around the sample.
+        #[arg(long, default_value_t = 0.0)]
+        container_wall: f64,
     },
     /// Phantom plus the whole pipeline with defaults; prints the summary.
     Demo {
@@ -492,6 +495,7 @@ fn dispatch(command: Command) -> Result<()> {
             xray,
             voxel_size,
             no_air_caps,
+            container_wall,
         } => {
             let start = Instant::now();
             let p = phantom::generate(&PhantomOptions {
@@ -500,6 +504,7 @@ fn dispatch(command: Command) -> Result<()> {
                 xray,
                 voxel_size,
                 air_caps: !no_air_caps,
+                container_wall_vox: container_wall,
             })?;
             phantom::write(&p, &out)?;
             let t = &p.truth;

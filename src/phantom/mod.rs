@@ -30,6 +30,9 @@ pub struct PhantomOptions {
     pub voxel_size: Option<f64>,
     /// Air above and below the sample (default); else the sample fills the height.
     pub air_caps: bool,
+    /// Thickness in voxels of a homogeneous container tube around the sample,
+    /// touching it and running the whole height (default 0: none).
+    pub container_wall_vox: f64,
 }
 
 impl Default for PhantomOptions {
@@ -40,9 +43,13 @@ impl Default for PhantomOptions {
             xray: false,
             voxel_size: None,
             air_caps: true,
+            container_wall_vox: 0.0,
         }
     }
 }
+
+/// Grey value of the container wall (both contrasts): between the phases.
+const I_WALL: f64 = 0.6;
 
 /// Recommended sieve radius for phantoms: aggregates are larger, sand smaller.
 pub const SIEVE_RADIUS_MM: f64 = 1.5;
@@ -186,6 +193,17 @@ impl Sample {
     fn contains(&self, p: [f64; 3]) -> bool {
         let (dy, dx) = (p[1] - self.cy, p[2] - self.cx);
         dy * dy + dx * dx <= self.r * self.r && p[0] >= self.z0 && p[0] <= self.z1
+    }
+
+    /// Partial-volume fraction of a tube of `thickness` voxels around the sample,
+    /// the whole height of the volume.
+    fn wall_fraction(&self, p: [f64; 3], thickness: f64) -> f64 {
+        if thickness <= 0.0 {
+            return 0.0;
+        }
+        let r = ((p[1] - self.cy).powi(2) + (p[2] - self.cx).powi(2)).sqrt();
+        let f = |s: f64| (s + 0.5).clamp(0.0, 1.0);
+        f(r - self.r) * f(self.r + thickness - r)
     }
 
     /// Partial-volume fraction of the voxel centred at `p`.
@@ -416,6 +434,16 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
             "use --size between 24 and 1024 (e.g. 128)",
         ));
     }
+    let room = (0.07 * n as f64).floor();
+    if !(0.0..=room).contains(&options.container_wall_vox) {
+        return Err(Error::parameter(
+            format!(
+                "container wall {} voxels does not fit around the sample ({room} voxels of room)",
+                options.container_wall_vox
+            ),
+            format!("give --container-wall between 0 and {room}"),
+        ));
+    }
     let vs = options.voxel_size.unwrap_or(48.0 / n as f64);
     if !(vs > 0.0 && vs.is_finite()) {
         return Err(Error::parameter(
@@ -588,7 +616,10 @@ fn render(
             let r2 =
                 ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
             let cupping = 1.0 - 0.06 * (1.0 - r2.min(1.0));
-            *v = (fs * inside * cupping + (1.0 - fs) * i_air) as f32;
+            let fw = sample
+                .wall_fraction(p, options.container_wall_vox)
+                .min(1.0 - fs);
+            *v = (fs * inside * cupping + fw * I_WALL + (1.0 - fs - fw) * i_air) as f32;
         });
     let mut grey = gaussian_blur(&grey, [0.8; 3]);
     let seed = options.seed;
