@@ -150,6 +150,13 @@ fn bench(size: usize) {
     time(&mut rows, "whole labelling stage", || {
         label_scan(&grey, &job).unwrap()
     });
+    let with_median = MeshJob {
+        median_radius_vox: 1,
+        ..job.clone()
+    };
+    time(&mut rows, "whole stage, median r=1", || {
+        label_scan(&grey, &with_median).unwrap()
+    });
     let peer = peers(&mask, &grey.data);
 
     println!(

@@ -79,30 +79,133 @@ pub fn median_filter(input: &Array3<f32>, radius: usize) -> Array3<f32> {
         .collect();
     let (nz, ny, nx) = input.dim();
     let mut out = Array3::<f32>::zeros((nz, ny, nx));
+    let input = input.as_standard_layout();
+    let data = input.as_slice().expect("standard layout");
     out.axis_iter_mut(Axis(0))
         .into_par_iter()
         .enumerate()
         .for_each(|(z, mut slice)| {
-            let mut window = Vec::with_capacity(offsets.len());
             let clamp = |v: i64, n: usize| v.clamp(0, n as i64 - 1) as usize;
+            let mut window = Vec::with_capacity(offsets.len());
+            // Rows of each offset's (dz, dy) for this output row, edges replicated.
+            let mut rows: Vec<&[f32]> = Vec::with_capacity(offsets.len());
             for y in 0..ny {
-                for x in 0..nx {
-                    window.clear();
-                    for d in &offsets {
-                        let q = [
-                            clamp(z as i64 + d[0], nz),
-                            clamp(y as i64 + d[1], ny),
-                            clamp(x as i64 + d[2], nx),
-                        ];
-                        window.push(input[q]);
+                rows.clear();
+                rows.extend(offsets.iter().map(|d| {
+                    let start = (clamp(z as i64 + d[0], nz) * ny + clamp(y as i64 + d[1], ny)) * nx;
+                    &data[start..start + nx]
+                }));
+                if radius == 1 && nx > 2 + LANES {
+                    // Lanes of consecutive x away from the x edges; the last group
+                    // ends at nx - 2 and may overlap the one before.
+                    for x in [0, nx - 1] {
+                        median_by_selection(&rows, &offsets, x, nx, &mut window, &mut slice, y);
                     }
-                    let mid = window.len() / 2;
-                    let (_, m, _) = window.select_nth_unstable_by(mid, f32::total_cmp);
-                    slice[[y, x]] = *m;
+                    let last = nx - 1 - LANES;
+                    for x in (1..last).step_by(LANES).chain([last]) {
+                        let m = median19_lanes(&rows, &offsets, x);
+                        for (l, v) in m.iter().enumerate() {
+                            slice[[y, x + l]] = *v;
+                        }
+                    }
+                } else {
+                    for x in 0..nx {
+                        median_by_selection(&rows, &offsets, x, nx, &mut window, &mut slice, y);
+                    }
                 }
             }
         });
     out
+}
+
+const LANES: usize = 8;
+
+/// The median of one voxel's window by selection (any radius), x edges replicated.
+fn median_by_selection(
+    rows: &[&[f32]],
+    offsets: &[[i64; 3]],
+    x: usize,
+    nx: usize,
+    window: &mut Vec<f32>,
+    slice: &mut ndarray::ArrayViewMut2<f32>,
+    y: usize,
+) {
+    window.clear();
+    for (row, d) in rows.iter().zip(offsets) {
+        window.push(row[(x as i64 + d[2]).clamp(0, nx as i64 - 1) as usize]);
+    }
+    let mid = window.len() / 2;
+    let (_, m, _) = window.select_nth_unstable_by(mid, f32::total_cmp);
+    slice[[y, x]] = *m;
+}
+
+type Lanes = [f32; LANES];
+
+/// The compare-exchanges of forgetful selection of the median of 19 values in
+/// slots 0..19, and the slot that ends up holding it: of the first 11 values the
+/// smallest and the largest cannot be the median of 19, so both are dropped and the
+/// next value joins, until one is left.
+const FORGETFUL19: ([(usize, usize); 99], usize) = {
+    let mut pairs = [(0, 0); 99];
+    let mut set = [0usize; 11];
+    let mut k = 0;
+    while k < 11 {
+        set[k] = k;
+        k += 1;
+    }
+    let (mut len, mut next, mut n) = (11, 11, 0);
+    loop {
+        // Minimum to set[0], maximum to set[len - 1].
+        let mut i = 1;
+        while i < len {
+            pairs[n] = (set[0], set[i]);
+            n += 1;
+            i += 1;
+        }
+        let mut i = 1;
+        while i + 1 < len {
+            pairs[n] = (set[i], set[len - 1]);
+            n += 1;
+            i += 1;
+        }
+        if len == 3 {
+            break (pairs, set[1]);
+        }
+        let mut i = 0;
+        while i + 2 < len {
+            set[i] = set[i + 1];
+            i += 1;
+        }
+        len -= 2;
+        set[len] = next;
+        len += 1;
+        next += 1;
+    }
+};
+
+/// Medians of the 19-voxel windows of `LANES` consecutive voxels from `x` (all at
+/// least one voxel from the x edges) by the fixed network [`FORGETFUL19`]: lane-wise
+/// min and max only, which the compiler vectorises.
+fn median19_lanes(rows: &[&[f32]], offsets: &[[i64; 3]], x: usize) -> Lanes {
+    let mut v: [Lanes; 19] = std::array::from_fn(|k| {
+        let start = (x as i64 + offsets[k][2]) as usize;
+        rows[k][start..start + LANES]
+            .try_into()
+            .expect("LANES values")
+    });
+    let (pairs, median) = FORGETFUL19;
+    for (a, b) in pairs {
+        let (p, q) = (v[a], v[b]);
+        let mut low = p;
+        let mut high = q;
+        for l in 0..LANES {
+            low[l] = if q[l] < p[l] { q[l] } else { p[l] };
+            high[l] = if q[l] < p[l] { p[l] } else { q[l] };
+        }
+        v[a] = low;
+        v[b] = high;
+    }
+    v[median]
 }
 
 fn kernel(sigma: f64) -> Vec<f32> {
@@ -141,4 +244,61 @@ fn blur_axis(data: &mut Array3<f32>, axis: usize, k: &[f32]) {
                 convolve_lane(lane, k, &mut buf);
             }
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The median of every window, straight from the definition.
+    fn reference(input: &Array3<f32>, radius: i64) -> Array3<f32> {
+        let (nz, ny, nx) = input.dim();
+        Array3::from_shape_fn((nz, ny, nx), |(z, y, x)| {
+            let mut w = Vec::new();
+            for dz in -radius..=radius {
+                for dy in -radius..=radius {
+                    for dx in -radius..=radius {
+                        if dz * dz + dy * dy + dx * dx > radius * radius + radius.min(1) {
+                            continue;
+                        }
+                        let c = |v: i64, n: usize| v.clamp(0, n as i64 - 1) as usize;
+                        w.push(
+                            input[[
+                                c(z as i64 + dz, nz),
+                                c(y as i64 + dy, ny),
+                                c(x as i64 + dx, nx),
+                            ]],
+                        );
+                    }
+                }
+            }
+            w.sort_by(f32::total_cmp);
+            w[w.len() / 2]
+        })
+    }
+
+    #[test]
+    fn median_equals_the_definition_with_ties_and_edges() {
+        let mut state = 12345u64;
+        for (shape, levels) in [
+            ((5, 7, 29), 1000.0),
+            ((4, 3, 40), 4.0),
+            ((3, 2, 9), 50.0),
+            ((6, 5, 3), 7.0),
+        ] {
+            let input = Array3::from_shape_fn(shape, |_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((state >> 33) as f64 / (1u64 << 31) as f64 * levels).floor() as f32
+            });
+            for radius in [1, 2] {
+                assert_eq!(
+                    median_filter(&input, radius),
+                    reference(&input, radius as i64),
+                    "{shape:?} r {radius}"
+                );
+            }
+        }
+    }
 }
