@@ -205,3 +205,65 @@ fn a_box_sample_is_fitted_as_a_box() {
     let m = match_labels(&truth, &l.labels.data, |r| above.contains(&r));
     assert!(m.matched as f64 >= 0.95 * m.reference as f64, "{m:?}");
 }
+
+/// Per-particle closing in the pipeline only turns matrix into particle, keeps every
+/// particle and makes no new contact between particles.
+#[test]
+fn closing_only_fills_matrix_and_keeps_particles_apart() {
+    let p = common::phantom(64, 7, false);
+    let plain = label_scan(&common::grey(&p), &common::job_for(&p)).unwrap();
+    let job = tomomesh::pipeline::MeshJob {
+        closing_radius_mm: 1.5 * p.truth.voxel_size_mm,
+        ..common::job_for(&p)
+    };
+    let closed = label_scan(&common::grey(&p), &job).unwrap();
+    assert!(
+        closed.report.closing.voxels_added > 0,
+        "{:?}",
+        closed.report.closing
+    );
+    assert_eq!(closed.measures.len(), plain.measures.len());
+    let (a, b) = (&plain.labels.data, &closed.labels.data);
+    // Renumbering by volume may reorder the particles: each particle maps to the
+    // label most of its voxels have. The only particle voxels that may differ are
+    // island fragments, which closing can join back to their own particle.
+    let mut overlap: std::collections::HashMap<(u32, u32), usize> = Default::default();
+    for (q, &before) in a.indexed_iter() {
+        let after = b[q];
+        match before {
+            0 => assert_eq!(after, 0, "outside changed at {q:?}"),
+            1 => assert!(after >= 1, "matrix became outside at {q:?}"),
+            l => *overlap.entry((l, after)).or_default() += 1,
+        }
+    }
+    let mut best: std::collections::HashMap<u32, (u32, usize)> = Default::default();
+    for (&(l, after), &n) in &overlap {
+        let e = best.entry(l).or_insert((after, 0));
+        if n > e.1 {
+            *e = (after, n);
+        }
+    }
+    let moved: usize = overlap
+        .iter()
+        .filter(|((l, after), _)| best[l].0 != *after)
+        .map(|(_, &n)| n)
+        .sum();
+    assert!(
+        moved as u64 <= plain.report.islands.voxels,
+        "{moved} particle voxels moved"
+    );
+    let images: HashSet<u32> = best.values().map(|v| v.0).collect();
+    assert_eq!(images.len(), best.len(), "two particles became one");
+    // No two particles touch across a face where one of the two voxels was matrix.
+    for ((z, y, x), &v) in b.indexed_iter() {
+        for n in [[z + 1, y, x], [z, y + 1, x], [z, y, x + 1]] {
+            if let Some(&w) = b.get(n) {
+                let new = a[[z, y, x]] == 1 || a[n] == 1;
+                assert!(
+                    !(v >= 2 && w >= 2 && v != w && new),
+                    "new contact {v}/{w} at {z},{y},{x}"
+                );
+            }
+        }
+    }
+}

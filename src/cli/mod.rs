@@ -176,6 +176,10 @@ struct ImagingArgs {
     /// appendages and grains attached to larger ones [default: 0, none].
     #[arg(long)]
     open_radius: Option<f64>,
+    /// Close every particle by a ball of this radius in mm (fills notches and cracks
+    /// narrower than the ball; makes no new contact) [default: 0, none].
+    #[arg(long)]
+    close_radius: Option<f64>,
     /// Passes of a 3x3x3 majority vote of the labels (despeckle): removes specks and
     /// spurs, fills pinholes, never erases a particle [default: 0, none].
     #[arg(long)]
@@ -259,6 +263,9 @@ impl ImagingArgs {
         }
         if let Some(v) = self.open_radius {
             job.opening_radius_mm = v;
+        }
+        if let Some(v) = self.close_radius {
+            job.closing_radius_mm = v;
         }
         if let Some(v) = self.despeckle {
             job.despeckle_passes = v;

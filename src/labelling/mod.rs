@@ -8,8 +8,8 @@ mod measures;
 mod watershed;
 
 pub use clean::{
-    despeckle, enforce_gap, open_particles, remove_islands, DespeckleReport, GapReport,
-    IslandReport, OpeningReport,
+    close_particles, despeckle, enforce_gap, open_particles, remove_islands, ClosingReport,
+    DespeckleReport, GapReport, IslandReport, OpeningReport,
 };
 pub use components::{
     components_by, connected_components, face_neighbours, Components, Connectivity,

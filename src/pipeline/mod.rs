@@ -125,6 +125,10 @@ pub struct MeshJob {
     /// Opening of every particle by a ball of this radius in mm, which cuts off thin
     /// appendages and small grains attached to large ones (default 0: none).
     pub opening_radius_mm: f64,
+    /// Closing of every particle by a ball of this radius in mm, after the opening:
+    /// fills notches, cracks and pits narrower than the ball, without making new
+    /// contacts (default 0: none).
+    pub closing_radius_mm: f64,
     /// Passes of a 3x3x3 majority vote of the label map (despeckle), which removes
     /// specks and spurs and fills pinholes; no particle is erased (default 0).
     pub despeckle_passes: usize,
@@ -167,6 +171,7 @@ impl Default for MeshJob {
             separation: Separation::Watershed { h_mm: None },
             sieve_volume_mm3: 0.0,
             opening_radius_mm: 0.0,
+            closing_radius_mm: 0.0,
             min_gap_vox: 0,
             despeckle_passes: 0,
             sample: SampleSpec::Fit,
@@ -275,6 +280,7 @@ pub struct LabellingReport {
     pub flattening: Flattening,
     pub particles_labelled: usize,
     pub opening: labelling::OpeningReport,
+    pub closing: labelling::ClosingReport,
     pub gap: labelling::GapReport,
     pub despeckle: labelling::DespeckleReport,
     /// Fragments of particles given to a neighbour or to the matrix.
@@ -502,6 +508,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     labelling::fill_undecided(&mut data, u32::MAX);
     let despeckle = labelling::despeckle(&mut data, job.despeckle_passes);
     let opening = labelling::open_particles(&mut data, grid.spacing, job.opening_radius_mm);
+    let closing = labelling::close_particles(&mut data, grid.spacing, job.closing_radius_mm);
     let gap = labelling::enforce_gap(&mut data, job.min_gap_vox);
     let islands = labelling::remove_islands(&mut data);
     let mut labels = LabelVolume::new(grid, data);
@@ -527,6 +534,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             flattening,
             particles_labelled,
             opening,
+            closing,
             gap,
             despeckle,
             islands,
