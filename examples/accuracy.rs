@@ -1,7 +1,8 @@
 //! Labelling accuracy against a phantom's ground truth, for plain components and a
 //! range of watershed h, with the default imaging parameters otherwise.
 //!
-//! `cargo run --release --example accuracy -- [SIZE] [SEED] [--xray] [--list-missed]`
+//! `cargo run --release --example accuracy -- [SIZE] [SEED] [--xray] [--list-missed]
+//! [--neck-ratio R]`
 //!
 //! Scores the truth aggregates above the sieve size: matched 1:1 (IoU >= 0.6),
 //! merged, split, missed (see `tomomesh::report::match_labels`), the median IoU and
@@ -20,6 +21,12 @@ fn main() {
     let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let xray = args.iter().any(|a| a == "--xray");
     let list_missed = args.iter().any(|a| a == "--list-missed");
+    let neck_ratio = args
+        .iter()
+        .position(|a| a == "--neck-ratio")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
     let p = generate(&PhantomOptions {
         size,
         seed,
@@ -48,7 +55,10 @@ fn main() {
     );
     for h in [None, Some(0.5), Some(1.0), Some(1.5), Some(2.0), Some(3.0)] {
         let separation = match h {
-            Some(h) => Separation::Watershed { h_mm: Some(h * vs) },
+            Some(h) => Separation::Watershed {
+                h_mm: Some(h * vs),
+                neck_ratio,
+            },
             None => Separation::Components,
         };
         let job = MeshJob {

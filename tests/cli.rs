@@ -192,7 +192,10 @@ fn printed_config_reads_back_and_bad_keys_are_named() {
     assert_eq!(parsed.downscale, 1);
     assert_eq!(
         parsed.separation,
-        tomomesh::pipeline::Separation::Watershed { h_mm: None }
+        tomomesh::pipeline::Separation::Watershed {
+            h_mm: None,
+            neck_ratio: 0.0
+        }
     );
 
     let o = tomomesh(&[

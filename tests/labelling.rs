@@ -267,3 +267,32 @@ fn closing_only_fills_matrix_and_keeps_particles_apart() {
         }
     }
 }
+
+/// A deep watershed (h = 3 voxels, against over-splitting rough grains) merges some
+/// touching grains; the neck rule keeps them apart where their contact is narrow.
+#[test]
+fn the_neck_rule_splits_grains_a_deep_watershed_merges() {
+    let p = common::phantom(128, 2, false);
+    let above: HashSet<u32> = p
+        .truth
+        .aggregates
+        .iter()
+        .filter(|a| a.above_sieve)
+        .map(|a| a.label)
+        .collect();
+    let merged = |neck_ratio: f64| {
+        let job = tomomesh::pipeline::MeshJob {
+            separation: tomomesh::pipeline::Separation::Watershed {
+                h_mm: Some(3.0 * p.truth.voxel_size_mm),
+                neck_ratio,
+            },
+            ..common::job_for(&p)
+        };
+        let l = label_scan(&common::grey(&p), &job).unwrap();
+        match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r))
+    };
+    let (plain, necked) = (merged(0.0), merged(0.7));
+    assert!(plain.merged >= 4, "{plain:?}");
+    assert!(necked.merged * 4 <= plain.merged, "{necked:?} vs {plain:?}");
+    assert!(necked.split <= plain.split + 1, "{necked:?} vs {plain:?}");
+}

@@ -202,8 +202,13 @@ struct ImagingArgs {
     /// above their contact on the distance map [default: half a voxel].
     #[arg(long)]
     watershed_h: Option<f64>,
+    /// Watershed neck rule: touching particles also stay apart where the neck
+    /// between them is narrower than this fraction of the smaller one's inscribed
+    /// radius, e.g. 0.6 [default: 0, off].
+    #[arg(long)]
+    neck_ratio: Option<f64>,
     /// Plain connected components: touching particles stay one.
-    #[arg(long, conflicts_with = "watershed_h")]
+    #[arg(long, conflicts_with_all = ["watershed_h", "neck_ratio"])]
     no_watershed: bool,
     /// The shape fitted to the sample: the cylinder or the box that covers it
     /// better, or the one named [default: auto].
@@ -295,9 +300,21 @@ impl ImagingArgs {
         }
         if self.no_watershed {
             job.separation = Separation::Components;
-        } else if self.watershed_h.is_some() {
+        } else if self.watershed_h.is_some() || self.neck_ratio.is_some() {
+            let (h, neck) = match job.separation {
+                Separation::Watershed { h_mm, neck_ratio } => (h_mm, neck_ratio),
+                Separation::Components => (None, 0.0),
+            };
+            let neck_ratio = self.neck_ratio.unwrap_or(neck);
+            if !(0.0..1.0).contains(&neck_ratio) {
+                return Err(Error::parameter(
+                    format!("--neck-ratio {neck_ratio} is not in 0..1"),
+                    "give a fraction such as 0.6, or 0 to turn the neck rule off",
+                ));
+            }
             job.separation = Separation::Watershed {
-                h_mm: self.watershed_h,
+                h_mm: self.watershed_h.or(h),
+                neck_ratio,
             };
         }
         if let Some(shape) = self.sample_shape {

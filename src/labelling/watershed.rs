@@ -10,9 +10,21 @@ use super::Components;
 /// whose dynamic is at least `h`, i.e. the markers of the h-maxima transform, and it
 /// is the merge rule "saddle within h of the smaller peak" applied during flooding.
 ///
+/// `neck_ratio` adds the shape's word: two basins also stay apart where the saddle
+/// is below `neck_ratio` times the smaller peak, i.e. where the neck between them is
+/// narrower than that fraction of the smaller grain's inscribed radius (two grains
+/// touching at a small contact), however little the peak rises above it. 0 turns
+/// it off; a noisy maximum on one grain has a saddle close to its peak (ratio near 1)
+/// and still merges.
+///
 /// Deterministic: ties in distance are taken in raster order, and a voxel where
 /// basins meet joins the one with the higher peak (then the older one).
-pub fn watershed(mask: &Array3<bool>, distance: &Array3<f32>, h_mm: f32) -> Components {
+pub fn watershed(
+    mask: &Array3<bool>,
+    distance: &Array3<f32>,
+    h_mm: f32,
+    neck_ratio: f32,
+) -> Components {
     let (nz, ny, nx) = mask.dim();
     let n = nz * ny * nx;
     assert!(
@@ -99,7 +111,9 @@ pub fn watershed(mask: &Array3<bool>, distance: &Array3<f32>, h_mm: f32) -> Comp
             })
             .expect("non-empty");
         for &r in &roots {
-            if r != dominant && peak[r as usize] - level < h_mm {
+            let shallow = peak[r as usize] - level < h_mm;
+            let wide_neck = level >= neck_ratio * peak[r as usize];
+            if r != dominant && shallow && wide_neck {
                 parent[r as usize] = dominant;
             }
         }
@@ -152,17 +166,28 @@ mod tests {
                 .count,
             1
         );
-        let split = watershed(&mask, &dist, 1.0);
+        let split = watershed(&mask, &dist, 1.0, 0.0);
         assert_eq!(split.count, 2);
         // Each ball keeps about half the voxels.
         let a = split.ids.iter().filter(|&&l| l == 1).count() as f64;
         let b = split.ids.iter().filter(|&&l| l == 2).count() as f64;
         assert!((a / b - 1.0).abs() < 0.05, "{a} vs {b}");
         // With h above the peaks' height over the saddle, they stay one grain.
-        assert_eq!(watershed(&mask, &dist, 8.0).count, 1);
+        assert_eq!(watershed(&mask, &dist, 8.0, 0.0).count, 1);
+        // ... unless the neck says two grains: the contact disc (radius ~4.1) is
+        // below 0.6 of the ball radius (8).
+        assert_eq!(watershed(&mask, &dist, 8.0, 0.6).count, 2);
         let one = two_balls(8.0, 0.0);
+        for neck in [0.0, 0.6] {
+            assert_eq!(
+                watershed(&one, &distance_transform(&one, [1.0; 3]), 1.0, neck).count,
+                1
+            );
+        }
+        // Two balls fused over most of their width stay one even with the neck rule.
+        let fused = two_balls(8.0, 6.0);
         assert_eq!(
-            watershed(&one, &distance_transform(&one, [1.0; 3]), 1.0).count,
+            watershed(&fused, &distance_transform(&fused, [1.0; 3]), 8.0, 0.6).count,
             1
         );
     }

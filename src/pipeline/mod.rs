@@ -37,8 +37,14 @@ pub enum Separation {
     /// 6-connected components: touching particles stay one.
     Components,
     /// Watershed of the distance map (see [`labelling::watershed`]): two particles
-    /// stay apart if both rise `h_mm` above their saddle (None: half a voxel edge).
-    Watershed { h_mm: Option<f64> },
+    /// stay apart if both rise `h_mm` above their saddle (None: half a voxel edge),
+    /// or if the saddle is below `neck_ratio` times the smaller peak (a neck
+    /// narrower than that fraction of the smaller grain; default 0: off).
+    Watershed {
+        h_mm: Option<f64>,
+        #[serde(default)]
+        neck_ratio: f64,
+    },
 }
 
 /// The aggregate/mortar threshold; in TOML `"auto"` or a number.
@@ -168,7 +174,10 @@ impl Default for MeshJob {
             denoise_sigma_vox: 1.0,
             median_radius_vox: 0,
             refine_sigma_vox: Some(0.0),
-            separation: Separation::Watershed { h_mm: None },
+            separation: Separation::Watershed {
+                h_mm: None,
+                neck_ratio: 0.0,
+            },
             sieve_volume_mm3: 0.0,
             opening_radius_mm: 0.0,
             closing_radius_mm: 0.0,
@@ -435,11 +444,11 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let particle = aggregate_mask(&smooth, &solid, polarity, aggregate_threshold);
     drop(smooth);
     let comps = match job.separation {
-        Separation::Watershed { h_mm } => {
+        Separation::Watershed { h_mm, neck_ratio } => {
             let distance = labelling::distance_transform(&particle, grid.spacing);
             let h =
                 h_mm.unwrap_or(0.5 * grid.spacing.iter().copied().fold(f64::INFINITY, f64::min));
-            labelling::watershed(&particle, &distance, h as f32)
+            labelling::watershed(&particle, &distance, h as f32, neck_ratio as f32)
         }
         Separation::Components => {
             labelling::connected_components(&particle, labelling::Connectivity::Six)
