@@ -136,7 +136,7 @@ fn bench(size: usize) {
         connected_components(&mask, Connectivity::Six)
     });
     let ws = time(&mut rows, "watershed", || {
-        watershed(&mask, &dist, 0.5 * grey.grid.spacing[0] as f32, 0.0)
+        watershed(&dist, 0.5 * grey.grid.spacing[0] as f32, 0.0)
     });
     let mut ids = ws.ids.clone();
     ids.mapv_inplace(|l| if l > 0 { l + 1 } else { 1 });

@@ -19,34 +19,18 @@ use super::Components;
 ///
 /// Deterministic: ties in distance are taken in raster order, and a voxel where
 /// basins meet joins the one with the higher peak (then the older one).
-pub fn watershed(
-    mask: &Array3<bool>,
-    distance: &Array3<f32>,
-    h_mm: f32,
-    neck_ratio: f32,
-) -> Components {
-    let (nz, ny, nx) = mask.dim();
+///
+/// The particle voxels are those with a positive distance (the distance map of
+/// the particle mask is 0 exactly off it), so the mask itself need not be kept.
+pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Components {
+    let (nz, ny, nx) = distance.dim();
     let n = nz * ny * nx;
     assert!(
         n < u32::MAX as usize,
         "volume too large for 32-bit voxel indices"
     );
     let dist = distance.as_slice().expect("standard layout");
-    let inside = mask.as_slice().expect("standard layout");
-    // Decreasing distance, then raster order: one u64 key per particle voxel.
-    let mut order: Vec<u64> = (0..n)
-        .into_par_iter()
-        .filter(|&i| inside[i])
-        .map(|i| {
-            let d = if dist[i].is_finite() {
-                dist[i].max(0.0)
-            } else {
-                f32::MAX
-            };
-            (u64::from(u32::MAX - d.to_bits()) << 32) | i as u64
-        })
-        .collect();
-    order.par_sort_unstable();
+    let order = flooding_order(dist);
 
     const UNSEEN: u32 = u32::MAX;
     let mut basin_of = vec![UNSEEN; n];
@@ -62,8 +46,8 @@ pub fn watershed(
     }
     let (sz, sy) = (ny * nx, nx);
     let mut roots: Vec<u32> = Vec::with_capacity(6);
-    for key in order {
-        let i = (key & 0xFFFF_FFFF) as usize;
+    for i in order {
+        let i = i as usize;
         let level = dist[i];
         let (z, rest) = (i / sz, i % sz);
         let (y, x) = (rest / sy, rest % sy);
@@ -139,6 +123,60 @@ pub fn watershed(
     Components { ids, count }
 }
 
+/// Distance levels beyond which the flooding order falls back to a sort of keys.
+const MAX_LEVELS: usize = 1 << 20;
+
+/// Particle voxels (positive distance) in decreasing distance, ties in raster
+/// order, as 32-bit indices. Distance maps take few distinct values (square roots of
+/// sums of squared voxel steps), so a counting sort by level gives the order in
+/// 4 bytes per particle voxel; a map with too many levels is sorted by key.
+fn flooding_order(dist: &[f32]) -> Vec<u32> {
+    use std::collections::HashMap;
+    let level = |d: f32| if d.is_finite() { d } else { f32::MAX }.to_bits();
+    let counts: HashMap<u32, u32> = dist
+        .par_chunks(1 << 16)
+        .fold(HashMap::new, |mut m: HashMap<u32, u32>, chunk| {
+            for &d in chunk.iter().filter(|&&d| d > 0.0) {
+                *m.entry(level(d)).or_insert(0) += 1;
+            }
+            m
+        })
+        .reduce(HashMap::new, |mut a, b| {
+            for (k, v) in b {
+                *a.entry(k).or_insert(0) += v;
+            }
+            a
+        });
+    if counts.len() > MAX_LEVELS {
+        let mut keys: Vec<u64> = (0..dist.len())
+            .into_par_iter()
+            .filter(|&i| dist[i] > 0.0)
+            .map(|i| (u64::from(u32::MAX - level(dist[i])) << 32) | i as u64)
+            .collect();
+        keys.par_sort_unstable();
+        return keys.into_iter().map(|k| k as u32).collect();
+    }
+    // Positive floats order as their bits do.
+    let mut levels: Vec<(u32, u32)> = counts.into_iter().collect();
+    levels.sort_unstable_by(|a, b| b.0.cmp(&a.0));
+    let total = levels.iter().map(|l| l.1 as usize).sum();
+    let mut next: HashMap<u32, usize> = HashMap::with_capacity(levels.len());
+    let mut start = 0usize;
+    for (bits, count) in levels {
+        next.insert(bits, start);
+        start += count as usize;
+    }
+    let mut order = vec![0u32; total];
+    for (i, &d) in dist.iter().enumerate() {
+        if d > 0.0 {
+            let slot = next.get_mut(&level(d)).expect("every level counted");
+            order[*slot] = i as u32;
+            *slot += 1;
+        }
+    }
+    order
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,28 +204,28 @@ mod tests {
                 .count,
             1
         );
-        let split = watershed(&mask, &dist, 1.0, 0.0);
+        let split = watershed(&dist, 1.0, 0.0);
         assert_eq!(split.count, 2);
         // Each ball keeps about half the voxels.
         let a = split.ids.iter().filter(|&&l| l == 1).count() as f64;
         let b = split.ids.iter().filter(|&&l| l == 2).count() as f64;
         assert!((a / b - 1.0).abs() < 0.05, "{a} vs {b}");
         // With h above the peaks' height over the saddle, they stay one grain.
-        assert_eq!(watershed(&mask, &dist, 8.0, 0.0).count, 1);
+        assert_eq!(watershed(&dist, 8.0, 0.0).count, 1);
         // ... unless the neck says two grains: the contact disc (radius ~4.1) is
         // below 0.6 of the ball radius (8).
-        assert_eq!(watershed(&mask, &dist, 8.0, 0.6).count, 2);
+        assert_eq!(watershed(&dist, 8.0, 0.6).count, 2);
         let one = two_balls(8.0, 0.0);
         for neck in [0.0, 0.6] {
             assert_eq!(
-                watershed(&one, &distance_transform(&one, [1.0; 3]), 1.0, neck).count,
+                watershed(&distance_transform(&one, [1.0; 3]), 1.0, neck).count,
                 1
             );
         }
         // Two balls fused over most of their width stay one even with the neck rule.
         let fused = two_balls(8.0, 6.0);
         assert_eq!(
-            watershed(&fused, &distance_transform(&fused, [1.0; 3]), 8.0, 0.6).count,
+            watershed(&distance_transform(&fused, [1.0; 3]), 8.0, 0.6).count,
             1
         );
     }

@@ -304,6 +304,9 @@ pub struct LabellingReport {
 const RIM_VOXELS: f64 = 2.0;
 /// With flattening, the rim is where the flat-field gain is below this.
 const RIM_GAIN: f64 = 0.3;
+const ZONE_OUTSIDE: u8 = 0;
+const ZONE_RIM: u8 = 1;
+const ZONE_INNER: u8 = 2;
 
 pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let grid = scan.grid;
@@ -401,23 +404,23 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             "check the scan and its contrast",
         ));
     };
-    let mut in_inner = Array3::from_elem(smooth.dim(), false);
-    let mut in_sample = Array3::from_elem(smooth.dim(), false);
-    Zip::indexed(&mut in_sample)
-        .and(&mut in_inner)
-        .par_for_each(|(z, y, x), s, i| {
-            let p = grid.world([z, y, x]);
-            *s = sample.contains(p);
-            *i = *s
-                && if job.flatten {
-                    flattening.rim_gain(p) >= RIM_GAIN
-                } else {
-                    geometric_inner.contains(p)
-                };
-        });
+    // One byte per voxel for where it is: outside, rim, or inside the rim.
+    let zone = Zip::indexed(&smooth).par_map_collect(|(z, y, x), _| {
+        let p = grid.world([z, y, x]);
+        let inner = if job.flatten {
+            flattening.rim_gain(p) >= RIM_GAIN
+        } else {
+            geometric_inner.contains(p)
+        };
+        match (sample.contains(p), inner) {
+            (false, _) => ZONE_OUTSIDE,
+            (true, false) => ZONE_RIM,
+            (true, true) => ZONE_INNER,
+        }
+    });
     let solid = Zip::from(&smooth)
-        .and(&in_inner)
-        .map_collect(|&v, &i| i && f64::from(v) > air_threshold);
+        .and(&zone)
+        .par_map_collect(|&v, &z| z == ZONE_INNER && f64::from(v) > air_threshold);
     let hist = histogram(&smooth, Some(&solid), 256);
     let (aggregate_threshold, polarity, polarity_inferred) = {
         let t = match job.threshold {
@@ -446,34 +449,28 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     let comps = match job.separation {
         Separation::Watershed { h_mm, neck_ratio } => {
             let distance = labelling::distance_transform(&particle, grid.spacing);
+            // The distance map says which voxels are particle.
+            drop(particle);
             let h =
                 h_mm.unwrap_or(0.5 * grid.spacing.iter().copied().fold(f64::INFINITY, f64::min));
-            labelling::watershed(&particle, &distance, h as f32, neck_ratio as f32)
+            labelling::watershed(&distance, h as f32, neck_ratio as f32)
         }
         Separation::Components => {
             labelling::connected_components(&particle, labelling::Connectivity::Six)
         }
     };
-    drop(particle);
     let particles_labelled = comps.count as usize;
     // The component ids become the labels in place.
     let mut data = comps.ids;
-    Zip::from(&mut data)
-        .and(&in_sample)
-        .and(&in_inner)
-        .par_for_each(|l, &s, &i| {
-            let c = *l;
-            *l = if !s {
-                OUTSIDE_LABEL
-            } else if !i {
-                u32::MAX // rim: decided from the inside
-            } else if c == 0 {
-                MATRIX_LABEL
-            } else {
-                c + 1
-            };
-        });
-    drop(in_sample);
+    Zip::from(&mut data).and(&zone).par_for_each(|l, &z| {
+        let c = *l;
+        *l = match z {
+            ZONE_OUTSIDE => OUTSIDE_LABEL,
+            ZONE_RIM => u32::MAX, // decided from the inside
+            _ if c == 0 => MATRIX_LABEL,
+            _ => c + 1,
+        };
+    });
     if let Some(sigma) = job.refine_sigma_vox {
         // The smoothed image decides which particles exist and where they touch; a
         // less smoothed one decides their extent (smoothing shrinks curved bodies).
@@ -506,14 +503,17 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         });
         Zip::from(&mut data)
             .and(&fine)
-            .and(&in_inner)
-            .for_each(|l, &f, &i| {
-                if i && !f && *l > MATRIX_LABEL && *l != u32::MAX && retained[*l as usize] {
+            .and(&zone)
+            .for_each(|l, &f, &z| {
+                let inner = z == ZONE_INNER;
+                if inner && !f && *l > MATRIX_LABEL && *l != u32::MAX && retained[*l as usize] {
                     *l = MATRIX_LABEL;
                 }
             });
         labelling::grow_particles(&mut data, &fine, 3);
     }
+    drop(zone);
+    drop(solid);
     labelling::fill_undecided(&mut data, u32::MAX);
     let despeckle = labelling::despeckle(&mut data, job.despeckle_passes);
     let opening = labelling::open_particles(&mut data, grid.spacing, job.opening_radius_mm);
