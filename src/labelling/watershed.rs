@@ -158,7 +158,7 @@ fn flooding_order(dist: &[f32]) -> Vec<u32> {
     }
     // Positive floats order as their bits do.
     let mut levels: Vec<(u32, u32)> = counts.into_iter().collect();
-    levels.sort_unstable_by(|a, b| b.0.cmp(&a.0));
+    levels.sort_unstable_by_key(|l| std::cmp::Reverse(l.0));
     let total = levels.iter().map(|l| l.1 as usize).sum();
     let mut next: HashMap<u32, usize> = HashMap::with_capacity(levels.len());
     let mut start = 0usize;
