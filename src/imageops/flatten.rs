@@ -103,14 +103,14 @@ fn merge(mut a: Vec<Sums>, b: Vec<Sums>) -> Vec<Sums> {
     a
 }
 
-/// Sums over the sample's voxels, binned by `bin` (which returns up to `n` bins, or
-/// None to skip a voxel), of `value(v, p)`.
+/// Sums over the sample's voxels, binned by `bin` (the bins, below `n`, a voxel
+/// counts in: up to three, one pass for several profiles), of `value(v, p)`.
 fn binned(
     values: &Array3<f32>,
     grid: &Grid,
     shape: &SampleShape,
     n: usize,
-    bin: impl Fn([f64; 3]) -> Option<usize> + Sync,
+    bin: impl Fn([f64; 3]) -> [Option<usize>; 3] + Sync,
     value: impl Fn(f64, [f64; 3]) -> f64 + Sync,
 ) -> Vec<Sums> {
     values
@@ -122,8 +122,12 @@ fn binned(
             for ((y, x), &v) in slice.indexed_iter() {
                 let p = grid.world([z, y, x]);
                 if shape.contains(p) {
-                    if let Some(b) = bin(p) {
-                        accumulate(&mut bins, b, value(f64::from(v), p));
+                    let targets = bin(p);
+                    if targets.iter().any(Option::is_some) {
+                        let v = value(f64::from(v), p);
+                        for b in targets.into_iter().flatten() {
+                            accumulate(&mut bins, b, v);
+                        }
                     }
                 }
             }
@@ -176,7 +180,13 @@ pub fn measure_flattening(
         grid,
         shape,
         radial_bins,
-        |p| deep(p).then(|| (shape.axis_distance(p) / h) as usize),
+        |p| {
+            [
+                deep(p).then(|| (shape.axis_distance(p) / h) as usize),
+                None,
+                None,
+            ]
+        },
         |v, _| v - air,
     );
     let mut none = Flattening::none(*shape, grid);
@@ -217,38 +227,50 @@ pub fn measure_flattening(
     let axial_bins = BAND_VOX as usize;
     let (lo, hi) = shape.z_range();
     let level = |v: f64, p: [f64; 3]| (v - air) / levelled.cupping_gain(p);
-    let reference = binned(values, grid, shape, 1, |p| deep(p).then_some(0), level)[0];
+    // One pass: bin 0 the deep sample, then the lateral, bottom and top profiles.
+    let (first_bottom, first_top) = (1 + lateral_bins, 1 + lateral_bins + axial_bins);
+    let sums = binned(
+        values,
+        grid,
+        shape,
+        first_top + axial_bins,
+        |p| {
+            let (dl, da) = (shape.lateral_depth(p), shape.axial_depth(p));
+            let lateral = if da > band_z {
+                if dl > band {
+                    Some(0)
+                } else {
+                    Some(1 + ((LATERAL_BINS_PER_VOX * dl / h) as usize).min(lateral_bins - 1))
+                }
+            } else {
+                None
+            };
+            let axial = |depth: f64, first: usize| {
+                let b = (depth / hz) as usize;
+                (dl > band && b < axial_bins).then_some(first + b)
+            };
+            [
+                lateral,
+                axial(p[2] - lo, first_bottom),
+                axial(hi - p[2], first_top),
+            ]
+        },
+        level,
+    );
+    let reference = sums[0];
     if reference[0] == 0.0 || reference[1] <= 0.0 {
         return levelled;
     }
     let deep_level = reference[1] / reference[0];
-    let lateral = binned(
-        values,
-        grid,
-        shape,
-        lateral_bins,
-        |p| {
-            (shape.axial_depth(p) > band_z)
-                .then(|| (LATERAL_BINS_PER_VOX * shape.lateral_depth(p) / h) as usize)
-        },
-        level,
+    let (lateral, bottom, top) = (
+        &sums[1..first_bottom],
+        &sums[first_bottom..first_top],
+        &sums[first_top..],
     );
-    let axial = |depth: &(dyn Fn([f64; 3]) -> f64 + Sync)| {
-        binned(
-            values,
-            grid,
-            shape,
-            axial_bins,
-            |p| (shape.lateral_depth(p) > band).then(|| (depth(p) / hz) as usize),
-            level,
-        )
-    };
-    let bottom = axial(&|p| p[2] - lo);
-    let top = axial(&|p| hi - p[2]);
     Flattening {
-        lateral: rim_gains(&lateral, deep_level),
-        bottom: rim_gains(&bottom, deep_level),
-        top: rim_gains(&top, deep_level),
+        lateral: rim_gains(lateral, deep_level),
+        bottom: rim_gains(bottom, deep_level),
+        top: rim_gains(top, deep_level),
         ..levelled
     }
 }

@@ -71,13 +71,25 @@ fn footprint(
     let z_first = per_slice.iter().position(|&c| 2 * c >= max)?;
     let z_last = per_slice.iter().rposition(|&c| 2 * c >= max)?;
     let nslices = z_last - z_first + 1;
-    let counts: Vec<u32> = (0..ny * nx)
+    // Slice by slice (contiguous), summed over slabs of slices in parallel.
+    let counts: Vec<u32> = (z_first..=z_last)
         .into_par_iter()
-        .map(|i| {
-            let (y, x) = (i / nx, i % nx);
-            (z_first..=z_last).filter(|&z| is_sample(z, y, x)).count() as u32
-        })
-        .collect();
+        .fold(
+            || vec![0u32; ny * nx],
+            |mut counts, z| {
+                for (i, c) in counts.iter_mut().enumerate() {
+                    *c += u32::from(is_sample(z, i / nx, i % nx));
+                }
+                counts
+            },
+        )
+        .reduce(
+            || vec![0u32; ny * nx],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        );
     let columns = Array2::from_shape_fn((ny, nx), |(y, x)| {
         2 * counts[y * nx + x] as usize >= nslices
     });
