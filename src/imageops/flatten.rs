@@ -133,7 +133,10 @@ fn binned(
             }
             bins
         })
-        .reduce(|| vec![[0.0; 2]; n], merge)
+        .collect::<Vec<_>>()
+        .into_iter()
+        // Summed in slice order: the same sums for any thread count.
+        .fold(vec![[0.0; 2]; n], merge)
 }
 
 /// Gains from the mean levels of the bins, outermost first, relative to `level`:

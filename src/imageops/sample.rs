@@ -375,14 +375,15 @@ fn depth_profiles(
             }
             (lateral, bottom, top)
         })
-        .reduce(
-            || {
-                (
-                    vec![[0.0; 3]; lateral_bins],
-                    vec![[0.0; 3]; axial_bins],
-                    vec![[0.0; 3]; axial_bins],
-                )
-            },
+        .collect::<Vec<_>>()
+        .into_iter()
+        // Summed in slice order: the same sums for any thread count.
+        .fold(
+            (
+                vec![[0.0; 3]; lateral_bins],
+                vec![[0.0; 3]; axial_bins],
+                vec![[0.0; 3]; axial_bins],
+            ),
             |mut a, b| {
                 add(&mut a.0, &b.0);
                 add(&mut a.1, &b.1);
