@@ -296,3 +296,34 @@ fn the_neck_rule_splits_grains_a_deep_watershed_merges() {
     assert!(necked.merged * 4 <= plain.merged, "{necked:?} vs {plain:?}");
     assert!(necked.split <= plain.split + 1, "{necked:?} vs {plain:?}");
 }
+
+/// Fitting, flattening, thresholds and the watershed give the same labels whatever
+/// the thread count (here with a container wall, so every fitting step runs).
+#[test]
+fn labels_do_not_depend_on_the_thread_count() {
+    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+        size: 80,
+        seed: 9,
+        container_wall_vox: 2.0,
+        ..Default::default()
+    })
+    .unwrap();
+    let grey = common::grey(&p);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| label_scan(&grey, &common::job_for(&p)).unwrap())
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.labels.data, two.labels.data);
+    assert_eq!(
+        one.report.aggregate_threshold,
+        two.report.aggregate_threshold
+    );
+    assert_eq!(
+        format!("{:?}", one.report.flattening),
+        format!("{:?}", two.report.flattening)
+    );
+}
