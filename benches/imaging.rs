@@ -13,7 +13,7 @@ use tomomesh::labelling::{
 };
 use tomomesh::model::{LabelVolume, Volume};
 use tomomesh::phantom::{generate, PhantomOptions};
-use tomomesh::pipeline::{label_scan, MeshJob};
+use tomomesh::pipeline::{label_scan, label_scan_owned, MeshJob};
 
 /// A field of /proc/self/status in MB (Linux): VmHWM is the peak since the last reset.
 fn status_mb(field: &str) -> f64 {
@@ -156,6 +156,11 @@ fn bench(size: usize) {
     };
     time(&mut rows, "whole stage, median r=1", || {
         label_scan(&grey, &with_median).unwrap()
+    });
+    // The scan copied in and handed over (as the command line does): the memory
+    // column is then the whole stage's, the scan included.
+    time(&mut rows, "same, scan handed over", || {
+        label_scan_owned(grey.clone(), &with_median).unwrap()
     });
     let peer = peers(&mask, &grey.data);
 

@@ -327,3 +327,19 @@ fn labels_do_not_depend_on_the_thread_count() {
         format!("{:?}", two.report.flattening)
     );
 }
+
+/// Handing the scan over (so it is freed before the watershed) changes nothing, with
+/// the median and a smoothed extent too.
+#[test]
+fn an_owned_scan_gives_the_same_labels() {
+    let p = common::phantom(64, 3, true);
+    let job = tomomesh::pipeline::MeshJob {
+        median_radius_vox: 1,
+        refine_sigma_vox: Some(0.5),
+        ..common::job_for(&p)
+    };
+    let borrowed = label_scan(&common::grey(&p), &job).unwrap();
+    let owned = tomomesh::pipeline::label_scan_owned(common::grey(&p), &job).unwrap();
+    assert_eq!(borrowed.labels.data, owned.labels.data);
+    assert!(owned.measures.len() > 10);
+}

@@ -585,7 +585,7 @@ fn dispatch(command: Command) -> Result<()> {
                 job.mesh.max_tet_volume = max_tet_volume;
             }
             let scan = read_volume(&scan, &raw.read_options()?)?;
-            mesh(&scan, imaging.voxel_size, &job, &output)
+            mesh(scan, imaging.voxel_size, &job, &output)
         }
         Command::Surface {
             labels,
@@ -658,7 +658,7 @@ fn dispatch(command: Command) -> Result<()> {
         } => {
             let job = imaging.job()?;
             let scan = read_volume(&scan, &raw.read_options()?)?;
-            label(&scan, imaging.voxel_size, &job, &output)
+            label(scan, imaging.voxel_size, &job, &output)
         }
     }
 }
@@ -831,7 +831,7 @@ fn parse_threshold(text: &str) -> Result<Threshold> {
         })
 }
 
-fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
+fn mesh(scan: Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
     if job.downscale == 0 || job.grey_downscale == 0 {
         return Err(Error::parameter(
             "a downscaling factor of 0 is not a factor",
@@ -840,8 +840,9 @@ fn mesh(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> R
     }
     let grid = scan.grid(voxel_size)?;
     let start = Instant::now();
-    let volume = Volume::new(grid, scan.data.to_f32());
-    let out = pipeline::run_mesh_job(&volume, job)?;
+    // The scan is handed over: the labelling frees it before its peak.
+    let volume = Volume::new(grid, scan.data.into_f32());
+    let out = pipeline::run_mesh_job_owned(volume, job)?;
     let mut summary = out.summary;
     let write_start = Instant::now();
     let vtu = output.with_extension("vtu");
@@ -873,11 +874,12 @@ fn sibling(base: &Path, suffix: &str) -> PathBuf {
     base.with_file_name(format!("{stem}{suffix}"))
 }
 
-fn label(scan: &Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
+fn label(scan: Scan, voxel_size: Option<f64>, job: &MeshJob, output: &Path) -> Result<()> {
     let grid = scan.grid(voxel_size)?;
     let start = Instant::now();
-    let volume = Volume::new(grid, scan.data.to_f32());
-    let l = pipeline::label_scan(&volume, job)?;
+    // The scan is handed over: the labelling frees it before its peak.
+    let volume = Volume::new(grid, scan.data.into_f32());
+    let l = pipeline::label_scan_owned(volume, job)?;
     let seconds = start.elapsed().as_secs_f64();
     let max = l.labels.data.iter().copied().max().unwrap_or(0);
     if max <= u32::from(u16::MAX) {
@@ -1092,7 +1094,7 @@ fn demo(out: &Path, size: usize, seed: u64) -> Result<()> {
         sieve_radius_mm: Some(p.truth.sieve_radius_mm),
         ..MeshJob::default()
     };
-    mesh(&scan, None, &job, &out.join("mesh.msh"))
+    mesh(scan, None, &job, &out.join("mesh.msh"))
 }
 
 fn info(path: &Path, options: &ReadOptions) -> Result<()> {

@@ -112,6 +112,14 @@ impl AnyVolume {
         }
     }
 
+    /// The values as f32, without a copy when they already are.
+    pub fn into_f32(self) -> Array3<f32> {
+        match self {
+            AnyVolume::F32(a) => a,
+            other => other.to_f32(),
+        }
+    }
+
     /// The values as f32 (exact for u8 and u16).
     pub fn to_f32(&self) -> Array3<f32> {
         match self {

@@ -1,6 +1,7 @@
 //! The order of stages, from a grey scan to a labelled tet mesh, with a report of
 //! what every stage changed and how long it took.
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use ndarray::{Array3, Zip};
@@ -309,6 +310,16 @@ const ZONE_RIM: u8 = 1;
 const ZONE_INNER: u8 = 2;
 
 pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
+    label_cow(Cow::Borrowed(scan), job)
+}
+
+/// [`label_scan`] that takes the scan and frees it once the particle masks are
+/// made, before the distance map and the watershed (the peak of the stage).
+pub fn label_scan_owned(scan: Volume<f32>, job: &MeshJob) -> Result<Labelling> {
+    label_cow(Cow::Owned(scan), job)
+}
+
+fn label_cow(scan: Cow<'_, Volume<f32>>, job: &MeshJob) -> Result<Labelling> {
     let grid = scan.grid;
     // Intermediate volumes are dropped as soon as they are used: peak memory matters
     // at 512^3 and beyond.
@@ -377,8 +388,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     };
     // Flattened (and, when flattening, set to air outside), then denoised; when
     // flattening the blur averages sample voxels only.
-    let prepare = |values: &Array3<f32>, sigma: f64| {
-        let mut v = values.clone();
+    let prepare = |mut v: Array3<f32>, sigma: f64| {
         if job.flatten {
             apply_flattening(&mut v, &grid, &flattening);
         }
@@ -391,8 +401,12 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             }
         }
     };
-    let smooth = prepare(filtered, job.denoise_sigma_vox);
-    drop(median);
+    // The median is worked on in place; the scan itself is needed again for the
+    // particles' extent.
+    let smooth = prepare(
+        median.unwrap_or_else(|| scan.data.clone()),
+        job.denoise_sigma_vox,
+    );
     // The rim: voxels whose grey value says little (the outermost, mixed with air,
     // where the flat-field gain is below 0.3; two voxels deep without flattening)
     // take the labels of their inner neighbours.
@@ -446,6 +460,31 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
     };
     let particle = aggregate_mask(&smooth, &solid, polarity, aggregate_threshold);
     drop(smooth);
+    // The smoothed image decides which particles exist and where they touch; a less
+    // smoothed one decides their extent (smoothing shrinks curved bodies).
+    let fine = job.refine_sigma_vox.map(|sigma| {
+        if sigma > 0.0 {
+            aggregate_mask(
+                &prepare(scan.data.clone(), sigma),
+                &solid,
+                polarity,
+                aggregate_threshold,
+            )
+        } else {
+            Zip::indexed(&scan.data)
+                .and(&solid)
+                .par_map_collect(|(z, y, x), &v, &s| {
+                    let v = if job.flatten {
+                        flattening.apply(v, grid.world([z, y, x]))
+                    } else {
+                        v
+                    };
+                    s && is_aggregate(v, polarity, aggregate_threshold)
+                })
+        }
+    });
+    drop(solid);
+    drop(scan);
     let comps = match job.separation {
         Separation::Watershed { h_mm, neck_ratio } => {
             let distance = labelling::distance_transform(&particle, grid.spacing);
@@ -471,28 +510,7 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
             _ => c + 1,
         };
     });
-    if let Some(sigma) = job.refine_sigma_vox {
-        // The smoothed image decides which particles exist and where they touch; a
-        // less smoothed one decides their extent (smoothing shrinks curved bodies).
-        let fine = if sigma > 0.0 {
-            aggregate_mask(
-                &prepare(&scan.data, sigma),
-                &solid,
-                polarity,
-                aggregate_threshold,
-            )
-        } else {
-            Zip::indexed(&scan.data)
-                .and(&solid)
-                .par_map_collect(|(z, y, x), &v, &s| {
-                    let v = if job.flatten {
-                        flattening.apply(v, grid.world([z, y, x]))
-                    } else {
-                        v
-                    };
-                    s && is_aggregate(v, polarity, aggregate_threshold)
-                })
-        };
+    if let Some(fine) = fine {
         // Clip each particle to the sharper mask, unless nothing of it would remain:
         // a particle is never lost here.
         let mut retained = vec![false; particles_labelled + 2];
@@ -513,7 +531,6 @@ pub fn label_scan(scan: &Volume<f32>, job: &MeshJob) -> Result<Labelling> {
         labelling::grow_particles(&mut data, &fine, 3);
     }
     drop(zone);
-    drop(solid);
     labelling::fill_undecided(&mut data, u32::MAX);
     let despeckle = labelling::despeckle(&mut data, job.despeckle_passes);
     let opening = labelling::open_particles(&mut data, grid.spacing, job.opening_radius_mm);
@@ -723,15 +740,22 @@ fn summarize(
 
 /// The whole job on a grey scan.
 pub fn run_mesh_job(scan: &Volume<f32>, job: &MeshJob) -> Result<MeshOutput> {
+    run_mesh_cow(Cow::Borrowed(scan), job)
+}
+
+/// [`run_mesh_job`] that takes the scan, to free it within the labelling stage.
+pub fn run_mesh_job_owned(scan: Volume<f32>, job: &MeshJob) -> Result<MeshOutput> {
+    run_mesh_cow(Cow::Owned(scan), job)
+}
+
+fn run_mesh_cow(scan: Cow<'_, Volume<f32>>, job: &MeshJob) -> Result<MeshOutput> {
     let start = Instant::now();
-    let coarse;
     let scan = if job.grey_downscale > 1 {
-        coarse = crate::imageops::downscale_mean(scan, job.grey_downscale);
-        &coarse
+        Cow::Owned(crate::imageops::downscale_mean(&scan, job.grey_downscale))
     } else {
         scan
     };
-    let labelling = label_scan(scan, job)?;
+    let labelling = label_cow(scan, job)?;
     let laps = vec![StageTime {
         stage: "imaging and labelling",
         seconds: start.elapsed().as_secs_f64(),
