@@ -332,7 +332,7 @@ mod tests {
         let mut corrected = blurred.clone();
         apply_flattening(&mut corrected, &grid, &f);
         // Every voxel of the sample, up to its outermost ones, is now within 6 % of
-        // one level, where the blur left up to 50 % and cupping 10 %.
+        // one level; before, blur and cupping left some more than 25 % off it.
         let inside: Vec<f32> =
             Zip::indexed(&corrected).fold(Vec::new(), |mut acc, (z, y, x), &v| {
                 if c.contains(grid.world([z, y, x])) {
