@@ -7,13 +7,15 @@ use std::io::Write;
 use std::process::Command;
 use std::time::Instant;
 
-use tomomesh::imageops::{gaussian_blur, histogram, median_filter, otsu};
-use tomomesh::labelling::{
-    connected_components, distance_transform, measure_labels, watershed, Connectivity,
-};
+use tomomesh::imageops::{median_filter, otsu};
+use tomomesh::labelling::{distance_transform, watershed};
 use tomomesh::model::{LabelVolume, Volume};
 use tomomesh::phantom::{generate, PhantomOptions};
-use tomomesh::pipeline::{label_scan, label_scan_owned, MeshJob};
+use tomomesh::pipeline::{Job, JobConfig};
+use tomomesh::shared::components::{connected_components, Connectivity};
+use tomomesh::shared::gaussian::gaussian_blur;
+use tomomesh::shared::histogram::histogram;
+use tomomesh::shared::measures::measure_labels;
 
 /// A field of /proc/self/status in MB (Linux): VmHWM is the peak since the last reset.
 fn status_mb(field: &str) -> f64 {
@@ -143,24 +145,21 @@ fn bench(size: usize) {
     time(&mut rows, "measures", || {
         measure_labels(&LabelVolume::new(grey.grid, ids))
     });
-    let job = MeshJob {
-        sieve_radius_mm: Some(p.truth.sieve_radius_mm),
-        ..MeshJob::default()
-    };
+    let mut config = JobConfig::default();
+    config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
+    let job = Job::new(config.clone()).unwrap();
     time(&mut rows, "whole labelling stage", || {
-        label_scan(&grey, &job).unwrap()
+        job.label(&grey).unwrap()
     });
-    let with_median = MeshJob {
-        median_radius_vox: 1,
-        ..job.clone()
-    };
+    config.imaging.median_radius_vox = 1;
+    let with_median = Job::new(config).unwrap();
     time(&mut rows, "whole stage, median r=1", || {
-        label_scan(&grey, &with_median).unwrap()
+        with_median.label(&grey).unwrap()
     });
     // The scan copied in and handed over (as the command line does): the memory
     // column is then the whole stage's, the scan included.
     time(&mut rows, "same, scan handed over", || {
-        label_scan_owned(grey.clone(), &with_median).unwrap()
+        with_median.label_owned(grey.clone()).unwrap()
     });
     let peer = peers(&mask, &grey.data);
 

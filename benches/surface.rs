@@ -6,9 +6,9 @@
 use std::time::Instant;
 
 use tomomesh::phantom::{generate, PhantomOptions};
-use tomomesh::pipeline::{label_scan, MeshJob};
-use tomomesh::repair::cgal::{offending_triangles, remesh_patches};
-use tomomesh::surface::{build_surface, SurfaceOptions};
+use tomomesh::pipeline::{Job, JobConfig};
+use tomomesh::repair::cgal::Cgal;
+use tomomesh::surface::SurfaceOptions;
 
 fn main() {
     let sizes: Vec<usize> = std::env::args()
@@ -28,11 +28,9 @@ fn main() {
         })
         .expect("phantom");
         let scan = tomomesh::model::Volume::new(p.scan.grid, p.scan.data.mapv(f32::from));
-        let job = MeshJob {
-            sieve_radius_mm: Some(p.truth.sieve_radius_mm),
-            ..MeshJob::default()
-        };
-        let labelling = label_scan(&scan, &job).expect("labelling");
+        let mut config = JobConfig::default();
+        config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
+        let labelling = Job::new(config).unwrap().label(&scan).expect("labelling");
         let voxel = labelling.labels.grid.spacing[0];
         for (name, edge) in [
             ("defaults", None),
@@ -43,12 +41,11 @@ fn main() {
                 ..SurfaceOptions::default()
             };
             let start = Instant::now();
-            let (complex, report) = build_surface(
+            let (complex, report) = tomomesh::surface::build(
                 &labelling.labels,
-                Some(labelling.report.sample),
+                Some(labelling.report.imaging.sample),
                 &options,
-                &offending_triangles,
-                Some(&remesh_patches),
+                &Cgal,
             )
             .expect("surface");
             let total = start.elapsed().as_secs_f64();

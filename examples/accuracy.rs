@@ -10,9 +10,10 @@
 
 use std::collections::{HashMap, HashSet};
 
+use tomomesh::labelling::Separation;
 use tomomesh::model::Volume;
 use tomomesh::phantom::{generate, PhantomOptions};
-use tomomesh::pipeline::{label_scan, MeshJob, Separation};
+use tomomesh::pipeline::{Job, JobConfig};
 use tomomesh::report::match_labels;
 
 fn main() {
@@ -61,13 +62,13 @@ fn main() {
             },
             None => Separation::Components,
         };
-        let job = MeshJob {
-            sieve_radius_mm: Some(p.truth.sieve_radius_mm),
-            separation,
-            ..MeshJob::default()
-        };
+        let mut config = JobConfig::default();
+        config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
+        config.labelling.separation = separation;
         let start = std::time::Instant::now();
-        let l = label_scan(&grey, &job).expect("labelling");
+        let l = Job::new(config)
+            .and_then(|job| job.label(&grey))
+            .expect("labelling");
         let seconds = start.elapsed().as_secs_f64();
         let m = match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r));
         let sample = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
@@ -76,7 +77,7 @@ fn main() {
         println!(
             "{:>8} {:>7} {:>7.1}% {:>6.1}% {:>5.1}% {:>6.1}% {:>7.3} {:>8.4} {:>8.2}",
             h.map_or("cc".to_string(), |h| h.to_string()),
-            l.report.sieve.particles_kept,
+            l.report.labels.sieve.particles_kept,
             pct(m.matched),
             pct(m.merged),
             pct(m.split),
@@ -100,8 +101,8 @@ fn main() {
             let c = &p.truth.cylinder;
             println!(
                 "         threshold {:.0}; sample: {} (truth: centre ({:.3}, {:.3}) r = {:.3}, z {:.3}..{:.3} mm)",
-                l.report.aggregate_threshold,
-                l.report.sample.describe(),
+                l.report.imaging.aggregate_threshold,
+                l.report.imaging.sample.describe(),
                 c.centre_mm[0],
                 c.centre_mm[1],
                 c.radius_mm,

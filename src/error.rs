@@ -1,4 +1,10 @@
-//! The one error type of the library, and the CLI exit code of each kind.
+//! The one error type of the library. Each variant is a class of failure (bad
+//! parameters, bad input file, a stage without a result, a C++ backend failure, an
+//! output that cannot be written, a bug); the command line and the C API map the
+//! classes to exit and status codes.
+//!
+//! Messages name parameters by their job-file key in backticks (`` `imaging.voxel_size` ``
+//! style, see `tomomesh config`); the command line shows its flag for the key instead.
 
 use std::path::PathBuf;
 
@@ -22,12 +28,14 @@ pub enum Error {
         problem: String,
         fix: String,
     },
-    /// TetGen or CGAL failed; `reason` is what the C++ side said.
-    #[error("{backend} failed: {reason}{}", if details.is_empty() { String::new() } else { format!("\n  details: {details}") })]
+    /// TetGen or CGAL failed; `reason` is what the C++ side said (or how its child
+    /// process died), `details` what it printed or a diagnosis.
+    #[error("{backend} failed: {reason}{}\n  fix: {fix}", if details.is_empty() { String::new() } else { format!("\n  details: {details}") })]
     Backend {
         backend: &'static str,
         reason: String,
         details: String,
+        fix: String,
     },
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
@@ -36,20 +44,12 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// A broken invariant inside tomomesh: a bug, never the user's input.
+    #[error("internal error: {problem}\n  this is a bug in tomomesh; please report it to the tomomesh developers with the command, its parameters and, if you can, the input")]
+    Internal { problem: String },
 }
 
 impl Error {
-    /// The CLI exit code for this error (documented in the README).
-    pub fn exit_code(&self) -> i32 {
-        match self {
-            Error::Parameter { .. } => 2,
-            Error::Input { .. } => 3,
-            Error::Stage { .. } => 4,
-            Error::Backend { .. } => 5,
-            Error::Output { .. } => 6,
-        }
-    }
-
     pub fn input(
         path: impl Into<PathBuf>,
         problem: impl Into<String>,
@@ -81,6 +81,12 @@ impl Error {
         Error::Output {
             path: path.into(),
             source,
+        }
+    }
+
+    pub fn internal(problem: impl Into<String>) -> Self {
+        Error::Internal {
+            problem: problem.into(),
         }
     }
 }

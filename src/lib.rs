@@ -15,6 +15,7 @@ pub mod phantom;
 pub mod pipeline;
 pub mod repair;
 pub mod report;
+pub mod shared;
 pub mod surface;
 
 pub use error::{Error, Result};

@@ -187,12 +187,12 @@ fn printed_config_reads_back_and_bad_keys_are_named() {
     assert!(o.status.success());
     let config = d.join("job.toml");
     std::fs::write(&config, &o.stdout).unwrap();
-    let parsed: tomomesh::pipeline::MeshJob =
+    let parsed: tomomesh::pipeline::JobConfig =
         toml::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
     assert_eq!(parsed.downscale, 1);
     assert_eq!(
-        parsed.separation,
-        tomomesh::pipeline::Separation::Watershed {
+        parsed.labelling.separation,
+        tomomesh::labelling::Separation::Watershed {
             h_mm: None,
             neck_ratio: 0.0
         }

@@ -143,8 +143,8 @@ fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {
 fn neutron_phantom_meshes_conformally() {
     let (p, out) = common::neutron_case();
     assert_eq!(
-        out.summary.labelling.polarity,
-        tomomesh::pipeline::Polarity::Dark
+        out.summary.labelling.imaging.polarity,
+        tomomesh::imageops::Polarity::Dark
     );
     check_mesh(out, truth_sample_volume(p));
 }
@@ -153,8 +153,8 @@ fn neutron_phantom_meshes_conformally() {
 fn xray_phantom_meshes_conformally() {
     let (p, out) = common::xray_case();
     assert_eq!(
-        out.summary.labelling.polarity,
-        tomomesh::pipeline::Polarity::Bright
+        out.summary.labelling.imaging.polarity,
+        tomomesh::imageops::Polarity::Bright
     );
     check_mesh(out, truth_sample_volume(p));
 }
@@ -166,6 +166,7 @@ fn fitted_cylinder_matches_the_phantom() {
         &p.truth.cylinder,
         &out.summary
             .labelling
+            .imaging
             .sample
             .as_cylinder()
             .expect("a cylinder"),
@@ -186,9 +187,9 @@ fn summary_snapshot() {
     let (_, out) = common::neutron_case();
     let s = &out.summary;
     let summary = serde_json::json!({
-        "polarity": s.labelling.polarity,
-        "particles_labelled": s.labelling.particles_labelled,
-        "particles_removed_by_sieve": s.labelling.sieve.particles_removed,
+        "polarity": s.labelling.imaging.polarity,
+        "particles_labelled": s.labelling.labels.particles_labelled,
+        "particles_removed_by_sieve": s.labelling.labels.sieve.particles_removed,
         "particles_meshed": s.particles_meshed,
         "regions": s.regions,
         "face_tags": s.face_tags.len(),
@@ -208,9 +209,7 @@ fn same_mesh_whatever_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| {
-                tomomesh::pipeline::run_mesh_job(&common::grey(&p), &common::job_for(&p)).unwrap()
-            })
+            .install(|| common::run_mesh_job(&common::grey(&p), &common::job_for(&p)).unwrap())
     };
     let (a, b) = (run(1), run(2));
     assert_eq!(a.labels.data, b.labels.data);
@@ -413,11 +412,9 @@ print(json.dumps({"vertices": len(ply["vertex"]), "faces": len(faces), "pairs": 
 #[test]
 fn downscaled_mesh_keeps_every_particle_and_the_sample() {
     let p = common::phantom(64, 7, false);
-    let job = tomomesh::pipeline::MeshJob {
-        downscale: 2,
-        ..common::job_for(&p)
-    };
-    let out = tomomesh::pipeline::run_mesh_job(&common::grey(&p), &job).expect("mesh job");
+    let mut job = common::job_for(&p);
+    job.downscale = 2;
+    let out = common::run_mesh_job(&common::grey(&p), &job).expect("mesh job");
     assert_eq!(out.summary.particles_meshed, out.summary.particles_in);
     assert!(out.summary.particles_in >= 5);
     let sample = truth_sample_volume(&p);
@@ -425,6 +422,7 @@ fn downscaled_mesh_keeps_every_particle_and_the_sample() {
     let c = out
         .summary
         .labelling
+        .imaging
         .sample
         .as_cylinder()
         .expect("a cylinder");

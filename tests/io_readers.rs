@@ -20,7 +20,7 @@ fn read(path: &Path) -> tomomesh::io::Scan {
 
 fn read_err(path: &Path, options: &ReadOptions) -> String {
     let e = read_volume(path, options).expect_err("must fail");
-    assert_eq!(e.exit_code(), 3, "{e}");
+    assert!(matches!(e, tomomesh::Error::Input { .. }), "{e}");
     e.to_string()
 }
 
@@ -222,7 +222,7 @@ fn npy_and_npz_read_back() {
     // No voxel size in NumPy files: it must be given.
     let e = s.grid(None).unwrap_err().to_string();
     assert!(
-        e.contains("voxel size is unknown") && e.contains("--voxel-size"),
+        e.contains("voxel size is unknown") && e.contains("`voxel_size`"),
         "{e}"
     );
     assert_eq!(s.grid(Some(0.2)).unwrap().spacing, [0.2; 3]);
@@ -261,7 +261,7 @@ fn raw_files_need_and_check_their_dimensions() {
         "{msg}"
     );
     let msg = read_err(&path, &ReadOptions::default());
-    assert!(msg.contains("--dims"), "{msg}");
+    assert!(msg.contains("`dims`"), "{msg}");
     let bad = ReadOptions {
         raw: Some(RawSpec {
             dims: [2, 3, 4],
@@ -277,12 +277,12 @@ fn raw_files_need_and_check_their_dimensions() {
 fn a_failed_write_leaves_no_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("out.bin");
-    let err = tomomesh::io::write_atomic(&path, |w| {
+    let err = tomomesh::shared::write_atomic(&path, |w| {
         w.write_all(b"partial")?;
         Err(std::io::Error::other("disk full"))
     })
     .unwrap_err();
-    assert_eq!(err.exit_code(), 6);
+    assert!(matches!(err, tomomesh::Error::Output { .. }), "{err}");
     assert_eq!(
         std::fs::read_dir(dir.path()).unwrap().count(),
         0,

@@ -5,7 +5,8 @@ mod common;
 
 use std::collections::HashSet;
 
-use tomomesh::pipeline::{label_scan, Labelling};
+use common::label_scan;
+use tomomesh::pipeline::Labelled as Labelling;
 use tomomesh::report::{match_labels, LabelMatch};
 
 fn score(
@@ -72,7 +73,7 @@ fn xray_phantom_particles_match_the_truth() {
 #[test]
 fn labels_are_numbered_by_decreasing_volume() {
     let (_, l, _) = score(64, 7, false);
-    let measures = tomomesh::labelling::measure_labels(&l.labels);
+    let measures = tomomesh::shared::measures::measure_labels(&l.labels);
     // The measures carried through sieving and renumbering equal fresh ones.
     let carried: Vec<(u32, u64)> = l.measures.iter().map(|m| (m.label, m.voxels)).collect();
     let fresh: Vec<(u32, u64)> = measures.iter().map(|m| (m.label, m.voxels)).collect();
@@ -90,11 +91,9 @@ fn labels_are_numbered_by_decreasing_volume() {
 #[test]
 fn min_gap_keeps_particles_apart() {
     let p = common::phantom(64, 7, false);
-    let job = tomomesh::pipeline::MeshJob {
-        min_gap_vox: 1,
-        ..common::job_for(&p)
-    };
-    let l = tomomesh::pipeline::label_scan(&common::grey(&p), &job).expect("labelling");
+    let mut job = common::job_for(&p);
+    job.labelling.min_gap_vox = 1;
+    let l = label_scan(&common::grey(&p), &job).expect("labelling");
     let d = &l.labels.data;
     let (nz, ny, nx) = d.dim();
     for ((z, y, x), &a) in d.indexed_iter() {
@@ -115,7 +114,7 @@ fn min_gap_keeps_particles_apart() {
     }
     // A speck the gap would erase is kept whole and the larger particle gives way
     // around it: nothing touches, as checked above.
-    let gap = &l.report.gap;
+    let gap = &l.report.labels.gap;
     assert!(gap.voxels_to_matrix > 0, "{gap:?}");
 }
 
@@ -143,9 +142,9 @@ fn a_container_wall_is_left_out() {
         .unwrap();
         let l = label_scan(&common::grey(&p), &common::job_for(&p)).unwrap();
         let vs = p.truth.voxel_size_mm;
-        let fit = l.report.sample_fit.as_ref().expect("fitted");
+        let fit = l.report.imaging.sample_fit.as_ref().expect("fitted");
         assert!((fit.lateral_wall_mm - 3.0 * vs).abs() < vs, "{fit:?}");
-        let c = l.report.sample.as_cylinder().expect("a cylinder");
+        let c = l.report.imaging.sample.as_cylinder().expect("a cylinder");
         let t = &p.truth.cylinder;
         assert!((c.radius - t.radius_mm).abs() < vs, "{c:?} vs {t:?}");
         assert!((c.centre[0] - t.centre_mm[0]).abs() < vs, "{c:?} vs {t:?}");
@@ -179,8 +178,8 @@ fn a_box_sample_is_fitted_as_a_box() {
     );
     let truth = p.labels.data.slice(s![.., y0..y1, x0..x1]).to_owned();
     let l = label_scan(&scan, &common::job_for(&p)).unwrap();
-    let tomomesh::model::SampleShape::Box(b) = l.report.sample else {
-        panic!("fitted {:?}", l.report.sample)
+    let tomomesh::model::SampleShape::Box(b) = l.report.imaging.sample else {
+        panic!("fitted {:?}", l.report.imaging.sample)
     };
     let vs = p.truth.voxel_size_mm;
     let half = 0.5 * vs;
@@ -213,15 +212,13 @@ fn a_box_sample_is_fitted_as_a_box() {
 fn closing_only_fills_matrix_and_keeps_particles_apart() {
     let p = common::phantom(64, 7, false);
     let plain = label_scan(&common::grey(&p), &common::job_for(&p)).unwrap();
-    let job = tomomesh::pipeline::MeshJob {
-        closing_radius_mm: 1.5 * p.truth.voxel_size_mm,
-        ..common::job_for(&p)
-    };
+    let mut job = common::job_for(&p);
+    job.labelling.closing_radius_mm = 1.5 * p.truth.voxel_size_mm;
     let closed = label_scan(&common::grey(&p), &job).unwrap();
     assert!(
-        closed.report.closing.voxels_added > 0,
+        closed.report.labels.closing.voxels_added > 0,
         "{:?}",
-        closed.report.closing
+        closed.report.labels.closing
     );
     assert_eq!(closed.measures.len(), plain.measures.len());
     let (a, b) = (&plain.labels.data, &closed.labels.data);
@@ -250,7 +247,7 @@ fn closing_only_fills_matrix_and_keeps_particles_apart() {
         .map(|(_, &n)| n)
         .sum();
     assert!(
-        moved as u64 <= plain.report.islands.voxels,
+        moved as u64 <= plain.report.labels.islands.voxels,
         "{moved} particle voxels moved"
     );
     let images: HashSet<u32> = best.values().map(|v| v.0).collect();
@@ -275,12 +272,10 @@ fn closing_only_fills_matrix_and_keeps_particles_apart() {
 fn the_neck_rule_splits_grains_a_deep_watershed_merges() {
     let p = common::phantom(128, 2, false);
     let merged = |neck_ratio: f64| {
-        let job = tomomesh::pipeline::MeshJob {
-            separation: tomomesh::pipeline::Separation::Watershed {
-                h_mm: Some(3.0 * p.truth.voxel_size_mm),
-                neck_ratio,
-            },
-            ..common::job_for(&p)
+        let mut job = common::job_for(&p);
+        job.labelling.separation = tomomesh::labelling::Separation::Watershed {
+            h_mm: Some(3.0 * p.truth.voxel_size_mm),
+            neck_ratio,
         };
         let l = label_scan(&common::grey(&p), &job).unwrap();
         score_against_truth(&p, &l.labels.data)
@@ -313,12 +308,12 @@ fn labels_do_not_depend_on_the_thread_count() {
     let (one, two) = (run(1), run(2));
     assert_eq!(one.labels.data, two.labels.data);
     assert_eq!(
-        one.report.aggregate_threshold,
-        two.report.aggregate_threshold
+        one.report.imaging.aggregate_threshold,
+        two.report.imaging.aggregate_threshold
     );
     assert_eq!(
-        format!("{:?}", one.report.flattening),
-        format!("{:?}", two.report.flattening)
+        format!("{:?}", one.report.imaging.flattening),
+        format!("{:?}", two.report.imaging.flattening)
     );
 }
 
@@ -327,13 +322,14 @@ fn labels_do_not_depend_on_the_thread_count() {
 #[test]
 fn an_owned_scan_gives_the_same_labels() {
     let p = common::phantom(64, 3, true);
-    let job = tomomesh::pipeline::MeshJob {
-        median_radius_vox: 1,
-        refine_sigma_vox: Some(0.5),
-        ..common::job_for(&p)
-    };
+    let mut job = common::job_for(&p);
+    job.imaging.median_radius_vox = 1;
+    job.imaging.refine_sigma_vox = Some(0.5);
     let borrowed = label_scan(&common::grey(&p), &job).unwrap();
-    let owned = tomomesh::pipeline::label_scan_owned(common::grey(&p), &job).unwrap();
+    let owned = tomomesh::pipeline::Job::new(job)
+        .unwrap()
+        .label_owned(common::grey(&p))
+        .unwrap();
     assert_eq!(borrowed.labels.data, owned.labels.data);
     assert!(owned.measures.len() > 10);
 }

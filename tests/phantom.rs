@@ -37,7 +37,7 @@ fn same_phantom_whatever_the_thread_count() {
 fn truth_json_matches_truth_labels_tif() {
     let p = common::phantom(96, 2, false);
     let dir = tempfile::tempdir().unwrap();
-    tomomesh::phantom::write(&p, dir.path()).unwrap();
+    tomomesh::pipeline::write_phantom(&p, dir.path()).unwrap();
     let labels = read_volume(
         &dir.path().join("truth_labels.tif"),
         &ReadOptions::default(),

@@ -6,16 +6,14 @@ mod common;
 use std::collections::HashMap;
 use std::sync::OnceLock;
 
+use common::label_scan;
 use tomomesh::model::mesh_math::{cross, dot, sub};
 use tomomesh::model::{
     Cylinder, FaceTag, LabelVolume, SampleShape, SurfaceComplex, MATRIX_LABEL, OUTSIDE_LABEL,
 };
-use tomomesh::pipeline::{label_scan, Labelling};
-use tomomesh::repair::{
-    cgal::{offending_triangles, remesh_patches},
-    check_complex,
-};
-use tomomesh::surface::{build_surface, Smoothing, SurfaceOptions, SurfaceReport};
+use tomomesh::pipeline::Labelled as Labelling;
+use tomomesh::repair::{cgal::Cgal, check_complex};
+use tomomesh::surface::{build as build_surface, Smoothing, SurfaceOptions, SurfaceReport};
 
 /// Labels of a 96^3 phantom (neutron seed 5, x-ray seed 6) with its fitted cylinder.
 fn labelled(xray: bool) -> &'static Labelling {
@@ -29,14 +27,7 @@ fn labelled(xray: bool) -> &'static Labelling {
 }
 
 fn surface(l: &Labelling, options: &SurfaceOptions) -> (SurfaceComplex, SurfaceReport) {
-    build_surface(
-        &l.labels,
-        Some(l.report.sample),
-        options,
-        &offending_triangles,
-        Some(&remesh_patches),
-    )
-    .expect("surface")
+    build_surface(&l.labels, Some(l.report.imaging.sample), options, &Cgal).expect("surface")
 }
 
 fn voxel_volumes(labels: &LabelVolume) -> Vec<f64> {
@@ -119,7 +110,7 @@ fn assert_valid_complex(
         report.outer_faces_off_shape, 0,
         "every outer face on the cylinder"
     );
-    let cyl = l.report.sample.as_cylinder().expect("a cylinder");
+    let cyl = l.report.imaging.sample.as_cylinder().expect("a cylinder");
     let radius =
         |p: [f64; 3]| ((p[0] - cyl.centre[0]).powi(2) + (p[1] - cyl.centre[1]).powi(2)).sqrt();
     let mut cut_on_lateral = 0;
@@ -223,7 +214,7 @@ fn unsmoothed_faces_carry_the_labels_on_either_side() {
     };
     // Without a sample shape the faces stay on the voxel boundary: half a voxel
     // along the normal on either side is a voxel centre.
-    let (c, _) = build_surface(&l.labels, None, &options, &offending_triangles, None).unwrap();
+    let (c, _) = build_surface(&l.labels, None, &options, &Cgal).unwrap();
     let grid = l.labels.grid;
     let label_at = |p: [f64; 3]| -> u32 {
         let idx = [2, 1, 0].map(|k| ((p[k] - grid.origin[k]) / grid.spacing[k]).round() as i64);
@@ -288,14 +279,8 @@ fn a_box_sample_keeps_planar_cut_faces() {
     let lo = grid.world_f([-0.5; 3]);
     let hi = grid.world_f([19.5, 21.5, 23.5]);
     let shape = SampleShape::Box(tomomesh::model::SampleBox { min: lo, max: hi });
-    let (c, report) = build_surface(
-        &labels,
-        Some(shape),
-        &SurfaceOptions::default(),
-        &offending_triangles,
-        None,
-    )
-    .unwrap();
+    let (c, report) =
+        build_surface(&labels, Some(shape), &SurfaceOptions::default(), &Cgal).unwrap();
     assert!(check_complex(&c).unwrap().is_valid());
     assert!(
         report.smoothing.max_particle_volume_error < 0.01,
@@ -324,23 +309,22 @@ fn a_box_sample_keeps_planar_cut_faces() {
 #[test]
 fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
     let l = labelled(false);
-    let mut wrong: Cylinder = l.report.sample.as_cylinder().expect("a cylinder");
+    let mut wrong: Cylinder = l.report.imaging.sample.as_cylinder().expect("a cylinder");
     wrong.radius *= 0.8;
     let err = build_surface(
         &l.labels,
         Some(SampleShape::Cylinder(wrong)),
         &SurfaceOptions::default(),
-        &offending_triangles,
-        None,
+        &Cgal,
     )
     .unwrap_err();
-    assert_eq!(err.exit_code(), 4, "{err}");
+    assert!(matches!(err, tomomesh::Error::Stage { .. }), "{err}");
     assert!(err.to_string().contains("from the sample shape"), "{err}");
 }
 
 #[test]
 fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
-    use tomomesh::mesh::{mesh_complex, tetgen::Tetgen, MeshOptions};
+    use tomomesh::mesh::{mesh, tetgen::Tetgen, MeshOptions};
     let l = labelled(true);
     let (c, _) = surface(l, &SurfaceOptions::default());
     let edge = 3.0 * l.labels.grid.spacing[0];
@@ -348,7 +332,7 @@ fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
         max_tet_volume: Some(edge.powi(3) / (6.0 * 2f64.sqrt())),
         ..MeshOptions::default()
     };
-    let mesh = mesh_complex(&c, &options, &Tetgen).expect("TetGen meshes the complex");
+    let mesh = mesh(&c, &options, &Tetgen).expect("TetGen meshes the complex");
     let regions: std::collections::BTreeSet<u32> = mesh.tet_region.iter().copied().collect();
     assert_eq!(
         regions.len(),

@@ -1,7 +1,7 @@
 //! The TetGen bridge: a valid PLC meshes; an invalid one comes back as an error with
 //! TetGen's reason while this process keeps running.
 
-use tomomesh::mesh::{mesh_complex, tetgen::Tetgen, MeshOptions, TetMesher};
+use tomomesh::mesh::{mesh as mesh_complex, tetgen::Tetgen, MeshOptions, TetMesher};
 use tomomesh::model::{FaceTag, SurfaceComplex, SurfaceTriangle};
 use tomomesh::repair::check_complex;
 
@@ -132,7 +132,7 @@ fn tetgen_error_on_intersecting_surfaces_keeps_caller_alive() {
     // Straight to TetGen, without the CGAL pre-check, so that TetGen itself fails.
     let err = Tetgen.mesh(&complex, &MeshOptions::default()).unwrap_err();
     let text = err.to_string();
-    assert_eq!(err.exit_code(), 5);
+    assert!(matches!(err, tomomesh::Error::Backend { .. }), "{err}");
     assert!(text.contains("TetGen"), "{text}");
     assert!(text.contains("self-intersecting"), "{text}");
     assert!(

@@ -1,9 +1,11 @@
+//! Gmsh 2.2 ASCII output.
+
 use std::io::Write;
 use std::path::Path;
 
 use crate::error::Result;
-use crate::io::write_atomic;
 use crate::model::TetMesh;
+use crate::shared::write_atomic;
 
 /// Writes Gmsh 2.2 ASCII: `$PhysicalNames` with every region and face tag present,
 /// tets (type 4) tagged by region id, triangles (type 2) tagged by face tag id; the

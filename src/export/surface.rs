@@ -5,8 +5,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::error::Result;
-use crate::io::write_atomic;
 use crate::model::{SurfaceComplex, TagTable, OUTSIDE_LABEL};
+use crate::shared::write_atomic;
 
 /// The tag table of a complex: regions are the labels present, faces their tags.
 pub fn complex_tags(complex: &SurfaceComplex) -> TagTable {

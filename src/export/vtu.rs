@@ -1,3 +1,5 @@
+//! VTK XML unstructured grid output (through vtkio).
+
 use std::path::Path;
 
 use vtkio::model::{
@@ -6,8 +8,8 @@ use vtkio::model::{
 };
 
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
 use crate::model::TetMesh;
+use crate::shared::write_atomic;
 
 /// Writes the tets as VTK XML UnstructuredGrid with the cell array `region`
 /// (the region id: 1 matrix, l particle l).

@@ -294,8 +294,8 @@ pub fn apply_flattening(values: &mut Array3<f32>, grid: &Grid, flattening: &Flat
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::imageops::gaussian_blur;
     use crate::model::Cylinder;
+    use crate::shared::gaussian::gaussian_blur;
 
     #[test]
     fn cupping_and_a_blurred_rim_are_levelled() {

@@ -1,14 +1,21 @@
-//! Image operations on grey volumes and masks: filters, thresholds, sample fitting.
+//! The imaging stage ([`segment`]): from a grey scan to phase masks, with the image
+//! operations it is made of (filters, thresholds, sample fitting, flattening,
+//! resampling).
 
+mod container;
 mod filter;
 mod flatten;
 mod resample;
 mod sample;
+mod segment;
 mod threshold;
 
 pub use crate::model::Cylinder;
-pub use filter::{blur_in_place, gaussian_blur, gaussian_blur_within, median_filter};
+pub use filter::{gaussian_blur_within, median_filter};
 pub use flatten::{apply_flattening, measure_flattening, Flattening};
 pub use resample::downscale_mean;
-pub use sample::{fit_cylinder, fit_sample, SampleFit, ShapeKind};
-pub use threshold::{class_stats, histogram, multi_otsu3, otsu, percentile, Histogram};
+pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
+pub use segment::{
+    segment, ImagingOptions, ImagingReport, Polarity, SampleSpec, Segmented, Threshold,
+};
+pub use threshold::{class_stats, multi_otsu3, otsu};

@@ -1,3 +1,5 @@
+//! Block-mean downscaling of grey volumes.
+
 use ndarray::{Array3, Zip};
 
 use crate::model::Volume;

@@ -35,7 +35,7 @@ impl Scan {
                 if !(v > 0.0 && v.is_finite()) {
                     return Err(Error::parameter(
                         format!("voxel size {v} mm is not a positive number"),
-                        "pass --voxel-size with the scan's voxel edge in millimetres, e.g. --voxel-size 0.1",
+                        "give `voxel_size` as the scan's voxel edge in millimetres, e.g. 0.1",
                     ));
                 }
                 [v; 3]
@@ -45,11 +45,43 @@ impl Scan {
                 return Err(Error::input(
                     &self.path,
                     "the voxel size is unknown: the file carries no spacing metadata",
-                    "pass --voxel-size MM with the voxel edge in millimetres",
+                    "give `voxel_size` with the voxel edge in millimetres",
                 ))
             }
         };
         Ok(Grid::new(self.data.shape(), spacing))
+    }
+}
+
+impl Scan {
+    /// The scan as a label volume (0 outside, 1 matrix, particles from 2): any
+    /// integer-valued sample type, with at least one matrix voxel.
+    pub fn into_labels(self, grid: Grid) -> Result<crate::model::LabelVolume> {
+        let data = match self.data {
+            AnyVolume::U8(a) => a.mapv(u32::from),
+            AnyVolume::U16(a) => a.mapv(u32::from),
+            AnyVolume::F32(a) => {
+                if let Some(v) = a
+                    .iter()
+                    .find(|v| !(v.fract() == 0.0 && **v >= 0.0 && **v < 16_777_216.0))
+                {
+                    return Err(Error::input(
+                        &self.path,
+                        format!("{v} is not a label: labels are whole numbers from 0"),
+                        "give the label volume written by `tomomesh label`, not the grey scan",
+                    ));
+                }
+                a.mapv(|v| v as u32)
+            }
+        };
+        if !data.iter().any(|&l| l == crate::model::MATRIX_LABEL) {
+            return Err(Error::input(
+                &self.path,
+                "no voxel has label 1 (the matrix)",
+                "labels must be 0 outside, 1 matrix, 2.. particles, as `tomomesh label` writes them",
+            ));
+        }
+        Ok(crate::model::LabelVolume::new(grid, data))
     }
 }
 
@@ -88,12 +120,12 @@ pub fn read_volume(path: &Path, options: &ReadOptions) -> Result<Scan> {
         "raw" | "bin" | "vol" => Err(Error::input(
             path,
             "a raw volume has no header to say its shape and sample type",
-            "pass --dims Z,Y,X --dtype u8|u16|f32 [--endian little|big]",
+            "give `dims` Z,Y,X and `dtype` u8|u16|f32 (and `endian` little|big)",
         )),
         _ => Err(Error::input(
             path,
             format!("unknown volume format '.{ext}'"),
-            "give a .tif/.tiff stack, a folder of TIFF slices, .npy, .npz, or a raw file with --dims and --dtype",
+            "give a .tif/.tiff stack, a folder of TIFF slices, .npy, .npz, or a raw file with `dims` and `dtype`",
         )),
     }
 }
@@ -150,36 +182,4 @@ fn available_memory() -> Option<u64> {
     let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
-}
-
-/// Writes a file through a temporary name in the same folder, then renames it, so
-/// that a failure never leaves a partial file under the final name.
-pub fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
-) -> Result<()> {
-    use std::io::Write;
-    let tmp = temporary_path(path);
-    let result = (|| {
-        let file = std::fs::File::create(&tmp)?;
-        let mut writer = std::io::BufWriter::new(file);
-        write(&mut writer)?;
-        writer.flush()?;
-        writer.get_ref().sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::output(path, e));
-    }
-    Ok(())
-}
-
-/// `dir/.name.tmp-PID`, next to the final file.
-pub(crate) fn temporary_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }

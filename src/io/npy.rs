@@ -1,3 +1,5 @@
+//! NumPy `.npy` and `.npz` volumes.
+
 use std::io::Read;
 use std::path::Path;
 

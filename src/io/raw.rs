@@ -1,3 +1,6 @@
+//! Raw volumes: dimensions, sample type, byte order and header size from the user,
+//! checked against the file size.
+
 use std::io::Read;
 use std::path::Path;
 
@@ -33,7 +36,7 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
             return Err(Error::input(
                 path,
                 format!("unsupported raw sample type '{other}'"),
-                "use --dtype u8, u16 or f32 (convert other types first)",
+                "give `dtype` u8, u16 or f32 (convert other types first)",
             ))
         }
     };
@@ -46,7 +49,7 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
             Error::input(
                 path,
                 format!("dimensions {nz},{ny},{nx} are empty or too large"),
-                "give --dims Z,Y,X with positive sizes",
+                "give `dims` Z,Y,X with positive sizes",
             )
         })?;
     let expected = count * bytes_per_sample + spec.header_bytes;
@@ -63,10 +66,10 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
         return Err(Error::input(
             path,
             format!(
-                "file is {actual} bytes but --dims {nz},{ny},{nx} --dtype {} need {expected} bytes",
+                "file is {actual} bytes but `dims` {nz},{ny},{nx} and `dtype` {} need {expected} bytes",
                 spec.dtype
             ),
-            "check --dims (order Z,Y,X), --dtype and the header size",
+            "check `dims` (order Z,Y,X), `dtype` and `header_bytes`",
         ));
     }
     check_allocation(path, count * bytes_per_sample, "the volume")?;

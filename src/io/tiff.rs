@@ -1,3 +1,6 @@
+//! TIFF stacks: multi-page files (ImageJ ones, over 4 GB too) and folders of slices,
+//! read with their voxel size; multi-page output with ImageJ metadata.
+
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -451,7 +454,7 @@ pub fn write_tiff_stack<T: TiffSample>(
         n: ((1.0 / spacing[0]) * f64::from(den)).round().max(1.0) as u32,
         d: den,
     };
-    super::write_atomic(path, |out| {
+    crate::shared::write_atomic(path, |out| {
         let to_io = |e: tiff::TiffError| std::io::Error::other(e.to_string());
         let mut enc = TiffEncoder::new_big(out).map_err(to_io)?;
         for (z, slice) in data.axis_iter(Axis(0)).enumerate() {

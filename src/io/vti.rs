@@ -1,3 +1,5 @@
+//! VTK XML image data (VTI) output of volumes.
+
 use std::path::Path;
 
 use ndarray::Array3;
@@ -60,5 +62,5 @@ pub fn write_vti<T: VtiSample>(
     let mut text = Vec::new();
     vtk.write_xml(&mut text)
         .map_err(|e| Error::output(path, std::io::Error::other(e.to_string())))?;
-    super::write_atomic(path, |w| std::io::Write::write_all(w, &text))
+    crate::shared::write_atomic(path, |w| std::io::Write::write_all(w, &text))
 }

@@ -1,3 +1,5 @@
+//! Exact Euclidean distance transform (separable, Felzenszwalb-Huttenlocher), in mm.
+
 use ndarray::{Array3, ArrayViewMut1, Axis};
 use rayon::prelude::*;
 

@@ -1,23 +1,28 @@
-//! From a binary particle mask to a stable label volume: connected components,
-//! per-label measures, sieving, hole filling, downscaling, renumbering.
+//! The labelling stage ([`label`]): from the imaging stage's phase masks to a stable
+//! label volume (0 outside, 1 matrix, particles from 2 by decreasing volume), with
+//! the separation, clean-up and sieving steps it is made of, and the majority-vote
+//! downscaling of label volumes.
 
-mod clean;
-mod components;
+mod closing;
+mod despeckle;
+mod downscale;
 mod edt;
-mod measures;
+mod fill;
+mod gap;
+mod islands;
+mod label;
+mod opening;
+mod sieve;
 mod watershed;
 
-pub use clean::{
-    close_particles, despeckle, enforce_gap, open_particles, remove_islands, ClosingReport,
-    DespeckleReport, GapReport, IslandReport, OpeningReport,
-};
-pub use components::{
-    components_by, connected_components, face_neighbours, Components, Connectivity,
-};
+pub use closing::{close_particles, ClosingReport};
+pub use despeckle::{despeckle, DespeckleReport};
+pub use downscale::{downscale_labels, downscale_labels_within};
 pub use edt::distance_transform;
-pub use measures::{
-    downscale_labels, downscale_labels_within, fill_enclosed_matrix, fill_undecided,
-    grow_particles, measure_array, measure_labels, neighbour_majority, renumber_by_volume, sieve,
-    size_distribution, LabelMeasure, SieveReport,
-};
+pub use fill::{fill_enclosed_matrix, fill_undecided, grow_particles, neighbour_majority};
+pub use gap::{enforce_gap, GapReport};
+pub use islands::{remove_islands, IslandReport};
+pub use label::{label, LabelOptions, LabelReport, Labels, Separation};
+pub use opening::{open_particles, OpeningReport};
+pub use sieve::{renumber_by_volume, sieve, SieveReport};
 pub use watershed::watershed;

@@ -1,7 +1,10 @@
+//! Watershed of the distance map by flooding from its maxima, with the h rule (the
+//! markers of the h-maxima transform) and the neck rule.
+
 use ndarray::Array3;
 use rayon::prelude::*;
 
-use super::Components;
+use crate::shared::components::Components;
 
 /// Separates touching particles: flooding of the distance map from its maxima
 /// (voxels in decreasing distance, 6-connected). Where two basins meet, they stay
@@ -200,8 +203,11 @@ mod tests {
         let mask = two_balls(8.0, 14.0);
         let dist = distance_transform(&mask, [1.0; 3]);
         assert_eq!(
-            crate::labelling::connected_components(&mask, crate::labelling::Connectivity::Six)
-                .count,
+            crate::shared::components::connected_components(
+                &mask,
+                crate::shared::components::Connectivity::Six
+            )
+            .count,
             1
         );
         let split = watershed(&dist, 1.0, 0.0);

@@ -1,4 +1,5 @@
-//! Volume meshing of a surface complex, behind the [`TetMesher`] trait.
+//! The mesh stage ([`mesh`]): volume meshing of a surface complex, behind the
+//! [`TetMesher`] trait, and the quality of the result.
 
 mod quality;
 pub mod tetgen;
@@ -49,8 +50,9 @@ pub trait TetMesher {
     fn mesh(&self, complex: &SurfaceComplex, options: &MeshOptions) -> Result<TetMesh>;
 }
 
-/// Checks the complex (the backends do not validate input) and meshes it.
-pub fn mesh_complex(
+/// The mesh stage: checks the complex (the backends do not validate input) and
+/// meshes it with `mesher`.
+pub fn mesh(
     complex: &SurfaceComplex,
     options: &MeshOptions,
     mesher: &dyn TetMesher,
@@ -60,7 +62,12 @@ pub fn mesh_complex(
 }
 
 fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
-    let fix = "this is a bug in the surface stage; please report it with the input";
+    // The surface stage guarantees these: a violation is a bug, not bad input.
+    let invalid = |what: String| {
+        Error::internal(format!(
+            "the surface complex given to the mesher is invalid: {what}"
+        ))
+    };
     let n = complex.vertices.len();
     if complex.triangles.is_empty() {
         return Err(Error::stage(
@@ -81,29 +88,19 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
         .iter()
         .position(|p| p.iter().any(|c| !c.is_finite()))
     {
-        return Err(Error::stage(
-            "mesh",
-            format!("vertex {p} has a non-finite coordinate"),
-            fix,
-        ));
+        return Err(invalid(format!("vertex {p} has a non-finite coordinate")));
     }
     for (i, t) in complex.triangles.iter().enumerate() {
         if t.vertices.iter().any(|&v| v as usize >= n) {
-            return Err(Error::stage(
-                "mesh",
-                format!("triangle {i} refers to a vertex beyond the {n} vertices"),
-                fix,
-            ));
+            return Err(invalid(format!(
+                "triangle {i} refers to a vertex beyond the {n} vertices"
+            )));
         }
         if t.vertices[0] == t.vertices[1]
             || t.vertices[1] == t.vertices[2]
             || t.vertices[0] == t.vertices[2]
         {
-            return Err(Error::stage(
-                "mesh",
-                format!("triangle {i} repeats a vertex"),
-                fix,
-            ));
+            return Err(invalid(format!("triangle {i} repeats a vertex")));
         }
     }
     let mut labels: Vec<u32> = complex
@@ -116,11 +113,7 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
     labels.dedup();
     for label in labels {
         if !complex.region_seeds.iter().any(|(l, _)| *l == label) {
-            return Err(Error::stage(
-                "mesh",
-                format!("region {label} has no seed point"),
-                fix,
-            ));
+            return Err(invalid(format!("region {label} has no seed point")));
         }
     }
     if options.max_radius_edge_ratio.is_nan() || options.max_radius_edge_ratio < 1.0 {

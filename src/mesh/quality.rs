@@ -1,3 +1,5 @@
+//! Mesh quality: dihedral angles, radius ratios and volumes of every tet.
+
 use rayon::prelude::*;
 use serde::Serialize;
 

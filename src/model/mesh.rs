@@ -1,3 +1,6 @@
+//! The tet mesh: points, tets with a region id, boundary and interface faces with a
+//! tag id, and the names of both; small vector helpers.
+
 use super::TagTable;
 
 /// A linear tetrahedral mesh with a region id per tet and a tag id per face.

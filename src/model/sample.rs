@@ -1,3 +1,5 @@
+//! The analytic sample shapes: a z-axis cylinder or an axis-aligned box, in mm.
+
 use serde::{Deserialize, Serialize};
 
 /// A cylindrical sample, axis along z, in world coordinates (mm).

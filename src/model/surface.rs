@@ -1,3 +1,6 @@
+//! The surface complex (every boundary and interface once, with the labels on both
+//! sides and a tag) and the interface the surface stage reaches its repair backend by.
+
 use super::FaceTag;
 
 /// One triangle of a surface complex. Its normal (right-hand rule) points from
@@ -21,4 +24,32 @@ pub struct SurfaceComplex {
     /// Junction curves (where three or more regions, or two boundary parts, meet)
     /// as polylines of vertex ids; a closed curve repeats its first vertex.
     pub junctions: Vec<Vec<u32>>,
+}
+
+/// One patch to remesh: points, triangles, and which points must stay.
+pub type PatchInput = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<bool>);
+
+/// A remeshed patch: points, triangles, and per point the input vertex it still is
+/// (same position), `None` for a new or moved one.
+pub type RemeshedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>);
+
+/// What the surface stage needs from a repair backend (CGAL's, in `repair`): exact
+/// intersection checks of triangle soups and remeshing of patches with fixed borders.
+/// An interface here so that the surface stage does not depend on the repair stage.
+pub trait SurfaceRepair: Sync {
+    /// Every triangle that is degenerate or intersects another one, sorted, once.
+    fn offending_triangles(
+        &self,
+        points: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+    ) -> crate::error::Result<Vec<u32>>;
+
+    /// Remeshes each patch to `target_edge_length` (mm) with `iterations` rounds,
+    /// its border edges and constrained points kept. Results in the order of `patches`.
+    fn remesh_patches(
+        &self,
+        patches: &[PatchInput],
+        target_edge_length: f64,
+        iterations: u32,
+    ) -> crate::error::Result<Vec<RemeshedPatch>>;
 }

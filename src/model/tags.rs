@@ -1,3 +1,6 @@
+//! Label and tag numbering (DESIGN.md): what a face separates, and the table of
+//! region and face tag ids with their names.
+
 use serde::Serialize;
 
 /// Label of voxels outside the sample.

@@ -1,3 +1,5 @@
+//! Voxel grids, grey volumes of any sample type, and label volumes.
+
 use ndarray::Array3;
 use serde::Serialize;
 

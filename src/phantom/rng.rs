@@ -1,3 +1,5 @@
+//! The phantom's random numbers: a fixed SplitMix64 stream and normal deviates.
+
 /// SplitMix64: tiny, fast, and its stream is fixed forever, so a phantom seed means
 /// the same volume in every version.
 #[derive(Debug, Clone)]

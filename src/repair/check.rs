@@ -1,3 +1,6 @@
+//! Checks of a surface complex: closed regions, degenerate and duplicated triangles,
+//! and (through CGAL) intersecting pairs.
+
 use std::collections::HashMap;
 
 use serde::Serialize;

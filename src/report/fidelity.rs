@@ -1,3 +1,6 @@
+//! Fidelity of labels to a reference (the phantom's truth): 1:1 matches by IoU,
+//! merges, splits and misses.
+
 use std::collections::HashMap;
 
 use ndarray::{Array3, Zip};

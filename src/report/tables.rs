@@ -4,9 +4,9 @@ use std::path::Path;
 
 use super::plot::{Plot, Series};
 use crate::error::Result;
-use crate::imageops::Histogram;
-use crate::io::write_atomic;
-use crate::labelling::{size_distribution, LabelMeasure};
+use crate::shared::histogram::Histogram;
+use crate::shared::measures::{size_distribution, LabelMeasure};
+use crate::shared::write_atomic;
 
 /// One row per particle with its measures.
 pub fn write_measures_csv(path: &Path, measures: &[LabelMeasure]) -> Result<()> {

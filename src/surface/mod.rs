@@ -20,10 +20,13 @@ mod smooth;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::model::{LabelVolume, SampleShape, SurfaceComplex, SurfaceTriangle};
+use crate::model::{
+    LabelVolume, PatchInput, RemeshedPatch, SampleShape, SurfaceComplex, SurfaceRepair,
+    SurfaceTriangle,
+};
 use net::{Net, VertexKind};
-pub use remesh::{PatchRemesher, RemeshReport};
-pub use smooth::{IntersectionCheck, Smoothing, SmoothingReport, SurfaceOptions};
+pub use remesh::RemeshReport;
+pub use smooth::{Smoothing, SmoothingReport, SurfaceOptions};
 
 /// What the surface stage built.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -146,17 +149,15 @@ fn particle_surfaces(
 /// A projection farther than this means the sample shape does not fit the labels.
 const MAX_PROJECTION_VOX: f64 = 2.0;
 
-/// Builds the smoothed, checked surface complex of `labels`. Outer faces are
-/// projected onto `shape` when given. `check` finds intersecting triangles (the
-/// CGAL check, from the caller); steps that create any are backed off. `remesher`
-/// (the CGAL remeshing, from the caller) is needed when `options.edge_length_mm`
-/// asks for remeshing.
-pub fn build_surface(
+/// The surface stage: the smoothed, checked surface complex of `labels`. Outer
+/// faces are projected onto `shape` when given. `repair` finds intersecting
+/// triangles (steps that create any are backed off) and remeshes patches when
+/// `options.edge_length_mm` asks for it.
+pub fn build(
     labels: &LabelVolume,
     shape: Option<SampleShape>,
     options: &SurfaceOptions,
-    check: IntersectionCheck,
-    remesher: Option<PatchRemesher>,
+    repair: &dyn SurfaceRepair,
 ) -> Result<(SurfaceComplex, SurfaceReport)> {
     validate(options)?;
     let grid = labels.grid;
@@ -221,7 +222,7 @@ pub fn build_surface(
                 smooth::VOLUME_PASSES,
             );
         }
-        let (t, touched, r) = smooth::back_off(&net, &mut pos, check)?;
+        let (t, touched, r) = smooth::back_off(&net, &mut pos, repair)?;
         triangles = t;
         rounds += r;
         for &v in &touched {
@@ -261,12 +262,6 @@ pub fn build_surface(
         .collect();
     let mut remesh_report = None;
     if let Some(edge) = options.edge_length_mm {
-        let remesher = remesher.ok_or_else(|| {
-            Error::parameter(
-                "remeshing was asked for without a remesher",
-                "call build_surface with the CGAL remesher (tomomesh::repair::cgal::remesh_patches)",
-            )
-        })?;
         let remeshed = remesh::remesh(
             &net,
             &pos,
@@ -274,8 +269,7 @@ pub fn build_surface(
             edge,
             options.remesh_iterations,
             &voxel_volume,
-            remesher,
-            check,
+            repair,
         )?;
         lap("remeshing (CGAL)");
         if remeshed.report.failed.is_none() {
@@ -344,8 +338,22 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
         preserve_volume: false,
         ..SurfaceOptions::default()
     };
-    let no_check = |_: &[[f64; 3]], _: &[[u32; 3]]| Ok(Vec::new());
-    build_surface(labels, None, &options, &no_check, None).map(|(c, _)| c)
+    build(labels, None, &options, &Unchecked).map(|(c, _)| c)
+}
+
+/// The voxel faces need no check: they are valid by construction. Nothing remeshes.
+struct Unchecked;
+
+impl SurfaceRepair for Unchecked {
+    fn offending_triangles(&self, _: &[[f64; 3]], _: &[[u32; 3]]) -> Result<Vec<u32>> {
+        Ok(Vec::new())
+    }
+
+    fn remesh_patches(&self, _: &[PatchInput], _: f64, _: u32) -> Result<Vec<RemeshedPatch>> {
+        Err(Error::internal(
+            "remeshing asked of the voxel-face extraction",
+        ))
+    }
 }
 
 fn validate(options: &SurfaceOptions) -> Result<()> {

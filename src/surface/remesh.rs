@@ -1,7 +1,7 @@
 //! Remeshing of the smoothed complex to a target edge length, patch by patch.
 //!
 //! A patch is every triangle of one tag on one part of the sample boundary. Each
-//! patch is remeshed on its own (CGAL isotropic remeshing, passed in by the caller)
+//! patch is remeshed on its own (CGAL isotropic remeshing, through the stage's `SurfaceRepair`)
 //! with its border, the junction curves, kept exactly: patches that share a curve
 //! still share every vertex and edge of it, so the complex stays conforming. New
 //! vertices on the sample boundary are projected back onto the analytic surface,
@@ -14,24 +14,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::net::{Net, Parts, VertexKind};
-use super::smooth::IntersectionCheck;
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, sub};
-use crate::model::{FaceTag, MATRIX_LABEL, OUTSIDE_LABEL};
-
-/// One patch to remesh: points, triangles, and which points must stay.
-pub type PatchInput = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<bool>);
-
-/// Remeshes patches `(points, triangles, constrained)` at `(target, iterations)`
-/// to `(points, triangles, kept)` each, `kept[i]` naming the input vertex an output
-/// vertex still is (same position), `None` for new or moved ones. The CGAL bridge
-/// (isolated in child processes), from the caller.
-pub type PatchRemesher<'a> = &'a (dyn Fn(
-    &[PatchInput],
-    f64,
-    u32,
-) -> Result<Vec<(Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>)>>
-         + Sync);
+use crate::model::{FaceTag, PatchInput, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// What remeshing did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -83,8 +68,7 @@ pub(crate) fn remesh(
     target: f64,
     iterations: u32,
     voxel_volume: &[f64],
-    remesher: PatchRemesher,
-    check: IntersectionCheck,
+    repair: &dyn SurfaceRepair,
 ) -> Result<Remeshed> {
     let triangles: Vec<PatchTriangle> = triangles
         .iter()
@@ -139,8 +123,8 @@ pub(crate) fn remesh(
             ((pts, tris, fixed), global)
         })
         .unzip();
-    let remeshed = remesher(&inputs, used, iterations)?;
-    let results: Vec<RemeshedPatch> = remeshed
+    let remeshed = repair.remesh_patches(&inputs, used, iterations)?;
+    let results: Vec<PlacedPatch> = remeshed
         .into_iter()
         .zip(globals)
         .map(|((p, t, kept), global)| (p, t, kept, global))
@@ -172,7 +156,7 @@ pub(crate) fn remesh(
         let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles, &frozen);
         correct_volumes(&mut out_positions, &out_triangles, &movable, voxel_volume);
         let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
-        let mut bad = check(&out_positions, &flat)?;
+        let mut bad = repair.offending_triangles(&out_positions, &flat)?;
         bad.extend(
             flat.iter()
                 .enumerate()
@@ -267,7 +251,7 @@ const MAX_REVERT_ROUNDS: usize = 6;
 /// Largest relative particle volume change remeshing may leave.
 const VOLUME_TOLERANCE: f64 = 0.005;
 
-type RemeshedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>, Vec<u32>);
+type PlacedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>, Vec<u32>);
 
 struct Assembled {
     positions: Vec<[f64; 3]>,
@@ -285,7 +269,7 @@ fn assemble(
     constrained: &[bool],
     triangles: &[PatchTriangle],
     patch_list: &[(&(FaceTag, Parts), &Vec<usize>)],
-    results: &[RemeshedPatch],
+    results: &[PlacedPatch],
     reverted: &[bool],
 ) -> Assembled {
     let mut out_positions = positions.to_vec();

@@ -5,9 +5,9 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::labelling::{components_by, Connectivity};
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::{LabelVolume, SurfaceComplex, OUTSIDE_LABEL};
+use crate::shared::components::{components_by, Connectivity};
 
 /// Seed candidates of one 6-connected piece of a label.
 struct Piece {

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::net::{Net, VertexKind};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, sub};
-use crate::model::{FaceTag, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{FaceTag, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// The smoothing filter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -83,10 +83,6 @@ const FLIP_COS: f64 = 0.0;
 /// Volume-correction passes after smoothing and after each back-off.
 pub(crate) const VOLUME_PASSES: usize = 4;
 const MAX_BACKOFF_ROUNDS: usize = 8;
-
-/// Finds the triangles that must be backed off: degenerate ones and both members of
-/// every intersecting pair (the CGAL check, passed in by the caller).
-pub type IntersectionCheck<'a> = &'a (dyn Fn(&[[f64; 3]], &[[u32; 3]]) -> Result<Vec<u32>> + Sync);
 
 /// What smoothing did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -355,7 +351,7 @@ fn flipped_triangles(reference: &[[f64; 3]], pos: &[[f64; 3]], triangles: &[[u32
 pub(crate) fn back_off(
     net: &Net,
     pos: &mut [[f64; 3]],
-    check: IntersectionCheck,
+    repair: &dyn SurfaceRepair,
 ) -> Result<(Vec<[u32; 3]>, Vec<u32>, usize)> {
     let smoothed = pos.to_vec();
     let reference: Vec<[f64; 3]> = (0..net.quads.len())
@@ -366,7 +362,7 @@ pub(crate) fn back_off(
     for round in 0..=MAX_BACKOFF_ROUNDS {
         let triangles = triangulate(net, pos);
         let mut bad = flipped_triangles(&reference, pos, &triangles);
-        bad.extend(check(pos, &triangles)?);
+        bad.extend(repair.offending_triangles(pos, &triangles)?);
         if bad.is_empty() {
             let mut touched: Vec<u32> = weight.into_keys().collect();
             touched.sort_unstable();
@@ -399,6 +395,6 @@ pub(crate) fn back_off(
             "triangles still flip or intersect after moving {} vertices back to the voxel surface",
             weight.len()
         ),
-        "smooth less (--iterations, or --smooth none) and report the input: the voxel surface itself should be valid",
+        "smooth less (`surface.iterations`, or `surface.smoothing` none) and report the input: the voxel surface itself should be valid",
     ))
 }

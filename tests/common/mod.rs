@@ -5,7 +5,7 @@ use std::sync::OnceLock;
 
 use tomomesh::model::Volume;
 use tomomesh::phantom::{generate, Phantom, PhantomOptions};
-use tomomesh::pipeline::{run_mesh_job, MeshJob, MeshOutput};
+use tomomesh::pipeline::{Job, JobConfig, Labelled, MeshOutput};
 
 pub fn phantom(size: usize, seed: u64, xray: bool) -> Phantom {
     generate(&PhantomOptions {
@@ -21,11 +21,21 @@ pub fn grey(p: &Phantom) -> Volume<f32> {
     Volume::new(p.scan.grid, p.scan.data.mapv(f32::from))
 }
 
-pub fn job_for(p: &Phantom) -> MeshJob {
-    MeshJob {
-        sieve_radius_mm: Some(p.truth.sieve_radius_mm),
-        ..MeshJob::default()
-    }
+/// The default job, sieved at the phantom's sieve radius.
+pub fn job_for(p: &Phantom) -> JobConfig {
+    let mut config = JobConfig::default();
+    config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
+    config
+}
+
+/// The whole job on a grey scan.
+pub fn run_mesh_job(scan: &Volume<f32>, config: &JobConfig) -> tomomesh::Result<MeshOutput> {
+    Job::new(config.clone())?.run(scan)
+}
+
+/// Imaging and labelling of a grey scan.
+pub fn label_scan(scan: &Volume<f32>, config: &JobConfig) -> tomomesh::Result<Labelled> {
+    Job::new(config.clone())?.label(scan)
 }
 
 /// The neutron-contrast 64^3 phantom and its mesh, shared by the tests of a binary.

@@ -59,10 +59,15 @@ impl TetMesher for Tetgen {
                 &facet_markers,
                 &tags,
             ),
+            fix: TETGEN_FIX.into(),
         })?;
         into_mesh(raw, tags)
     }
 }
+
+/// What to do when TetGen fails on a surface that passed tomomesh's own checks.
+const TETGEN_FIX: &str = "report it with the input and parameters; meanwhile another \
+    `mesh.max_radius_edge_ratio`, `mesh.max_tet_volume` or `surface.edge_length_mm` may avoid it";
 
 /// TetGen switches: PLC, quality bound, volume bound, region attributes,
 /// zero-based indices. Not quiet: TetGen explains its failures only in its output.
@@ -159,6 +164,7 @@ fn into_mesh(raw: ffi::RawMesh, tags: TagTable) -> Result<TetMesh> {
         backend: "TetGen",
         reason,
         details: String::new(),
+        fix: TETGEN_FIX.into(),
     };
     let points: Vec<[f64; 3]> = raw
         .points

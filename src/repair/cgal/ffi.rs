@@ -1,8 +1,13 @@
-//! The CGAL bridge. Private: the safe API is in `super`.
+//! The CGAL bridge. Private: the safe API is in `super`. Every call runs in a child
+//! process through [`crate::shared::isolate`]: CGAL 5.5's remeshing was seen to
+//! segfault, and a CGAL failure must come back as an error.
 #![allow(unsafe_code)]
 
+use crate::model::RemeshedPatch;
+use crate::shared::isolate::{self, Decoder, Encoder, Failure, Message};
+
 #[cxx::bridge(namespace = "tomomesh")]
-pub(super) mod bridge {
+mod bridge {
     struct SoupCheck {
         /// Pairs of intersecting triangle indices, flattened, at most `max_reported`.
         intersecting_pairs: Vec<u32>,
@@ -38,107 +43,120 @@ pub(super) mod bridge {
     }
 }
 
-/// Runs `work` in a forked child process and returns the bytes it produced, or
-/// why it produced none: CGAL's own bugs (a segfault in 5.5's remeshing was seen)
-/// then end the child, never the caller. `work` must not use rayon (the child has
-/// only the calling thread).
-pub(super) fn run_isolated(
-    work: impl FnOnce() -> Result<Vec<u8>, String>,
-) -> Result<Vec<u8>, String> {
-    use std::io::{Read, Write};
-    use std::os::fd::{FromRawFd, OwnedFd};
-    let mut fds = [0i32; 2];
-    // SAFETY: pipe2 writes two descriptors into the array we own.
-    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
-        return Err(format!(
-            "cannot create a pipe: {}",
-            std::io::Error::last_os_error()
-        ));
+/// What CGAL found in one soup: intersecting pairs (flattened, local indices) and
+/// degenerate triangles.
+pub(super) struct SoupFindings {
+    pub pairs: Vec<u32>,
+    pub degenerate: Vec<u32>,
+}
+
+impl Message for SoupFindings {
+    fn encode(&self, out: &mut Encoder) {
+        out.u32s(&self.pairs);
+        out.u32s(&self.degenerate);
     }
-    // SAFETY: both descriptors were just created and are owned by nobody else.
-    let (read_end, write_end) =
-        unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
-    let _ = std::io::stdout().flush();
-    let _ = std::io::stderr().flush();
-    // SAFETY: the child runs CGAL on its own copy of the memory (malloc is reset by
-    // glibc's fork handlers), writes to a descriptor it owns and leaves with _exit.
-    let pid = unsafe { libc::fork() };
-    if pid < 0 {
-        return Err(format!(
-            "cannot start a process (fork): {}",
-            std::io::Error::last_os_error()
-        ));
-    }
-    if pid == 0 {
-        drop(read_end);
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(work));
-        let mut message = Vec::new();
-        match result {
-            Ok(Ok(bytes)) => {
-                message.push(0u8);
-                message.extend(bytes);
-            }
-            Ok(Err(reason)) => {
-                message.push(1u8);
-                message.extend_from_slice(reason.as_bytes());
-            }
-            Err(_) => {
-                message.push(1u8);
-                message.extend_from_slice(b"panic in the CGAL process");
-            }
-        }
-        let written = std::fs::File::from(write_end).write_all(&message).is_ok();
-        // SAFETY: leaves the child without running the parent's handlers.
-        unsafe { libc::_exit(if written { 0 } else { 1 }) }
-    }
-    drop(write_end);
-    let mut payload = Vec::new();
-    let read = std::fs::File::from(read_end).read_to_end(&mut payload);
-    let mut status = 0i32;
-    let waited = loop {
-        // SAFETY: waits for the child forked above; status is a valid out-pointer.
-        let r = unsafe { libc::waitpid(pid, &mut status, 0) };
-        if r == -1 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
-            continue;
-        }
-        break r;
-    };
-    if waited != pid {
-        return Err(format!(
-            "lost track of the CGAL process: {}",
-            std::io::Error::last_os_error()
-        ));
-    }
-    if libc::WIFSIGNALED(status) {
-        return Err(format!("CGAL crashed (signal {})", libc::WTERMSIG(status)));
-    }
-    match (read, payload.first()) {
-        (Ok(_), Some(0)) => Ok(payload.split_off(1)),
-        (Ok(_), Some(_)) => Err(String::from_utf8_lossy(&payload[1..]).into_owned()),
-        _ => Err(format!(
-            "the CGAL process ended (exit status {}) without a result",
-            libc::WEXITSTATUS(status)
-        )),
+
+    fn decode(input: &mut Decoder<'_>) -> Option<Self> {
+        Some(SoupFindings {
+            pairs: input.u32s()?,
+            degenerate: input.u32s()?,
+        })
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::run_isolated;
+/// Every intersecting pair and degenerate triangle of a soup (flat coordinates,
+/// flat triangles), found with exact predicates in a child process.
+pub(super) fn check_soup(points: &[f64], triangles: &[u32]) -> Result<SoupFindings, Failure> {
+    isolate::run("CGAL", || {
+        bridge::cgal_check_triangle_soup(points, triangles, u64::MAX)
+            .map(|out| SoupFindings {
+                pairs: out.intersecting_pairs,
+                degenerate: out.degenerate,
+            })
+            .map_err(|e| e.what().to_string())
+    })
+}
 
-    #[test]
-    fn a_crash_in_the_child_comes_back_as_an_error() {
-        let crashed = run_isolated(|| {
-            // SAFETY: ends this (child) process with the signal a CGAL bug raises
-            // (Rust's own handler, for stack overflows, would let raise() return).
-            unsafe {
-                libc::signal(libc::SIGSEGV, libc::SIG_DFL);
-                libc::raise(libc::SIGSEGV);
-            }
-            Ok(Vec::new())
-        });
-        assert_eq!(crashed, Err("CGAL crashed (signal 11)".to_string()));
-        assert_eq!(run_isolated(|| Ok(vec![7, 8])), Ok(vec![7, 8]));
-        assert_eq!(run_isolated(|| Err("no".into())), Err("no".to_string()));
+/// Remeshed patches, in order.
+pub(super) struct RemeshedPatches(pub Vec<RemeshedPatch>);
+
+impl Message for RemeshedPatches {
+    fn encode(&self, out: &mut Encoder) {
+        out.len(self.0.len());
+        for (points, triangles, kept) in &self.0 {
+            out.f64s(&points.concat());
+            out.u32s(&triangles.concat());
+            out.i64s(
+                &kept
+                    .iter()
+                    .map(|k| k.map_or(-1, i64::from))
+                    .collect::<Vec<_>>(),
+            );
+        }
     }
+
+    fn decode(input: &mut Decoder<'_>) -> Option<Self> {
+        let n = input.len()?;
+        let mut patches = Vec::with_capacity(n.min(1 << 20));
+        for _ in 0..n {
+            let points = input.f64s()?;
+            let triangles = input.u32s()?;
+            let kept = input.i64s()?;
+            if points.len() % 3 != 0 || triangles.len() % 3 != 0 || kept.len() * 3 != points.len() {
+                return None;
+            }
+            patches.push((
+                points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
+                triangles
+                    .chunks_exact(3)
+                    .map(|t| [t[0], t[1], t[2]])
+                    .collect(),
+                kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
+            ));
+        }
+        Some(RemeshedPatches(patches))
+    }
+}
+
+/// One patch to remesh, borrowed.
+pub(super) struct PatchRef<'a> {
+    pub points: &'a [[f64; 3]],
+    pub triangles: &'a [[u32; 3]],
+    pub constrained: &'a [bool],
+}
+
+/// CGAL isotropic remeshing of `patches`, one after the other, in one child process.
+pub(super) fn remesh_patches(
+    patches: &[PatchRef<'_>],
+    target_edge_length: f64,
+    iterations: u32,
+) -> Result<RemeshedPatches, Failure> {
+    isolate::run("CGAL", || {
+        let mut out = Vec::with_capacity(patches.len());
+        for patch in patches {
+            let flat_points: Vec<f64> = patch.points.concat();
+            let flat_triangles: Vec<u32> = patch.triangles.concat();
+            let flags: Vec<u8> = patch.constrained.iter().map(|&c| u8::from(c)).collect();
+            let r = bridge::cgal_remesh_patch(
+                &flat_points,
+                &flat_triangles,
+                &flags,
+                target_edge_length,
+                iterations,
+            )
+            .map_err(|e| e.what().to_string())?;
+            out.push((
+                r.points
+                    .chunks_exact(3)
+                    .map(|p| [p[0], p[1], p[2]])
+                    .collect(),
+                r.triangles
+                    .chunks_exact(3)
+                    .map(|t| [t[0], t[1], t[2]])
+                    .collect(),
+                r.kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
+            ));
+        }
+        Ok(RemeshedPatches(out))
+    })
 }

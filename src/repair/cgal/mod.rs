@@ -1,8 +1,24 @@
-//! Safe wrapper over the CGAL checks.
+//! CGAL's exact intersection checks and isotropic remeshing, each call in a child
+//! process (see [`crate::shared::isolate`]); the surface stage reaches them through
+//! [`Cgal`], its [`SurfaceRepair`].
 
 mod ffi;
 
 use crate::error::{Error, Result};
+use crate::model::{PatchInput, RemeshedPatch, SurfaceRepair};
+
+/// A CGAL failure as the library's error; `log` is what CGAL printed.
+fn backend_error(reason: String, log: &str) -> Error {
+    Error::Backend {
+        backend: "CGAL",
+        reason,
+        details: log.trim().to_string(),
+        fix:
+            "this is most likely a CGAL bug on this input: report it with the input and \
+              parameters; another `surface.smoothing` or `surface.edge_length_mm` usually avoids it"
+                .into(),
+    }
+}
 
 /// What CGAL found wrong with a triangle soup.
 #[derive(Debug, Clone, Default)]
@@ -69,15 +85,15 @@ pub fn check_triangle_soup(
         .par_iter()
         .map(|ids| {
             let flat_tris: Vec<u32> = ids.iter().flat_map(|&t| triangles[t as usize]).collect();
-            let out = ffi::bridge::cgal_check_triangle_soup(&flat_points, &flat_tris, u64::MAX)
-                .map_err(|e| Error::Backend {
-                    backend: "CGAL",
-                    reason: e.what().to_string(),
-                    details: String::new(),
-                })?;
+            let out = ffi::check_soup(&flat_points, &flat_tris).map_err(|f| {
+                backend_error(
+                    format!("the intersection check failed: {}", f.reason),
+                    &f.log,
+                )
+            })?;
             let global = |local: u32| ids[local as usize];
             let pairs = out
-                .intersecting_pairs
+                .pairs
                 .chunks_exact(2)
                 .map(|p| {
                     let (a, b) = (global(p[0]), global(p[1]));
@@ -107,9 +123,6 @@ pub fn check_triangle_soup(
     })
 }
 
-/// Points, triangles and the kept input vertex of each point.
-pub type RemeshedPatchParts = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>);
-
 /// Every triangle that is degenerate or intersects another one: what the surface
 /// stage must back off.
 pub fn offending_triangles(points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u32>> {
@@ -121,83 +134,37 @@ pub fn offending_triangles(points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Resul
     Ok(offending)
 }
 
-/// CGAL isotropic remeshing of one consistently oriented patch to a target edge
-/// length. Border edges and `constrained` vertices are neither moved, split nor
-/// collapsed; every border edge must be shorter than 4/3 of the target. Returns the
-/// vertex positions, the triangles, and per vertex the input vertex it still is
-/// (same position) or `None` for a new or moved vertex.
-pub fn remesh_patch(
-    points: &[[f64; 3]],
-    triangles: &[[u32; 3]],
-    constrained: &[bool],
-    target_edge_length: f64,
-    iterations: u32,
-) -> Result<RemeshedPatchParts> {
-    let flat_points: Vec<f64> = points.iter().flatten().copied().collect();
-    let flat_tris: Vec<u32> = triangles.iter().flatten().copied().collect();
-    let flags: Vec<u8> = constrained.iter().map(|&c| u8::from(c)).collect();
-    let out = ffi::bridge::cgal_remesh_patch(
-        &flat_points,
-        &flat_tris,
-        &flags,
-        target_edge_length,
-        iterations,
-    )
-    .map_err(|e| Error::Backend {
-        backend: "CGAL",
-        reason: e.what().to_string(),
-        details: String::new(),
-    })?;
-    Ok((
-        out.points
-            .chunks_exact(3)
-            .map(|p| [p[0], p[1], p[2]])
-            .collect(),
-        out.triangles
-            .chunks_exact(3)
-            .map(|t| [t[0], t[1], t[2]])
-            .collect(),
-        out.kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
-    ))
-}
-
-/// One patch to remesh: points, triangles, and which points must stay.
-pub type PatchInput = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<bool>);
-
-/// [`remesh_patch`] for every patch, in forked child processes (one per thread, the
-/// patches dealt out largest first), so that a crash inside CGAL comes back as an
-/// error and never ends the caller. Results are in the order of `patches`.
+/// CGAL isotropic remeshing of consistently oriented patches to a target edge
+/// length. Border edges and constrained vertices are neither moved, split nor
+/// collapsed; every border edge must be shorter than 4/3 of the target. The patches
+/// are dealt out, largest first, to one child process per thread, so that a crash
+/// inside CGAL comes back as an error. Results are in the order of `patches`.
 pub fn remesh_patches(
     patches: &[PatchInput],
     target_edge_length: f64,
     iterations: u32,
-) -> Result<Vec<RemeshedPatchParts>> {
+) -> Result<Vec<RemeshedPatch>> {
     let workers = rayon::current_num_threads().clamp(1, patches.len().max(1));
     let mut order: Vec<usize> = (0..patches.len()).collect();
     order.sort_by_key(|&i| (std::cmp::Reverse(patches[i].1.len()), i));
     let groups: Vec<Vec<usize>> = (0..workers)
         .map(|w| order.iter().copied().skip(w).step_by(workers).collect())
         .collect();
-    let outputs: Vec<std::result::Result<Vec<u8>, String>> = std::thread::scope(|scope| {
+    let outputs: Vec<Result<ffi::RemeshedPatches>> = std::thread::scope(|scope| {
         let handles: Vec<_> = groups
             .iter()
             .map(|group| {
                 scope.spawn(move || {
-                    ffi::run_isolated(|| {
-                        let mut bytes = Vec::new();
-                        for &i in group {
-                            let (points, triangles, fixed) = &patches[i];
-                            let (p, t, k) = remesh_patch(
-                                points,
-                                triangles,
-                                fixed,
-                                target_edge_length,
-                                iterations,
-                            )
-                            .map_err(|e| e.to_string())?;
-                            encode(&mut bytes, &p.concat(), &t.concat(), &k);
-                        }
-                        Ok(bytes)
+                    let refs: Vec<ffi::PatchRef<'_>> = group
+                        .iter()
+                        .map(|&i| ffi::PatchRef {
+                            points: &patches[i].0,
+                            triangles: &patches[i].1,
+                            constrained: &patches[i].2,
+                        })
+                        .collect();
+                    ffi::remesh_patches(&refs, target_edge_length, iterations).map_err(|f| {
+                        backend_error(format!("isotropic remeshing failed: {}", f.reason), &f.log)
                     })
                 })
             })
@@ -205,80 +172,44 @@ pub fn remesh_patches(
         handles
             .into_iter()
             .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err("remeshing thread panicked".into()))
+                h.join().unwrap_or_else(|_| {
+                    Err(Error::internal("a remeshing thread panicked".to_string()))
+                })
             })
             .collect()
     });
-    let mut results: Vec<Option<RemeshedPatchParts>> = vec![None; patches.len()];
+    let mut results: Vec<Option<RemeshedPatch>> = vec![None; patches.len()];
     for (group, output) in groups.iter().zip(outputs) {
-        let bytes = output.map_err(|reason| Error::Backend {
-            backend: "CGAL",
-            reason: format!("isotropic remeshing failed: {reason}"),
-            details: String::new(),
-        })?;
-        let mut rest = &bytes[..];
-        for &i in group {
-            results[i] = Some(decode(&mut rest).ok_or_else(|| Error::Backend {
-                backend: "CGAL",
-                reason: "the remeshing process returned a truncated result".into(),
-                details: String::new(),
-            })?);
+        let remeshed = output?.0;
+        if remeshed.len() != group.len() {
+            return Err(Error::internal(format!(
+                "the remeshing process returned {} patches for {}",
+                remeshed.len(),
+                group.len()
+            )));
+        }
+        for (&i, patch) in group.iter().zip(remeshed) {
+            results[i] = Some(patch);
         }
     }
-    Ok(results
-        .into_iter()
-        .map(|r| r.expect("every patch decoded"))
-        .collect())
+    Ok(results.into_iter().flatten().collect())
 }
 
-fn encode(out: &mut Vec<u8>, points: &[f64], triangles: &[u32], kept: &[Option<u32>]) {
-    out.extend_from_slice(&(points.len() as u64).to_le_bytes());
-    points
-        .iter()
-        .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
-    out.extend_from_slice(&(triangles.len() as u64).to_le_bytes());
-    triangles
-        .iter()
-        .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
-    out.extend_from_slice(&(kept.len() as u64).to_le_bytes());
-    kept.iter()
-        .for_each(|k| out.extend_from_slice(&k.map_or(-1i64, i64::from).to_le_bytes()));
-}
+/// The CGAL repair backend of the surface stage.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Cgal;
 
-fn decode(bytes: &mut &[u8]) -> Option<RemeshedPatchParts> {
-    fn take<'a>(bytes: &mut &'a [u8], n: usize) -> Option<&'a [u8]> {
-        if bytes.len() < n {
-            return None;
-        }
-        let (head, tail) = bytes.split_at(n);
-        *bytes = tail;
-        Some(head)
+impl SurfaceRepair for Cgal {
+    fn offending_triangles(&self, points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u32>> {
+        offending_triangles(points, triangles)
     }
-    fn count(bytes: &mut &[u8]) -> Option<usize> {
-        usize::try_from(u64::from_le_bytes(take(bytes, 8)?.try_into().ok()?)).ok()
+
+    fn remesh_patches(
+        &self,
+        patches: &[PatchInput],
+        target_edge_length: f64,
+        iterations: u32,
+    ) -> Result<Vec<RemeshedPatch>> {
+        remesh_patches(patches, target_edge_length, iterations)
     }
-    let n = count(bytes)?;
-    let points: Vec<f64> = take(bytes, n.checked_mul(8)?)?
-        .chunks_exact(8)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-        .collect();
-    let n = count(bytes)?;
-    let triangles: Vec<u32> = take(bytes, n.checked_mul(4)?)?
-        .chunks_exact(4)
-        .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
-        .collect();
-    let n = count(bytes)?;
-    let kept: Vec<Option<u32>> = take(bytes, n.checked_mul(8)?)?
-        .chunks_exact(8)
-        .map(|c| u32::try_from(i64::from_le_bytes(c.try_into().unwrap())).ok())
-        .collect();
-    Some((
-        points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
-        triangles
-            .chunks_exact(3)
-            .map(|t| [t[0], t[1], t[2]])
-            .collect(),
-        kept,
-    ))
 }

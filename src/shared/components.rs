@@ -1,3 +1,6 @@
+//! Connected components of masks and of label maps (union-find, parallel over
+//! slabs, deterministic), and the face neighbours of a voxel.
+
 use ndarray::Array3;
 use rayon::prelude::*;
 

@@ -1,0 +1,276 @@
+//! The command line's arguments (clap). Lengths are in millimetres.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+/// Tomography scan to conformal multi-region tetrahedral mesh.
+#[derive(Parser)]
+#[command(name = "tomomesh", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Shape, sample type, voxel size, statistics and a histogram of a volume.
+    Info {
+        /// A .tif/.tiff stack, a folder of TIFF slices, .npy, .npz or raw file.
+        file: PathBuf,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+    /// Prints every parameter of the mesh and label jobs with its default, as TOML
+    /// for `--config`.
+    Config,
+    /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
+    Phantom {
+        /// Edge of the cubic volume in voxels.
+        #[arg(long, default_value_t = 128)]
+        size: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// X-ray contrast (aggregates brighter than mortar); default neutron-like.
+        #[arg(long)]
+        xray: bool,
+        /// Voxel edge in mm (default 48 / size, a sample about 40 mm across).
+        #[arg(long)]
+        voxel_size: Option<f64>,
+        /// Let the sample fill the whole height (no air above and below).
+        #[arg(long)]
+        no_air_caps: bool,
+        /// A homogeneous container tube this many voxels thick around the sample.
+        #[arg(long, default_value_t = 0.0)]
+        container_wall: f64,
+    },
+    /// Phantom plus the whole pipeline with defaults; prints the summary.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "tomomesh-demo")]
+        out: PathBuf,
+        /// Phantom size in voxels.
+        #[arg(long, default_value_t = 128)]
+        size: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu and OUT.json.
+    Mesh {
+        /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+        scan: PathBuf,
+        /// Output mesh, e.g. sample.msh.
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        imaging: ImagingArgs,
+        /// Integer downscaling of the labels before meshing (majority vote) [default: 1].
+        #[arg(long)]
+        downscale: Option<usize>,
+        /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
+        #[arg(long)]
+        max_tet_volume: Option<f64>,
+        /// Downscale the grey scan by this integer factor (block mean) before
+        /// labelling, for scans finer than the mesh needs [default: 1].
+        #[arg(long)]
+        grey_downscale: Option<usize>,
+        /// Remesh the surface to this edge length in mm before TetGen (CGAL
+        /// isotropic remeshing, junction curves kept) [default: none].
+        #[arg(long)]
+        edge_length: Option<f64>,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+    /// From a label volume (0 outside, 1 matrix, particles from 2, as `label` writes
+    /// it) to the smoothed surface complex: writes SURF.ply (label pair and tag per
+    /// face), SURF.json (the report) and, with --stl-dir, one closed STL per particle.
+    Surface {
+        /// The label volume: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+        labels: PathBuf,
+        /// Output surface, e.g. surface.ply.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// TOML file with the job's parameters; its [surface] table is used.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Voxel edge in mm; overrides the file's metadata.
+        #[arg(long)]
+        voxel_size: Option<f64>,
+        /// Smoothing filter [default: taubin].
+        #[arg(long, value_enum)]
+        smooth: Option<SmoothArg>,
+        /// Smoothing iterations [default: 10].
+        #[arg(long)]
+        iterations: Option<usize>,
+        /// Smoothing step lambda in (0, 1] [default: 0.5].
+        #[arg(long)]
+        strength: Option<f64>,
+        /// Remesh the surface to this edge length in mm (CGAL isotropic remeshing,
+        /// junction curves kept) [default: none, one vertex per voxel corner].
+        #[arg(long)]
+        edge_length: Option<f64>,
+        /// The analytic sample surface the outer faces are projected onto: a
+        /// cylinder fitted to the labelled sample, its bounding box, or none.
+        #[arg(long, value_enum, default_value = "cylinder")]
+        sample: SampleArg,
+        /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
+        #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',')]
+        cylinder: Option<Vec<f64>>,
+        /// Also write every particle as DIR/particle_<label>.stl.
+        #[arg(long)]
+        stl_dir: Option<PathBuf>,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+    /// From a grey scan to labelled particles: writes LABELS.tif (u16 or u32, on the
+    /// scan's grid), LABELS.csv (measures per particle), LABELS.json (the report),
+    /// LABELS_sieve.csv/.svg (size distribution before and after sieving) and
+    /// LABELS_histogram.csv/.svg (grey values in the sample with the thresholds).
+    Label {
+        /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+        scan: PathBuf,
+        /// Output label volume, e.g. labels.tif.
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        imaging: ImagingArgs,
+        #[command(flatten)]
+        raw: RawArgs,
+    },
+}
+
+/// Imaging and labelling parameters shared by `mesh` and `label`. A flag given here
+/// wins over the same key in `--config`; keys in neither take the defaults.
+#[derive(clap::Args)]
+pub struct ImagingArgs {
+    /// TOML file with the job's parameters (`tomomesh config` prints every key).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Voxel edge in mm; overrides the file's metadata.
+    #[arg(long)]
+    pub voxel_size: Option<f64>,
+    /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value [default: auto].
+    #[arg(long)]
+    pub threshold: Option<String>,
+    /// Aggregates darker (neutrons) or brighter (x-rays) than mortar, or auto
+    /// (inferred as the minority phase, and reported) [default: auto].
+    #[arg(long, value_enum)]
+    pub polarity: Option<PolarityArg>,
+    /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
+    #[arg(long)]
+    pub sieve_radius: Option<f64>,
+    /// Also sieve particles smaller than this volume in mm^3 [default: 0].
+    #[arg(long)]
+    pub sieve_volume: Option<f64>,
+    /// Open every particle with a ball of this radius in mm, cutting off thin
+    /// appendages and grains attached to larger ones [default: 0, none].
+    #[arg(long)]
+    pub open_radius: Option<f64>,
+    /// Close every particle by a ball of this radius in mm (fills notches and cracks
+    /// narrower than the ball; makes no new contact) [default: 0, none].
+    #[arg(long)]
+    pub close_radius: Option<f64>,
+    /// Passes of a 3x3x3 majority vote of the labels (despeckle): removes specks and
+    /// spurs, fills pinholes, never erases a particle [default: 0, none].
+    #[arg(long)]
+    pub despeckle: Option<usize>,
+    /// Leave at least this many voxels of matrix between any two particles; the
+    /// smaller one gives way [default: 0, none].
+    #[arg(long)]
+    pub min_gap: Option<usize>,
+    /// Gaussian denoising sigma in voxels, 0 for none [default: 1].
+    #[arg(long)]
+    pub denoise_sigma: Option<f64>,
+    /// 3D median filter radius in voxels before the Gaussian, 0 for none [default: 0].
+    #[arg(long)]
+    pub median_radius: Option<usize>,
+    /// Particle extent from the scan smoothed with this sigma in voxels (0: raw scan;
+    /// "none": keep the denoised extent). Raise it for noisy scans [default: 0].
+    #[arg(long)]
+    pub refine_sigma: Option<String>,
+    /// Watershed depth in mm: touching particles stay apart if both rise this much
+    /// above their contact on the distance map [default: half a voxel].
+    #[arg(long)]
+    pub watershed_h: Option<f64>,
+    /// Watershed neck rule: touching particles also stay apart where the neck
+    /// between them is narrower than this fraction of the smaller one's inscribed
+    /// radius, e.g. 0.6 [default: 0, off].
+    #[arg(long)]
+    pub neck_ratio: Option<f64>,
+    /// Plain connected components: touching particles stay one.
+    #[arg(long, conflicts_with_all = ["watershed_h", "neck_ratio"])]
+    pub no_watershed: bool,
+    /// The shape fitted to the sample: the cylinder or the box that covers it
+    /// better, or the one named [default: auto].
+    #[arg(long, value_enum)]
+    pub sample_shape: Option<ShapeArg>,
+    /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
+    #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',', conflicts_with_all = ["sample_shape", "sample_box"])]
+    pub cylinder: Option<Vec<f64>>,
+    /// The sample box in mm instead of fitting it: XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX.
+    #[arg(
+        long = "box",
+        value_name = "X0,X1,Y0,Y1,Z0,Z1",
+        value_delimiter = ',',
+        conflicts_with = "sample_shape"
+    )]
+    pub sample_box: Option<Vec<f64>>,
+    /// Keep a homogeneous container wall found around the sample as part of it.
+    #[arg(long)]
+    pub keep_container: bool,
+    /// Removed from the sample's sides, in mm (e.g. a container wall the fit did
+    /// not find) [default: 0].
+    #[arg(long)]
+    pub sample_margin: Option<f64>,
+    /// Do not correct cupping and the blurred rim before thresholding.
+    #[arg(long)]
+    pub no_flatten: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ShapeArg {
+    Auto,
+    Cylinder,
+    Box,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum SmoothArg {
+    Taubin,
+    Hc,
+    Laplace,
+    None,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub enum SampleArg {
+    Cylinder,
+    Box,
+    None,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PolarityArg {
+    Dark,
+    Bright,
+    Auto,
+}
+
+#[derive(clap::Args)]
+pub struct RawArgs {
+    /// Raw files: dimensions as Z,Y,X (slices, rows, columns).
+    #[arg(long, value_name = "Z,Y,X", value_delimiter = ',')]
+    pub dims: Option<Vec<usize>>,
+    /// Raw files: sample type u8, u16 or f32.
+    #[arg(long)]
+    pub dtype: Option<String>,
+    /// Raw files: byte order little or big.
+    #[arg(long, default_value = "little")]
+    pub endian: String,
+    /// Raw files: bytes to skip before the data.
+    #[arg(long, default_value_t = 0)]
+    pub header_bytes: u64,
+}

@@ -1,0 +1,206 @@
+//! From flags to the library's parameters: a flag wins over the same key of the
+//! job file (`--config`), keys in neither keep their defaults.
+
+use tomomesh::error::{Error, Result};
+use tomomesh::imageops::{Polarity, SampleSpec, Threshold};
+use tomomesh::io::{Endian, RawSpec, ReadOptions};
+use tomomesh::labelling::Separation;
+use tomomesh::model::{Cylinder, SampleBox};
+use tomomesh::pipeline::JobConfig;
+
+use super::args::{ImagingArgs, PolarityArg, RawArgs, ShapeArg};
+
+impl ImagingArgs {
+    /// The job file (or the defaults) with every flag given here applied on top.
+    pub fn config(&self) -> Result<JobConfig> {
+        let mut config = match &self.config {
+            Some(path) => JobConfig::from_file(path)?,
+            None => JobConfig::default(),
+        };
+        if let Some(t) = &self.threshold {
+            config.imaging.threshold = parse_threshold(t)?;
+        }
+        if let Some(p) = self.polarity {
+            config.imaging.polarity = match p {
+                PolarityArg::Dark => Some(Polarity::Dark),
+                PolarityArg::Bright => Some(Polarity::Bright),
+                PolarityArg::Auto => None,
+            };
+        }
+        if self.sieve_radius.is_some() {
+            config.labelling.sieve_radius_mm = self.sieve_radius;
+        }
+        if let Some(v) = self.sieve_volume {
+            config.labelling.sieve_volume_mm3 = v;
+        }
+        if let Some(v) = self.open_radius {
+            config.labelling.opening_radius_mm = v;
+        }
+        if let Some(v) = self.close_radius {
+            config.labelling.closing_radius_mm = v;
+        }
+        if let Some(v) = self.despeckle {
+            config.labelling.despeckle_passes = v;
+        }
+        if let Some(v) = self.min_gap {
+            config.labelling.min_gap_vox = v;
+        }
+        if let Some(v) = self.denoise_sigma {
+            config.imaging.denoise_sigma_vox = v;
+        }
+        if let Some(v) = self.median_radius {
+            config.imaging.median_radius_vox = v;
+        }
+        if let Some(text) = &self.refine_sigma {
+            config.imaging.refine_sigma_vox =
+                match text.as_str() {
+                    "none" => None,
+                    text => Some(text.parse::<f64>().ok().filter(|v| *v >= 0.0).ok_or_else(
+                        || {
+                            Error::parameter(
+                        format!("--refine-sigma '{text}' is neither 'none' nor a sigma in voxels"),
+                        "use e.g. --refine-sigma 0.5",
+                    )
+                        },
+                    )?),
+                };
+        }
+        if self.no_watershed {
+            config.labelling.separation = Separation::Components;
+        } else if self.watershed_h.is_some() || self.neck_ratio.is_some() {
+            let (h, neck) = match config.labelling.separation {
+                Separation::Watershed { h_mm, neck_ratio } => (h_mm, neck_ratio),
+                Separation::Components => (None, 0.0),
+            };
+            let neck_ratio = self.neck_ratio.unwrap_or(neck);
+            if !(0.0..1.0).contains(&neck_ratio) {
+                return Err(Error::parameter(
+                    format!("--neck-ratio {neck_ratio} is not in 0..1"),
+                    "give a fraction such as 0.6, or 0 to turn the neck rule off",
+                ));
+            }
+            config.labelling.separation = Separation::Watershed {
+                h_mm: self.watershed_h.or(h),
+                neck_ratio,
+            };
+        }
+        if let Some(shape) = self.sample_shape {
+            config.imaging.sample = match shape {
+                ShapeArg::Auto => SampleSpec::Fit,
+                ShapeArg::Cylinder => SampleSpec::FitCylinder,
+                ShapeArg::Box => SampleSpec::FitBox,
+            };
+        }
+        if let Some(c) = &self.cylinder {
+            config.imaging.sample = SampleSpec::Cylinder(parse_cylinder(c)?);
+        }
+        if let Some(b) = &self.sample_box {
+            config.imaging.sample = SampleSpec::Box(parse_box(b)?);
+        }
+        if self.keep_container {
+            config.imaging.find_container_wall = false;
+        }
+        if let Some(m) = self.sample_margin {
+            config.imaging.sample_margin_mm = m;
+        }
+        if self.no_flatten {
+            config.imaging.flatten = false;
+        }
+        Ok(config)
+    }
+}
+
+fn parse_box(b: &[f64]) -> Result<SampleBox> {
+    if b.len() != 6 {
+        return Err(Error::parameter(
+            format!("--box takes six numbers, got {}", b.len()),
+            "pass --box XMIN,XMAX,YMIN,YMAX,ZMIN,ZMAX in mm",
+        ));
+    }
+    let (min, max) = ([b[0], b[2], b[4]], [b[1], b[3], b[5]]);
+    if (0..3).any(|k| !min[k].is_finite() || !max[k].is_finite() || min[k] >= max[k]) {
+        return Err(Error::parameter(
+            format!(
+                "--box x {}..{}, y {}..{}, z {}..{} mm is not a box",
+                b[0], b[1], b[2], b[3], b[4], b[5]
+            ),
+            "give each minimum below its maximum",
+        ));
+    }
+    Ok(SampleBox { min, max })
+}
+
+pub fn parse_cylinder(c: &[f64]) -> Result<Cylinder> {
+    let [x, y, radius, z_min, z_max] = c[..] else {
+        return Err(Error::parameter(
+            format!("--cylinder takes five numbers, got {}", c.len()),
+            "pass --cylinder X,Y,RADIUS,ZMIN,ZMAX in mm",
+        ));
+    };
+    if !(radius > 0.0 && z_max > z_min) {
+        return Err(Error::parameter(
+            format!(
+                "--cylinder radius {radius} mm and z {z_min}..{z_max} mm do not make a cylinder"
+            ),
+            "give a positive radius and ZMIN < ZMAX",
+        ));
+    }
+    Ok(Cylinder {
+        centre: [x, y],
+        radius,
+        z_min,
+        z_max,
+    })
+}
+
+fn parse_threshold(text: &str) -> Result<Threshold> {
+    if text == "auto" {
+        return Ok(Threshold::Auto);
+    }
+    text.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .map(Threshold::Value)
+        .ok_or_else(|| {
+            Error::parameter(
+                format!("threshold '{text}' is neither 'auto' nor a number"),
+                "use --threshold auto or --threshold 21500",
+            )
+        })
+}
+
+impl RawArgs {
+    pub fn read_options(&self) -> Result<ReadOptions> {
+        let raw = match (&self.dims, &self.dtype) {
+            (None, None) => None,
+            (Some(d), _) if d.len() != 3 => {
+                return Err(Error::parameter(
+                    format!("--dims takes three sizes, got {}", d.len()),
+                    "pass --dims Z,Y,X, e.g. --dims 512,512,512",
+                ))
+            }
+            (Some(d), Some(t)) => Some(RawSpec {
+                dims: [d[0], d[1], d[2]],
+                dtype: t.clone(),
+                endian: match self.endian.as_str() {
+                    "little" => Endian::Little,
+                    "big" => Endian::Big,
+                    other => {
+                        return Err(Error::parameter(
+                            format!("unknown byte order '{other}'"),
+                            "use --endian little or --endian big",
+                        ))
+                    }
+                },
+                header_bytes: self.header_bytes,
+            }),
+            _ => {
+                return Err(Error::parameter(
+                    "raw input needs both --dims and --dtype",
+                    "pass --dims Z,Y,X --dtype u8|u16|f32",
+                ))
+            }
+        };
+        Ok(ReadOptions { raw })
+    }
+}

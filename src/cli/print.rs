@@ -1,0 +1,333 @@
+//! What the commands print: one-line summaries of each run.
+
+use std::path::Path;
+
+use tomomesh::phantom::Truth;
+use tomomesh::pipeline::{
+    DemoRun, LabelRun, LabellingReport, MeshRun, MeshSummary, ScanInfo, SurfaceRun,
+};
+use tomomesh::surface::Smoothing;
+
+/// Appends a line to a report string.
+macro_rules! outln {
+    ($out:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($out, $($arg)*);
+    }};
+}
+
+/// Prints a report; a closed pipe (`| head`) is not an error.
+pub fn print_out(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
+}
+
+fn paths(written: &[std::path::PathBuf]) -> String {
+    written
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// What the fit and the flat-field correction found, for the one-line summary.
+fn fit_note(r: &LabellingReport) -> String {
+    let mut note = String::new();
+    if let Some(f) = &r.imaging.sample_fit {
+        let walls = [
+            ("side", f.lateral_wall_mm),
+            ("bottom", f.bottom_wall_mm),
+            ("top", f.top_wall_mm),
+        ];
+        for (place, mm) in walls.iter().filter(|w| w.1 > 0.0) {
+            note += &format!(", container wall {mm:.2} mm at the {place} left out");
+        }
+    }
+    if r.imaging.flattening.cupping_percent != 0.0 {
+        note += &format!(
+            ", cupping {:+.1} % corrected",
+            r.imaging.flattening.cupping_percent
+        );
+    }
+    note
+}
+
+fn inferred(r: &LabellingReport) -> &'static str {
+    if r.imaging.polarity_inferred {
+        " (inferred)"
+    } else {
+        ""
+    }
+}
+
+pub fn phantom(truth: &Truth, size: usize, out: &Path, seconds: f64) {
+    let t = truth;
+    print_out(&format!(
+        "phantom {size}^3, seed {}, {} contrast, voxel {:.4} mm: {} aggregates ({} above the {} mm sieve radius), aggregate fraction {:.3}, {} near-touching pairs, {} pores -> {} ({:.1} s)\n",
+        t.seed,
+        t.contrast,
+        t.voxel_size_mm,
+        t.aggregates.len(),
+        t.aggregates.iter().filter(|a| a.above_sieve).count(),
+        t.sieve_radius_mm,
+        t.volume_fractions.aggregates,
+        t.near_touching_pairs.len(),
+        t.pores,
+        out.display(),
+        seconds
+    ));
+}
+
+pub fn demo(run: &DemoRun, size: usize) {
+    let t = &run.truth;
+    print_out(&format!(
+        "phantom: {size}^3 voxels of {:.4} mm, {} aggregates ({} above the {} mm sieve radius) in {:.1} s -> {}\n",
+        t.voxel_size_mm,
+        t.aggregates.len(),
+        t.aggregates.iter().filter(|a| a.above_sieve).count(),
+        t.sieve_radius_mm,
+        run.phantom_seconds,
+        run.scan.display()
+    ));
+    mesh(&run.mesh);
+}
+
+pub fn mesh(run: &MeshRun) {
+    summary(&run.summary, run.seconds);
+    print_out(&format!("wrote {}\n", paths(&run.written)));
+}
+
+fn summary(s: &MeshSummary, seconds: f64) {
+    let mut out = String::new();
+    let l = &s.labelling;
+    outln!(
+        out,
+        "sample: {}{}; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
+        l.imaging.sample.describe(),
+        fit_note(l),
+        l.imaging.polarity,
+        inferred(l),
+        l.imaging.air_threshold,
+        l.imaging.aggregate_threshold
+    );
+    outln!(
+        out,
+        "particles: {} labelled, {} removed by the {:.3} mm sieve, {} in, {} meshed",
+        l.labels.particles_labelled,
+        l.labels.sieve.particles_removed,
+        l.labels.sieve.cutoff_radius_mm,
+        s.particles_in,
+        s.particles_meshed
+    );
+    let ss = &s.surface_stage;
+    let volume_error = match &ss.remesh {
+        Some(r) if r.failed.is_none() => r.max_particle_volume_error,
+        _ => ss.smoothing.max_particle_volume_error,
+    };
+    let remeshed = match &ss.remesh {
+        Some(r) if r.failed.is_none() => {
+            format!(", remeshed to {:.3} mm edges", r.used_edge_length_mm)
+        }
+        Some(_) => ", remeshing not applied (see the JSON summary)".to_string(),
+        None => String::new(),
+    };
+    outln!(
+        out,
+        "surface: {} triangles, {:?} smoothing, largest move {:.2} voxel, particle volumes within {:.3} %{}",
+        ss.triangles,
+        ss.smoothing.smoothing.unwrap_or(Smoothing::None),
+        ss.smoothing.max_displacement_vox,
+        100.0 * volume_error,
+        remeshed
+    );
+    outln!(
+        out,
+        "mesh: {} nodes, {} tets, {} boundary/interface faces, {} regions, {} face tags",
+        s.nodes,
+        s.tets,
+        s.boundary_faces,
+        s.regions,
+        s.face_tags.len()
+    );
+    outln!(
+        out,
+        "quality: dihedral {:.2}..{:.2} deg, min radius ratio {:.3}, {} tets below 5 deg, {} non-positive",
+        s.quality.min_dihedral_deg, s.quality.max_dihedral_deg, s.quality.min_radius_ratio, s.quality.tets_below_5_deg, s.quality.non_positive_tets
+    );
+    outln!(
+        out,
+        "volume: mesh {:.1} mm^3, fitted cylinder {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3}",
+        s.mesh_volume_mm3,
+        s.sample_volume_mm3,
+        100.0 * (s.mesh_volume_mm3 / s.sample_volume_mm3 - 1.0),
+        s.aggregate_volume_fraction
+    );
+    for r in s.region_volumes.iter().take(6) {
+        outln!(
+            out,
+            "  {:<14} {:>10.2} mm^3 (voxels {:.2})",
+            r.name,
+            r.mesh_volume_mm3,
+            r.voxel_volume_mm3
+        );
+    }
+    if s.region_volumes.len() > 6 {
+        outln!(
+            out,
+            "  ... {} more regions in the JSON summary",
+            s.region_volumes.len() - 6
+        );
+    }
+    let times: Vec<String> = s
+        .timings
+        .iter()
+        .map(|t| format!("{} {:.2} s", t.stage, t.seconds))
+        .collect();
+    outln!(out, "time: {} (total {:.1} s)", times.join(", "), seconds);
+    print_out(&out);
+}
+
+pub fn label(run: &LabelRun, output: &Path) {
+    let mut out = String::new();
+    let r = &run.report;
+    outln!(
+        out,
+        "sample: {}{}; polarity {:?}{}; aggregate threshold {:.1}",
+        r.imaging.sample.describe(),
+        fit_note(r),
+        r.imaging.polarity,
+        inferred(r),
+        r.imaging.aggregate_threshold
+    );
+    outln!(
+        out,
+        "particles: {} labelled, {} fragments reassigned, {} removed by the {:.3} mm sieve, {} kept; aggregate fraction {:.4} ({:.1} s)",
+        r.labels.particles_labelled,
+        r.labels.islands.fragments,
+        r.labels.sieve.particles_removed,
+        r.labels.sieve.cutoff_radius_mm,
+        run.particles,
+        run.aggregate_volume_fraction,
+        run.seconds
+    );
+    outln!(
+        out,
+        "wrote {} and its .csv, .json, _sieve.csv/.svg, _histogram.csv/.svg",
+        output.display()
+    );
+    print_out(&out);
+}
+
+pub fn surface(run: &SurfaceRun, stl_dir: Option<&Path>) {
+    let (report, check, options) = (&run.report, &run.check, &run.options);
+    let s = &report.smoothing;
+    let mut out = String::new();
+    outln!(
+        out,
+        "surface: {} vertices, {} triangles, {} junction curves; {:?} x{}, largest move {:.2} voxel, particle volumes within {:.3} %, {} vertices backed off",
+        report.vertices,
+        report.triangles,
+        report.junction_curves,
+        options.smoothing,
+        options.iterations,
+        s.max_displacement_vox,
+        100.0 * s.max_particle_volume_error,
+        s.backed_off_vertices
+    );
+    let needles: usize = report.particles.iter().map(|p| p.needles).sum();
+    let worst = report
+        .particles
+        .iter()
+        .map(|p| p.min_angle_deg)
+        .fold(180.0, f64::min);
+    outln!(
+        out,
+        "particles: {} closed surfaces, smallest angle {:.1} deg, {} triangles below 5 deg (per particle in the JSON)",
+        report.particles.len(),
+        worst,
+        needles
+    );
+    if let Some(r) = &report.remesh {
+        match &r.failed {
+            None => outln!(
+                out,
+                "remeshing: {} -> {} triangles at {:.3} mm edges ({} of {} patches kept smoothed), particle volumes within {:.3} %",
+                r.triangles_before,
+                r.triangles_after,
+                r.used_edge_length_mm,
+                r.patches_kept_smoothed,
+                r.patches,
+                100.0 * r.max_particle_volume_error
+            ),
+            Some(why) => outln!(out, "remeshing not applied: {why}"),
+        }
+    }
+    outln!(
+        out,
+        "check: open regions {}, {} degenerate, {} duplicated, {} intersecting pairs ({:.1} s)",
+        check.open_regions.len(),
+        check.degenerate_triangles,
+        check.duplicated_triangles,
+        check.self_intersections,
+        run.seconds
+    );
+    outln!(out, "wrote {}", paths(&run.written));
+    if let Some(dir) = stl_dir {
+        outln!(
+            out,
+            "wrote {} particle STL files to {}",
+            run.stls.len(),
+            dir.display()
+        );
+    }
+    print_out(&out);
+}
+
+pub fn info(i: &ScanInfo) {
+    let mut out = String::new();
+    let [nz, ny, nx] = i.shape;
+    outln!(out, "{}: {}", i.path.display(), i.format);
+    outln!(
+        out,
+        "shape (z, y, x): {nz} x {ny} x {nx} = {} voxels, {}",
+        nz * ny * nx,
+        i.dtype
+    );
+    match i.voxel_size {
+        Some(v) => outln!(
+            out,
+            "voxel size (x, y, z): {:.6} x {:.6} x {:.6} mm (from the file)",
+            v[0],
+            v[1],
+            v[2]
+        ),
+        None => outln!(
+            out,
+            "voxel size: unknown (not in the file); pass --voxel-size MM to the other commands"
+        ),
+    }
+    outln!(
+        out,
+        "memory: {:.1} MB as stored, {:.1} MB as f32",
+        i.bytes_stored as f64 / 1e6,
+        (nz * ny * nx * 4) as f64 / 1e6
+    );
+    outln!(out, "min {}, max {}, mean {:.4}", i.min, i.max, i.mean);
+    let pct: Vec<String> = i
+        .percentiles
+        .iter()
+        .map(|(p, v)| format!("p{p} {v}"))
+        .collect();
+    outln!(out, "percentiles: {}", pct.join(", "));
+    let h = &i.histogram;
+    let max = *h.counts.iter().max().unwrap_or(&1) as f64;
+    for (k, &c) in h.counts.iter().enumerate() {
+        let lo = h.lo + (h.hi - h.lo) * k as f64 / h.counts.len() as f64;
+        let bar = "#".repeat(((c as f64 / max) * 50.0).round() as usize);
+        outln!(out, "{lo:>12.3} | {bar} {c}");
+    }
+    if i.non_finite > 0 {
+        outln!(out, "warning: {} voxels are NaN or infinite", i.non_finite);
+    }
+    print_out(&out);
+}

@@ -1,0 +1,194 @@
+//! The labelling stage: from the phase masks to a stable label volume of particles.
+//!
+//! Particles are separated (watershed of the distance map, or plain components),
+//! the rim takes its inner neighbours' labels, each particle is clipped to and
+//! grown into the sharper extent mask, cleaned (despeckle, opening, closing, gap,
+//! islands, enclosed pockets), sieved, and renumbered by decreasing volume.
+
+use ndarray::Zip;
+use serde::{Deserialize, Serialize};
+
+use super::closing::{close_particles, ClosingReport};
+use super::despeckle::{despeckle, DespeckleReport};
+use super::edt::distance_transform;
+use super::fill::{fill_enclosed_matrix, fill_undecided, grow_particles};
+use super::gap::{enforce_gap, GapReport};
+use super::islands::{remove_islands, IslandReport};
+use super::opening::{open_particles, OpeningReport};
+use super::sieve::{renumber_by_volume, sieve, SieveReport};
+use super::watershed::watershed;
+use crate::error::Result;
+use crate::model::{zone, LabelVolume, PhaseMasks, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::shared::components::{connected_components, Connectivity};
+use crate::shared::measures::{measure_labels, LabelMeasure};
+
+/// How touching particles are told apart.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Separation {
+    /// 6-connected components: touching particles stay one.
+    Components,
+    /// Watershed of the distance map (see [`watershed`]): two particles
+    /// stay apart if both rise `h_mm` above their saddle (None: half a voxel edge),
+    /// or if the saddle is below `neck_ratio` times the smaller peak (a neck
+    /// narrower than that fraction of the smaller grain; default 0: off).
+    Watershed {
+        h_mm: Option<f64>,
+        #[serde(default)]
+        neck_ratio: f64,
+    },
+}
+
+/// Parameters of the labelling stage (the `[labelling]` table of a job file).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LabelOptions {
+    /// How the particle mask becomes particles (default: watershed, h = half a voxel).
+    pub separation: Separation,
+    /// Particles with a smaller equivalent-sphere radius become matrix. Default:
+    /// three voxel edges, which removes noise specks only.
+    pub sieve_radius_mm: Option<f64>,
+    /// Also sieve particles smaller than this volume, in mm^3 (default 0).
+    pub sieve_volume_mm3: f64,
+    /// Opening of every particle by a ball of this radius in mm, which cuts off thin
+    /// appendages and small grains attached to large ones (default 0: none).
+    pub opening_radius_mm: f64,
+    /// Closing of every particle by a ball of this radius in mm, after the opening:
+    /// fills notches, cracks and pits narrower than the ball, without making new
+    /// contacts (default 0: none).
+    pub closing_radius_mm: f64,
+    /// Passes of a 3x3x3 majority vote of the label map (despeckle), which removes
+    /// specks and spurs and fills pinholes; no particle is erased (default 0).
+    pub despeckle_passes: usize,
+    /// Leave at least this many voxels of matrix between any two particles (across
+    /// faces, edges and corners); the smaller particle gives way (default 0: none).
+    pub min_gap_vox: usize,
+}
+
+impl Default for LabelOptions {
+    fn default() -> Self {
+        LabelOptions {
+            separation: Separation::Watershed {
+                h_mm: None,
+                neck_ratio: 0.0,
+            },
+            sieve_radius_mm: None,
+            sieve_volume_mm3: 0.0,
+            opening_radius_mm: 0.0,
+            closing_radius_mm: 0.0,
+            despeckle_passes: 0,
+            min_gap_vox: 0,
+        }
+    }
+}
+
+/// What the labelling stage changed, for the reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct LabelReport {
+    pub particles_labelled: usize,
+    pub opening: OpeningReport,
+    pub closing: ClosingReport,
+    pub gap: GapReport,
+    pub despeckle: DespeckleReport,
+    /// Fragments of particles given to a neighbour or to the matrix.
+    pub islands: IslandReport,
+    pub enclosed_voxels_filled: u64,
+    pub sieve: SieveReport,
+}
+
+/// The labelling stage's result.
+pub struct Labels {
+    pub labels: LabelVolume,
+    pub report: LabelReport,
+    /// Particles as labelled, before sieving (for the sieve curve).
+    pub measures_before_sieve: Vec<LabelMeasure>,
+    /// The particles of `labels`, in label order.
+    pub measures: Vec<LabelMeasure>,
+}
+
+/// The labelling stage. Takes the masks to free each as soon as it is used (the
+/// particle mask once the distance map holds it).
+pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
+    let PhaseMasks {
+        grid,
+        zone: zones,
+        particles,
+        extent: fine,
+    } = masks;
+    let comps = match options.separation {
+        Separation::Watershed { h_mm, neck_ratio } => {
+            let distance = distance_transform(&particles, grid.spacing);
+            // The distance map says which voxels are particle.
+            drop(particles);
+            let h =
+                h_mm.unwrap_or(0.5 * grid.spacing.iter().copied().fold(f64::INFINITY, f64::min));
+            watershed(&distance, h as f32, neck_ratio as f32)
+        }
+        Separation::Components => connected_components(&particles, Connectivity::Six),
+    };
+    let particles_labelled = comps.count as usize;
+    // The component ids become the labels in place.
+    let mut data = comps.ids;
+    Zip::from(&mut data).and(&zones).par_for_each(|l, &z| {
+        let c = *l;
+        *l = match z {
+            zone::OUTSIDE => OUTSIDE_LABEL,
+            zone::RIM => u32::MAX, // decided from the inside
+            _ if c == 0 => MATRIX_LABEL,
+            _ => c + 1,
+        };
+    });
+    if let Some(fine) = fine {
+        // Clip each particle to the sharper mask, unless nothing of it would remain:
+        // a particle is never lost here.
+        let mut retained = vec![false; particles_labelled + 2];
+        Zip::from(&data).and(&fine).for_each(|&l, &f| {
+            if f && l > MATRIX_LABEL && l != u32::MAX {
+                retained[l as usize] = true;
+            }
+        });
+        Zip::from(&mut data)
+            .and(&fine)
+            .and(&zones)
+            .for_each(|l, &f, &z| {
+                let inner = z == zone::INNER;
+                if inner && !f && *l > MATRIX_LABEL && *l != u32::MAX && retained[*l as usize] {
+                    *l = MATRIX_LABEL;
+                }
+            });
+        grow_particles(&mut data, &fine, 3);
+    }
+    drop(zones);
+    fill_undecided(&mut data, u32::MAX);
+    let despeckle = despeckle(&mut data, options.despeckle_passes);
+    let opening = open_particles(&mut data, grid.spacing, options.opening_radius_mm);
+    let closing = close_particles(&mut data, grid.spacing, options.closing_radius_mm);
+    let gap = enforce_gap(&mut data, options.min_gap_vox);
+    let islands = remove_islands(&mut data);
+    let mut labels = LabelVolume::new(grid, data);
+    let enclosed_voxels_filled = fill_enclosed_matrix(&mut labels);
+    let measures_before_sieve = measure_labels(&labels);
+    let sieve_radius = options.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
+    let (sieve, kept) = sieve(
+        &mut labels,
+        &measures_before_sieve,
+        sieve_radius,
+        options.sieve_volume_mm3,
+    );
+    let measures = renumber_by_volume(&mut labels, kept);
+    Ok(Labels {
+        labels,
+        report: LabelReport {
+            particles_labelled,
+            opening,
+            closing,
+            gap,
+            despeckle,
+            islands,
+            enclosed_voxels_filled,
+            sieve,
+        },
+        measures_before_sieve,
+        measures,
+    })
+}

@@ -1,0 +1,135 @@
+//! Rendering a packed phantom to labels and a grey scan: partial volume, blur,
+//! noise and cupping.
+
+use ndarray::{Array3, Zip};
+
+use super::grain::Kind;
+use super::packing::Packer;
+use super::rng::normal_at;
+use super::truth::make_truth;
+use super::{Phantom, PhantomOptions, Sample, I_WALL};
+use crate::error::Result;
+use crate::model::{Grid, LabelVolume, Volume, MATRIX_LABEL};
+use crate::shared::gaussian::gaussian_blur;
+
+pub(super) fn render(
+    options: &PhantomOptions,
+    vs: f64,
+    sample: Sample,
+    packer: Packer,
+    pairs: Vec<(u32, u32)>,
+    pores: usize,
+) -> Result<Phantom> {
+    let n = options.size;
+    let grid = Grid::new([n, n, n], [vs; 3]);
+    let mut solid = Array3::<f32>::zeros((n, n, n));
+    let mut pore = Array3::<f32>::zeros((n, n, n));
+    let mut raw_labels = Array3::<u32>::zeros((n, n, n));
+    // Per grain: cut flags (lateral, top, bottom).
+    let mut cut = vec![[false; 3]; packer.grains.len() + 1];
+    for (i, g) in packer.grains.iter().enumerate() {
+        let id = i as u32 + 1;
+        let target = if g.kind == Kind::Pore {
+            &mut pore
+        } else {
+            &mut solid
+        };
+        let [rz, ry, rx] = g.bbox(1.0, n);
+        for z in rz {
+            for y in ry.clone() {
+                for x in rx.clone() {
+                    let p = [z as f64, y as f64, x as f64];
+                    let s = g.signed(p);
+                    let f = (s + 0.5).clamp(0.0, 1.0) as f32;
+                    if f > target[[z, y, x]] {
+                        target[[z, y, x]] = f;
+                    }
+                    if s > 0.0 && g.kind != Kind::Pore {
+                        if sample.contains(p) {
+                            raw_labels[[z, y, x]] = id;
+                        } else {
+                            let r2 = (p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2);
+                            cut[id as usize][0] |= r2 > sample.r * sample.r;
+                            cut[id as usize][1] |= p[0] > sample.z1;
+                            cut[id as usize][2] |= p[0] < sample.z0;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let (i_air, i_agg, i_mortar) = if options.xray {
+        (0.05, 0.80, 0.50)
+    } else {
+        (0.05, 0.40, 0.75)
+    };
+    let mut grey = Array3::<f32>::zeros((n, n, n));
+    Zip::indexed(&mut grey)
+        .and(&solid)
+        .and(&pore)
+        .par_for_each(|(z, y, x), v, &fa, &fp| {
+            let p = [z as f64, y as f64, x as f64];
+            let fs = sample.fraction(p);
+            let (fa, fp) = (f64::from(fa), f64::from(fp));
+            let inside = fa * i_agg + fp * i_air + (1.0 - fa - fp).max(0.0) * i_mortar;
+            let r2 =
+                ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
+            let cupping = 1.0 - 0.06 * (1.0 - r2.min(1.0));
+            let fw = sample
+                .wall_fraction(p, options.container_wall_vox)
+                .min(1.0 - fs);
+            *v = (fs * inside * cupping + fw * I_WALL + (1.0 - fs - fw) * i_air) as f32;
+        });
+    let mut grey = gaussian_blur(&grey, [0.8; 3]);
+    let seed = options.seed;
+    let mut scan = Array3::<u16>::zeros((n, n, n));
+    Zip::indexed(&mut scan)
+        .and(&mut grey)
+        .par_for_each(|(z, y, x), out, v| {
+            let index = ((z * n + y) * n + x) as u64;
+            let noisy = f64::from(*v) + 0.025 * normal_at(seed, index);
+            *out = (noisy * 50_000.0 + 1000.0).round().clamp(0.0, 65535.0) as u16;
+        });
+
+    // Sample voxels are matrix unless a grain owns them; then renumber grains.
+    Zip::indexed(&mut raw_labels).par_for_each(|(z, y, x), l| {
+        if *l == 0 && sample.contains([z as f64, y as f64, x as f64]) {
+            *l = u32::MAX; // matrix, before renumbering
+        }
+    });
+    let mut counts = vec![(0u64, usize::MAX); packer.grains.len() + 1];
+    for (i, &l) in raw_labels.iter().enumerate() {
+        if l != 0 && l != u32::MAX {
+            let c = &mut counts[l as usize];
+            c.0 += 1;
+            c.1 = c.1.min(i);
+        }
+    }
+    let mut order: Vec<u32> = (1..counts.len() as u32)
+        .filter(|&id| counts[id as usize].0 > 0)
+        .collect();
+    order.sort_by(|&a, &b| {
+        counts[b as usize]
+            .0
+            .cmp(&counts[a as usize].0)
+            .then(counts[a as usize].1.cmp(&counts[b as usize].1))
+    });
+    let mut map = vec![0u32; counts.len()];
+    for (rank, &id) in order.iter().enumerate() {
+        map[id as usize] = rank as u32 + 2;
+    }
+    raw_labels.par_mapv_inplace(|l| match l {
+        0 => 0,
+        u32::MAX => MATRIX_LABEL,
+        id => map[id as usize],
+    });
+    let labels = LabelVolume::new(grid, raw_labels);
+    let truth = make_truth(
+        options, vs, sample, &packer, &labels, &order, &cut, &pairs, &map, pores,
+    );
+    Ok(Phantom {
+        scan: Volume::new(grid, scan),
+        labels,
+        truth,
+    })
+}

@@ -1,0 +1,380 @@
+//! Jobs on files: read the input, run the stages, write every output (each through
+//! a temporary name) and return what the command line prints.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::{Job, Labelled, LabellingReport, MeshSummary, StageTime};
+use crate::error::{Error, Result};
+use crate::io::{read_volume, ReadOptions, Scan};
+use crate::model::{AnyVolume, Cylinder, Grid, SampleShape, Volume};
+use crate::phantom::Phantom;
+use crate::repair::ComplexCheck;
+use crate::shared::histogram::{histogram, Histogram};
+use crate::shared::write_atomic;
+use crate::surface::{SurfaceOptions, SurfaceReport};
+
+/// A volume on disk and how to read it.
+#[derive(Debug, Clone, Default)]
+pub struct ScanSource {
+    pub path: PathBuf,
+    pub read: ReadOptions,
+    /// Voxel edge in mm; wins over the file's metadata (required without it).
+    pub voxel_size: Option<f64>,
+}
+
+impl ScanSource {
+    pub fn new(path: impl Into<PathBuf>) -> Self {
+        ScanSource {
+            path: path.into(),
+            ..ScanSource::default()
+        }
+    }
+
+    fn read(&self) -> Result<(Scan, Grid)> {
+        let scan = read_volume(&self.path, &self.read)?;
+        let grid = scan.grid(self.voxel_size)?;
+        Ok((scan, grid))
+    }
+
+    /// The grey scan as f32 on its grid.
+    fn grey(&self) -> Result<Volume<f32>> {
+        let (scan, grid) = self.read()?;
+        Ok(Volume::new(grid, scan.data.into_f32()))
+    }
+}
+
+/// What a mesh job on files wrote.
+pub struct MeshRun {
+    pub summary: MeshSummary,
+    /// The mesh files, then the JSON summary.
+    pub written: Vec<PathBuf>,
+    pub seconds: f64,
+}
+
+/// What a labelling job on files wrote.
+pub struct LabelRun {
+    pub report: LabellingReport,
+    pub particles: usize,
+    pub aggregate_volume_fraction: f64,
+    pub seconds: f64,
+    pub written: Vec<PathBuf>,
+}
+
+/// What a surface job on files wrote.
+pub struct SurfaceRun {
+    pub report: SurfaceReport,
+    pub check: ComplexCheck,
+    pub options: SurfaceOptions,
+    pub seconds: f64,
+    pub written: Vec<PathBuf>,
+    /// Per-particle STL files, when asked for.
+    pub stls: Vec<PathBuf>,
+}
+
+/// The analytic sample surface the outer faces of a label volume go onto.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SurfaceSample {
+    /// A z-axis cylinder fitted to the labelled sample (labels other than 0).
+    FitCylinder,
+    /// The box spanned by the labelled sample's voxels.
+    FitBox,
+    /// This cylinder, in mm.
+    Cylinder(Cylinder),
+    /// None: outer faces stay where the voxels put them.
+    None,
+}
+
+/// `base` with its extension replaced by `suffix` (which may carry one).
+fn sibling(base: &Path, suffix: &str) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    base.with_file_name(format!("{stem}{suffix}"))
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let json = serde_json::to_vec_pretty(value)
+        .map_err(|e| Error::internal(format!("the report does not serialise: {e}")))?;
+    write_atomic(path, |w| std::io::Write::write_all(w, &json))
+}
+
+impl Job {
+    /// The whole job on a scan file: writes the mesh in every format of
+    /// `export.formats` (the Gmsh file at `output`) and `output` with `.json`, the
+    /// summary.
+    pub fn mesh_file(&self, scan: &ScanSource, output: &Path) -> Result<MeshRun> {
+        let volume = scan.grey()?;
+        let start = Instant::now();
+        // The scan is handed over: the labelling frees it before its peak.
+        let out = self.run_owned(volume)?;
+        let mut summary = out.summary;
+        let write_start = Instant::now();
+        let mut written = crate::export::write(&out.mesh, &self.config.export, output)?;
+        let names: Vec<&str> = self
+            .config
+            .export
+            .formats
+            .iter()
+            .map(|f| f.name())
+            .collect();
+        summary.timings.push(StageTime {
+            stage: if names == ["msh", "vtu"] {
+                "export (msh, vtu)"
+            } else {
+                "export"
+            },
+            seconds: write_start.elapsed().as_secs_f64(),
+        });
+        let json = output.with_extension("json");
+        write_json(&json, &summary)?;
+        written.push(json);
+        Ok(MeshRun {
+            summary,
+            written,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Imaging and labelling of a scan file: writes the label volume at `output`
+    /// (u16, or u32 beyond 65535 labels, on the scan's grid) and beside it `.csv`
+    /// (measures), `.json` (the report), `_sieve.csv/.svg` and `_histogram.csv/.svg`.
+    pub fn label_file(&self, scan: &ScanSource, output: &Path) -> Result<LabelRun> {
+        let volume = scan.grey()?;
+        let grid = volume.grid;
+        let start = Instant::now();
+        let l: Labelled = self.label_owned(volume)?;
+        let seconds = start.elapsed().as_secs_f64();
+        let max = l.labels.data.iter().copied().max().unwrap_or(0);
+        if max <= u32::from(u16::MAX) {
+            crate::io::write_tiff_stack(output, &l.labels.data.mapv(|v| v as u16), grid.spacing)?;
+        } else {
+            crate::io::write_tiff_stack(output, &l.labels.data, grid.spacing)?;
+        }
+        let mut written = vec![output.to_path_buf()];
+        let csv = sibling(output, ".csv");
+        crate::report::write_measures_csv(&csv, &l.measures)?;
+        written.push(csv);
+        let (sieve_csv, sieve_svg) = (sibling(output, "_sieve.csv"), sibling(output, "_sieve.svg"));
+        crate::report::write_sieve_curve(
+            &sieve_csv,
+            &sieve_svg,
+            &l.measures_before_sieve,
+            &l.measures,
+            l.report.labels.sieve.cutoff_radius_mm,
+        )?;
+        let (hist_csv, hist_svg) = (
+            sibling(output, "_histogram.csv"),
+            sibling(output, "_histogram.svg"),
+        );
+        let imaging = &l.report.imaging;
+        crate::report::write_histogram(
+            &hist_csv,
+            &hist_svg,
+            &l.sample_histogram,
+            &[(
+                imaging.aggregate_threshold,
+                format!(
+                    "aggregate {:.1} ({:?})",
+                    imaging.aggregate_threshold, imaging.polarity
+                ),
+            )],
+        )?;
+        written.extend([sieve_csv, sieve_svg, hist_csv, hist_svg]);
+        let sample_voxels = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
+        let particle_voxels = l.labels.data.iter().filter(|&&v| v >= 2).count() as f64;
+        let fraction = particle_voxels / sample_voxels.max(1.0);
+        let json = sibling(output, ".json");
+        write_json(
+            &json,
+            &serde_json::json!({
+                "grid": grid,
+                "labelling": &l.report,
+                "particles": l.measures.len(),
+                "aggregate_volume_fraction": fraction,
+                "seconds": seconds,
+            }),
+        )?;
+        written.push(json);
+        Ok(LabelRun {
+            report: l.report,
+            particles: l.measures.len(),
+            aggregate_volume_fraction: fraction,
+            seconds,
+            written,
+        })
+    }
+
+    /// The surface stage on a label volume file (0 outside, 1 matrix, particles
+    /// from 2): writes the complex as binary PLY at `output`, `output` with `.json`
+    /// (the report), and with `stl_dir` one closed STL per particle.
+    pub fn surface_file(
+        &self,
+        labels: &ScanSource,
+        sample: SurfaceSample,
+        output: &Path,
+        stl_dir: Option<&Path>,
+    ) -> Result<SurfaceRun> {
+        let (scan, grid) = labels.read()?;
+        let path = scan.path.clone();
+        let labels = scan.into_labels(grid)?;
+        let no_sample = || {
+            Error::input(
+                &path,
+                "no voxel is in the sample (every label is 0)",
+                "label the scan first with `tomomesh label`",
+            )
+        };
+        let in_sample = || labels.data.mapv(|l| l != 0);
+        let shape = match sample {
+            SurfaceSample::Cylinder(c) => Some(SampleShape::Cylinder(c)),
+            SurfaceSample::FitCylinder => Some(SampleShape::Cylinder(
+                crate::imageops::fit_cylinder(&in_sample(), &grid).ok_or_else(no_sample)?,
+            )),
+            SurfaceSample::FitBox => Some(SampleShape::Box(
+                crate::imageops::bounding_box(&in_sample(), &grid).ok_or_else(no_sample)?,
+            )),
+            SurfaceSample::None => None,
+        };
+        let start = Instant::now();
+        let (complex, report) = self.surface(&labels, shape)?;
+        // The stage's last step was a CGAL check that found no intersecting or
+        // degenerate triangle; what is left to check is the topology.
+        let check = crate::repair::check_topology(&complex);
+        let seconds = start.elapsed().as_secs_f64();
+        crate::export::write_ply(output, &complex)?;
+        let stls = match stl_dir {
+            Some(dir) => crate::export::write_particle_stls(dir, &complex)?,
+            None => Vec::new(),
+        };
+        let json = output.with_extension("json");
+        write_json(
+            &json,
+            &serde_json::json!({
+                "grid": labels.grid,
+                "sample": shape,
+                "surface": report,
+                "check": check,
+                "seconds": seconds,
+            }),
+        )?;
+        Ok(SurfaceRun {
+            report,
+            check,
+            options: self.config.surface.clone(),
+            seconds,
+            written: vec![output.to_path_buf(), json],
+            stls,
+        })
+    }
+}
+
+/// What the demo made: the phantom's truth, where it went, and the mesh job's run.
+pub struct DemoRun {
+    pub truth: crate::phantom::Truth,
+    pub phantom_seconds: f64,
+    pub scan: PathBuf,
+    pub mesh: MeshRun,
+}
+
+/// The demo: a phantom written to `dir`, read back and meshed with the defaults
+/// (sieved at the phantom's sieve radius) to `dir/mesh.msh`.
+pub fn run_demo(dir: &Path, options: &crate::phantom::PhantomOptions) -> Result<DemoRun> {
+    let start = Instant::now();
+    let phantom = crate::phantom::generate(options)?;
+    let written = write_phantom(&phantom, dir)?;
+    let phantom_seconds = start.elapsed().as_secs_f64();
+    let mut config = super::JobConfig::default();
+    config.labelling.sieve_radius_mm = Some(phantom.truth.sieve_radius_mm);
+    // The phantom's volumes are freed before the mesh job.
+    let truth = {
+        let phantom = phantom;
+        phantom.truth
+    };
+    let scan = written[0].clone();
+    let mesh = Job::new(config)?.mesh_file(&ScanSource::new(&scan), &dir.join("mesh.msh"))?;
+    Ok(DemoRun {
+        truth,
+        phantom_seconds,
+        scan,
+        mesh,
+    })
+}
+
+/// Writes `scan.tif`, `truth_labels.tif` and `truth.json` of a phantom into `dir`.
+pub fn write_phantom(phantom: &Phantom, dir: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+    let spacing = phantom.scan.grid.spacing;
+    let scan = dir.join("scan.tif");
+    crate::io::write_tiff_stack(&scan, &phantom.scan.data, spacing)?;
+    let labels = dir.join("truth_labels.tif");
+    let max_label = phantom.labels.data.iter().copied().max().unwrap_or(0);
+    if max_label <= u32::from(u16::MAX) {
+        crate::io::write_tiff_stack(&labels, &phantom.labels.data.mapv(|l| l as u16), spacing)?;
+    } else {
+        crate::io::write_tiff_stack(&labels, &phantom.labels.data, spacing)?;
+    }
+    let truth = dir.join("truth.json");
+    write_json(&truth, &phantom.truth)?;
+    Ok(vec![scan, labels, truth])
+}
+
+/// What `tomomesh info` prints about a volume file.
+pub struct ScanInfo {
+    pub path: PathBuf,
+    pub format: &'static str,
+    pub shape: [usize; 3],
+    pub dtype: &'static str,
+    /// From the file's metadata, `(x, y, z)` in mm.
+    pub voxel_size: Option<[f64; 3]>,
+    pub bytes_stored: usize,
+    pub min: f64,
+    pub max: f64,
+    pub mean: f64,
+    /// `(percent, value)`: exact for 8- and 16-bit data.
+    pub percentiles: Vec<(u32, String)>,
+    /// 32 bins over the value range.
+    pub histogram: Histogram,
+    /// NaN or infinite voxels of a float volume.
+    pub non_finite: usize,
+}
+
+/// Shape, type, voxel size, statistics and a histogram of a volume file.
+pub fn describe_scan(path: &Path, read: &ReadOptions) -> Result<ScanInfo> {
+    let scan = read_volume(path, read)?;
+    let shape = scan.data.shape();
+    let values = scan.data.to_f32();
+    // 65536 bins: exact percentiles for 8- and 16-bit data.
+    let fine = histogram(&values, None, 65536);
+    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / values.len() as f64;
+    let percentiles = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99]
+        .iter()
+        .map(|&q| {
+            (
+                (q * 100.0) as u32,
+                crate::shared::histogram::percentile(&scan.data, &fine, q),
+            )
+        })
+        .collect();
+    let non_finite = match &scan.data {
+        AnyVolume::F32(a) => a.iter().filter(|v| !v.is_finite()).count(),
+        _ => 0,
+    };
+    Ok(ScanInfo {
+        path: path.to_path_buf(),
+        format: scan.format,
+        shape,
+        dtype: scan.data.dtype(),
+        voxel_size: scan.voxel_size,
+        bytes_stored: shape.iter().product::<usize>() * scan.data.bytes_per_voxel(),
+        min: fine.lo,
+        max: fine.hi,
+        mean,
+        percentiles,
+        histogram: histogram(&values, None, 32),
+        non_finite,
+    })
+}

@@ -1,0 +1,341 @@
+//! Runs C++ work (TetGen, CGAL) in a forked child process and brings its result, or
+//! the reason it has none, back through a pipe.
+//!
+//! Debian's TetGen 1.5.0 frees its memory before throwing and again while unwinding
+//! (SIGSEGV), its `assert()`s abort, and CGAL 5.5's remeshing was seen to segfault:
+//! none of that may end the caller. The child works on a copy-on-write image of the
+//! caller's memory, writes one encoded [`Message`] to the pipe and leaves with
+//! `_exit`; what it prints goes to an in-memory file the parent reads (TetGen
+//! explains its failures only there). Fork rather than exec of a helper binary, so
+//! that this also works when tomomesh is a shared library inside a solver.
+//!
+//! The child has only the calling thread: work run here must not use rayon.
+//! This module holds all of the crate's libc `unsafe`.
+#![allow(unsafe_code)]
+
+use std::io::{Read, Write};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+
+/// A value the child sends back: a flat, length-prefixed little-endian encoding.
+pub(crate) trait Message: Sized {
+    fn encode(&self, out: &mut Encoder);
+    fn decode(input: &mut Decoder<'_>) -> Option<Self>;
+}
+
+/// Writes arrays as a u64 length followed by their elements.
+#[derive(Default)]
+pub(crate) struct Encoder {
+    bytes: Vec<u8>,
+}
+
+impl Encoder {
+    pub fn f64s(&mut self, values: &[f64]) {
+        self.len(values.len());
+        values
+            .iter()
+            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+    }
+
+    pub fn i32s(&mut self, values: &[i32]) {
+        self.len(values.len());
+        values
+            .iter()
+            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+    }
+
+    pub fn u32s(&mut self, values: &[u32]) {
+        self.len(values.len());
+        values
+            .iter()
+            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+    }
+
+    pub fn i64s(&mut self, values: &[i64]) {
+        self.len(values.len());
+        values
+            .iter()
+            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+    }
+
+    pub fn len(&mut self, n: usize) {
+        self.bytes.extend_from_slice(&(n as u64).to_le_bytes());
+    }
+}
+
+/// Reads what [`Encoder`] wrote; `None` when the input is truncated.
+pub(crate) struct Decoder<'a> {
+    bytes: &'a [u8],
+}
+
+impl<'a> Decoder<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        if self.bytes.len() < n {
+            return None;
+        }
+        let (head, tail) = self.bytes.split_at(n);
+        self.bytes = tail;
+        Some(head)
+    }
+
+    pub fn len(&mut self) -> Option<usize> {
+        usize::try_from(u64::from_le_bytes(self.take(8)?.try_into().ok()?)).ok()
+    }
+
+    fn array<const N: usize, T>(&mut self, from: fn([u8; N]) -> T) -> Option<Vec<T>> {
+        let n = self.len()?;
+        let raw = self.take(n.checked_mul(N)?)?;
+        Some(
+            raw.chunks_exact(N)
+                .map(|c| from(c.try_into().expect("chunks of N bytes")))
+                .collect(),
+        )
+    }
+
+    pub fn f64s(&mut self) -> Option<Vec<f64>> {
+        self.array(f64::from_le_bytes)
+    }
+
+    pub fn i32s(&mut self) -> Option<Vec<i32>> {
+        self.array(i32::from_le_bytes)
+    }
+
+    pub fn u32s(&mut self) -> Option<Vec<u32>> {
+        self.array(u32::from_le_bytes)
+    }
+
+    pub fn i64s(&mut self) -> Option<Vec<i64>> {
+        self.array(i64::from_le_bytes)
+    }
+}
+
+/// Why isolated work produced no result.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Failure {
+    /// What the work reported (the C++ exception's message), or how the child died
+    /// (the signal, by name, and what it usually means).
+    pub reason: String,
+    /// What the child printed on stdout and stderr.
+    pub log: String,
+}
+
+const STATUS_OK: u8 = 0;
+const STATUS_ERR: u8 = 1;
+
+/// Runs `work` in a forked child of this process and returns its result. `backend`
+/// names the library in messages ("TetGen", "CGAL").
+pub(crate) fn run<T: Message>(
+    backend: &str,
+    work: impl FnOnce() -> Result<T, String>,
+) -> Result<T, Failure> {
+    let os_failure = |what: &str| Failure {
+        reason: format!(
+            "cannot run {backend} in a child process: {what}: {}",
+            std::io::Error::last_os_error()
+        ),
+        log: String::new(),
+    };
+    let mut fds = [0i32; 2];
+    // SAFETY: pipe2 writes two descriptors into the array we own.
+    if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
+        return Err(os_failure("pipe"));
+    }
+    // SAFETY: both descriptors were just created and are owned by nobody else.
+    let (read_end, write_end) =
+        unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    // SAFETY: memfd_create takes a NUL-terminated name and returns a new descriptor.
+    let log_fd =
+        unsafe { libc::memfd_create(c"tomomesh-isolated-log".as_ptr(), libc::MFD_CLOEXEC) };
+    if log_fd < 0 {
+        return Err(os_failure("memfd_create"));
+    }
+    // SAFETY: log_fd is a fresh descriptor owned by this function.
+    let log = unsafe { OwnedFd::from_raw_fd(log_fd) };
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    // SAFETY: the child only runs `work` on its copy of the memory (malloc and stdio
+    // are reset by glibc's fork handlers), writes to descriptors it owns and leaves
+    // with _exit.
+    let pid = unsafe { libc::fork() };
+    if pid < 0 {
+        return Err(os_failure("fork"));
+    }
+    if pid == 0 {
+        drop(read_end);
+        run_child(backend, work, write_end, &log);
+    }
+    drop(write_end);
+    let mut payload = Vec::new();
+    let read = std::fs::File::from(read_end).read_to_end(&mut payload);
+    let mut status = 0i32;
+    let waited = loop {
+        // SAFETY: waits for the child forked above; status is a valid out-pointer.
+        let r = unsafe { libc::waitpid(pid, &mut status, 0) };
+        if r == -1 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
+            continue;
+        }
+        break r;
+    };
+    let log = read_log(&log);
+    let fail = |reason: String| {
+        Err(Failure {
+            reason,
+            log: log.clone(),
+        })
+    };
+    if waited != pid {
+        return fail(format!(
+            "lost track of the {backend} process: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    if libc::WIFSIGNALED(status) {
+        return fail(crash_reason(backend, libc::WTERMSIG(status)));
+    }
+    match (read, payload.split_first()) {
+        (Ok(_), Some((&STATUS_OK, body))) => {
+            let mut decoder = Decoder { bytes: body };
+            match T::decode(&mut decoder) {
+                Some(value) if decoder.bytes.is_empty() => Ok(value),
+                _ => fail(format!("the {backend} process returned a truncated result")),
+            }
+        }
+        (Ok(_), Some((_, reason))) => fail(String::from_utf8_lossy(reason).into_owned()),
+        _ => fail(format!(
+            "the {backend} process ended (exit status {}) without a result",
+            libc::WEXITSTATUS(status)
+        )),
+    }
+}
+
+fn run_child<T: Message>(
+    backend: &str,
+    work: impl FnOnce() -> Result<T, String>,
+    write_end: OwnedFd,
+    log: &OwnedFd,
+) -> ! {
+    // SAFETY: sends this child's stdout and stderr (C++ printf and iostreams) to the log.
+    unsafe {
+        libc::dup2(log.as_raw_fd(), 1);
+        libc::dup2(log.as_raw_fd(), 2);
+    }
+    let mut message = Vec::new();
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)) {
+        Ok(Ok(value)) => {
+            let mut encoder = Encoder::default();
+            value.encode(&mut encoder);
+            message.push(STATUS_OK);
+            message.extend(encoder.bytes);
+        }
+        Ok(Err(reason)) => {
+            message.push(STATUS_ERR);
+            message.extend_from_slice(reason.as_bytes());
+        }
+        Err(_) => {
+            message.push(STATUS_ERR);
+            message.extend_from_slice(format!("panic in the {backend} process").as_bytes());
+        }
+    }
+    let written = std::fs::File::from(write_end).write_all(&message).is_ok();
+    // SAFETY: flushes C stdio so buffered output reaches the log, then leaves
+    // without running the parent's atexit handlers or destructors.
+    unsafe {
+        libc::fflush(std::ptr::null_mut());
+        libc::_exit(if written { 0 } else { 1 })
+    }
+}
+
+fn read_log(log: &OwnedFd) -> String {
+    // SAFETY: rewinds a descriptor we own.
+    unsafe { libc::lseek(log.as_raw_fd(), 0, libc::SEEK_SET) };
+    let mut text = Vec::new();
+    if let Ok(dup) = log.try_clone() {
+        let _ = std::fs::File::from(dup).read_to_end(&mut text);
+    }
+    String::from_utf8_lossy(&text).into_owned()
+}
+
+/// How a child killed by `signal` is reported: the signal by name and what it
+/// usually means.
+fn crash_reason(backend: &str, signal: i32) -> String {
+    let (name, meaning) = match signal {
+        libc::SIGSEGV => (
+            "SIGSEGV",
+            "a memory fault, a bug in the library on this input",
+        ),
+        libc::SIGABRT => ("SIGABRT", "a failed assertion or an uncaught exception"),
+        libc::SIGKILL => ("SIGKILL", "probably the out-of-memory killer"),
+        libc::SIGBUS => (
+            "SIGBUS",
+            "a memory fault, or the disk behind a mapping is full",
+        ),
+        libc::SIGFPE => ("SIGFPE", "an arithmetic fault"),
+        libc::SIGILL => ("SIGILL", "an illegal instruction"),
+        _ => ("signal", "an unexpected signal"),
+    };
+    format!("{backend} crashed ({name}, signal {signal}: {meaning})")
+}
+
+impl Message for Vec<u8> {
+    fn encode(&self, out: &mut Encoder) {
+        out.len(self.len());
+        out.bytes.extend_from_slice(self);
+    }
+
+    fn decode(input: &mut Decoder<'_>) -> Option<Self> {
+        let n = input.len()?;
+        input.take(n).map(<[u8]>::to_vec)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn results_errors_and_crashes_come_back() {
+        assert_eq!(run("test", || Ok(vec![7u8, 8])), Ok(vec![7, 8]));
+        let failed = run::<Vec<u8>>("test", || {
+            // Straight to the descriptor: the test harness captures print! itself.
+            let _ = std::io::stderr().write_all(b"what the child printed\n");
+            Err("no".into())
+        })
+        .unwrap_err();
+        assert_eq!(failed.reason, "no");
+        assert!(failed.log.contains("what the child printed"), "{failed:?}");
+        let crashed = run::<Vec<u8>>("CGAL", || {
+            // SAFETY: ends this (child) process with the signal a C++ bug raises
+            // (Rust's own handler, for stack overflows, would let raise() return).
+            unsafe {
+                libc::signal(libc::SIGSEGV, libc::SIG_DFL);
+                libc::raise(libc::SIGSEGV);
+            }
+            Ok(Vec::new())
+        })
+        .unwrap_err();
+        assert_eq!(
+            crashed.reason,
+            "CGAL crashed (SIGSEGV, signal 11: a memory fault, a bug in the library on this input)"
+        );
+        let panicked = run::<Vec<u8>>("TetGen", || panic!("boom")).unwrap_err();
+        assert_eq!(panicked.reason, "panic in the TetGen process");
+    }
+
+    #[test]
+    fn arrays_round_trip_and_truncation_is_caught() {
+        let mut e = Encoder::default();
+        e.f64s(&[1.5, -2.0]);
+        e.i32s(&[-3]);
+        e.u32s(&[4, 5]);
+        e.i64s(&[-6]);
+        let mut d = Decoder { bytes: &e.bytes };
+        assert_eq!(d.f64s(), Some(vec![1.5, -2.0]));
+        assert_eq!(d.i32s(), Some(vec![-3]));
+        assert_eq!(d.u32s(), Some(vec![4, 5]));
+        assert_eq!(d.i64s(), Some(vec![-6]));
+        let mut short = Decoder {
+            bytes: &e.bytes[..e.bytes.len() - 1],
+        };
+        assert!(short.f64s().is_some() && short.i32s().is_some() && short.u32s().is_some());
+        assert_eq!(short.i64s(), None);
+    }
+}

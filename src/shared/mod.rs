@@ -1,0 +1,13 @@
+//! Helpers that several stages use and that are not stages themselves: atomic file
+//! output, connected components, Gaussian convolution, histograms, per-particle
+//! measures, and the child-process isolation every TetGen and CGAL call runs in.
+//! Stages may import these (and `model`, `error`); a helper imports no stage.
+
+pub mod atomic;
+pub mod components;
+pub mod gaussian;
+pub mod histogram;
+pub(crate) mod isolate;
+pub mod measures;
+
+pub use atomic::write_atomic;

@@ -1,0 +1,205 @@
+//! The crate keeps the shape DESIGN.md gives it: stages import only `model`, `error`
+//! and the shared helpers (never another stage), helpers import no stage, only
+//! `pipeline` knows every stage, and `unsafe` lives in the FFI bridges and the
+//! isolation module alone.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+const STAGES: &[&str] = &[
+    "io",
+    "imageops",
+    "labelling",
+    "surface",
+    "repair",
+    "mesh",
+    "export",
+    "report",
+    "phantom",
+];
+/// What a stage may import besides itself.
+const FOUNDATION: &[&str] = &["model", "error", "shared"];
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// The module path of a file under `src/`: `src/mesh/tetgen/mod.rs` is
+/// `["mesh", "tetgen"]`, `src/surface/net.rs` is `["surface", "net"]`.
+fn module_path(src: &Path, file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(src).unwrap();
+    let mut parts: Vec<String> = rel
+        .iter()
+        .map(|p| p.to_string_lossy().trim_end_matches(".rs").to_string())
+        .collect();
+    if parts
+        .last()
+        .is_some_and(|p| p == "mod" || p == "lib" || p == "main")
+    {
+        parts.pop();
+    }
+    parts
+}
+
+/// Source text without comments (line comments and doc comments), so that prose
+/// naming a module does not count as an import.
+fn code(text: &str) -> String {
+    text.lines()
+        .map(|l| match l.find("//") {
+            Some(i) => &l[..i],
+            None => l,
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn ident_at(text: &str) -> String {
+    text.chars()
+        .take_while(|c| c.is_alphanumeric() || *c == '_')
+        .collect()
+}
+
+/// The crate's top-level modules a file refers to: `crate::x`, `crate::{x, y::z}`
+/// and `super::` chains that climb out of the file's own top-level module.
+fn referenced_modules(code: &str, module: &[String]) -> BTreeSet<String> {
+    let mut found = BTreeSet::new();
+    for (i, _) in code.match_indices("crate::") {
+        let rest = &code[i + "crate::".len()..];
+        if let Some(group) = rest.strip_prefix('{') {
+            let mut depth = 0;
+            let mut item_start = true;
+            for (k, c) in group.char_indices() {
+                match c {
+                    '{' => depth += 1,
+                    '}' if depth == 0 => break,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => {
+                        item_start = true;
+                        continue;
+                    }
+                    _ => {}
+                }
+                if item_start && (c.is_alphanumeric() || c == '_') {
+                    found.insert(ident_at(&group[k..]));
+                    item_start = false;
+                }
+            }
+        } else {
+            found.insert(ident_at(rest));
+        }
+    }
+    for (i, _) in code.match_indices("super::") {
+        // Only the start of a chain.
+        if code[..i].ends_with("super::") {
+            continue;
+        }
+        let mut rest = &code[i..];
+        let mut climbs = 0;
+        while let Some(r) = rest.strip_prefix("super::") {
+            climbs += 1;
+            rest = r;
+        }
+        // `super` from a file's module is its parent: climbing the whole module path
+        // reaches the crate root, where the next name is a top-level module.
+        if climbs >= module.len() {
+            let name = ident_at(rest);
+            if !name.is_empty() {
+                found.insert(name);
+            }
+        }
+    }
+    found
+}
+
+fn sources() -> (PathBuf, Vec<PathBuf>) {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    files.sort();
+    (src, files)
+}
+
+#[test]
+fn stages_import_only_the_model_the_errors_and_the_shared_helpers() {
+    let (src, files) = sources();
+    let mut violations = Vec::new();
+    for file in &files {
+        let module = module_path(&src, file);
+        let Some(top) = module.first().cloned() else {
+            continue;
+        };
+        let allowed: Vec<&str> = if STAGES.contains(&top.as_str()) {
+            FOUNDATION.to_vec()
+        } else if top == "shared" {
+            vec!["model", "error"]
+        } else if top == "model" {
+            vec!["error"]
+        } else {
+            continue; // pipeline and the front ends may use everything
+        };
+        let text = std::fs::read_to_string(file).unwrap();
+        for name in referenced_modules(&code(&text), &module) {
+            let known = STAGES.contains(&name.as_str())
+                || ["model", "error", "shared", "pipeline", "capi"].contains(&name.as_str());
+            if known && name != top && !allowed.contains(&name.as_str()) {
+                violations.push(format!("{} uses crate::{name}", file.display()));
+            }
+        }
+    }
+    assert!(
+        violations.is_empty(),
+        "stage imports another stage (go through model, or move the helper to shared):\n{}",
+        violations.join("\n")
+    );
+}
+
+#[test]
+fn unsafe_code_stays_in_the_bridges_and_the_isolation_module() {
+    let (src, files) = sources();
+    let allowed = |rel: &Path| {
+        rel.file_name().is_some_and(|n| n == "ffi.rs")
+            || rel == Path::new("shared/isolate.rs")
+            || rel.starts_with("capi")
+    };
+    let mut offenders = Vec::new();
+    for file in &files {
+        let rel = file.strip_prefix(&src).unwrap();
+        let text = code(&std::fs::read_to_string(file).unwrap());
+        if (text.contains("unsafe ") || text.contains("unsafe{")) && !allowed(rel) {
+            offenders.push(rel.display().to_string());
+        }
+    }
+    assert!(
+        offenders.is_empty(),
+        "unsafe outside the bridges: {offenders:?}"
+    );
+    let lib = std::fs::read_to_string(src.join("lib.rs")).unwrap();
+    assert!(lib.contains("#![deny(unsafe_code)]"));
+}
+
+#[test]
+fn the_checks_see_what_they_look_for() {
+    let module = vec!["surface".to_string(), "seeds".to_string()];
+    let found = referenced_modules(
+        &code("use crate::{model::X, labelling::{a, b}};\nlet x = super::super::mesh::y; // crate::io\n"),
+        &module,
+    );
+    assert_eq!(
+        found,
+        ["labelling", "mesh", "model"]
+            .map(String::from)
+            .into_iter()
+            .collect()
+    );
+    let from_mod = referenced_modules("use super::report::x;", &["export".to_string()]);
+    assert!(from_mod.contains("report"));
+    let inside = referenced_modules("use super::net::Net;", &module);
+    assert!(inside.is_empty(), "{inside:?}");
+}
