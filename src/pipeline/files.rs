@@ -113,7 +113,7 @@ impl Job {
         let out = self.run_owned(volume)?;
         let mut summary = out.summary;
         let write_start = Instant::now();
-        let mut written = crate::export::write(&out.mesh, &self.config.export, output)?;
+        let mut written = self.export(&out.mesh, output)?;
         let names: Vec<&str> = self
             .config
             .export

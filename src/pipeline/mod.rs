@@ -11,13 +11,14 @@ mod files;
 mod summary;
 
 use std::borrow::Cow;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::export::ExportOptions;
-use crate::imageops::{ImagingOptions, ImagingReport};
+use crate::imageops::{ImagingOptions, ImagingReport, Segmented};
 use crate::labelling::{LabelOptions, LabelReport};
 use crate::mesh::{tetgen::Tetgen, MeshOptions};
 use crate::model::{LabelVolume, SampleShape, SurfaceComplex, TetMesh, Volume};
@@ -130,7 +131,11 @@ pub struct MeshOutput {
 }
 
 /// A job: its configuration and the order of its stages. Every run takes its data
-/// in memory or from files and returns plain `model` data with its report.
+/// in memory or from files and returns plain `model` data with its report: the
+/// whole chain ([`Job::run`], [`Job::mesh_file`]), from labels on
+/// ([`Job::mesh_labelled`]), or one stage ([`Job::segment`], [`Job::label`],
+/// [`Job::surface`], [`Job::tetrahedralize`], [`Job::export`], and on files
+/// [`Job::label_file`], [`Job::surface_file`]).
 ///
 /// ```no_run
 /// use tomomesh::pipeline::{Job, JobConfig};
@@ -167,6 +172,11 @@ impl Job {
     /// made, before the distance map and the watershed (the peak of the stage).
     pub fn label_owned(&self, scan: Volume<f32>) -> Result<Labelled> {
         self.label_cow(Cow::Owned(scan))
+    }
+
+    /// The imaging stage alone: sample, thresholds and phase masks of a grey scan.
+    pub fn segment(&self, scan: &Volume<f32>) -> Result<Segmented> {
+        crate::imageops::segment(Cow::Borrowed(scan), &self.config.imaging)
     }
 
     fn label_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<Labelled> {
@@ -252,7 +262,7 @@ impl Job {
             )));
         }
         timer.lap("surface topology check");
-        let mesh = crate::mesh::mesh(&complex, &self.mesh_options(&meshed_labels), &Tetgen)?;
+        let mesh = self.tetrahedralize(&complex, meshed_labels.grid.spacing[0])?;
         timer.lap("tetrahedralization (TetGen)");
         let summary = summary::summarize(
             &labelled,
@@ -276,10 +286,21 @@ impl Job {
         })
     }
 
+    /// The mesh stage alone (TetGen) on a surface complex made from labels with
+    /// voxels of `voxel_mm`, which sets the default volume bound.
+    pub fn tetrahedralize(&self, complex: &SurfaceComplex, voxel_mm: f64) -> Result<TetMesh> {
+        crate::mesh::mesh(complex, &self.mesh_options(voxel_mm), &Tetgen)
+    }
+
+    /// The export stage alone: `mesh` in every format of `export.formats`.
+    pub fn export(&self, mesh: &TetMesh, output: &std::path::Path) -> Result<Vec<PathBuf>> {
+        crate::export::write(mesh, &self.config.export, output)
+    }
+
     /// The mesh options with the default volume bound resolved: a regular tet with
-    /// edges of 3 (downscaled) voxels.
-    fn mesh_options(&self, labels: &LabelVolume) -> MeshOptions {
-        let edge = 3.0 * labels.grid.spacing[0];
+    /// edges of 3 voxels.
+    fn mesh_options(&self, voxel_mm: f64) -> MeshOptions {
+        let edge = 3.0 * voxel_mm;
         let mut options = self.config.mesh.clone();
         options.max_tet_volume = Some(
             options

@@ -29,32 +29,27 @@ pub(crate) struct Encoder {
 }
 
 impl Encoder {
-    pub fn f64s(&mut self, values: &[f64]) {
+    fn array<const N: usize, T: Copy>(&mut self, values: &[T], to: fn(T) -> [u8; N]) {
         self.len(values.len());
         values
             .iter()
-            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+            .for_each(|&v| self.bytes.extend_from_slice(&to(v)));
+    }
+
+    pub fn f64s(&mut self, values: &[f64]) {
+        self.array(values, f64::to_le_bytes);
     }
 
     pub fn i32s(&mut self, values: &[i32]) {
-        self.len(values.len());
-        values
-            .iter()
-            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+        self.array(values, i32::to_le_bytes);
     }
 
     pub fn u32s(&mut self, values: &[u32]) {
-        self.len(values.len());
-        values
-            .iter()
-            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+        self.array(values, u32::to_le_bytes);
     }
 
     pub fn i64s(&mut self, values: &[i64]) {
-        self.len(values.len());
-        values
-            .iter()
-            .for_each(|v| self.bytes.extend_from_slice(&v.to_le_bytes()));
+        self.array(values, i64::to_le_bytes);
     }
 
     pub fn len(&mut self, n: usize) {
