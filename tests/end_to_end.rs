@@ -132,6 +132,40 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     );
     assert_eq!(out.summary.surface.self_intersections, 0);
     assert!(out.summary.surface.open_regions.is_empty());
+
+    // Quality: the sliver removal leaves under a tenth of the tets it found below
+    // 20 degrees, never lowers the worst angle, and 99 % of tets end up at 20 or more.
+    let q = &out.summary.quality;
+    let i = &out.summary.improvement;
+    assert!(
+        i.tets_below_target_after * 10 < i.tets_below_target_before,
+        "{i:?}"
+    );
+    assert!(
+        i.min_dihedral_after_deg >= i.min_dihedral_before_deg - 1e-9,
+        "{i:?}"
+    );
+    assert!(q.share_min_dihedral_at_least_20 >= 0.99, "{q:?}");
+    assert_eq!(q.non_positive_tets, 0);
+    assert_eq!(
+        q.min_dihedral_histogram.iter().sum::<u64>() as usize,
+        mesh.tets.len()
+    );
+    // The report names the worst tet truly.
+    let worst = &q.worst[0];
+    let p = mesh.tets[worst.tet].map(|v| mesh.points[v as usize]);
+    let (lo, _) = tomomesh::mesh::dihedral_range(p);
+    assert!((lo - q.min_dihedral_deg).abs() < 1e-9 && worst.region == mesh.tet_region[worst.tet]);
+    // Per-particle volume errors, as reported.
+    let e = &out.summary.particle_volume_errors;
+    assert!(
+        e.median <= e.p90 && e.p90 <= e.worst && e.worst < 0.01,
+        "{e:?}"
+    );
+    assert!(
+        (out.summary.aggregate_volume_fraction - out.summary.label_aggregate_volume_fraction).abs()
+            < 0.003
+    );
 }
 
 fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {

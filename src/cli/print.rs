@@ -149,18 +149,78 @@ fn summary(s: &MeshSummary, seconds: f64) {
         s.regions,
         s.face_tags.len()
     );
+    let q = &s.quality;
     outln!(
         out,
-        "quality: dihedral {:.2}..{:.2} deg, min radius ratio {:.3}, {} tets below 5 deg, {} non-positive",
-        s.quality.min_dihedral_deg, s.quality.max_dihedral_deg, s.quality.min_radius_ratio, s.quality.tets_below_5_deg, s.quality.non_positive_tets
+        "quality: dihedral {:.2}..{:.2} deg, {:.2} % of tets with all angles >= 20 deg, {} below 10 deg, {} below 5 deg, {} above 165 deg, min radius ratio {:.3}, {} non-positive",
+        q.min_dihedral_deg,
+        q.max_dihedral_deg,
+        100.0 * q.share_min_dihedral_at_least_20,
+        q.tets_below_10_deg,
+        q.tets_below_5_deg,
+        q.tets_above_165_deg,
+        q.min_radius_ratio,
+        q.non_positive_tets
     );
+    let b = &q.bound;
+    if q.bound_met {
+        outln!(
+            out,
+            "quality bound met: dihedral {}..{} deg, {:.0} % of tets >= 20 deg",
+            b.min_dihedral_deg,
+            b.max_dihedral_deg,
+            100.0 * b.min_share_at_least_20
+        );
+    } else {
+        outln!(
+            out,
+            "quality bound (dihedral {}..{} deg, {:.0} % of tets >= 20 deg) not met: {}",
+            b.min_dihedral_deg,
+            b.max_dihedral_deg,
+            100.0 * b.min_share_at_least_20,
+            q.bound_failures.join("; ")
+        );
+        if let Some(w) = q.worst.first() {
+            let region = s
+                .region_volumes
+                .iter()
+                .find(|r| r.id == w.region)
+                .map_or(format!("region {}", w.region), |r| r.name.clone());
+            let why = if w.surface_vertices == 4 {
+                "all four of its vertices are on surfaces, which the mesher kept as they are"
+            } else {
+                "it has interior vertices the mesher's optimisation did not move far enough"
+            };
+            outln!(
+                out,
+                "  worst tet {} in {region} at ({:.3}, {:.3}, {:.3}) mm: {:.2}..{:.2} deg; {why} (worst {} listed in the JSON summary)",
+                w.tet,
+                w.centroid_mm[0],
+                w.centroid_mm[1],
+                w.centroid_mm[2],
+                w.min_dihedral_deg,
+                w.max_dihedral_deg,
+                q.worst.len()
+            );
+        }
+    }
     outln!(
         out,
-        "volume: mesh {:.1} mm^3, fitted cylinder {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3}",
+        "volume: mesh {:.1} mm^3, fitted cylinder {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3} (labels {:.3})",
         s.mesh_volume_mm3,
         s.sample_volume_mm3,
         100.0 * (s.mesh_volume_mm3 / s.sample_volume_mm3 - 1.0),
-        s.aggregate_volume_fraction
+        s.aggregate_volume_fraction,
+        s.label_aggregate_volume_fraction
+    );
+    let e = &s.particle_volume_errors;
+    outln!(
+        out,
+        "particle volumes against their voxels: median {:.3} %, 90 % within {:.3} %, worst {:.3} % (region {})",
+        100.0 * e.median,
+        100.0 * e.p90,
+        100.0 * e.worst,
+        e.worst_region
     );
     for r in s.region_volumes.iter().take(6) {
         outln!(

@@ -1,10 +1,15 @@
 //! The mesh stage ([`mesh`]): volume meshing of a surface complex, behind the
 //! [`TetMesher`] trait, and the quality of the result.
 
+mod improve;
 mod quality;
 pub mod tetgen;
 
-pub use quality::{mesh_quality, MeshQuality};
+pub use improve::{improve, ImproveOptions, ImproveReport};
+pub use quality::{
+    dihedral_range, mesh_quality, mesh_quality_with, radius_ratio, MeshQuality, QualityBound,
+    WorstTet,
+};
 
 use crate::error::{Error, Result};
 use crate::model::{SurfaceComplex, TetMesh};
@@ -29,6 +34,8 @@ pub struct MeshOptions {
     /// TetGen's mesh optimisation level (`-O`, 0-10, all operations): higher
     /// removes more slivers, at some cost in time (default 2, TetGen's own).
     pub optimization_level: u8,
+    /// Sliver removal after the mesher, surfaces untouched (see [`improve`]).
+    pub improve: ImproveOptions,
 }
 
 impl Default for MeshOptions {
@@ -39,6 +46,7 @@ impl Default for MeshOptions {
             max_tet_volume: None,
             preserve_surface: true,
             optimization_level: 2,
+            improve: ImproveOptions::default(),
         }
     }
 }

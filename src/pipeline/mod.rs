@@ -31,7 +31,7 @@ pub use files::{
     describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo, ScanSource,
     SurfaceRun, SurfaceSample,
 };
-pub use summary::{MeshSummary, RegionVolume, StageTime};
+pub use summary::{MeshSummary, RegionVolume, StageTime, VolumeErrors};
 
 /// Every parameter of a job, one table per stage, with documented defaults. Read
 /// from TOML (unknown keys are refused); `tomomesh config` prints it.
@@ -262,14 +262,19 @@ impl Job {
             )));
         }
         timer.lap("surface topology check");
-        let mesh = self.tetrahedralize(&complex, meshed_labels.grid.spacing[0])?;
+        let mut mesh = self.tetrahedralize(&complex, meshed_labels.grid.spacing[0])?;
         timer.lap("tetrahedralization (TetGen)");
+        let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
+        timer.lap("sliver removal");
         let summary = summary::summarize(
             &labelled,
             &meshed_labels,
             &mesh,
-            surface_stage,
-            surface,
+            summary::MeshStages {
+                surface_stage,
+                surface,
+                improvement,
+            },
             config.downscale,
             timer.times,
         );

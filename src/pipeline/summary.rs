@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use super::{Labelled, LabellingReport};
-use crate::mesh::{mesh_quality, MeshQuality};
+use crate::mesh::{mesh_quality, ImproveReport, MeshQuality};
 use crate::model::{Grid, LabelVolume, TetMesh, MATRIX_LABEL};
 use crate::repair::ComplexCheck;
 use crate::surface::SurfaceReport;
@@ -22,6 +22,43 @@ pub struct RegionVolume {
     pub name: String,
     pub voxel_volume_mm3: f64,
     pub mesh_volume_mm3: f64,
+}
+
+/// The distribution of per-particle relative volume errors |mesh - voxels| / voxels.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct VolumeErrors {
+    pub median: f64,
+    pub p90: f64,
+    pub worst: f64,
+    /// The region with the worst error (0 when there is no particle).
+    pub worst_region: u32,
+}
+
+impl VolumeErrors {
+    fn of(regions: &[RegionVolume]) -> VolumeErrors {
+        let mut errors: Vec<(f64, u32)> = regions
+            .iter()
+            .filter(|r| r.id > MATRIX_LABEL && r.voxel_volume_mm3 > 0.0)
+            .map(|r| {
+                (
+                    (r.mesh_volume_mm3 - r.voxel_volume_mm3).abs() / r.voxel_volume_mm3,
+                    r.id,
+                )
+            })
+            .collect();
+        if errors.is_empty() {
+            return VolumeErrors::default();
+        }
+        errors.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let at = |q: f64| errors[(q * (errors.len() - 1) as f64).round() as usize].0;
+        let (worst, worst_region) = errors[errors.len() - 1];
+        VolumeErrors {
+            median: at(0.5),
+            p90: at(0.9),
+            worst,
+            worst_region,
+        }
+    }
 }
 
 /// Everything the job measured, written as the JSON summary.
@@ -43,21 +80,33 @@ pub struct MeshSummary {
     pub tets: usize,
     pub boundary_faces: usize,
     pub regions: usize,
+    /// What the sliver removal after the mesher did.
+    pub improvement: ImproveReport,
     pub quality: MeshQuality,
     pub sample_volume_mm3: f64,
     pub mesh_volume_mm3: f64,
     pub aggregate_volume_fraction: f64,
+    /// The same fraction in the labels that were meshed.
+    pub label_aggregate_volume_fraction: f64,
+    /// How far each particle's mesh volume is from its voxel volume.
+    pub particle_volume_errors: VolumeErrors,
     pub region_volumes: Vec<RegionVolume>,
     pub face_tags: Vec<(u32, String)>,
     pub timings: Vec<StageTime>,
+}
+
+/// The reports of the stages after labelling.
+pub(super) struct MeshStages {
+    pub surface_stage: SurfaceReport,
+    pub surface: ComplexCheck,
+    pub improvement: ImproveReport,
 }
 
 pub(super) fn summarize(
     labelled: &Labelled,
     meshed_labels: &LabelVolume,
     mesh: &TetMesh,
-    surface_stage: SurfaceReport,
-    surface: ComplexCheck,
+    stages: MeshStages,
     downscale: usize,
     timings: Vec<StageTime>,
 ) -> MeshSummary {
@@ -89,6 +138,9 @@ pub(super) fn summarize(
         .filter(|r| r.id > MATRIX_LABEL && r.mesh_volume_mm3 > 0.0)
         .count();
     let mesh_volume_total: f64 = mesh_volume.iter().sum();
+    let label_particles: u64 = voxel_count.iter().skip(MATRIX_LABEL as usize + 1).sum();
+    let label_sample =
+        label_particles + voxel_count.get(MATRIX_LABEL as usize).copied().unwrap_or(0);
     let particle_volume: f64 = region_volumes
         .iter()
         .filter(|r| r.id > MATRIX_LABEL)
@@ -100,16 +152,19 @@ pub(super) fn summarize(
         particles_in: labelled.measures.len(),
         particles_meshed,
         downscale: downscale.max(1),
-        surface_stage,
-        surface,
+        surface_stage: stages.surface_stage,
+        surface: stages.surface,
         nodes: mesh.points.len(),
         tets: mesh.tets.len(),
         boundary_faces: mesh.faces.len(),
         regions: region_volumes.len(),
+        improvement: stages.improvement,
         quality: mesh_quality(mesh),
         sample_volume_mm3: labelled.report.imaging.sample.volume(),
         mesh_volume_mm3: mesh_volume_total,
         aggregate_volume_fraction: particle_volume / mesh_volume_total.max(f64::MIN_POSITIVE),
+        label_aggregate_volume_fraction: label_particles as f64 / label_sample.max(1) as f64,
+        particle_volume_errors: VolumeErrors::of(&region_volumes),
         region_volumes,
         face_tags: mesh.tags.faces.clone(),
         timings,
