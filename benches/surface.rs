@@ -1,5 +1,5 @@
 //! Surface-stage throughput on labelled phantoms: extraction in Mvox/s and every
-//! step of the stage, with the defaults and remeshed to two voxel edges. Prints a table; no timing assertions.
+//! step of the stage, smoothed only and with the defaults (remeshed to two voxel edges). Prints a table; no timing assertions.
 //!
 //! `cargo bench --bench surface -- [SIZE ...]` (default 256)
 
@@ -33,10 +33,11 @@ fn main() {
         let labelling = Job::new(config).unwrap().label(&scan).expect("labelling");
         let voxel = labelling.labels.grid.spacing[0];
         for (name, edge) in [
-            ("defaults", None),
-            ("remeshed to 2 voxels", Some(2.0 * voxel)),
+            ("smoothed, not remeshed", None),
+            ("defaults: remeshed to 2 voxels", Some(2.0 * voxel)),
         ] {
             let options = SurfaceOptions {
+                remesh: edge.is_some(),
                 edge_length_mm: edge,
                 ..SurfaceOptions::default()
             };

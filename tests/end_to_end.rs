@@ -133,12 +133,12 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     assert_eq!(out.summary.surface.self_intersections, 0);
     assert!(out.summary.surface.open_regions.is_empty());
 
-    // Quality: the sliver removal leaves under a tenth of the tets it found below
+    // Quality: the sliver removal leaves under a fifth of the tets it found below
     // 20 degrees, never lowers the worst angle, and 99 % of tets end up at 20 or more.
     let q = &out.summary.quality;
     let i = &out.summary.improvement;
     assert!(
-        i.tets_below_target_after * 10 < i.tets_below_target_before,
+        i.tets_below_target_after * 5 < i.tets_below_target_before,
         "{i:?}"
     );
     assert!(

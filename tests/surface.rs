@@ -15,6 +15,15 @@ use tomomesh::pipeline::Labelled as Labelling;
 use tomomesh::repair::{cgal::Cgal, check_complex};
 use tomomesh::surface::{build as build_surface, Smoothing, SurfaceOptions, SurfaceReport};
 
+/// The smoothed complex without remeshing: one vertex per voxel corner, which the
+/// smoothing tests reason about.
+fn smoothed() -> SurfaceOptions {
+    SurfaceOptions {
+        remesh: false,
+        ..SurfaceOptions::default()
+    }
+}
+
 /// Labels of a 96^3 phantom (neutron seed 5, x-ray seed 6) with its fitted cylinder.
 fn labelled(xray: bool) -> &'static Labelling {
     static NEUTRON: OnceLock<Labelling> = OnceLock::new();
@@ -179,7 +188,7 @@ fn assert_valid_complex(
 #[test]
 fn taubin_complex_is_closed_exact_and_keeps_volumes_neutron() {
     let l = labelled(false);
-    let (c, report) = surface(l, &SurfaceOptions::default());
+    let (c, report) = surface(l, &smoothed());
     assert_valid_complex(l, &c, &report, 0.01);
     assert!(report.smoothing.max_displacement_vox > 0.3, "it smoothed");
 }
@@ -187,7 +196,7 @@ fn taubin_complex_is_closed_exact_and_keeps_volumes_neutron() {
 #[test]
 fn taubin_complex_is_closed_exact_and_keeps_volumes_xray() {
     let l = labelled(true);
-    let (c, report) = surface(l, &SurfaceOptions::default());
+    let (c, report) = surface(l, &smoothed());
     assert_valid_complex(l, &c, &report, 0.01);
 }
 
@@ -198,7 +207,7 @@ fn hc_and_laplace_complexes_are_valid_too() {
     for (smoothing, tolerance) in [(Smoothing::Hc, 0.01), (Smoothing::Laplace, 0.01)] {
         let options = SurfaceOptions {
             smoothing,
-            ..SurfaceOptions::default()
+            ..smoothed()
         };
         let (c, report) = surface(l, &options);
         assert_valid_complex(l, &c, &report, tolerance);
@@ -210,7 +219,7 @@ fn unsmoothed_faces_carry_the_labels_on_either_side() {
     let l = labelled(true);
     let options = SurfaceOptions {
         smoothing: Smoothing::None,
-        ..SurfaceOptions::default()
+        ..smoothed()
     };
     // Without a sample shape the faces stay on the voxel boundary: half a voxel
     // along the normal on either side is a voxel centre.
@@ -242,7 +251,7 @@ fn same_surface_whatever_the_thread_count() {
         edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
         ..SurfaceOptions::default()
     };
-    for options in [SurfaceOptions::default(), remeshed] {
+    for options in [smoothed(), remeshed] {
         let run = |threads| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -279,8 +288,7 @@ fn a_box_sample_keeps_planar_cut_faces() {
     let lo = grid.world_f([-0.5; 3]);
     let hi = grid.world_f([19.5, 21.5, 23.5]);
     let shape = SampleShape::Box(tomomesh::model::SampleBox { min: lo, max: hi });
-    let (c, report) =
-        build_surface(&labels, Some(shape), &SurfaceOptions::default(), &Cgal).unwrap();
+    let (c, report) = build_surface(&labels, Some(shape), &smoothed(), &Cgal).unwrap();
     assert!(check_complex(&c).unwrap().is_valid());
     assert!(
         report.smoothing.max_particle_volume_error < 0.01,
@@ -314,7 +322,7 @@ fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
     let err = build_surface(
         &l.labels,
         Some(SampleShape::Cylinder(wrong)),
-        &SurfaceOptions::default(),
+        &smoothed(),
         &Cgal,
     )
     .unwrap_err();
@@ -326,7 +334,7 @@ fn a_cylinder_that_does_not_fit_the_labels_is_refused() {
 fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
     use tomomesh::mesh::{mesh, tetgen::Tetgen, MeshOptions};
     let l = labelled(true);
-    let (c, _) = surface(l, &SurfaceOptions::default());
+    let (c, _) = surface(l, &smoothed());
     let edge = 3.0 * l.labels.grid.spacing[0];
     let options = MeshOptions {
         max_tet_volume: Some(edge.powi(3) / (6.0 * 2f64.sqrt())),

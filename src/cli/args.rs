@@ -78,9 +78,13 @@ pub enum Command {
         #[arg(long)]
         grey_downscale: Option<usize>,
         /// Remesh the surface to this edge length in mm before TetGen (CGAL
-        /// isotropic remeshing, junction curves kept) [default: none].
-        #[arg(long)]
+        /// isotropic remeshing, junction curves kept) [default: two voxel edges].
+        #[arg(long, conflicts_with = "no_remesh")]
         edge_length: Option<f64>,
+        /// Keep one surface vertex per voxel corner (no remeshing): meshes several
+        /// times larger.
+        #[arg(long)]
+        no_remesh: bool,
         #[command(flatten)]
         raw: RawArgs,
     },
@@ -109,9 +113,12 @@ pub enum Command {
         #[arg(long)]
         strength: Option<f64>,
         /// Remesh the surface to this edge length in mm (CGAL isotropic remeshing,
-        /// junction curves kept) [default: none, one vertex per voxel corner].
-        #[arg(long)]
+        /// junction curves kept) [default: two voxel edges].
+        #[arg(long, conflicts_with = "no_remesh")]
         edge_length: Option<f64>,
+        /// Keep one surface vertex per voxel corner (no remeshing).
+        #[arg(long)]
+        no_remesh: bool,
         /// The analytic sample surface the outer faces are projected onto: a
         /// cylinder fitted to the labelled sample, its bounding box, or none.
         #[arg(long, value_enum, default_value = "cylinder")]

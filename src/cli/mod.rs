@@ -128,8 +128,8 @@ fn dispatch(command: Command) -> Result<()> {
                  #   sample: \"fit\" (cylinder or box), \"fit_cylinder\", \"fit_box\",\n\
                  #   {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }} or {{ box = {{ min = [x, y, z], max = [x, y, z] }} }};\n\
                  # [labelling] sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
-                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; edge_length_mm: omit for no remeshing;\n\
-                 # [mesh] max_tet_volume: omit for a regular tet of edge 3 voxels;\n\
+                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; remesh: false keeps voxel-scale surfaces; edge_length_mm: omit for two voxel edges;\n\
+                 # [mesh] max_tet_volume: omit for no bound (tets grow away from the surfaces);\n\
                  # [export] formats: any of \"msh22\", \"vtu\".\n{}",
                 JobConfig::default().to_toml()
             ));
@@ -143,13 +143,18 @@ fn dispatch(command: Command) -> Result<()> {
             max_tet_volume,
             grey_downscale,
             edge_length,
+            no_remesh,
             raw,
         } => {
             let mut config = imaging.config()?;
+            if no_remesh {
+                config.surface.remesh = false;
+            }
             if let Some(g) = grey_downscale {
                 config.grey_downscale = g;
             }
             if edge_length.is_some() {
+                config.surface.remesh = true;
                 config.surface.edge_length_mm = edge_length;
             }
             if let Some(d) = downscale {
@@ -175,6 +180,7 @@ fn dispatch(command: Command) -> Result<()> {
             iterations,
             strength,
             edge_length,
+            no_remesh,
             sample,
             cylinder,
             stl_dir,
@@ -199,7 +205,11 @@ fn dispatch(command: Command) -> Result<()> {
             if let Some(v) = strength {
                 options.strength = v;
             }
+            if no_remesh {
+                options.remesh = false;
+            }
             if edge_length.is_some() {
+                options.remesh = true;
                 options.edge_length_mm = edge_length;
             }
             let cylinder = cylinder

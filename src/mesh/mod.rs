@@ -12,7 +12,7 @@ pub use quality::{
 };
 
 use crate::error::{Error, Result};
-use crate::model::{SurfaceComplex, TetMesh};
+use crate::model::{FaceTag, SurfaceComplex, TetMesh, OUTSIDE_LABEL};
 
 /// Options common to the mesh backends.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -22,8 +22,8 @@ pub struct MeshOptions {
     pub max_radius_edge_ratio: f64,
     /// Lower bound on dihedral angles TetGen aims for, degrees, default 10.
     pub min_dihedral_deg: f64,
-    /// Upper bound on tet volume in mm^3 (TetGen `-a`). `None`: no bound here; the
-    /// pipeline then uses a regular tet with edges of 3 voxels.
+    /// Upper bound on tet volume in mm^3 (TetGen `-a`). `None` (default): no bound,
+    /// tets grow away from the surfaces as the quality bound lets them.
     pub max_tet_volume: Option<f64>,
     /// Keep the surface triangles as they are (TetGen `-Y`): no point is added on a
     /// surface, so the mesh's boundary is exactly the complex (default true).
@@ -153,11 +153,140 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
     Ok(())
 }
 
+/// Gives every pocket of tets whose region has no seed (TetGen's `-A` numbers such
+/// regions itself: a cavity of a tet or two that remeshed surfaces sealed off) the
+/// label its bounding faces' tags give for its side. Returns the tets relabelled.
+pub(crate) fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
+    use std::collections::{BTreeMap, BTreeSet, HashMap};
+    let seeded: BTreeSet<u32> = mesh.tags.regions.iter().map(|(id, _)| *id).collect();
+    let pocket: Vec<usize> = (0..mesh.tets.len())
+        .filter(|&t| !seeded.contains(&mesh.tet_region[t]))
+        .collect();
+    if pocket.is_empty() {
+        return Ok(0);
+    }
+    let key = |mut f: [u32; 3]| {
+        f.sort_unstable();
+        f
+    };
+    let faces_of = |t: usize| {
+        let [a, b, c, d] = mesh.tets[t];
+        [[b, c, d], [a, c, d], [a, b, d], [a, b, c]].map(key)
+    };
+    let mut by_face: HashMap<[u32; 3], Vec<usize>> = HashMap::new();
+    for t in 0..mesh.tets.len() {
+        for f in faces_of(t) {
+            by_face.entry(f).or_default().push(t);
+        }
+    }
+    let tagged: HashMap<[u32; 3], FaceTag> = mesh
+        .faces
+        .iter()
+        .zip(&mesh.face_tag)
+        .filter_map(|(&f, &id)| Some((key(f), mesh.tags.face_tag(id)?)))
+        .collect();
+    let in_pocket: BTreeSet<usize> = pocket.iter().copied().collect();
+    let mut label: BTreeMap<usize, u32> = BTreeMap::new();
+    for &start in &pocket {
+        if label.contains_key(&start) {
+            continue;
+        }
+        // The pocket: tets without a seeded region joined by untagged faces.
+        let mut component = vec![start];
+        let mut seen: BTreeSet<usize> = [start].into_iter().collect();
+        let mut votes: BTreeMap<u32, usize> = BTreeMap::new();
+        let mut k = 0;
+        while k < component.len() {
+            let t = component[k];
+            k += 1;
+            for f in faces_of(t) {
+                let other = by_face[&f].iter().copied().find(|&o| o != t);
+                match tagged.get(&f) {
+                    Some(tag) => {
+                        let across = other.map_or(OUTSIDE_LABEL, |o| mesh.tet_region[o]);
+                        let (a, b) = match *tag {
+                            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral => {
+                                (crate::model::MATRIX_LABEL, OUTSIDE_LABEL)
+                            }
+                            FaceTag::Interface(p) => (crate::model::MATRIX_LABEL, p),
+                            FaceTag::Cut(p) => (p, OUTSIDE_LABEL),
+                            FaceTag::Contact(p, q) => (p, q),
+                        };
+                        let side = if across == a { b } else { a };
+                        if side != OUTSIDE_LABEL {
+                            *votes.entry(side).or_default() += 1;
+                        }
+                    }
+                    None => {
+                        if let Some(o) = other.filter(|o| in_pocket.contains(o)) {
+                            if seen.insert(o) {
+                                component.push(o);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let Some((&side, _)) = votes.iter().max_by(|x, y| x.1.cmp(y.1).then(y.0.cmp(x.0))) else {
+            return Err(Error::internal(format!(
+                "{} tets of an unseeded region are bounded by no tagged face",
+                component.len()
+            )));
+        };
+        for t in component {
+            label.insert(t, side);
+        }
+    }
+    let relabelled = label.len();
+    for (t, l) in label {
+        mesh.tet_region[t] = l;
+    }
+    Ok(relabelled)
+}
+
 /// Reorders tets so that every signed volume is non-negative.
 pub(crate) fn orient_positive(mesh: &mut TetMesh) {
     for t in 0..mesh.tets.len() {
         if mesh.tet_volume(t) < 0.0 {
             mesh.tets[t].swap(2, 3);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::TagTable;
+
+    #[test]
+    fn a_sealed_pocket_takes_the_label_its_faces_give_it() {
+        let tags = TagTable::new(&[1, 2], &[FaceTag::Interface(2)]);
+        let interface = tags.face_id(FaceTag::Interface(2)).unwrap();
+        let mut mesh = TetMesh {
+            points: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
+            ],
+            // Matrix above the face (0, 1, 2), an unseeded region 3 below it.
+            tets: vec![[0, 1, 2, 3], [0, 2, 1, 4]],
+            tet_region: vec![1, 3],
+            faces: vec![[0, 1, 2]],
+            face_tag: vec![interface],
+            tags,
+        };
+        assert_eq!(relabel_unseeded_pockets(&mut mesh).unwrap(), 1);
+        assert_eq!(mesh.tet_region, vec![1, 2]);
+        assert_eq!(relabel_unseeded_pockets(&mut mesh).unwrap(), 0);
+        // A pocket bounded by no tagged face is a bug, not a guess.
+        mesh.tet_region[1] = 3;
+        mesh.faces.clear();
+        mesh.face_tag.clear();
+        assert!(matches!(
+            relabel_unseeded_pockets(&mut mesh),
+            Err(Error::Internal { .. })
+        ));
     }
 }

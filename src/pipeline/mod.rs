@@ -262,7 +262,7 @@ impl Job {
             )));
         }
         timer.lap("surface topology check");
-        let mut mesh = self.tetrahedralize(&complex, meshed_labels.grid.spacing[0])?;
+        let mut mesh = self.tetrahedralize(&complex)?;
         timer.lap("tetrahedralization (TetGen)");
         let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
         timer.lap("sliver removal");
@@ -291,28 +291,14 @@ impl Job {
         })
     }
 
-    /// The mesh stage alone (TetGen) on a surface complex made from labels with
-    /// voxels of `voxel_mm`, which sets the default volume bound.
-    pub fn tetrahedralize(&self, complex: &SurfaceComplex, voxel_mm: f64) -> Result<TetMesh> {
-        crate::mesh::mesh(complex, &self.mesh_options(voxel_mm), &Tetgen)
+    /// The mesh stage alone (TetGen) on a surface complex.
+    pub fn tetrahedralize(&self, complex: &SurfaceComplex) -> Result<TetMesh> {
+        crate::mesh::mesh(complex, &self.config.mesh, &Tetgen)
     }
 
     /// The export stage alone: `mesh` in every format of `export.formats`.
     pub fn export(&self, mesh: &TetMesh, output: &std::path::Path) -> Result<Vec<PathBuf>> {
         crate::export::write(mesh, &self.config.export, output)
-    }
-
-    /// The mesh options with the default volume bound resolved: a regular tet with
-    /// edges of 3 voxels.
-    fn mesh_options(&self, voxel_mm: f64) -> MeshOptions {
-        let edge = 3.0 * voxel_mm;
-        let mut options = self.config.mesh.clone();
-        options.max_tet_volume = Some(
-            options
-                .max_tet_volume
-                .unwrap_or(edge.powi(3) / (6.0 * std::f64::consts::SQRT_2)),
-        );
-        options
     }
 }
 

@@ -152,7 +152,7 @@ const MAX_PROJECTION_VOX: f64 = 2.0;
 /// The surface stage: the smoothed, checked surface complex of `labels`. Outer
 /// faces are projected onto `shape` when given. `repair` finds intersecting
 /// triangles (steps that create any are backed off) and remeshes patches when
-/// `options.edge_length_mm` asks for it.
+/// `options.remesh` asks for it.
 pub fn build(
     labels: &LabelVolume,
     shape: Option<SampleShape>,
@@ -261,7 +261,8 @@ pub fn build(
         })
         .collect();
     let mut remesh_report = None;
-    if let Some(edge) = options.edge_length_mm {
+    if options.remesh {
+        let edge = options.edge_length_mm.unwrap_or(2.0 * voxel);
         let remeshed = remesh::remesh(
             &net,
             &pos,
@@ -336,6 +337,7 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
     let options = SurfaceOptions {
         smoothing: Smoothing::None,
         preserve_volume: false,
+        remesh: false,
         ..SurfaceOptions::default()
     };
     build(labels, None, &options, &Unchecked).map(|(c, _)| c)

@@ -53,8 +53,11 @@ pub struct SurfaceOptions {
     /// Move particle surfaces along their normals so that every particle keeps
     /// its voxel volume (default true).
     pub preserve_volume: bool,
-    /// Remesh every patch to this edge length in mm (CGAL isotropic remeshing,
-    /// junction curves kept); None (default) keeps one vertex per voxel corner.
+    /// Remesh every patch (CGAL isotropic remeshing, junction curves kept) to
+    /// `edge_length_mm` (default true); false keeps one vertex per voxel corner,
+    /// which makes meshes several times larger.
+    pub remesh: bool,
+    /// The remeshing's target edge length in mm; None (default): two voxel edges.
     pub edge_length_mm: Option<f64>,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
@@ -68,6 +71,7 @@ impl Default for SurfaceOptions {
             strength: 0.5,
             constraint_vox: 0.35,
             preserve_volume: true,
+            remesh: true,
             edge_length_mm: None,
             remesh_iterations: 3,
         }
