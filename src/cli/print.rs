@@ -186,10 +186,10 @@ fn summary(s: &MeshSummary, seconds: f64) {
                 .iter()
                 .find(|r| r.id == w.region)
                 .map_or(format!("region {}", w.region), |r| r.name.clone());
-            let why = if w.surface_vertices == 4 {
-                "all four of its vertices are on surfaces, which the mesher kept as they are"
-            } else {
-                "it has interior vertices the mesher's optimisation did not move far enough"
+            let why = match w.surface_vertices {
+                4 => "all four of its vertices are on surfaces, which the mesher keeps as they are",
+                3 => "three of its vertices are on surfaces and no place of the fourth in its star is better",
+                _ => "no flip or vertex move around it was better",
             };
             outln!(
                 out,
