@@ -73,6 +73,10 @@ pub struct ImproveReport {
     pub seconds: f64,
 }
 
+/// Below this smallest dihedral angle (degrees) a sliver may be given to a region
+/// that shares only one of its faces.
+const HARD_SLIVER_DEG: f64 = 10.0;
+
 /// Smallest dihedral angle of a tet, degrees; 0 for an inverted or flat one.
 fn quality(p: [[f64; 3]; 4]) -> f64 {
     if signed_volume(p[0], p[1], p[2], p[3]) <= 0.0 {
@@ -429,12 +433,14 @@ impl Work<'_> {
     fn reassign(&mut self, t: u32, max_change: f64) -> Option<bool> {
         let own = self.region[t as usize];
         let across: [u32; 4] = [0, 1, 2, 3].map(|k| self.region_across(t, k));
+        // A tet below the bound may also go to a region that shares one face with
+        // it (never to the outside: its other vertices may be off the sample surface).
+        let hard = self.q(t as usize) < HARD_SLIVER_DEG;
         let mut best: Option<(usize, u32)> = None;
         for &r in &across {
             let shared = across.iter().filter(|&&x| x == r).count();
-            if r != own
-                && shared >= 2
-                && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
+            let enough = shared >= 2 || (hard && shared == 1 && r != OUTSIDE_LABEL);
+            if r != own && enough && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
             {
                 best = Some((shared, r));
             }

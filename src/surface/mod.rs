@@ -11,6 +11,7 @@
 //! and is valid before any geometry is chosen: the smoother can only move vertices,
 //! and any move that flips or intersects a triangle is undone locally.
 
+mod caps;
 mod extract;
 mod net;
 mod remesh;

@@ -127,7 +127,10 @@ pub(crate) fn remesh(
     let results: Vec<PlacedPatch> = remeshed
         .into_iter()
         .zip(globals)
-        .map(|((p, t, kept), global)| (p, t, kept, global))
+        .map(|((p, mut t, kept), global)| {
+            super::caps::flip_caps(&p, &mut t);
+            (p, t, kept, global)
+        })
         .collect();
     // Patches whose remeshed triangles intersect another's go back to their
     // smoothed triangles (their borders are the same, so the complex stays
