@@ -406,3 +406,25 @@ fn remeshed_complex_stays_closed_exact_and_keeps_volumes() {
         assert_valid_complex(l, &c, &report, 0.01);
     }
 }
+
+#[test]
+fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
+    let l = labelled(false);
+    let plain = surface(l, &SurfaceOptions::default()).0;
+    let options = SurfaceOptions {
+        resample_junctions: true,
+        ..SurfaceOptions::default()
+    };
+    let (c, report) = surface(l, &options);
+    let remesh = report.remesh.as_ref().expect("remeshing report");
+    assert!(remesh.failed.is_none(), "{remesh:?}");
+    assert!(remesh.junction_vertices_removed > 100, "{remesh:?}");
+    assert_valid_complex(l, &c, &report, 0.01);
+    let tags = |c: &SurfaceComplex| -> std::collections::BTreeSet<FaceTag> {
+        c.triangles.iter().map(|t| t.tag).collect()
+    };
+    assert_eq!(tags(&c), tags(&plain));
+    // Fewer vertices on the junction curves than without resampling.
+    let on_curves = |c: &SurfaceComplex| c.junctions.iter().map(Vec::len).sum::<usize>();
+    assert!(on_curves(&c) < on_curves(&plain));
+}

@@ -13,6 +13,7 @@
 
 mod caps;
 mod extract;
+mod junctions;
 mod net;
 mod remesh;
 mod seeds;
@@ -271,6 +272,7 @@ pub fn build(
             edge,
             options.remesh_iterations,
             &voxel_volume,
+            options.resample_junctions,
             repair,
         )?;
         lap("remeshing (CGAL)");
@@ -286,11 +288,14 @@ pub fn build(
                     tag: t.tag,
                 })
                 .collect();
+            // Resampled junction vertices are gone from the curves.
             for curve in &mut junctions {
+                curve.retain(|&v| remeshed.new_ids[v as usize] != u32::MAX);
                 for v in curve.iter_mut() {
                     *v = remeshed.new_ids[*v as usize];
                 }
             }
+            junctions.retain(|curve| curve.len() >= 2);
         }
         remesh_report = Some(remeshed.report);
     }

@@ -26,6 +26,8 @@ pub struct RemeshReport {
     pub target_edge_length_mm: f64,
     pub used_edge_length_mm: f64,
     pub patches: usize,
+    /// Junction-curve vertices removed by the resampling before remeshing.
+    pub junction_vertices_removed: usize,
     /// Patches put back to their smoothed triangles because their remeshed ones
     /// intersected another patch, and their tags.
     pub patches_kept_smoothed: usize,
@@ -68,6 +70,7 @@ pub(crate) fn remesh(
     target: f64,
     iterations: u32,
     voxel_volume: &[f64],
+    resample_junctions: bool,
     repair: &dyn SurfaceRepair,
 ) -> Result<Remeshed> {
     let triangles: Vec<PatchTriangle> = triangles
@@ -86,6 +89,12 @@ pub(crate) fn remesh(
             }
         })
         .collect();
+    let triangles_before = triangles.len();
+    let (triangles, junction_vertices_removed) = if resample_junctions {
+        super::junctions::resample(net, positions, triangles, target)
+    } else {
+        (triangles, 0)
+    };
     let constrained: Vec<bool> = (0..net.len())
         .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
         .collect();
@@ -199,6 +208,7 @@ pub(crate) fn remesh(
                 target_edge_length_mm: target,
                 used_edge_length_mm: used,
                 patches: patch_list.len(),
+                junction_vertices_removed,
                 patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
                 kept_smoothed_tags: patch_list
                     .iter()
@@ -206,7 +216,7 @@ pub(crate) fn remesh(
                     .filter(|(_, &r)| r)
                     .map(|((key, _), _)| key.0)
                     .collect(),
-                triangles_before: triangles.len(),
+                triangles_before,
                 triangles_after: out_triangles.len(),
                 max_particle_volume_error,
                 failed: None,
@@ -238,10 +248,11 @@ pub(crate) fn remesh(
             target_edge_length_mm: target,
             used_edge_length_mm: used,
             patches: patch_list.len(),
+            junction_vertices_removed,
             patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
             kept_smoothed_tags: Vec::new(),
-            triangles_before: triangles.len(),
-            triangles_after: triangles.len(),
+            triangles_before,
+            triangles_after: triangles_before,
             max_particle_volume_error: f64::NAN,
             failed: Some(format!(
                 "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"

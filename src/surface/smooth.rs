@@ -59,6 +59,11 @@ pub struct SurfaceOptions {
     pub remesh: bool,
     /// The remeshing's target edge length in mm; None (default): two voxel edges.
     pub edge_length_mm: Option<f64>,
+    /// Resample the junction curves to the target edge length before remeshing
+    /// (default false). On the demo at two voxel edges it removed 4 000 curve
+    /// vertices and halved the tets below 5 degrees, but left more below 10 and a
+    /// worse worst angle: not the default until sizes follow thin gaps.
+    pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
 }
@@ -73,6 +78,7 @@ impl Default for SurfaceOptions {
             preserve_volume: true,
             remesh: true,
             edge_length_mm: None,
+            resample_junctions: false,
             remesh_iterations: 3,
         }
     }
