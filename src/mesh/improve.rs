@@ -5,12 +5,14 @@
 //! surfaces, tags and region volumes stay exactly as the mesher made them.
 //!
 //! What those cannot reach are slivers squeezed between surface triangles: a flat
-//! tet with two or more faces on the boundary of its region, all four vertices on
-//! surfaces. Such a tet is given to the region on the other side of those faces (or
-//! dropped, where that is the outside), which moves the surface across the sliver:
-//! no vertex moves, so outer vertices stay on the sample surface, and a region's
-//! volume changes by the sliver's, which is reported. The sliver's faces are then
-//! inside one region, where the flips can remove it.
+//! tet with two or more faces on the boundary of its region (so all four vertices
+//! on surfaces). Such a tet is given to the region on the other side of those faces
+//! (or dropped, where that is the outside), which moves the surface across the
+//! sliver: no vertex moves, so outer vertices stay on the sample surface, and a
+//! region's volume changes by the sliver's, bounded and reported. The sliver's faces
+//! are then inside one region, where the flips can remove it. A tet below 10 degrees
+//! that nothing else fixes may also go to a region sharing only one of its faces
+//! (never to the outside, as its fourth vertex may be off the sample surface).
 //!
 //! Tets are visited in index order and one at a time: the result does not depend on
 //! the thread count.

@@ -11,6 +11,7 @@
 
 use std::collections::HashMap;
 
+use super::triangle_angles as angles;
 use crate::model::mesh_math::{cross, dot, sub};
 
 /// Triangles with an angle above this are caps.
@@ -19,19 +20,6 @@ const CAP_DEG: f64 = 150.0;
 /// angle of the old ones'.
 const MAX_FOLD_DEG: f64 = 30.0;
 const MAX_ROUNDS: usize = 5;
-
-fn angles(p: [[f64; 3]; 3]) -> [f64; 3] {
-    let at = |i: usize| {
-        let (u, v) = (sub(p[(i + 1) % 3], p[i]), sub(p[(i + 2) % 3], p[i]));
-        let d = (dot(u, u) * dot(v, v)).sqrt();
-        if d == 0.0 {
-            0.0
-        } else {
-            (dot(u, v) / d).clamp(-1.0, 1.0).acos().to_degrees()
-        }
-    };
-    [at(0), at(1), at(2)]
-}
 
 fn normal(p: [[f64; 3]; 3]) -> [f64; 3] {
     let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));

@@ -39,16 +39,8 @@ fn unit_normal(p: [[f64; 3]; 3]) -> Option<[f64; 3]> {
 }
 
 fn min_angle_deg(p: [[f64; 3]; 3]) -> f64 {
-    (0..3)
-        .map(|i| {
-            let (u, v) = (sub(p[(i + 1) % 3], p[i]), sub(p[(i + 2) % 3], p[i]));
-            let d = (dot(u, u) * dot(v, v)).sqrt();
-            if d == 0.0 {
-                0.0
-            } else {
-                (dot(u, v) / d).clamp(-1.0, 1.0).acos().to_degrees()
-            }
-        })
+    super::triangle_angles(p)
+        .into_iter()
         .fold(f64::INFINITY, f64::min)
 }
 

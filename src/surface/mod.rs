@@ -77,17 +77,23 @@ const NEEDLE_DEG: f64 = 5.0;
 
 /// Smallest angle of a triangle, degrees.
 fn min_angle_deg(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    triangle_angles([a, b, c])
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The angles of a triangle at its three corners, degrees (0 at a repeated point).
+pub(crate) fn triangle_angles(p: [[f64; 3]; 3]) -> [f64; 3] {
     use crate::model::mesh_math::{dot, sub};
-    let angle = |p: [f64; 3], q: [f64; 3], r: [f64; 3]| {
-        let (u, v) = (sub(q, p), sub(r, p));
+    [0, 1, 2].map(|i| {
+        let (u, v) = (sub(p[(i + 1) % 3], p[i]), sub(p[(i + 2) % 3], p[i]));
         let d = (dot(u, u) * dot(v, v)).sqrt();
         if d == 0.0 {
             0.0
         } else {
             (dot(u, v) / d).clamp(-1.0, 1.0).acos().to_degrees()
         }
-    };
-    angle(a, b, c).min(angle(b, c, a)).min(angle(c, a, b))
+    })
 }
 
 /// The per-particle part of the report.
