@@ -473,3 +473,30 @@ fn downscaled_mesh_keeps_every_particle_and_the_sample() {
         "top cap not flat"
     );
 }
+
+/// Larger phantoms in a touching container tube, at both contrasts: the wall is left
+/// out, and the default mesh keeps its guarantees (conformal, tagged, every particle,
+/// volumes, quality share).
+#[test]
+fn container_phantoms_mesh_conformally_at_both_contrasts() {
+    for (seed, xray) in [(5, false), (6, true)] {
+        let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+            size: 96,
+            seed,
+            xray,
+            container_wall_vox: 3.0,
+            ..tomomesh::phantom::PhantomOptions::default()
+        })
+        .expect("phantom");
+        let out = common::run_mesh_job(&common::grey(&p), &common::job_for(&p)).expect("mesh job");
+        let fit = out
+            .summary
+            .labelling
+            .imaging
+            .sample_fit
+            .as_ref()
+            .expect("fitted");
+        assert!(fit.lateral_wall_mm > 0.0, "seed {seed}: wall found");
+        check_mesh(&out, truth_sample_volume(&p));
+    }
+}
