@@ -340,7 +340,9 @@ fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
         max_tet_volume: Some(edge.powi(3) / (6.0 * 2f64.sqrt())),
         ..MeshOptions::default()
     };
-    let mesh = mesh(&c, &options, &Tetgen).expect("TetGen meshes the complex");
+    let mesh = mesh(&c, &options, &Tetgen)
+        .expect("TetGen meshes the complex")
+        .mesh;
     let regions: std::collections::BTreeSet<u32> = mesh.tet_region.iter().copied().collect();
     assert_eq!(
         regions.len(),

@@ -73,7 +73,8 @@ fn nested_cubes_mesh_into_two_regions() {
         },
         &Tetgen,
     )
-    .unwrap();
+    .unwrap()
+    .mesh;
     let mut volumes = [0.0f64; 3];
     for t in 0..mesh.tets.len() {
         let v = mesh.tet_volume(t);

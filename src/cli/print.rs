@@ -149,6 +149,13 @@ fn summary(s: &MeshSummary, seconds: f64) {
         s.regions,
         s.face_tags.len()
     );
+    if s.pocket_tets_relabelled > 0 {
+        outln!(
+            out,
+            "  cavity tets relabelled: {} (sealed off by the surfaces, no seed reached them; each took the label its faces give)",
+            s.pocket_tets_relabelled
+        );
+    }
     let q = &s.quality;
     outln!(
         out,

@@ -520,6 +520,18 @@ fn face_opposite(tet: [u32; 4], k: usize) -> [u32; 3] {
     }
 }
 
+/// The tets below `target` degrees and the smallest dihedral angle of the mesh.
+fn below_target(mesh: &TetMesh, target: f64) -> (usize, f64) {
+    use rayon::prelude::*;
+    mesh.tets
+        .par_iter()
+        .map(|t| {
+            let q = quality(t.map(|v| mesh.points[v as usize]));
+            (usize::from(q < target), q)
+        })
+        .reduce(|| (0, f64::INFINITY), |a, b| (a.0 + b.0, a.1.min(b.1)))
+}
+
 /// Improves `mesh` in place (see the module documentation) and reports what it did.
 pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     let start = std::time::Instant::now();
@@ -528,13 +540,10 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         passes: options.passes,
         ..ImproveReport::default()
     };
-    let initial: Vec<f64> = mesh
-        .tets
-        .iter()
-        .map(|t| quality(t.map(|v| mesh.points[v as usize])))
-        .collect();
-    report.tets_below_target_before = initial.iter().filter(|&&q| q < target).count();
-    report.min_dihedral_before_deg = initial.iter().copied().fold(f64::INFINITY, f64::min);
+    (
+        report.tets_below_target_before,
+        report.min_dihedral_before_deg,
+    ) = below_target(mesh, target);
     if options.passes == 0 || report.tets_below_target_before == 0 {
         report.tets_below_target_after = report.tets_below_target_before;
         report.min_dihedral_after_deg = report.min_dihedral_before_deg;
@@ -581,9 +590,13 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_tets,
     };
     for _ in 0..options.passes {
-        let bad: Vec<u32> = (0..w.tets.len() as u32)
-            .filter(|&t| w.alive[t as usize] && w.q(t as usize) < target)
-            .collect();
+        let bad: Vec<u32> = {
+            use rayon::prelude::*;
+            (0..w.tets.len() as u32)
+                .into_par_iter()
+                .filter(|&t| w.alive[t as usize] && w.q(t as usize) < target)
+                .collect()
+        };
         if bad.is_empty() {
             break;
         }
@@ -659,13 +672,10 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     mesh.face_tag = faces.iter().map(|f| f.1).collect();
     mesh.tets = tets;
     mesh.tet_region = region;
-    let after: Vec<f64> = mesh
-        .tets
-        .iter()
-        .map(|t| quality(t.map(|v| mesh.points[v as usize])))
-        .collect();
-    report.tets_below_target_after = after.iter().filter(|&&q| q < target).count();
-    report.min_dihedral_after_deg = after.iter().copied().fold(f64::INFINITY, f64::min);
+    (
+        report.tets_below_target_after,
+        report.min_dihedral_after_deg,
+    ) = below_target(mesh, target);
     report.seconds = start.elapsed().as_secs_f64();
     report
 }
@@ -783,5 +793,69 @@ mod tests {
         assert!(w.smooth(4));
         let after = live(&w).into_iter().fold(f64::INFINITY, f64::min);
         assert!(after > before + 5.0, "{before} -> {after}");
+    }
+
+    #[test]
+    fn a_sliver_between_two_faces_of_a_particle_joins_it_and_the_tags_follow() {
+        // Sliver 0 in the matrix; across its faces opposite corners 0 and 1 lies
+        // particle 2, across the other two more matrix. Only topology matters here.
+        let mut points = bipyramid(0.1);
+        points.extend([
+            [5.0, 5.0, 5.0],
+            [6.0, 5.0, 5.0],
+            [5.0, 6.0, 5.0],
+            [5.0, 5.0, 6.0],
+        ]);
+        let sliver = [0u32, 1, 2, 3];
+        let mut tets = vec![sliver];
+        for k in 0..4 {
+            let [a, b, c] = face_opposite(sliver, k);
+            tets.push([a, c, b, 5 + k as u32]);
+        }
+        let tags = TagTable::new(&[1, 2], &[FaceTag::Interface(2)]);
+        let interface = tags.face_id(FaceTag::Interface(2)).unwrap();
+        let mut faces = FaceMap::new();
+        for k in 0..2 {
+            let f = face_opposite(sliver, k);
+            faces.insert(face_key(f), (f, interface));
+        }
+        let mut w = work(&mut points, tets, &tags);
+        w.region = vec![1, 2, 2, 1, 1];
+        w.faces = faces;
+        w.region_volume = vec![0.0, 100.0, 100.0];
+        w.region_change = vec![0.0; 3];
+        w.region_tets = vec![0, 3, 2];
+        assert_eq!(w.reassign(0, 0.002), Some(false));
+        assert_eq!(w.region[0], 2);
+        // The faces towards the particle are inside it now; those towards the
+        // matrix are its interface.
+        let mut expected: Vec<[u32; 3]> =
+            (2..4).map(|k| face_key(face_opposite(sliver, k))).collect();
+        expected.sort_unstable();
+        let mut got: Vec<[u32; 3]> = w.faces.keys().copied().collect();
+        got.sort_unstable();
+        assert_eq!(got, expected);
+        assert!(w.faces.values().all(|&(_, id)| id == interface));
+        // A tag the mesh does not have (a new contact) stops it.
+        let tags = TagTable::new(&[1, 2, 3], &[FaceTag::Interface(2)]);
+        let mut points = bipyramid(0.1);
+        points.extend([
+            [5.0, 5.0, 5.0],
+            [6.0, 5.0, 5.0],
+            [5.0, 6.0, 5.0],
+            [5.0, 5.0, 6.0],
+        ]);
+        let mut tets = vec![sliver];
+        for k in 0..4 {
+            let [a, b, c] = face_opposite(sliver, k);
+            tets.push([a, c, b, 5 + k as u32]);
+        }
+        let mut w = work(&mut points, tets, &tags);
+        w.region = vec![1, 2, 2, 3, 1];
+        w.region_volume = vec![0.0, 100.0, 100.0, 100.0];
+        w.region_change = vec![0.0; 4];
+        w.region_tets = vec![0, 2, 2, 1];
+        assert_eq!(w.reassign(0, 0.002), None);
+        assert_eq!(w.region[0], 1);
     }
 }

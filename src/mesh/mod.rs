@@ -58,15 +58,27 @@ pub trait TetMesher {
     fn mesh(&self, complex: &SurfaceComplex, options: &MeshOptions) -> Result<TetMesh>;
 }
 
-/// The mesh stage: checks the complex (the backends do not validate input) and
-/// meshes it with `mesher`.
+/// The mesh stage's result: the mesh, and the tets of sealed pockets that took the
+/// label their faces give (see [`relabel_unseeded_pockets`]).
+pub struct Meshed {
+    pub mesh: TetMesh,
+    pub pocket_tets_relabelled: usize,
+}
+
+/// The mesh stage: checks the complex (the backends do not validate input), meshes
+/// it with `mesher`, and labels any tets no region seed reached.
 pub fn mesh(
     complex: &SurfaceComplex,
     options: &MeshOptions,
     mesher: &dyn TetMesher,
-) -> Result<TetMesh> {
+) -> Result<Meshed> {
     validate_plc(complex, options)?;
-    mesher.mesh(complex, options)
+    let mut mesh = mesher.mesh(complex, options)?;
+    let pocket_tets_relabelled = relabel_unseeded_pockets(&mut mesh)?;
+    Ok(Meshed {
+        mesh,
+        pocket_tets_relabelled,
+    })
 }
 
 fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
@@ -154,9 +166,10 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
 }
 
 /// Gives every pocket of tets whose region has no seed (TetGen's `-A` numbers such
-/// regions itself: a cavity of a tet or two that remeshed surfaces sealed off) the
+/// regions itself: a cavity of a tet or two that remeshed surfaces sealed off; a
+/// backend may also leave them unlabelled) the
 /// label its bounding faces' tags give for its side. Returns the tets relabelled.
-pub(crate) fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
+pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
     use std::collections::{BTreeMap, BTreeSet, HashMap};
     let seeded: BTreeSet<u32> = mesh.tags.regions.iter().map(|(id, _)| *id).collect();
     let pocket: Vec<usize> = (0..mesh.tets.len())

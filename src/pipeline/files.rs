@@ -122,11 +122,7 @@ impl Job {
             .map(|f| f.name())
             .collect();
         summary.timings.push(StageTime {
-            stage: if names == ["msh", "vtu"] {
-                "export (msh, vtu)"
-            } else {
-                "export"
-            },
+            stage: format!("export ({})", names.join(", ")),
             seconds: write_start.elapsed().as_secs_f64(),
         });
         let json = output.with_extension("json");

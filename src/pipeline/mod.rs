@@ -224,7 +224,7 @@ impl Job {
         };
         let labelled = self.label_cow(scan)?;
         let laps = vec![StageTime {
-            stage: "imaging and labelling",
+            stage: "imaging and labelling".into(),
             seconds: start.elapsed().as_secs_f64(),
         }];
         self.mesh_labelled(labelled, laps)
@@ -262,7 +262,10 @@ impl Job {
             )));
         }
         timer.lap("surface topology check");
-        let mut mesh = self.tetrahedralize(&complex)?;
+        let crate::mesh::Meshed {
+            mut mesh,
+            pocket_tets_relabelled,
+        } = self.tetrahedralize(&complex)?;
         timer.lap("tetrahedralization (TetGen)");
         let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
         timer.lap("sliver removal");
@@ -273,6 +276,7 @@ impl Job {
             summary::MeshStages {
                 surface_stage,
                 surface,
+                pocket_tets_relabelled,
                 improvement,
             },
             config.downscale,
@@ -292,7 +296,7 @@ impl Job {
     }
 
     /// The mesh stage alone (TetGen) on a surface complex.
-    pub fn tetrahedralize(&self, complex: &SurfaceComplex) -> Result<TetMesh> {
+    pub fn tetrahedralize(&self, complex: &SurfaceComplex) -> Result<crate::mesh::Meshed> {
         crate::mesh::mesh(complex, &self.config.mesh, &Tetgen)
     }
 
@@ -311,7 +315,7 @@ impl Timer {
     fn lap(&mut self, stage: &'static str) {
         let now = Instant::now();
         self.times.push(StageTime {
-            stage,
+            stage: stage.into(),
             seconds: (now - self.start).as_secs_f64(),
         });
         self.start = now;

@@ -11,7 +11,7 @@ use crate::surface::SurfaceReport;
 /// Seconds spent in one stage.
 #[derive(Debug, Clone, Serialize)]
 pub struct StageTime {
-    pub stage: &'static str,
+    pub stage: String,
     pub seconds: f64,
 }
 
@@ -80,6 +80,9 @@ pub struct MeshSummary {
     pub tets: usize,
     pub boundary_faces: usize,
     pub regions: usize,
+    /// Tets of cavities the surfaces sealed off, which no region seed reached: they
+    /// took the label their faces give.
+    pub pocket_tets_relabelled: usize,
     /// What the sliver removal after the mesher did.
     pub improvement: ImproveReport,
     pub quality: MeshQuality,
@@ -99,6 +102,7 @@ pub struct MeshSummary {
 pub(super) struct MeshStages {
     pub surface_stage: SurfaceReport,
     pub surface: ComplexCheck,
+    pub pocket_tets_relabelled: usize,
     pub improvement: ImproveReport,
 }
 
@@ -158,6 +162,7 @@ pub(super) fn summarize(
         tets: mesh.tets.len(),
         boundary_faces: mesh.faces.len(),
         regions: region_volumes.len(),
+        pocket_tets_relabelled: stages.pocket_tets_relabelled,
         improvement: stages.improvement,
         quality: mesh_quality(mesh),
         sample_volume_mm3: labelled.report.imaging.sample.volume(),

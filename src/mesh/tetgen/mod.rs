@@ -206,6 +206,5 @@ fn into_mesh(raw: ffi::RawMesh, tags: TagTable) -> Result<TetMesh> {
         tags,
     };
     orient_positive(&mut mesh);
-    super::relabel_unseeded_pockets(&mut mesh)?;
     Ok(mesh)
 }
