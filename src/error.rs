@@ -44,6 +44,9 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// The caller cancelled the job (through the C API's progress callback).
+    #[error("cancelled by the caller after {after}")]
+    Cancelled { after: String },
     /// A broken invariant inside tomomesh: a bug, never the user's input.
     #[error("internal error: {problem}\n  this is a bug in tomomesh; please report it to the tomomesh developers with the command, its parameters and, if you can, the input")]
     Internal { problem: String },
@@ -87,6 +90,33 @@ impl Error {
     pub fn internal(problem: impl Into<String>) -> Self {
         Error::Internal {
             problem: problem.into(),
+        }
+    }
+}
+
+/// The exit code of the command line and the status of the C API for each class of
+/// failure, as the README documents them (0 is success; 1 is left to the shell).
+pub mod code {
+    pub const PARAMETER: i32 = 2;
+    pub const INPUT: i32 = 3;
+    pub const STAGE: i32 = 4;
+    pub const BACKEND: i32 = 5;
+    pub const OUTPUT: i32 = 6;
+    pub const CANCELLED: i32 = 7;
+    pub const INTERNAL: i32 = 70;
+}
+
+impl Error {
+    /// The exit code / C API status of this class of failure (see [`code`]).
+    pub fn code(&self) -> i32 {
+        match self {
+            Error::Parameter { .. } => code::PARAMETER,
+            Error::Input { .. } => code::INPUT,
+            Error::Stage { .. } => code::STAGE,
+            Error::Backend { .. } => code::BACKEND,
+            Error::Output { .. } => code::OUTPUT,
+            Error::Cancelled { .. } => code::CANCELLED,
+            Error::Internal { .. } => code::INTERNAL,
         }
     }
 }

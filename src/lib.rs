@@ -4,6 +4,7 @@
 //! `pipeline` knows their order. See DESIGN.md in the repository for conventions.
 #![deny(unsafe_code)]
 
+pub mod capi;
 pub mod error;
 pub mod export;
 pub mod imageops;

@@ -16,25 +16,6 @@ use tomomesh::surface::Smoothing;
 
 use args::{Cli, Command, SampleArg, SmoothArg};
 
-/// Exit codes, as the README documents them.
-const EXIT_PARAMETER: i32 = 2;
-const EXIT_INPUT: i32 = 3;
-const EXIT_STAGE: i32 = 4;
-const EXIT_BACKEND: i32 = 5;
-const EXIT_OUTPUT: i32 = 6;
-const EXIT_INTERNAL: i32 = 70;
-
-fn exit_code(e: &Error) -> i32 {
-    match e {
-        Error::Parameter { .. } => EXIT_PARAMETER,
-        Error::Input { .. } => EXIT_INPUT,
-        Error::Stage { .. } => EXIT_STAGE,
-        Error::Backend { .. } => EXIT_BACKEND,
-        Error::Output { .. } => EXIT_OUTPUT,
-        Error::Internal { .. } => EXIT_INTERNAL,
-    }
-}
-
 /// Job-file keys as the library's messages name them, and the flag that sets each.
 const FLAGS: &[(&str, &str)] = &[
     ("`voxel_size`", "--voxel-size"),
@@ -69,14 +50,18 @@ pub fn run() -> i32 {
         Ok(cli) => cli,
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() { EXIT_PARAMETER } else { 0 };
+            return if e.use_stderr() {
+                tomomesh::error::code::PARAMETER
+            } else {
+                0
+            };
         }
     };
     match dispatch(cli.command) {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("error: {}", message(&e));
-            exit_code(&e)
+            e.code()
         }
     }
 }

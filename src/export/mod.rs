@@ -27,11 +27,27 @@ pub enum MeshFormat {
 }
 
 impl MeshFormat {
+    pub const ALL: [MeshFormat; 2] = [MeshFormat::Msh22, MeshFormat::Vtu];
+
     pub fn name(self) -> &'static str {
         match self {
             MeshFormat::Msh22 => "msh",
             MeshFormat::Vtu => "vtu",
         }
+    }
+
+    /// The format of a name as the job file (`msh22`) or the summary (`msh`) spells it.
+    pub fn from_name(name: &str) -> Option<MeshFormat> {
+        match name.to_ascii_lowercase().as_str() {
+            "msh" | "msh22" => Some(MeshFormat::Msh22),
+            "vtu" => Some(MeshFormat::Vtu),
+            _ => None,
+        }
+    }
+
+    /// The format a file name's extension says.
+    pub fn from_path(path: &Path) -> Option<MeshFormat> {
+        MeshFormat::from_name(path.extension()?.to_str()?)
     }
 }
 
@@ -71,11 +87,16 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
     let mut written = Vec::with_capacity(options.formats.len());
     for &format in &options.formats {
         let path = output_path(output, format);
-        match format {
-            MeshFormat::Msh22 => write_msh22(&path, mesh)?,
-            MeshFormat::Vtu => write_vtu(&path, mesh)?,
-        }
+        write_format(mesh, format, &path)?;
         written.push(path);
     }
     Ok(written)
+}
+
+/// Writes `mesh` in `format` at exactly `path`.
+pub fn write_format(mesh: &TetMesh, format: MeshFormat, path: &Path) -> Result<()> {
+    match format {
+        MeshFormat::Msh22 => write_msh22(path, mesh),
+        MeshFormat::Vtu => write_vtu(path, mesh),
+    }
 }

@@ -103,14 +103,19 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
 }
 
 impl Job {
+    /// The whole job on a scan file, in memory: nothing is written.
+    pub fn mesh_scan(&self, scan: &ScanSource) -> Result<super::MeshOutput> {
+        let volume = scan.grey()?;
+        // The scan is handed over: the labelling frees it before its peak.
+        self.run_owned(volume)
+    }
+
     /// The whole job on a scan file: writes the mesh in every format of
     /// `export.formats` (the Gmsh file at `output`) and `output` with `.json`, the
     /// summary.
     pub fn mesh_file(&self, scan: &ScanSource, output: &Path) -> Result<MeshRun> {
-        let volume = scan.grey()?;
         let start = Instant::now();
-        // The scan is handed over: the labelling frees it before its peak.
-        let out = self.run_owned(volume)?;
+        let out = self.mesh_scan(scan)?;
         let mut summary = out.summary;
         let write_start = Instant::now();
         let mut written = self.export(&out.mesh, output)?;

@@ -12,6 +12,7 @@ mod summary;
 
 use std::borrow::Cow;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -85,6 +86,63 @@ impl JobConfig {
         })
     }
 
+    /// Reads a job configuration from TOML text (the job file's layout).
+    pub fn from_toml(text: &str) -> Result<JobConfig> {
+        toml::from_str(text).map_err(|e| {
+            Error::parameter(
+                format!("invalid job configuration: {}", e.to_string().trim()),
+                "run `tomomesh config` for every key with its default",
+            )
+        })
+    }
+
+    /// Sets one key, dotted as in `tomomesh config` (`labelling.sieve_radius_mm`),
+    /// to a TOML value (`1.5`, `true`, `"otsu"`, `["msh22"]`, `{ cylinder = ... }`).
+    pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
+        let value: toml::Value = toml::from_str::<toml::Table>(&format!("value = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("value"))
+            .ok_or_else(|| {
+                Error::parameter(
+                    format!("`{key}`: '{value}' is not a TOML value"),
+                    "give a number (1.5), a boolean (true), a quoted string (\"msh22\") or an array",
+                )
+            })?;
+        let mut root = toml::Table::try_from(&*self).map_err(|e| {
+            Error::internal(format!("the job configuration does not serialise: {e}"))
+        })?;
+        let mut table = &mut root;
+        let mut parts = key.split('.').peekable();
+        while let Some(part) = parts.next() {
+            if part.is_empty() {
+                break;
+            }
+            if parts.peek().is_none() {
+                table.insert(part.to_string(), value);
+                let config: JobConfig = root.try_into().map_err(|e: toml::de::Error| {
+                    Error::parameter(
+                        format!("cannot set `{key}`: {}", e.to_string().trim()),
+                        "run `tomomesh config` for every key with its default and type",
+                    )
+                })?;
+                config.validate()?;
+                *self = config;
+                return Ok(());
+            }
+            table = match table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            {
+                toml::Value::Table(t) => t,
+                _ => break,
+            };
+        }
+        Err(Error::parameter(
+            format!("`{key}` is not a key of the job configuration"),
+            "name a key as `tomomesh config` prints it, with its table: `labelling.sieve_radius_mm`",
+        ))
+    }
+
     /// The configuration as TOML, every key with its value.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("the job configuration serialises")
@@ -147,16 +205,73 @@ pub struct MeshOutput {
 /// println!("{} tets in {} regions", out.mesh.tets.len(), out.summary.regions);
 /// # Ok::<(), tomomesh::Error>(())
 /// ```
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct Job {
     config: JobConfig,
+    progress: Option<Arc<dyn Progress>>,
 }
+
+impl std::fmt::Debug for Job {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Job")
+            .field("config", &self.config)
+            .field("progress", &self.progress.is_some())
+            .finish()
+    }
+}
+
+/// Told as each stage of a job ends: the stage's name and the fraction of the job
+/// done, estimated from typical stage times (imaging and labelling 10 %, surface 30 %,
+/// TetGen 45 %, sliver removal 14 %). Returning false cancels the job before the next
+/// stage starts: the run returns [`Error::Cancelled`]. Called on the thread that runs
+/// the job.
+pub trait Progress: Send + Sync {
+    fn stage_done(&self, stage: &str, fraction: f64) -> bool;
+}
+
+/// The fraction of a whole job done when each stage ends (see [`Progress`]).
+fn job_fraction(stage: &str) -> f64 {
+    match stage {
+        STAGE_LABELLING => 0.10,
+        STAGE_DOWNSCALE => 0.11,
+        STAGE_SURFACE => 0.40,
+        STAGE_TOPOLOGY => 0.41,
+        STAGE_TETGEN => 0.86,
+        _ => 1.0,
+    }
+}
+
+const STAGE_LABELLING: &str = "imaging and labelling";
+const STAGE_DOWNSCALE: &str = "downscale";
+const STAGE_SURFACE: &str = "surface (extraction, smoothing, CGAL checks)";
+const STAGE_TOPOLOGY: &str = "surface topology check";
+const STAGE_TETGEN: &str = "tetrahedralization (TetGen)";
+const STAGE_SLIVERS: &str = "sliver removal";
 
 impl Job {
     /// A job with `config`, checked for values no stage can work with.
     pub fn new(config: JobConfig) -> Result<Job> {
         config.validate()?;
-        Ok(Job { config })
+        Ok(Job {
+            config,
+            progress: None,
+        })
+    }
+
+    /// The same job, telling `progress` as each stage ends (and letting it cancel).
+    pub fn with_progress(mut self, progress: Arc<dyn Progress>) -> Job {
+        self.progress = Some(progress);
+        self
+    }
+
+    /// Tells the progress sink that `stage` ended; Err when it cancels the job.
+    fn stage_done(&self, stage: &str) -> Result<()> {
+        match &self.progress {
+            Some(p) if !p.stage_done(stage, job_fraction(stage)) => Err(Error::Cancelled {
+                after: stage.to_string(),
+            }),
+            _ => Ok(()),
+        }
     }
 
     pub fn config(&self) -> &JobConfig {
@@ -224,9 +339,10 @@ impl Job {
         };
         let labelled = self.label_cow(scan)?;
         let laps = vec![StageTime {
-            stage: "imaging and labelling".into(),
+            stage: STAGE_LABELLING.into(),
             seconds: start.elapsed().as_secs_f64(),
         }];
+        self.stage_done(STAGE_LABELLING)?;
         self.mesh_labelled(labelled, laps)
     }
 
@@ -235,6 +351,7 @@ impl Job {
     pub fn mesh_labelled(&self, labelled: Labelled, laps: Vec<StageTime>) -> Result<MeshOutput> {
         let config = &self.config;
         let mut timer = Timer {
+            job: self,
             times: laps,
             start: Instant::now(),
         };
@@ -245,9 +362,9 @@ impl Job {
             config.downscale,
             Some(&|p| sample.contains(p)),
         );
-        timer.lap("downscale");
+        timer.lap(STAGE_DOWNSCALE)?;
         let (complex, surface_stage) = self.surface(&meshed_labels, Some(sample))?;
-        timer.lap("surface (extraction, smoothing, CGAL checks)");
+        timer.lap(STAGE_SURFACE)?;
         // The surface stage's last step was a CGAL check that found no intersecting or
         // degenerate triangle; what is left to check is the topology.
         let surface = crate::repair::check_topology(&complex);
@@ -261,14 +378,14 @@ impl Job {
                 surface.intersecting_pairs
             )));
         }
-        timer.lap("surface topology check");
+        timer.lap(STAGE_TOPOLOGY)?;
         let crate::mesh::Meshed {
             mut mesh,
             pocket_tets_relabelled,
         } = self.tetrahedralize(&complex)?;
-        timer.lap("tetrahedralization (TetGen)");
+        timer.lap(STAGE_TETGEN)?;
         let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
-        timer.lap("sliver removal");
+        timer.lap(STAGE_SLIVERS)?;
         let summary = summary::summarize(
             &labelled,
             &meshed_labels,
@@ -306,18 +423,21 @@ impl Job {
     }
 }
 
-struct Timer {
+struct Timer<'a> {
+    job: &'a Job,
     times: Vec<StageTime>,
     start: Instant,
 }
 
-impl Timer {
-    fn lap(&mut self, stage: &'static str) {
+impl Timer<'_> {
+    /// Records the time of `stage`, which just ended, and tells the job's progress.
+    fn lap(&mut self, stage: &'static str) -> Result<()> {
         let now = Instant::now();
         self.times.push(StageTime {
             stage: stage.into(),
             seconds: (now - self.start).as_secs_f64(),
         });
         self.start = now;
+        self.job.stage_done(stage)
     }
 }

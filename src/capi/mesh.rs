@@ -1,0 +1,342 @@
+//! The mesh handle: a job's tet mesh with its region and tag tables and its JSON
+//! report, as borrowed arrays, and writers for every mesh format.
+
+use std::ffi::{c_char, CStr, CString};
+use std::path::Path;
+use std::sync::OnceLock;
+
+use super::errors::{guarded, no_panic, null_handle, ErrorSlot, TomomeshStatus};
+use super::text_arg;
+use crate::error::{Error, Result};
+use crate::export::MeshFormat;
+use crate::model::TetMesh;
+use crate::pipeline::MeshOutput;
+
+/// An id and its name, as the region and tag tables hold them. `name` is valid until
+/// the mesh is freed.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct TomomeshName {
+    pub id: i32,
+    pub name: *const c_char,
+}
+
+/// The arrays of a mesh, borrowed: valid and unchanged until the mesh is freed.
+/// Indices are 0-based; node, tet and face `i` start at `3i`, `nodes_per_tet * i` and
+/// `3i`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct TomomeshMeshView {
+    pub n_nodes: usize,
+    /// `3 * n_nodes` coordinates `x, y, z` in mm.
+    pub nodes: *const f64,
+    pub n_tets: usize,
+    /// 4 (linear tets).
+    pub nodes_per_tet: usize,
+    /// `nodes_per_tet * n_tets` node indices, each tet positively oriented:
+    /// `(b - a) . ((c - a) x (d - a)) > 0`.
+    pub tets: *const i32,
+    /// `n_tets` region ids (1 matrix, 2.. particles; see `tomomesh_mesh_regions`).
+    pub tet_region: *const i32,
+    pub n_faces: usize,
+    /// `3 * n_faces` node indices of the boundary and interface triangles.
+    pub faces: *const i32,
+    /// `n_faces` face tag ids (see `tomomesh_mesh_tags`).
+    pub face_tag: *const i32,
+}
+
+/// A tet mesh made by a job run. Immutable, so thread-safe.
+pub struct TomomeshMesh {
+    mesh: TetMesh,
+    tets_i64: OnceLock<Vec<i64>>,
+    /// Owned names; `regions` and `tags` point into them.
+    _names: Vec<CString>,
+    regions: Vec<TomomeshName>,
+    tags: Vec<TomomeshName>,
+    report_json: CString,
+    errors: ErrorSlot,
+}
+
+// SAFETY: the raw pointers in `regions` and `tags` point into `_names`, which the
+// handle owns and never changes; everything else is Send + Sync.
+unsafe impl Send for TomomeshMesh {}
+unsafe impl Sync for TomomeshMesh {}
+
+impl TomomeshMesh {
+    pub(crate) fn new(output: MeshOutput) -> Result<TomomeshMesh> {
+        let MeshOutput { mesh, summary, .. } = output;
+        if mesh.points.len() > i32::MAX as usize || mesh.tets.len() > i32::MAX as usize {
+            return Err(Error::parameter(
+                format!(
+                    "the mesh has {} nodes and {} tets, beyond 32-bit indices",
+                    mesh.points.len(),
+                    mesh.tets.len()
+                ),
+                "coarsen it (`surface.edge_length_mm`, `downscale`) or write it to a file",
+            ));
+        }
+        let json = serde_json::to_string_pretty(&summary)
+            .map_err(|e| Error::internal(format!("the report does not serialise: {e}")))?;
+        let report_json = CString::new(json)
+            .map_err(|e| Error::internal(format!("the report holds a NUL: {e}")))?;
+        let mut names = Vec::new();
+        let mut table = |entries: &[(u32, String)]| -> Result<Vec<TomomeshName>> {
+            entries
+                .iter()
+                .map(|(id, name)| {
+                    let name = CString::new(name.as_str())
+                        .map_err(|e| Error::internal(format!("a name holds a NUL: {e}")))?;
+                    let entry = TomomeshName {
+                        id: *id as i32,
+                        // The heap buffer stays put when the CString moves into `names`.
+                        name: name.as_ptr(),
+                    };
+                    names.push(name);
+                    Ok(entry)
+                })
+                .collect()
+        };
+        let regions = table(&mesh.tags.regions)?;
+        let tags = table(&mesh.tags.faces)?;
+        Ok(TomomeshMesh {
+            mesh,
+            tets_i64: OnceLock::new(),
+            _names: names,
+            regions,
+            tags,
+            report_json,
+            errors: ErrorSlot::default(),
+        })
+    }
+
+    fn view(&self) -> TomomeshMeshView {
+        let m = &self.mesh;
+        // u32 indices below 2^31 (checked in `new`) are the same bits as i32, and
+        // `[u32; N]` arrays are contiguous: the arrays are lent as they are.
+        TomomeshMeshView {
+            n_nodes: m.points.len(),
+            nodes: m.points.as_ptr().cast(),
+            n_tets: m.tets.len(),
+            nodes_per_tet: 4,
+            tets: m.tets.as_ptr().cast(),
+            tet_region: m.tet_region.as_ptr().cast(),
+            n_faces: m.faces.len(),
+            faces: m.faces.as_ptr().cast(),
+            face_tag: m.face_tag.as_ptr().cast(),
+        }
+    }
+}
+
+/// # Safety
+/// `mesh` is NULL or a live handle.
+unsafe fn handle<'a>(mesh: *const TomomeshMesh) -> Option<&'a TomomeshMesh> {
+    // SAFETY: a live handle made by a job run, by the caller's contract.
+    unsafe { mesh.as_ref() }
+}
+
+/// Frees a mesh (NULL is accepted); its arrays and names go with it.
+///
+/// # Safety
+/// `mesh` is NULL or a handle from a job run, not freed before and not in use by
+/// another thread.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_free(mesh: *mut TomomeshMesh) {
+    if !mesh.is_null() {
+        // SAFETY: made by Box::into_raw in a job run, freed once.
+        drop(unsafe { Box::from_raw(mesh) });
+    }
+}
+
+/// The calling thread's last failure on `mesh`, or NULL. Valid until the thread's
+/// next call on `mesh`.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_last_error(mesh: *const TomomeshMesh) -> *const c_char {
+    // SAFETY: by the caller's contract.
+    unsafe { handle(mesh) }.map_or(std::ptr::null(), |m| m.errors.get())
+}
+
+/// Fills `*view` with the mesh's arrays (borrowed, valid until the mesh is freed).
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `view` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_view(
+    mesh: *const TomomeshMesh,
+    view: *mut TomomeshMeshView,
+) -> TomomeshStatus {
+    // SAFETY: by the caller's contract.
+    let Some(mesh) = (unsafe { handle(mesh) }) else {
+        return null_handle("mesh");
+    };
+    guarded(Some(&mesh.errors), || {
+        if view.is_null() {
+            return Err(Error::parameter(
+                "the view argument is NULL",
+                "pass the address of a TomomeshMeshView",
+            ));
+        }
+        // SAFETY: non-NULL and writable, by the caller's contract.
+        unsafe { *view = mesh.view() };
+        Ok(())
+    })
+}
+
+/// The tets' node indices as 64-bit integers (`nodes_per_tet * n_tets`), for codes
+/// that index with `int64_t`; made on the first call, borrowed until the mesh is
+/// freed. NULL when `mesh` is NULL.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_tets_i64(mesh: *const TomomeshMesh) -> *const i64 {
+    // SAFETY: by the caller's contract.
+    let Some(mesh) = (unsafe { handle(mesh) }) else {
+        return std::ptr::null();
+    };
+    no_panic(std::ptr::null(), || {
+        mesh.tets_i64
+            .get_or_init(|| {
+                mesh.mesh
+                    .tets
+                    .iter()
+                    .flatten()
+                    .map(|&v| i64::from(v))
+                    .collect()
+            })
+            .as_ptr()
+    })
+}
+
+/// The region table (id and name, `matrix` and `particle_<label>`, in id order):
+/// returns its length and points `*names` at it (borrowed). 0 when `mesh` is NULL.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `names` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_regions(
+    mesh: *const TomomeshMesh,
+    names: *mut *const TomomeshName,
+) -> usize {
+    // SAFETY: by the caller's contract.
+    unsafe { table(handle(mesh).map(|m| &m.regions[..]), names) }
+}
+
+/// The face tag table (`top`, `bottom`, `lateral`, `interface_<label>`,
+/// `particle_<label>_cut`, `contact_<a>_<b>`): returns its length and points
+/// `*names` at it (borrowed). 0 when `mesh` is NULL.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `names` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_tags(
+    mesh: *const TomomeshMesh,
+    names: *mut *const TomomeshName,
+) -> usize {
+    // SAFETY: by the caller's contract.
+    unsafe { table(handle(mesh).map(|m| &m.tags[..]), names) }
+}
+
+/// # Safety
+/// `names` is NULL or writable.
+unsafe fn table(entries: Option<&[TomomeshName]>, names: *mut *const TomomeshName) -> usize {
+    let entries = entries.unwrap_or(&[]);
+    if !names.is_null() {
+        // SAFETY: non-NULL and writable, by the caller's contract.
+        unsafe { *names = entries.as_ptr() };
+    }
+    entries.len()
+}
+
+fn find_id(entries: &[TomomeshName], name: *const c_char) -> i32 {
+    if name.is_null() {
+        return -1;
+    }
+    // SAFETY: non-NULL and NUL-terminated by the caller's contract; the entries'
+    // names are the handle's own CStrings.
+    let wanted = unsafe { CStr::from_ptr(name) };
+    entries
+        .iter()
+        .find(|e| unsafe { CStr::from_ptr(e.name) } == wanted)
+        .map_or(-1, |e| e.id)
+}
+
+/// The id of the face tag called `name` (`"top"`, `"interface_7"`...), or -1.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `name` is NULL or NUL-terminated.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_tag_id(
+    mesh: *const TomomeshMesh,
+    name: *const c_char,
+) -> i32 {
+    // SAFETY: by the caller's contract.
+    unsafe { handle(mesh) }.map_or(-1, |m| no_panic(-1, || find_id(&m.tags, name)))
+}
+
+/// The id of the region called `name` (`"matrix"`, `"particle_7"`), or -1.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `name` is NULL or NUL-terminated.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_region_id(
+    mesh: *const TomomeshMesh,
+    name: *const c_char,
+) -> i32 {
+    // SAFETY: by the caller's contract.
+    unsafe { handle(mesh) }.map_or(-1, |m| no_panic(-1, || find_id(&m.regions, name)))
+}
+
+/// The run's summary as JSON (the `OUT.json` of `tomomesh mesh`: counts, quality,
+/// volumes, timings), borrowed until the mesh is freed. NULL when `mesh` is NULL.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_report_json(mesh: *const TomomeshMesh) -> *const c_char {
+    // SAFETY: by the caller's contract.
+    unsafe { handle(mesh) }.map_or(std::ptr::null(), |m| m.report_json.as_ptr())
+}
+
+/// Writes the mesh to `path` in `format` (`"msh"`: Gmsh 2.2 with physical names,
+/// `"vtu"`: VTK XML with cell data `region`), or with `format` NULL in the format
+/// the path's extension names. The file appears whole or not at all.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_write(
+    mesh: *const TomomeshMesh,
+    path: *const c_char,
+    format: *const c_char,
+) -> TomomeshStatus {
+    // SAFETY: by the caller's contract.
+    let Some(mesh) = (unsafe { handle(mesh) }) else {
+        return null_handle("mesh");
+    };
+    guarded(Some(&mesh.errors), || {
+        // SAFETY: NULL or NUL-terminated, by the caller's contract.
+        let path = Path::new(unsafe { text_arg(path, "the output path") }?);
+        let names: Vec<&str> = MeshFormat::ALL.iter().map(|f| f.name()).collect();
+        let format = if format.is_null() {
+            MeshFormat::from_path(path).ok_or_else(|| {
+                Error::parameter(
+                    format!("{}: the extension names no mesh format", path.display()),
+                    format!("end the path in one of {names:?} or pass the format"),
+                )
+            })?
+        } else {
+            // SAFETY: non-NULL and NUL-terminated, by the caller's contract.
+            let name = unsafe { text_arg(format, "the format") }?;
+            MeshFormat::from_name(name).ok_or_else(|| {
+                Error::parameter(
+                    format!("'{name}' is not a mesh format"),
+                    format!("pass one of {names:?}"),
+                )
+            })?
+        };
+        crate::export::write_format(&mesh.mesh, format, path)
+    })
+}
