@@ -70,4 +70,15 @@ fn main() {
         .compile("tomomesh_cgal");
     println!("cargo:rustc-link-lib=dylib=gmp");
     println!("cargo:rustc-link-lib=dylib=mpfr");
+
+    // The shared library's soname changes with each breaking version (0.x: the minor),
+    // as cpp/CMakeLists.txt installs it.
+    let major = std::env::var("CARGO_PKG_VERSION_MAJOR").unwrap_or_default();
+    let minor = std::env::var("CARGO_PKG_VERSION_MINOR").unwrap_or_default();
+    let abi = if major == "0" {
+        format!("0.{minor}")
+    } else {
+        major
+    };
+    println!("cargo:rustc-cdylib-link-arg=-Wl,-soname,libtomomesh.so.{abi}");
 }

@@ -113,6 +113,11 @@ pub(crate) struct Failure {
     pub log: String,
 }
 
+/// Set to a backend's name (`TetGen`, `CGAL`), its child process crashes with
+/// SIGSEGV before working: lets callers (and our tests) check that a backend
+/// crash comes back as an error and the process lives.
+pub const CRASH_VARIABLE: &str = "TOMOMESH_CRASH_BACKEND";
+
 const STATUS_OK: u8 = 0;
 const STATUS_ERR: u8 = 1;
 
@@ -145,6 +150,9 @@ pub(crate) fn run<T: Message>(
     }
     // SAFETY: log_fd is a fresh descriptor owned by this function.
     let log = unsafe { OwnedFd::from_raw_fd(log_fd) };
+    // Read before the fork: the child of a threaded process must not take std's
+    // environment lock.
+    let inject_crash = std::env::var(CRASH_VARIABLE).is_ok_and(|v| v.eq_ignore_ascii_case(backend));
     let _ = std::io::stdout().flush();
     let _ = std::io::stderr().flush();
     // SAFETY: the child only runs `work` on its copy of the memory (malloc and stdio
@@ -156,7 +164,7 @@ pub(crate) fn run<T: Message>(
     }
     if pid == 0 {
         drop(read_end);
-        run_child(backend, work, write_end, &log);
+        run_child(backend, work, write_end, &log, inject_crash);
     }
     drop(write_end);
     let mut payload = Vec::new();
@@ -207,11 +215,16 @@ fn run_child<T: Message>(
     work: impl FnOnce() -> Result<T, String>,
     write_end: OwnedFd,
     log: &OwnedFd,
+    inject_crash: bool,
 ) -> ! {
     // SAFETY: sends this child's stdout and stderr (C++ printf and iostreams) to the log.
     unsafe {
         libc::dup2(log.as_raw_fd(), 1);
         libc::dup2(log.as_raw_fd(), 2);
+    }
+    if inject_crash {
+        // SAFETY: raise only signals this child, which the parent then reports.
+        unsafe { libc::raise(libc::SIGSEGV) };
     }
     let mut message = Vec::new();
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)) {
