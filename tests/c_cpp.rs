@@ -367,3 +367,33 @@ fn valgrind_finds_no_invalid_access_or_leak_in_the_c_example() {
     }
     assert!(dir.path().join("vg.msh").exists());
 }
+
+#[test]
+fn the_readme_cpp_example_builds_and_runs() {
+    let install = installed();
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let section = &readme[readme
+        .find("## Use from C/C++")
+        .expect("the README section")..];
+    let code = section
+        .split("```cpp\n")
+        .nth(1)
+        .and_then(|s| s.split("```").next())
+        .expect("a C++ block in the section");
+    let dir = tempfile::tempdir().unwrap();
+    let source = dir.path().join("readme.cpp");
+    std::fs::write(&source, code).unwrap();
+    let exe = dir.path().join("readme");
+    run(Command::new("c++")
+        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror"])
+        .arg(&source)
+        .args(install.pkg_config(&["--cflags", "--libs"]))
+        .arg("-o")
+        .arg(&exe));
+    let scan = phantom_scan(dir.path(), 40, 5);
+    let out = run(install.command(&exe).arg(&scan).current_dir(dir.path()));
+    let text = stdout(&out);
+    assert!(text.contains(" tets; tet 0 in region "), "{text}");
+    assert!(dir.path().join("mesh.msh").exists());
+}
