@@ -210,7 +210,8 @@ enum TomomeshStatus tomomesh_job_mesh_volume(struct TomomeshJob *job,
                                              const struct TomomeshVolume *volume,
                                              struct TomomeshMesh **mesh);
 
-// The whole job on a scan file (TIFF stack or folder, npy, npz, vti).
+// The whole job on a scan file (TIFF stack or folder, npy, npz, vti; a raw file
+// has no layout to read: read it yourself and pass a `TomomeshVolume`).
 // `voxel_size_mm` > 0 wins over the file's metadata; 0 takes the metadata (an
 // error when the file has none). On success `*mesh` is a new mesh handle; on
 // failure it is set to NULL.
