@@ -371,3 +371,71 @@ fn given_box_sets_the_sample_and_bad_boxes_exit_2() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert_eq!(files_in(d), before);
 }
+
+#[test]
+fn format_lists_every_mesh_format_and_a_bad_name_exits_2_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "40",
+        "--seed",
+        "3",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scan = d.join("scan.tif");
+    let out = d.join("mesh").join("m.msh");
+    std::fs::create_dir(d.join("mesh")).unwrap();
+    let args = |formats: &str| {
+        vec![
+            "mesh".to_string(),
+            scan.to_str().unwrap().to_string(),
+            "-o".into(),
+            out.to_str().unwrap().to_string(),
+            "--format".into(),
+            formats.to_string(),
+        ]
+    };
+    let run = |formats: &str| {
+        let a = args(formats);
+        tomomesh(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let o = run("msh,xdmff");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("'xdmff' is not a mesh format"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        stderr(&o).contains("msh41"),
+        "names the formats: {}",
+        stderr(&o)
+    );
+    assert!(files_in(&d.join("mesh")).is_empty());
+
+    let o = run("msh41,msh,msh41b,vtu,inp,mesh");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        files_in(&d.join("mesh")),
+        [
+            "m.inp",
+            "m.json",
+            "m.mesh",
+            "m.msh",
+            "m.vtu",
+            "m_v22.msh",
+            "m_v41b.msh"
+        ]
+    );
+    let first = std::fs::read_to_string(d.join("mesh/m.msh")).unwrap();
+    assert!(
+        first.starts_with("$MeshFormat\n4.1 0 8"),
+        "the first Gmsh format is at -o"
+    );
+    let binary = std::fs::read(d.join("mesh/m_v41b.msh")).unwrap();
+    assert!(binary.starts_with(b"$MeshFormat\n4.1 1 8\n\x01\0\0\0"));
+}

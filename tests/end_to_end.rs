@@ -39,6 +39,14 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
             mesh.tet_volume(t)
         );
     }
+    // Every node belongs to a tet: a node without an element makes a solver's
+    // stiffness matrix singular.
+    let mut used = vec![false; mesh.points.len()];
+    for &v in mesh.tets.iter().flatten() {
+        used[v as usize] = true;
+    }
+    let unused = used.iter().filter(|u| !**u).count();
+    assert_eq!(unused, 0, "{unused} nodes are in no tet");
     // Conformal: every face is shared by exactly two tets, except the faces on the
     // sample boundary, which are exactly the boundary-tagged triangles.
     let faces = tet_faces(mesh);

@@ -287,9 +287,10 @@ int32_t tomomesh_mesh_region_id(const struct TomomeshMesh *mesh, const char *nam
 // `mesh` is NULL or a live handle.
 const char *tomomesh_mesh_report_json(const struct TomomeshMesh *mesh);
 
-// Writes the mesh to `path` in `format` (`"msh"`: Gmsh 2.2 with physical names,
-// `"vtu"`: VTK XML with cell data `region`), or with `format` NULL in the format
-// the path's extension names. The file appears whole or not at all.
+// Writes the mesh to `path` in `format`: `"msh"` (Gmsh 2.2), `"msh41"`, `"msh41b"`
+// (Gmsh 4.1 ASCII, binary), `"vtu"` (VTK XML, cell data `region`), `"inp"` (Abaqus /
+// CalculiX), `"mesh"` (MEDIT); or with `format` NULL the one the path's extension
+// names (`.msh` is Gmsh 2.2). The file appears whole or not at all.
 //
 // # Safety
 // `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.

@@ -300,9 +300,10 @@ pub unsafe extern "C" fn tomomesh_mesh_report_json(mesh: *const TomomeshMesh) ->
     unsafe { handle(mesh) }.map_or(std::ptr::null(), |m| m.report_json.as_ptr())
 }
 
-/// Writes the mesh to `path` in `format` (`"msh"`: Gmsh 2.2 with physical names,
-/// `"vtu"`: VTK XML with cell data `region`), or with `format` NULL in the format
-/// the path's extension names. The file appears whole or not at all.
+/// Writes the mesh to `path` in `format`: `"msh"` (Gmsh 2.2), `"msh41"`, `"msh41b"`
+/// (Gmsh 4.1 ASCII, binary), `"vtu"` (VTK XML, cell data `region`), `"inp"` (Abaqus /
+/// CalculiX), `"mesh"` (MEDIT); or with `format` NULL the one the path's extension
+/// names (`.msh` is Gmsh 2.2). The file appears whole or not at all.
 ///
 /// # Safety
 /// `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.

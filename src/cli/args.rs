@@ -58,7 +58,8 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu and OUT.json.
+    /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu and OUT.json
+    /// (other formats with --format).
     Mesh {
         /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
         scan: PathBuf,
@@ -70,9 +71,15 @@ pub enum Command {
         /// Integer downscaling of the labels before meshing (majority vote) [default: 1].
         #[arg(long)]
         downscale: Option<usize>,
-        /// Largest tet volume in mm^3 [default: a regular tet of edge 3 voxels].
+        /// Largest tet volume in mm^3 [default: no bound; tets grow away from the
+        /// surfaces].
         #[arg(long)]
         max_tet_volume: Option<f64>,
+        /// Mesh formats, comma separated: msh (Gmsh 2.2), msh41, msh41b (binary),
+        /// vtu, inp (Abaqus/CalculiX), mesh (MEDIT) [default: msh,vtu]. The first
+        /// Gmsh one goes to --output, the others beside it.
+        #[arg(long, value_delimiter = ',')]
+        format: Vec<String>,
         /// Downscale the grey scan by this integer factor (block mean) before
         /// labelling, for scans finer than the mesh needs [default: 1].
         #[arg(long)]

@@ -2,6 +2,7 @@
 //! job file (`--config`), keys in neither keep their defaults.
 
 use tomomesh::error::{Error, Result};
+use tomomesh::export::MeshFormat;
 use tomomesh::imageops::{Polarity, SampleSpec, Threshold};
 use tomomesh::io::{Endian, RawSpec, ReadOptions};
 use tomomesh::labelling::Separation;
@@ -203,4 +204,20 @@ impl RawArgs {
         };
         Ok(ReadOptions { raw })
     }
+}
+
+/// The formats of `--format`, by name.
+pub fn mesh_formats(names: &[String]) -> Result<Vec<MeshFormat>> {
+    names
+        .iter()
+        .map(|name| {
+            MeshFormat::from_name(name.trim()).ok_or_else(|| {
+                let known: Vec<&str> = MeshFormat::ALL.iter().map(|f| f.name()).collect();
+                Error::parameter(
+                    format!("--format: '{name}' is not a mesh format"),
+                    format!("list some of {}, comma separated", known.join(", ")),
+                )
+            })
+        })
+        .collect()
 }

@@ -115,7 +115,7 @@ fn dispatch(command: Command) -> Result<()> {
                  # [labelling] sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
                  # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; remesh: false keeps voxel-scale surfaces; edge_length_mm: omit for two voxel edges;\n\
                  # [mesh] max_tet_volume: omit for no bound (tets grow away from the surfaces);\n\
-                 # [export] formats: any of \"msh22\", \"vtu\".\n{}",
+                 # [export] formats: any of \"msh22\", \"msh41\", \"msh41b\", \"vtu\", \"inp\", \"mesh\".\n{}",
                 JobConfig::default().to_toml()
             ));
             Ok(())
@@ -126,12 +126,16 @@ fn dispatch(command: Command) -> Result<()> {
             imaging,
             downscale,
             max_tet_volume,
+            format,
             grey_downscale,
             edge_length,
             no_remesh,
             raw,
         } => {
             let mut config = imaging.config()?;
+            if !format.is_empty() {
+                config.export.formats = config::mesh_formats(&format)?;
+            }
             if no_remesh {
                 config.surface.remesh = false;
             }

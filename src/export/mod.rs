@@ -1,7 +1,11 @@
 //! The export stage ([`write`]): mesh and surface writers, one file per format.
 //! Every writer goes through a temporary file renamed into place.
 
+mod abaqus;
+mod medit;
 mod msh;
+mod msh41;
+mod sides;
 mod surface;
 mod vtu;
 
@@ -12,42 +16,83 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::model::TetMesh;
 
+pub use abaqus::write_abaqus;
+pub use medit::write_medit;
 pub use msh::write_msh22;
+pub use msh41::write_msh41;
+pub use sides::{face_sides, Side, C3D4_FACES};
 pub use surface::{complex_tags, write_particle_stls, write_ply};
 pub use vtu::write_vtu;
 
 /// A tet mesh file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
 pub enum MeshFormat {
     /// Gmsh 2.2 ASCII, with physical names for every region and face tag.
+    #[serde(rename = "msh22", alias = "msh")]
     Msh22,
+    /// Gmsh 4.1 ASCII: entities per region and face tag, physical groups.
+    #[serde(rename = "msh41")]
+    Msh41,
+    /// Gmsh 4.1 binary (little-endian), the same content.
+    #[serde(rename = "msh41b")]
+    Msh41Binary,
     /// VTK XML unstructured grid with the cell array `region`.
+    #[serde(rename = "vtu")]
     Vtu,
+    /// Abaqus / CalculiX input: nodes, C3D4 elements, element sets per region, node
+    /// sets and element-based surfaces per face tag.
+    #[serde(rename = "inp", alias = "abaqus")]
+    Abaqus,
+    /// MEDIT `.mesh`: region and face tag ids as references.
+    #[serde(rename = "mesh", alias = "medit")]
+    Medit,
 }
 
 impl MeshFormat {
-    pub const ALL: [MeshFormat; 2] = [MeshFormat::Msh22, MeshFormat::Vtu];
+    pub const ALL: [MeshFormat; 6] = [
+        MeshFormat::Msh22,
+        MeshFormat::Msh41,
+        MeshFormat::Msh41Binary,
+        MeshFormat::Vtu,
+        MeshFormat::Abaqus,
+        MeshFormat::Medit,
+    ];
 
+    /// The name the command line's `--format` and the summary use.
     pub fn name(self) -> &'static str {
         match self {
             MeshFormat::Msh22 => "msh",
+            MeshFormat::Msh41 => "msh41",
+            MeshFormat::Msh41Binary => "msh41b",
             MeshFormat::Vtu => "vtu",
+            MeshFormat::Abaqus => "inp",
+            MeshFormat::Medit => "mesh",
         }
     }
 
-    /// The format of a name as the job file (`msh22`) or the summary (`msh`) spells it.
+    /// The format of a name as `--format`, the job file or the summary spell it.
     pub fn from_name(name: &str) -> Option<MeshFormat> {
         match name.to_ascii_lowercase().as_str() {
             "msh" | "msh22" => Some(MeshFormat::Msh22),
+            "msh41" => Some(MeshFormat::Msh41),
+            "msh41b" => Some(MeshFormat::Msh41Binary),
             "vtu" => Some(MeshFormat::Vtu),
+            "inp" | "abaqus" => Some(MeshFormat::Abaqus),
+            "mesh" | "medit" => Some(MeshFormat::Medit),
             _ => None,
         }
     }
 
-    /// The format a file name's extension says.
+    /// The format a file name's extension says (`.msh` is Gmsh 2.2).
     pub fn from_path(path: &Path) -> Option<MeshFormat> {
         MeshFormat::from_name(path.extension()?.to_str()?)
+    }
+
+    fn is_gmsh(self) -> bool {
+        matches!(
+            self,
+            MeshFormat::Msh22 | MeshFormat::Msh41 | MeshFormat::Msh41Binary
+        )
     }
 }
 
@@ -55,8 +100,9 @@ impl MeshFormat {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExportOptions {
-    /// The mesh formats written (default msh22 and vtu). The Gmsh file is written to
-    /// the output path itself, the others beside it with their own extension.
+    /// The mesh formats written (default msh22 and vtu; also msh41, msh41b, inp,
+    /// mesh). The first Gmsh format goes to the output path itself, the others
+    /// beside it (see [`output_paths`]).
     pub formats: Vec<MeshFormat>,
 }
 
@@ -68,12 +114,31 @@ impl Default for ExportOptions {
     }
 }
 
-/// Where `format` is written for the output path `output`.
-pub fn output_path(output: &Path, format: MeshFormat) -> PathBuf {
-    match format {
-        MeshFormat::Msh22 => output.to_path_buf(),
-        MeshFormat::Vtu => output.with_extension("vtu"),
-    }
+/// Where each of `formats` is written for the output path `output`: the first Gmsh
+/// format at `output` itself, another Gmsh version beside it as `<stem>_v22.msh`,
+/// `<stem>_v41.msh` or `<stem>_v41b.msh`, the rest with their own extension.
+pub fn output_paths(output: &Path, formats: &[MeshFormat]) -> Vec<(MeshFormat, PathBuf)> {
+    let first_gmsh = formats.iter().copied().find(|f| f.is_gmsh());
+    let stem = output
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let beside = |suffix: &str| output.with_file_name(format!("{stem}{suffix}"));
+    formats
+        .iter()
+        .map(|&format| {
+            let path = match format {
+                f if Some(f) == first_gmsh => output.to_path_buf(),
+                MeshFormat::Msh22 => beside("_v22.msh"),
+                MeshFormat::Msh41 => beside("_v41.msh"),
+                MeshFormat::Msh41Binary => beside("_v41b.msh"),
+                MeshFormat::Vtu => output.with_extension("vtu"),
+                MeshFormat::Abaqus => output.with_extension("inp"),
+                MeshFormat::Medit => output.with_extension("mesh"),
+            };
+            (format, path)
+        })
+        .collect()
 }
 
 /// The export stage: writes `mesh` in every format of `options`, returns the files.
@@ -84,9 +149,28 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
             "list at least one format in `export.formats`, e.g. [\"msh22\", \"vtu\"]",
         ));
     }
-    let mut written = Vec::with_capacity(options.formats.len());
-    for &format in &options.formats {
-        let path = output_path(output, format);
+    let mut formats: Vec<MeshFormat> = Vec::with_capacity(options.formats.len());
+    for &f in &options.formats {
+        if !formats.contains(&f) {
+            formats.push(f);
+        }
+    }
+    let targets = output_paths(output, &formats);
+    for (i, (format, path)) in targets.iter().enumerate() {
+        if let Some((other, _)) = targets[..i].iter().find(|(_, p)| p == path) {
+            return Err(Error::parameter(
+                format!(
+                    "{} and {} would both be written to {}",
+                    other.name(),
+                    format.name(),
+                    path.display()
+                ),
+                "give the output path a Gmsh extension (.msh), or write the formats to separate paths",
+            ));
+        }
+    }
+    let mut written = Vec::with_capacity(targets.len());
+    for (format, path) in targets {
         write_format(mesh, format, &path)?;
         written.push(path);
     }
@@ -97,6 +181,10 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
 pub fn write_format(mesh: &TetMesh, format: MeshFormat, path: &Path) -> Result<()> {
     match format {
         MeshFormat::Msh22 => write_msh22(path, mesh),
+        MeshFormat::Msh41 => write_msh41(path, mesh, false),
+        MeshFormat::Msh41Binary => write_msh41(path, mesh, true),
         MeshFormat::Vtu => write_vtu(path, mesh),
+        MeshFormat::Abaqus => write_abaqus(path, mesh),
+        MeshFormat::Medit => write_medit(path, mesh),
     }
 }

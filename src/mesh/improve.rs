@@ -672,6 +672,8 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     mesh.face_tag = faces.iter().map(|f| f.1).collect();
     mesh.tets = tets;
     mesh.tet_region = region;
+    // A dropped boundary sliver can take the last tet of a surface vertex with it.
+    super::drop_unused_points(mesh);
     (
         report.tets_below_target_after,
         report.min_dihedral_after_deg,

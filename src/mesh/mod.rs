@@ -75,10 +75,45 @@ pub fn mesh(
     validate_plc(complex, options)?;
     let mut mesh = mesher.mesh(complex, options)?;
     let pocket_tets_relabelled = relabel_unseeded_pockets(&mut mesh)?;
+    drop_unused_points(&mut mesh);
     Ok(Meshed {
         mesh,
         pocket_tets_relabelled,
     })
+}
+
+/// Removes points no tet uses and renumbers the rest in order: a surface vertex the
+/// mesher merged with another or left outside the domain would be a node without
+/// an element, which makes a solver's stiffness matrix singular.
+pub fn drop_unused_points(mesh: &mut TetMesh) {
+    let mut used = vec![false; mesh.points.len()];
+    for &v in mesh.tets.iter().flatten() {
+        used[v as usize] = true;
+    }
+    if used.iter().all(|&u| u) {
+        return;
+    }
+    let mut new_index = vec![u32::MAX; mesh.points.len()];
+    let mut kept = 0u32;
+    for (i, &u) in used.iter().enumerate() {
+        if u {
+            new_index[i] = kept;
+            kept += 1;
+        }
+    }
+    let mut next = 0;
+    mesh.points.retain(|_| {
+        next += 1;
+        used[next - 1]
+    });
+    for v in mesh
+        .tets
+        .iter_mut()
+        .flatten()
+        .chain(mesh.faces.iter_mut().flatten())
+    {
+        *v = new_index[*v as usize];
+    }
 }
 
 fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {

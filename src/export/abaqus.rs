@@ -1,0 +1,131 @@
+//! Abaqus / CalculiX input (`.inp`): the mesh part of a deck, for the user's own
+//! materials, steps and boundary conditions (`*INCLUDE, INPUT=mesh.inp`).
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::Result;
+use crate::model::TetMesh;
+use crate::shared::write_atomic;
+
+use super::sides::face_sides;
+
+/// Writes nodes, `C3D4` elements in one `*ELSET` per region (`matrix`,
+/// `particle_<l>`), `*ELSET, ELSET=aggregates` over every particle, and for each
+/// face tag a `*NSET` of its nodes and an element-based `*SURFACE` of the same name.
+/// A surface takes the faces of the tets on one side: the outer boundary's, a
+/// particle's for `interface_<l>` (normals point into the matrix), the lower label's
+/// for `contact_<a>_<b>`. Node and element numbers are 1-based mesh indices.
+pub fn write_abaqus(path: &Path, mesh: &TetMesh) -> Result<()> {
+    let sides = face_sides(mesh);
+    let mut regions: Vec<u32> = mesh.tet_region.clone();
+    regions.sort_unstable();
+    regions.dedup();
+    let region_name = |id: u32| {
+        mesh.tags
+            .region_name(id)
+            .map_or_else(|| format!("region_{id}"), str::to_string)
+    };
+    let mut tags: Vec<u32> = mesh.face_tag.clone();
+    tags.sort_unstable();
+    tags.dedup();
+    write_atomic(path, |w| {
+        writeln!(w, "*HEADING")?;
+        writeln!(
+            w,
+            "tomomesh mesh: {} nodes, {} C3D4 elements, {} regions, {} face tags (mm)",
+            mesh.points.len(),
+            mesh.tets.len(),
+            regions.len(),
+            tags.len()
+        )?;
+        writeln!(w, "*NODE, NSET=all_nodes")?;
+        for (i, p) in mesh.points.iter().enumerate() {
+            // 14 significant digits: CalculiX reads the first 20 characters of a field.
+            writeln!(w, "{}, {:.13e}, {:.13e}, {:.13e}", i + 1, p[0], p[1], p[2])?;
+        }
+        for &region in &regions {
+            writeln!(w, "*ELEMENT, TYPE=C3D4, ELSET={}", region_name(region))?;
+            for (t, tet) in mesh.tets.iter().enumerate() {
+                if mesh.tet_region[t] == region {
+                    writeln!(
+                        w,
+                        "{}, {}, {}, {}, {}",
+                        t + 1,
+                        tet[0] + 1,
+                        tet[1] + 1,
+                        tet[2] + 1,
+                        tet[3] + 1
+                    )?;
+                }
+            }
+        }
+        let particles: Vec<String> = regions
+            .iter()
+            .filter(|&&r| r != crate::model::MATRIX_LABEL)
+            .map(|&r| region_name(r))
+            .collect();
+        if !particles.is_empty() {
+            writeln!(w, "*ELSET, ELSET=aggregates")?;
+            write_list(w, &particles)?;
+        }
+        for &tag in &tags {
+            let name = mesh
+                .tags
+                .face_name(tag)
+                .map_or_else(|| format!("face_{tag}"), str::to_string);
+            let mut nodes: Vec<u32> = Vec::new();
+            let mut faces: Vec<(usize, u8)> = Vec::new();
+            for (f, side_list) in sides.iter().enumerate() {
+                if mesh.face_tag[f] != tag {
+                    continue;
+                }
+                nodes.extend(mesh.faces[f]);
+                // The side the surface's normals point away from.
+                let side = side_list
+                    .iter()
+                    .copied()
+                    .filter(|s| mesh.tet_region[s.tet] != crate::model::MATRIX_LABEL)
+                    .min_by_key(|s| mesh.tet_region[s.tet])
+                    .or_else(|| side_list.first().copied());
+                if let Some(s) = side {
+                    faces.push((s.tet, s.face));
+                }
+            }
+            nodes.sort_unstable();
+            nodes.dedup();
+            writeln!(w, "*NSET, NSET={name}")?;
+            let labels: Vec<String> = nodes.iter().map(|n| (n + 1).to_string()).collect();
+            write_list(w, &labels)?;
+            faces.sort_unstable();
+            writeln!(w, "*SURFACE, TYPE=ELEMENT, NAME={name}")?;
+            for (tet, face) in faces {
+                writeln!(w, "{}, S{}", tet + 1, face + 1)?;
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Data lines of a set: at most 16 entries and 80 characters per line (Abaqus takes
+/// 16 entries, CalculiX 132 characters).
+fn write_list(w: &mut impl Write, items: &[String]) -> std::io::Result<()> {
+    let mut line = String::new();
+    let mut entries = 0;
+    for item in items {
+        if entries == 16 || (entries > 0 && line.len() + 2 + item.len() > 80) {
+            writeln!(w, "{line}")?;
+            line.clear();
+            entries = 0;
+        }
+        if entries > 0 {
+            line.push_str(", ");
+        }
+        line.push_str(item);
+        entries += 1;
+    }
+    if entries > 0 {
+        writeln!(w, "{line}")?;
+    }
+    Ok(())
+}

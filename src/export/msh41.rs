@@ -1,0 +1,270 @@
+//! Gmsh 4.1 output, ASCII or binary: one surface entity per face tag and one volume
+//! entity per region, each carrying the physical group of the same id and name, the
+//! volumes bounded by the surfaces that touch them; nodes classified on the first
+//! entity whose elements use them.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::Result;
+use crate::model::TetMesh;
+use crate::shared::write_atomic;
+
+/// Tokens of a section: ASCII (space separated, lines as the format lays them out)
+/// or binary (little-endian `size_t` = u64, `int` = i32, `double` = f64).
+struct Section<'a> {
+    out: &'a mut dyn Write,
+    binary: bool,
+    line_start: bool,
+}
+
+impl Section<'_> {
+    fn token(&mut self, text: std::fmt::Arguments) -> std::io::Result<()> {
+        if !self.line_start {
+            self.out.write_all(b" ")?;
+        }
+        self.line_start = false;
+        self.out.write_fmt(text)
+    }
+    fn size(&mut self, v: usize) -> std::io::Result<()> {
+        if self.binary {
+            self.out.write_all(&(v as u64).to_le_bytes())
+        } else {
+            self.token(format_args!("{v}"))
+        }
+    }
+    fn int(&mut self, v: i32) -> std::io::Result<()> {
+        if self.binary {
+            self.out.write_all(&v.to_le_bytes())
+        } else {
+            self.token(format_args!("{v}"))
+        }
+    }
+    fn double(&mut self, v: f64) -> std::io::Result<()> {
+        if self.binary {
+            self.out.write_all(&v.to_le_bytes())
+        } else {
+            self.token(format_args!("{v:.17e}"))
+        }
+    }
+    fn end_line(&mut self) -> std::io::Result<()> {
+        if !self.binary {
+            self.out.write_all(b"\n")?;
+        }
+        self.line_start = true;
+        Ok(())
+    }
+}
+
+/// An entity: its elements (indices into the mesh's faces or tets) and bounding box.
+struct Entity {
+    elements: Vec<usize>,
+    min: [f64; 3],
+    max: [f64; 3],
+}
+
+impl Entity {
+    fn new() -> Entity {
+        Entity {
+            elements: Vec::new(),
+            min: [f64::INFINITY; 3],
+            max: [f64::NEG_INFINITY; 3],
+        }
+    }
+    fn add(&mut self, element: usize, nodes: &[u32], points: &[[f64; 3]]) {
+        self.elements.push(element);
+        for &n in nodes {
+            for (k, &c) in points[n as usize].iter().enumerate() {
+                self.min[k] = self.min[k].min(c);
+                self.max[k] = self.max[k].max(c);
+            }
+        }
+    }
+}
+
+/// Writes Gmsh 4.1, ASCII or binary (`$PhysicalNames` stays text in both, as Gmsh
+/// writes it). Node and element tags are 1-based: node `i` of the mesh is tag `i + 1`;
+/// faces come first, then tets, as in the 2.2 file.
+pub fn write_msh41(path: &Path, mesh: &TetMesh, binary: bool) -> Result<()> {
+    let points = &mesh.points;
+    let mut surfaces: BTreeMap<u32, Entity> = BTreeMap::new();
+    for (f, (face, &tag)) in mesh.faces.iter().zip(&mesh.face_tag).enumerate() {
+        surfaces
+            .entry(tag)
+            .or_insert_with(Entity::new)
+            .add(f, face, points);
+    }
+    let mut volumes: BTreeMap<u32, Entity> = BTreeMap::new();
+    for (t, (tet, &region)) in mesh.tets.iter().zip(&mesh.tet_region).enumerate() {
+        volumes
+            .entry(region)
+            .or_insert_with(Entity::new)
+            .add(t, tet, points);
+    }
+    // The surfaces that bound each volume: the tags of the faces its tets touch.
+    let mut bounding: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
+    for (sides, &tag) in super::sides::face_sides(mesh).iter().zip(&mesh.face_tag) {
+        for side in sides {
+            bounding
+                .entry(mesh.tet_region[side.tet])
+                .or_default()
+                .insert(tag);
+        }
+    }
+    // Each node on the first entity that uses it: surfaces first, then volumes.
+    let mut node_entity: Vec<Option<(i32, u32)>> = vec![None; points.len()];
+    for (&tag, e) in &surfaces {
+        for &f in &e.elements {
+            for &n in &mesh.faces[f] {
+                node_entity[n as usize].get_or_insert((2, tag));
+            }
+        }
+    }
+    for (&region, e) in &volumes {
+        for &t in &e.elements {
+            for &n in &mesh.tets[t] {
+                node_entity[n as usize].get_or_insert((3, region));
+            }
+        }
+    }
+    let mut node_blocks: BTreeMap<(i32, u32), Vec<usize>> = BTreeMap::new();
+    for (n, entity) in node_entity.iter().enumerate() {
+        // A node no element uses goes with the first volume (it has no entity of its own).
+        let entity = entity.unwrap_or((3, volumes.keys().next().copied().unwrap_or(1)));
+        node_blocks.entry(entity).or_default().push(n);
+    }
+    let name = |dim: i32, id: u32| -> String {
+        let known = if dim == 2 {
+            mesh.tags.face_name(id)
+        } else {
+            mesh.tags.region_name(id)
+        };
+        known.map_or_else(
+            || format!("{}_{id}", if dim == 2 { "face" } else { "region" }),
+            str::to_string,
+        )
+    };
+
+    write_atomic(path, |w| {
+        if binary {
+            w.write_all(b"$MeshFormat\n4.1 1 8\n")?;
+            w.write_all(&1i32.to_le_bytes())?;
+            w.write_all(b"\n$EndMeshFormat\n")?;
+        } else {
+            w.write_all(b"$MeshFormat\n4.1 0 8\n$EndMeshFormat\n")?;
+        }
+        writeln!(w, "$PhysicalNames\n{}", surfaces.len() + volumes.len())?;
+        for &id in surfaces.keys() {
+            writeln!(w, "2 {id} \"{}\"", name(2, id))?;
+        }
+        for &id in volumes.keys() {
+            writeln!(w, "3 {id} \"{}\"", name(3, id))?;
+        }
+        writeln!(w, "$EndPhysicalNames")?;
+
+        let mut s = Section {
+            out: w,
+            binary,
+            line_start: true,
+        };
+        s.out.write_all(b"$Entities\n")?;
+        for count in [0, 0, surfaces.len(), volumes.len()] {
+            s.size(count)?;
+        }
+        s.end_line()?;
+        for (dim, entities) in [(2, &surfaces), (3, &volumes)] {
+            for (&id, e) in entities {
+                s.int(id as i32)?;
+                for v in e.min.iter().chain(&e.max) {
+                    s.double(*v)?;
+                }
+                s.size(1)?;
+                s.int(id as i32)?;
+                let bounds: Vec<u32> = if dim == 3 {
+                    bounding
+                        .get(&id)
+                        .map(|b| b.iter().copied().collect())
+                        .unwrap_or_default()
+                } else {
+                    Vec::new()
+                };
+                s.size(bounds.len())?;
+                for b in bounds {
+                    s.int(b as i32)?;
+                }
+                s.end_line()?;
+            }
+        }
+        if binary {
+            s.out.write_all(b"\n")?;
+        }
+        s.out.write_all(b"$EndEntities\n$Nodes\n")?;
+        s.line_start = true;
+        for v in [node_blocks.len(), points.len(), 1, points.len()] {
+            s.size(v)?;
+        }
+        s.end_line()?;
+        for (&(dim, tag), nodes) in &node_blocks {
+            s.int(dim)?;
+            s.int(tag as i32)?;
+            s.int(0)?;
+            s.size(nodes.len())?;
+            s.end_line()?;
+            for &n in nodes {
+                s.size(n + 1)?;
+                s.end_line()?;
+            }
+            for &n in nodes {
+                for c in points[n] {
+                    s.double(c)?;
+                }
+                s.end_line()?;
+            }
+        }
+        if binary {
+            s.out.write_all(b"\n")?;
+        }
+        s.out.write_all(b"$EndNodes\n$Elements\n")?;
+        s.line_start = true;
+        let total = mesh.faces.len() + mesh.tets.len();
+        for v in [surfaces.len() + volumes.len(), total, 1, total] {
+            s.size(v)?;
+        }
+        s.end_line()?;
+        // Element tags: faces 1.., then tets, each numbered by its index.
+        for (&tag, e) in &surfaces {
+            s.int(2)?;
+            s.int(tag as i32)?;
+            s.int(2)?;
+            s.size(e.elements.len())?;
+            s.end_line()?;
+            for &f in &e.elements {
+                s.size(f + 1)?;
+                for n in mesh.faces[f] {
+                    s.size(n as usize + 1)?;
+                }
+                s.end_line()?;
+            }
+        }
+        let first_tet = mesh.faces.len() + 1;
+        for (&region, e) in &volumes {
+            s.int(3)?;
+            s.int(region as i32)?;
+            s.int(4)?;
+            s.size(e.elements.len())?;
+            s.end_line()?;
+            for &t in &e.elements {
+                s.size(first_tet + t)?;
+                for n in mesh.tets[t] {
+                    s.size(n as usize + 1)?;
+                }
+                s.end_line()?;
+            }
+        }
+        if binary {
+            s.out.write_all(b"\n")?;
+        }
+        s.out.write_all(b"$EndElements\n")
+    })
+}

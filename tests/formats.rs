@@ -1,0 +1,315 @@
+//! The mesh formats, each read by its real consumer: Gmsh itself (the `gmsh` wheel)
+//! for msh 4.1 ASCII and binary, meshio for MEDIT, and CalculiX (`ccx`) solving a
+//! compression test on the Abaqus input.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+use std::sync::OnceLock;
+
+use tomomesh::export::{write_format, MeshFormat};
+use tomomesh::model::TetMesh;
+
+mod common;
+
+/// A small phantom's mesh, made once for this binary.
+fn mesh() -> &'static TetMesh {
+    static MESH: OnceLock<TetMesh> = OnceLock::new();
+    MESH.get_or_init(|| {
+        let p = common::phantom(40, 7, false);
+        common::run_mesh_job(&common::grey(&p), &common::job_for(&p))
+            .expect("mesh job")
+            .mesh
+    })
+}
+
+fn python(script: &str, args: &[&Path]) -> String {
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "python failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Per region id: tet count and volume; per face tag id: triangle count.
+fn expected(mesh: &TetMesh) -> (BTreeMap<u32, (usize, f64)>, BTreeMap<u32, usize>) {
+    let mut regions: BTreeMap<u32, (usize, f64)> = BTreeMap::new();
+    for (t, &r) in mesh.tet_region.iter().enumerate() {
+        let e = regions.entry(r).or_default();
+        e.0 += 1;
+        e.1 += mesh.tet_volume(t);
+    }
+    let mut faces: BTreeMap<u32, usize> = BTreeMap::new();
+    for &tag in &mesh.face_tag {
+        *faces.entry(tag).or_default() += 1;
+    }
+    (regions, faces)
+}
+
+const GMSH_READ: &str = r#"
+import sys, json, gmsh
+import numpy as np
+gmsh.initialize()
+gmsh.option.setNumber("General.Terminal", 0)
+gmsh.open(sys.argv[1])
+tags, coords, _ = gmsh.model.mesh.getNodes()
+xyz = np.zeros((int(tags.max()) + 1, 3))
+xyz[tags.astype(int)] = coords.reshape(-1, 3)
+groups = {}
+for dim, tag in gmsh.model.getPhysicalGroups():
+    count, volume = 0, 0.0
+    for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+        types, _, nodes = gmsh.model.mesh.getElements(dim, entity)
+        for t, n in zip(types, nodes):
+            k = 4 if t == 4 else 3
+            n = n.astype(int).reshape(-1, k)
+            count += len(n)
+            if t == 4:
+                a, b, c, d = (xyz[n[:, i]] for i in range(4))
+                volume += float(np.sum(np.einsum("ij,ij->i", b - a, np.cross(c - a, d - a))) / 6.0)
+    bounds = []
+    if dim == 3:
+        for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+            _, down = gmsh.model.getAdjacencies(dim, entity)
+            bounds += [int(s) for s in down]
+    groups[f"{dim}:{tag}"] = [gmsh.model.getPhysicalName(dim, tag), count, volume, bounds]
+print(json.dumps({"nodes": len(tags), "groups": groups}))
+gmsh.finalize()
+"#;
+
+#[test]
+fn gmsh_reads_msh41_ascii_and_binary_with_names_counts_volumes_and_boundaries() {
+    let mesh = mesh();
+    let (regions, faces) = expected(mesh);
+    let dir = tempfile::tempdir().unwrap();
+    for format in [
+        MeshFormat::Msh41,
+        MeshFormat::Msh41Binary,
+        MeshFormat::Msh22,
+    ] {
+        let path = dir.path().join(format!("{}.msh", format.name()));
+        write_format(mesh, format, &path).unwrap();
+        let read: serde_json::Value = serde_json::from_str(&python(GMSH_READ, &[&path])).unwrap();
+        assert_eq!(
+            read["nodes"].as_u64(),
+            Some(mesh.points.len() as u64),
+            "{format:?}"
+        );
+        let groups = read["groups"].as_object().unwrap();
+        assert_eq!(groups.len(), regions.len() + faces.len(), "{format:?}");
+        for (&id, &(count, volume)) in &regions {
+            let g = &groups[&format!("3:{id}")];
+            assert_eq!(g[0].as_str(), mesh.tags.region_name(id), "{format:?}");
+            assert_eq!(g[1].as_u64(), Some(count as u64), "{format:?} region {id}");
+            let read_volume = g[2].as_f64().unwrap();
+            assert!(
+                ((read_volume - volume) / volume).abs() < 1e-9,
+                "{format:?} region {id}"
+            );
+            if format != MeshFormat::Msh22 && id != 1 {
+                // A particle's entity is bounded by its interface with the matrix, if
+                // it has one.
+                let interface = mesh
+                    .tags
+                    .faces
+                    .iter()
+                    .find(|(_, n)| *n == format!("interface_{id}"));
+                if let Some((tag, _)) = interface {
+                    let bounds: Vec<u64> = g[3]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|b| b.as_u64().unwrap())
+                        .collect();
+                    assert!(
+                        bounds.contains(&u64::from(*tag)),
+                        "{format:?} region {id}: {bounds:?}"
+                    );
+                }
+            }
+        }
+        for (&id, &count) in &faces {
+            let g = &groups[&format!("2:{id}")];
+            assert_eq!(g[0].as_str(), mesh.tags.face_name(id), "{format:?}");
+            assert_eq!(
+                g[1].as_u64(),
+                Some(count as u64),
+                "{format:?} face tag {id}"
+            );
+        }
+    }
+}
+
+#[test]
+fn meshio_reads_medit_with_region_and_tag_references() {
+    let mesh = mesh();
+    let (regions, faces) = expected(mesh);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.mesh");
+    write_format(mesh, MeshFormat::Medit, &path).unwrap();
+    let script = r#"
+import sys, json, meshio, numpy as np
+m = meshio.read(sys.argv[1])
+out = {}
+for block, refs in zip(m.cells, m.cell_data["medit:ref"]):
+    ids, counts = np.unique(refs, return_counts=True)
+    out[block.type] = {str(int(i)): int(c) for i, c in zip(ids, counts)}
+print(json.dumps({"points": len(m.points), "cells": out}))
+"#;
+    let read: serde_json::Value = serde_json::from_str(&python(script, &[&path])).unwrap();
+    assert_eq!(read["points"].as_u64(), Some(mesh.points.len() as u64));
+    for (&id, &(count, _)) in &regions {
+        assert_eq!(
+            read["cells"]["tetra"][id.to_string()].as_u64(),
+            Some(count as u64)
+        );
+    }
+    for (&id, &count) in &faces {
+        assert_eq!(
+            read["cells"]["triangle"][id.to_string()].as_u64(),
+            Some(count as u64)
+        );
+    }
+}
+
+/// The electrode nodes of a face set name on a z plane: the faces of `tag` and the
+/// particle faces the plane cuts (tagged `particle_<l>_cut`).
+fn plane_nodes(mesh: &TetMesh, tag: &str) -> Vec<u32> {
+    let id = mesh.tags.faces.iter().find(|(_, n)| n == tag).unwrap().0;
+    let z = mesh.points
+        [mesh.faces[mesh.face_tag.iter().position(|&t| t == id).unwrap()][0] as usize][2];
+    let cut: Vec<u32> = mesh
+        .tags
+        .faces
+        .iter()
+        .filter(|(_, n)| n.ends_with("_cut"))
+        .map(|(t, _)| *t)
+        .collect();
+    let mut nodes: Vec<u32> = mesh
+        .faces
+        .iter()
+        .zip(&mesh.face_tag)
+        .filter(|(_, &t)| t == id || cut.contains(&t))
+        .map(|(f, _)| *f)
+        .filter(|f| {
+            f.iter()
+                .all(|&n| (mesh.points[n as usize][2] - z).abs() < 1e-9)
+        })
+        .flatten()
+        .collect();
+    nodes.sort_unstable();
+    nodes.dedup();
+    nodes
+}
+
+#[test]
+fn calculix_compresses_the_abaqus_mesh_between_the_voigt_and_reuss_bounds() {
+    let mesh = mesh();
+    let dir = tempfile::tempdir().unwrap();
+    write_format(mesh, MeshFormat::Abaqus, &dir.path().join("mesh.inp")).unwrap();
+    let top = plane_nodes(mesh, "top");
+    let bottom = plane_nodes(mesh, "bottom");
+    let height = mesh.points[top[0] as usize][2] - mesh.points[bottom[0] as usize][2];
+    let list = |nodes: &[u32]| {
+        nodes
+            .chunks(16)
+            .map(|c| {
+                c.iter()
+                    .map(|n| (n + 1).to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    // Two bottom nodes far apart pin the rigid motions the z supports leave free.
+    let pin = bottom[0];
+    let far = *bottom
+        .iter()
+        .max_by(|&&a, &&b| {
+            let d = |n: u32| {
+                let (p, q) = (mesh.points[n as usize], mesh.points[pin as usize]);
+                (p[0] - q[0]).hypot(p[1] - q[1])
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let (e_mortar, e_aggregate, strain) = (20_000.0, 60_000.0, 1e-4);
+    let deck = format!(
+        "*INCLUDE, INPUT=mesh.inp
+*NSET, NSET=electrode_top
+{top}
+*NSET, NSET=electrode_bottom
+{bottom}
+*MATERIAL, NAME=mortar
+*ELASTIC
+{e_mortar}, 0.2
+*MATERIAL, NAME=aggregate
+*ELASTIC
+{e_aggregate}, 0.2
+*SOLID SECTION, ELSET=matrix, MATERIAL=mortar
+*SOLID SECTION, ELSET=aggregates, MATERIAL=aggregate
+*STEP
+*STATIC
+*BOUNDARY
+electrode_bottom, 3, 3, 0.0
+{pin}, 1, 2, 0.0
+{far}, 2, 2, 0.0
+*BOUNDARY
+electrode_top, 3, 3, {displacement}
+*NODE PRINT, NSET=electrode_top, TOTALS=ONLY
+RF
+*END STEP
+",
+        top = list(&top),
+        bottom = list(&bottom),
+        pin = pin + 1,
+        far = far + 1,
+        displacement = -strain * height,
+    );
+    std::fs::write(dir.path().join("compression.inp"), deck).unwrap();
+    let out = Command::new("ccx")
+        .arg("compression")
+        .current_dir(dir.path())
+        .env("OMP_NUM_THREADS", "2")
+        .output()
+        .expect("ccx (Debian's calculix-ccx) runs");
+    let log = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "ccx failed:\n{log}");
+    assert!(!log.contains("*ERROR"), "ccx reported errors:\n{log}");
+    let dat = std::fs::read_to_string(dir.path().join("compression.dat")).unwrap();
+    let force: Vec<f64> = dat
+        .lines()
+        .skip_while(|l| !l.contains("total force"))
+        .find_map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .filter_map(|t| t.parse().ok())
+                .collect();
+            (v.len() == 3).then_some(v)
+        })
+        .unwrap_or_else(|| panic!("no total force in the .dat file:\n{dat}"));
+
+    let volume: f64 = (0..mesh.tets.len()).map(|t| mesh.tet_volume(t)).sum();
+    let aggregate: f64 = (0..mesh.tets.len())
+        .filter(|&t| mesh.tet_region[t] != 1)
+        .map(|t| mesh.tet_volume(t))
+        .sum();
+    let f = aggregate / volume;
+    let area = volume / height;
+    let stiffness = -force[2] / area / strain;
+    let voigt = (1.0 - f) * e_mortar + f * e_aggregate;
+    let reuss = 1.0 / ((1.0 - f) / e_mortar + f / e_aggregate);
+    assert!(f > 0.1, "aggregate fraction {f}");
+    assert!(
+        reuss < stiffness && stiffness < voigt,
+        "E = {stiffness:.1} MPa outside Reuss {reuss:.1} .. Voigt {voigt:.1} at aggregate fraction {f:.3}"
+    );
+}
