@@ -6,7 +6,7 @@
 use std::path::Path;
 
 const APT_FIX: &str =
-    "sudo apt-get install -y libtet1.5-dev libcgal-dev libgmp-dev libmpfr-dev libboost-dev";
+    "sudo apt-get install -y libtet1.5-dev libcgal-dev libgmp-dev libmpfr-dev libboost-dev libhdf5-dev";
 
 fn require_header(header: &str, package: &str) {
     let found = [
@@ -32,6 +32,7 @@ fn main() {
     require_header("gmp.h", "libgmp-dev");
     require_header("mpfr.h", "libmpfr-dev");
     require_header("boost/version.hpp", "libboost-dev");
+    require_header("hdf5/serial/hdf5.h", "libhdf5-dev");
 
     for path in [
         "cpp/common/guard.h",

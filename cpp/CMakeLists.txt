@@ -50,7 +50,7 @@ install(FILES "${library_dir}/libtomomesh.a" DESTINATION "${CMAKE_INSTALL_LIBDIR
 install(FILES include/tomomesh.h include/tomomesh.hpp DESTINATION "${CMAKE_INSTALL_INCLUDEDIR}/tomomesh")
 
 # What the static library needs besides itself (rustc --print native-static-libs).
-set(TOMOMESH_STATIC_DEPENDENCIES "tet;gmp;mpfr;stdc++;lzma;gcc_s;util;rt;pthread;m;dl;c")
+set(TOMOMESH_STATIC_DEPENDENCIES "tet;gmp;mpfr;hdf5_serial;stdc++;lzma;gcc_s;util;rt;pthread;m;dl;c")
 list(TRANSFORM TOMOMESH_STATIC_DEPENDENCIES PREPEND "-l" OUTPUT_VARIABLE static_flags)
 string(JOIN " " TOMOMESH_LIBS_PRIVATE ${static_flags})
 configure_file(cmake/tomomesh.pc.in tomomesh.pc @ONLY)

@@ -313,3 +313,107 @@ RF
         "E = {stiffness:.1} MPa outside Reuss {reuss:.1} .. Voigt {voigt:.1} at aggregate fraction {f:.3}"
     );
 }
+
+const DOLFINX_READ: &str = r#"
+import sys, json
+from mpi4py import MPI
+import ufl
+from dolfinx import fem
+from dolfinx.io import XDMFFile
+with XDMFFile(MPI.COMM_WORLD, sys.argv[1], "r") as xdmf:
+    mesh = xdmf.read_mesh(name="mesh")
+    cells = xdmf.read_meshtags(mesh, name="cell_tags")
+    mesh.topology.create_connectivity(2, 3)
+    facets = xdmf.read_meshtags(mesh, name="facet_tags")
+# Region volumes from one form: the cell integrals of a DG0 test function.
+V = fem.FunctionSpace(mesh, ("DG", 0))
+cell_volume = fem.assemble_vector(fem.form(ufl.TestFunction(V) * ufl.dx)).array
+regions = {}
+for cell, region in zip(cells.indices, cells.values):
+    dof = V.dofmap.cell_dofs(cell)[0]
+    regions[str(region)] = regions.get(str(region), 0.0) + float(cell_volume[dof])
+one = fem.Constant(mesh, 1.0)
+ds = ufl.Measure("ds", domain=mesh, subdomain_data=facets)
+dS = ufl.Measure("dS", domain=mesh, subdomain_data=facets)
+areas = {}
+for tag in sys.argv[2:]:
+    t = int(tag)
+    areas[tag] = fem.assemble_scalar(fem.form(one * ds(t))) + fem.assemble_scalar(fem.form(one("+") * dS(t)))
+print(json.dumps({"cells": int(mesh.topology.index_map(3).size_local), "cell_tags": len(cells.values),
+                  "facet_tags": len(facets.values), "regions": regions, "areas": areas}))
+"#;
+
+#[test]
+fn dolfinx_reads_the_xdmf_mesh_and_both_tag_sets_and_integrates_them() {
+    let mesh = mesh();
+    let (regions, _) = expected(mesh);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.xdmf");
+    let written = tomomesh::export::write(
+        mesh,
+        &tomomesh::export::ExportOptions {
+            formats: vec![MeshFormat::Xdmf],
+        },
+        &path,
+    )
+    .unwrap();
+    assert_eq!(written, [dir.path().join("m.h5"), path.clone()]);
+    let xml = std::fs::read_to_string(&path).unwrap();
+    assert!(
+        xml.contains("1 matrix") && xml.contains("1 top"),
+        "names in the file"
+    );
+    // Areas of the sample faces and of one tag of each kind.
+    let mut area: BTreeMap<u32, f64> = BTreeMap::new();
+    for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let [a, b, c] = f.map(|v| mesh.points[v as usize]);
+        let (u, v) = (
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+        );
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        *area.entry(tag).or_default() += 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    }
+    let mut checked: Vec<u32> = vec![1, 2, 3];
+    for prefix in ["interface_", "contact_", "particle_"] {
+        if let Some((id, _)) = mesh.tags.faces.iter().find(|(_, n)| n.starts_with(prefix)) {
+            checked.push(*id);
+        }
+    }
+    let args: Vec<String> = checked.iter().map(u32::to_string).collect();
+    let out = Command::new("/usr/bin/python3")
+        .arg("-c")
+        .arg(DOLFINX_READ)
+        .arg(&path)
+        .args(&args)
+        .output()
+        .expect("Debian's python3 runs (.ci/install-deps installs python3-dolfinx)");
+    assert!(
+        out.status.success(),
+        "dolfinx failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(read["cells"].as_u64(), Some(mesh.tets.len() as u64));
+    assert_eq!(read["cell_tags"].as_u64(), Some(mesh.tets.len() as u64));
+    assert_eq!(read["facet_tags"].as_u64(), Some(mesh.faces.len() as u64));
+    for (&id, &(_, volume)) in &regions {
+        let v = read["regions"][id.to_string()].as_f64().unwrap();
+        assert!(
+            ((v - volume) / volume).abs() < 1e-9,
+            "region {id}: dolfinx {v}, tomomesh {volume}"
+        );
+    }
+    for id in checked {
+        let a = read["areas"][id.to_string()].as_f64().unwrap();
+        let expected = area[&id];
+        assert!(
+            ((a - expected) / expected).abs() < 1e-9,
+            "face tag {id}: dolfinx {a}, tomomesh {expected}"
+        );
+    }
+}

@@ -162,8 +162,8 @@ public:
     /// The run's summary as JSON (quality, volumes, timings).
     std::string_view report_json() const { return tomomesh_mesh_report_json(handle_.get()); }
 
-    /// Writes the mesh; `format` "msh", "msh41", "msh41b", "vtu", "inp" or "mesh", or
-    /// empty for the path's extension.
+    /// Writes the mesh; `format` "msh", "msh41", "msh41b", "vtu", "inp", "mesh" or
+    /// "xdmf" (with its .h5 beside it), or empty for the path's extension.
     void write(const std::string &path, const std::string &format = {}) const {
         detail::check(tomomesh_mesh_write(handle_.get(), path.c_str(),
                                           format.empty() ? nullptr : format.c_str()),

@@ -8,6 +8,7 @@ mod msh41;
 mod sides;
 mod surface;
 mod vtu;
+mod xdmf;
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,7 @@ pub use msh41::write_msh41;
 pub use sides::{face_sides, Side, C3D4_FACES};
 pub use surface::{complex_tags, write_particle_stls, write_ply};
 pub use vtu::write_vtu;
+pub use xdmf::write_xdmf;
 
 /// A tet mesh file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -46,16 +48,21 @@ pub enum MeshFormat {
     /// MEDIT `.mesh`: region and face tag ids as references.
     #[serde(rename = "mesh", alias = "medit")]
     Medit,
+    /// XDMF + HDF5 for FEniCSx: the mesh, cell tags (regions) and facet tags
+    /// (`OUT.xdmf` and its heavy data `OUT.h5`, which dolfinx expects beside it).
+    #[serde(rename = "xdmf")]
+    Xdmf,
 }
 
 impl MeshFormat {
-    pub const ALL: [MeshFormat; 6] = [
+    pub const ALL: [MeshFormat; 7] = [
         MeshFormat::Msh22,
         MeshFormat::Msh41,
         MeshFormat::Msh41Binary,
         MeshFormat::Vtu,
         MeshFormat::Abaqus,
         MeshFormat::Medit,
+        MeshFormat::Xdmf,
     ];
 
     /// The name the command line's `--format` and the summary use.
@@ -67,6 +74,7 @@ impl MeshFormat {
             MeshFormat::Vtu => "vtu",
             MeshFormat::Abaqus => "inp",
             MeshFormat::Medit => "mesh",
+            MeshFormat::Xdmf => "xdmf",
         }
     }
 
@@ -79,6 +87,7 @@ impl MeshFormat {
             "vtu" => Some(MeshFormat::Vtu),
             "inp" | "abaqus" => Some(MeshFormat::Abaqus),
             "mesh" | "medit" => Some(MeshFormat::Medit),
+            "xdmf" => Some(MeshFormat::Xdmf),
             _ => None,
         }
     }
@@ -101,7 +110,7 @@ impl MeshFormat {
 #[serde(default, deny_unknown_fields)]
 pub struct ExportOptions {
     /// The mesh formats written (default msh22 and vtu; also msh41, msh41b, inp,
-    /// mesh). The first Gmsh format goes to the output path itself, the others
+    /// mesh, xdmf). The first Gmsh format goes to the output path itself, the others
     /// beside it (see [`output_paths`]).
     pub formats: Vec<MeshFormat>,
 }
@@ -135,6 +144,7 @@ pub fn output_paths(output: &Path, formats: &[MeshFormat]) -> Vec<(MeshFormat, P
                 MeshFormat::Vtu => output.with_extension("vtu"),
                 MeshFormat::Abaqus => output.with_extension("inp"),
                 MeshFormat::Medit => output.with_extension("mesh"),
+                MeshFormat::Xdmf => output.with_extension("xdmf"),
             };
             (format, path)
         })
@@ -172,6 +182,9 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
     let mut written = Vec::with_capacity(targets.len());
     for (format, path) in targets {
         write_format(mesh, format, &path)?;
+        if format == MeshFormat::Xdmf {
+            written.push(path.with_extension("h5"));
+        }
         written.push(path);
     }
     Ok(written)
@@ -186,5 +199,6 @@ pub fn write_format(mesh: &TetMesh, format: MeshFormat, path: &Path) -> Result<(
         MeshFormat::Vtu => write_vtu(path, mesh),
         MeshFormat::Abaqus => write_abaqus(path, mesh),
         MeshFormat::Medit => write_medit(path, mesh),
+        MeshFormat::Xdmf => write_xdmf(path, mesh),
     }
 }

@@ -27,6 +27,21 @@ pub fn write_atomic(
     Ok(())
 }
 
+/// [`write_atomic`] for writers that create the file themselves by name (a C
+/// library's): `write` gets the temporary path to create.
+pub fn write_atomic_by_name(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<()> {
+    let tmp = temporary_path(path);
+    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::output(path, e));
+    }
+    Ok(())
+}
+
 /// `dir/.name.tmp-PID`, next to the final file.
 pub(crate) fn temporary_path(path: &Path) -> PathBuf {
     let name = path

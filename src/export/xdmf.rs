@@ -1,0 +1,155 @@
+//! XDMF 3 + HDF5 output in the layout FEniCSx (dolfinx) reads and writes: the mesh
+//! grid `mesh`, cell tags `cell_tags` (region ids) and facet tags `facet_tags` (face
+//! tag ids), the heavy data in `OUT.h5` beside `OUT.xdmf`.
+
+use std::io::Write;
+use std::path::Path;
+
+use ndarray::Array2;
+
+use crate::error::Result;
+use crate::model::TetMesh;
+use crate::shared::atomic::write_atomic_by_name;
+use crate::shared::write_atomic;
+
+/// Writes `path` (XDMF) and `path` with `.h5` (HDF5): geometry `/Mesh/mesh/geometry`
+/// (f64, n x 3), topology `/Mesh/mesh/topology` (i64, tets x 4), and the tags as
+/// dolfinx's `write_meshtags` lays them out (`/MeshTags/<name>/topology` and
+/// `Values`, i32). The id-to-name tables go in `Information` elements of each tag
+/// grid (`regions`, `face_tags`: `id name` pairs, one per line).
+///
+/// In dolfinx: `mesh = xdmf.read_mesh(name="mesh")`,
+/// `xdmf.read_meshtags(mesh, name="cell_tags")`, then after
+/// `mesh.topology.create_connectivity(2, 3)`, `read_meshtags(mesh, name="facet_tags")`.
+pub fn write_xdmf(path: &Path, mesh: &TetMesh) -> Result<()> {
+    let h5_path = path.with_extension("h5");
+    let h5_name = h5_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    write_atomic_by_name(&h5_path, |tmp| {
+        write_heavy_data(tmp, mesh).map_err(|e| std::io::Error::other(format!("HDF5: {e}")))
+    })?;
+    let (n, t, f) = (mesh.points.len(), mesh.tets.len(), mesh.faces.len());
+    let table = |entries: &[(u32, String)]| {
+        entries
+            .iter()
+            .map(|(id, name)| format!("{id} {name}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let geometry_include =
+        r#"<xi:include xpointer="xpointer(/Xdmf/Domain/Grid[@GridType='Uniform'][1]/Geometry)" />"#;
+    write_atomic(path, |w| {
+        write!(
+            w,
+            r#"<?xml version="1.0"?>
+<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>
+<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">
+  <Domain>
+    <Grid Name="mesh" GridType="Uniform">
+      <Topology TopologyType="Tetrahedron" NumberOfElements="{t}" NodesPerElement="4">
+        <DataItem Dimensions="{t} 4" NumberType="Int" Precision="8" Format="HDF">{h5}:/Mesh/mesh/topology</DataItem>
+      </Topology>
+      <Geometry GeometryType="XYZ">
+        <DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" Format="HDF">{h5}:/Mesh/mesh/geometry</DataItem>
+      </Geometry>
+    </Grid>
+    <Grid Name="cell_tags" GridType="Uniform">
+      {include}
+      <Topology TopologyType="Tetrahedron" NumberOfElements="{t}" NodesPerElement="4">
+        <DataItem Dimensions="{t} 4" NumberType="Int" Precision="8" Format="HDF">{h5}:/MeshTags/cell_tags/topology</DataItem>
+      </Topology>
+      <Attribute Name="cell_tags" AttributeType="Scalar" Center="Cell">
+        <DataItem Dimensions="{t} 1" NumberType="Int" Precision="4" Format="HDF">{h5}:/MeshTags/cell_tags/Values</DataItem>
+      </Attribute>
+      <Information Name="regions" Value="{regions}" />
+    </Grid>
+    <Grid Name="facet_tags" GridType="Uniform">
+      {include}
+      <Topology TopologyType="Triangle" NumberOfElements="{f}" NodesPerElement="3">
+        <DataItem Dimensions="{f} 3" NumberType="Int" Precision="8" Format="HDF">{h5}:/MeshTags/facet_tags/topology</DataItem>
+      </Topology>
+      <Attribute Name="facet_tags" AttributeType="Scalar" Center="Cell">
+        <DataItem Dimensions="{f} 1" NumberType="Int" Precision="4" Format="HDF">{h5}:/MeshTags/facet_tags/Values</DataItem>
+      </Attribute>
+      <Information Name="face_tags" Value="{faces}" />
+    </Grid>
+  </Domain>
+</Xdmf>
+"#,
+            h5 = xml_escape(&h5_name),
+            include = geometry_include,
+            regions = xml_escape(&table(&mesh.tags.regions)),
+            faces = xml_escape(&table(&mesh.tags.faces)),
+        )
+    })
+    .inspect_err(|_| {
+        let _ = std::fs::remove_file(&h5_path);
+    })
+}
+
+fn xml_escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('"', "&quot;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('\n', "&#10;")
+}
+
+fn write_heavy_data(path: &Path, mesh: &TetMesh) -> hdf5::Result<()> {
+    let file = hdf5::File::create(path)?;
+    let index = |v: &u32| i64::from(*v);
+    let geometry = Array2::from_shape_vec(
+        (mesh.points.len(), 3),
+        mesh.points.iter().flatten().copied().collect(),
+    )
+    .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+    let tets = Array2::from_shape_vec(
+        (mesh.tets.len(), 4),
+        mesh.tets.iter().flatten().map(index).collect(),
+    )
+    .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+    let faces = Array2::from_shape_vec(
+        (mesh.faces.len(), 3),
+        mesh.faces.iter().flatten().map(index).collect(),
+    )
+    .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+    // Values as (n, 1), the shape dolfinx writes and the only one it reads back.
+    let column = |values: &[u32]| {
+        Array2::from_shape_vec(
+            (values.len(), 1),
+            values.iter().map(|&v| v as i32).collect(),
+        )
+        .map_err(|e| hdf5::Error::from(e.to_string().as_str()))
+    };
+    let regions = column(&mesh.tet_region)?;
+    let tags = column(&mesh.face_tag)?;
+    let grid = file.create_group("Mesh")?.create_group("mesh")?;
+    grid.new_dataset_builder()
+        .with_data(&geometry)
+        .create("geometry")?;
+    grid.new_dataset_builder()
+        .with_data(&tets)
+        .create("topology")?;
+    let tags_group = file.create_group("MeshTags")?;
+    let cells = tags_group.create_group("cell_tags")?;
+    cells
+        .new_dataset_builder()
+        .with_data(&tets)
+        .create("topology")?;
+    cells
+        .new_dataset_builder()
+        .with_data(&regions)
+        .create("Values")?;
+    let facets = tags_group.create_group("facet_tags")?;
+    facets
+        .new_dataset_builder()
+        .with_data(&faces)
+        .create("topology")?;
+    facets
+        .new_dataset_builder()
+        .with_data(&tags)
+        .create("Values")?;
+    file.close()
+}
