@@ -15,6 +15,8 @@
 
 use std::io::{Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Once;
 
 /// A value the child sends back: a flat, length-prefixed little-endian encoding.
 pub(crate) trait Message: Sized {
@@ -153,6 +155,7 @@ pub(crate) fn run<T: Message>(
     // Read before the fork: the child of a threaded process must not take std's
     // environment lock.
     let inject_crash = std::env::var(CRASH_VARIABLE).is_ok_and(|v| v.eq_ignore_ascii_case(backend));
+    quiet_panic_hook_in_children();
     let _ = std::io::stdout().flush();
     let _ = std::io::stderr().flush();
     // SAFETY: the child only runs `work` on its copy of the memory (malloc and stdio
@@ -210,6 +213,25 @@ pub(crate) fn run<T: Message>(
     }
 }
 
+/// Set in a forked child only (its memory is its own).
+static IN_CHILD: AtomicBool = AtomicBool::new(false);
+
+/// Wraps the process's panic hook, once, so that it does nothing in a forked child:
+/// the default hook takes std's backtrace lock, which another thread of the parent
+/// may have held at the fork (while it printed a panic), and the child would wait
+/// for it forever. The child reports its panic through the pipe instead.
+fn quiet_panic_hook_in_children() {
+    static WRAPPED: Once = Once::new();
+    WRAPPED.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !IN_CHILD.load(Ordering::Relaxed) {
+                previous(info);
+            }
+        }));
+    });
+}
+
 fn run_child<T: Message>(
     backend: &str,
     work: impl FnOnce() -> Result<T, String>,
@@ -217,6 +239,7 @@ fn run_child<T: Message>(
     log: &OwnedFd,
     inject_crash: bool,
 ) -> ! {
+    IN_CHILD.store(true, Ordering::Relaxed);
     // SAFETY: sends this child's stdout and stderr (C++ printf and iostreams) to the log.
     unsafe {
         libc::dup2(log.as_raw_fd(), 1);
@@ -238,9 +261,17 @@ fn run_child<T: Message>(
             message.push(STATUS_ERR);
             message.extend_from_slice(reason.as_bytes());
         }
-        Err(_) => {
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned());
             message.push(STATUS_ERR);
-            message.extend_from_slice(format!("panic in the {backend} process").as_bytes());
+            let text = match what {
+                Some(what) => format!("panic in the {backend} process: {what}"),
+                None => format!("panic in the {backend} process"),
+            };
+            message.extend_from_slice(text.as_bytes());
         }
     }
     let written = std::fs::File::from(write_end).write_all(&message).is_ok();
@@ -325,7 +356,28 @@ mod tests {
             "CGAL crashed (SIGSEGV, signal 11: a memory fault, a bug in the library on this input)"
         );
         let panicked = run::<Vec<u8>>("TetGen", || panic!("boom")).unwrap_err();
-        assert_eq!(panicked.reason, "panic in the TetGen process");
+        assert_eq!(panicked.reason, "panic in the TetGen process: boom");
+    }
+
+    #[test]
+    fn a_child_panics_while_another_thread_of_the_parent_panics() {
+        // A thread that panics over and over holds std's backtrace lock, now and
+        // then, at the moment of a fork: the child must still report its panic.
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let panicker = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    let _ = std::panic::catch_unwind(|| panic!("elsewhere"));
+                }
+            })
+        };
+        for _ in 0..200 {
+            let failed = run::<Vec<u8>>("TetGen", || panic!("boom")).unwrap_err();
+            assert_eq!(failed.reason, "panic in the TetGen process: boom");
+        }
+        stop.store(true, Ordering::Relaxed);
+        panicker.join().unwrap();
     }
 
     #[test]
