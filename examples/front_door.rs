@@ -21,7 +21,7 @@ fn main() -> tomomesh::Result<()> {
         out.mesh.tets.len(),
         out.summary.regions
     );
-    // On files, as `tomomesh mesh` does: mesh.msh, mesh.vtu and mesh.json.
+    // On files, as `tomomesh mesh` does: mesh.msh, mesh.vtu, mesh_faces.vtu and mesh.json.
     job.mesh_file(&ScanSource::new("scan.tif"), "mesh.msh".as_ref())?;
     Ok(())
 }

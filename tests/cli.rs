@@ -427,6 +427,7 @@ fn format_lists_every_mesh_format_and_a_bad_name_exits_2_before_any_work() {
             "m.mesh",
             "m.msh",
             "m.vtu",
+            "m_faces.vtu",
             "m_v22.msh",
             "m_v41b.msh"
         ]

@@ -417,3 +417,61 @@ fn dolfinx_reads_the_xdmf_mesh_and_both_tag_sets_and_integrates_them() {
         );
     }
 }
+
+#[test]
+fn meshio_reads_the_vtu_quality_arrays_and_the_tagged_faces_beside_it() {
+    let mesh = mesh();
+    let (regions, faces) = expected(mesh);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.vtu");
+    let options = tomomesh::export::ExportOptions {
+        formats: vec![MeshFormat::Vtu],
+    };
+    let written = tomomesh::export::write(mesh, &options, &path).unwrap();
+    assert_eq!(written, [dir.path().join("m_faces.vtu"), path.clone()]);
+    let script = r#"
+import sys, json, meshio, numpy as np
+m = meshio.read(sys.argv[1])
+f = meshio.read(sys.argv[2])
+lo = m.cell_data["min_dihedral_deg"][0]
+hi = m.cell_data["max_dihedral_deg"][0]
+rr = m.cell_data["radius_ratio"][0]
+region = m.cell_data["region"][0]
+tags, counts = np.unique(f.cell_data["tag"][0], return_counts=True)
+ids, tets = np.unique(region, return_counts=True)
+print(json.dumps({"min": float(lo.min()), "max": float(hi.max()), "rr_min": float(rr.min()),
+                  "triangles": len(f.cells_dict["triangle"]),
+                  "tags": {str(int(t)): int(c) for t, c in zip(tags, counts)},
+                  "regions": {str(int(i)): int(c) for i, c in zip(ids, tets)}}))
+"#;
+    let read: serde_json::Value =
+        serde_json::from_str(&python(script, &[&path, &dir.path().join("m_faces.vtu")])).unwrap();
+    let quality = tomomesh::mesh::mesh_quality(mesh);
+    assert!(
+        (read["min"].as_f64().unwrap() - quality.min_dihedral_deg).abs() < 1e-9,
+        "{read}"
+    );
+    assert!(
+        (read["max"].as_f64().unwrap() - quality.max_dihedral_deg).abs() < 1e-9,
+        "{read}"
+    );
+    assert!(
+        (read["rr_min"].as_f64().unwrap() - quality.min_radius_ratio).abs() < 1e-9,
+        "{read}"
+    );
+    assert_eq!(read["triangles"].as_u64(), Some(mesh.faces.len() as u64));
+    for (&id, &count) in &faces {
+        assert_eq!(
+            read["tags"][id.to_string()].as_u64(),
+            Some(count as u64),
+            "tag {id}"
+        );
+    }
+    for (&id, &(count, _)) in &regions {
+        assert_eq!(
+            read["regions"][id.to_string()].as_u64(),
+            Some(count as u64),
+            "region {id}"
+        );
+    }
+}

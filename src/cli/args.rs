@@ -58,8 +58,8 @@ pub enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu and OUT.json
-    /// (other formats with --format).
+    /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu, OUT_faces.vtu
+    /// and OUT.json (other formats with --format).
     Mesh {
         /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
         scan: PathBuf,

@@ -38,7 +38,8 @@ pub enum MeshFormat {
     /// Gmsh 4.1 binary (little-endian), the same content.
     #[serde(rename = "msh41b")]
     Msh41Binary,
-    /// VTK XML unstructured grid with the cell array `region`.
+    /// VTK XML unstructured grid with the cell arrays `region` and the tet quality,
+    /// and the triangles with their `tag` beside it (`OUT_faces.vtu`).
     #[serde(rename = "vtu")]
     Vtu,
     /// Abaqus / CalculiX input: nodes, C3D4 elements, element sets per region, node
@@ -182,8 +183,10 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
     let mut written = Vec::with_capacity(targets.len());
     for (format, path) in targets {
         write_format(mesh, format, &path)?;
-        if format == MeshFormat::Xdmf {
-            written.push(path.with_extension("h5"));
+        match format {
+            MeshFormat::Xdmf => written.push(path.with_extension("h5")),
+            MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
+            _ => {}
         }
         written.push(path);
     }

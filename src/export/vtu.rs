@@ -1,7 +1,9 @@
-//! VTK XML unstructured grid output (through vtkio).
+//! VTK XML unstructured grid output (through vtkio): the tets with their region and
+//! quality, and beside them the boundary and interface triangles with their tags.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use vtkio::model::{
     Attribute, Attributes, ByteOrder, CellType, Cells, DataSet, UnstructuredGridPiece, Version,
     VertexNumbers, Vtk,
@@ -9,35 +11,101 @@ use vtkio::model::{
 
 use crate::error::{Error, Result};
 use crate::model::TetMesh;
+use crate::shared::tet_shape::{dihedral_range, radius_ratio};
 use crate::shared::write_atomic;
 
-/// Writes the tets as VTK XML UnstructuredGrid with the cell array `region`
-/// (the region id: 1 matrix, l particle l).
+/// Where [`write_vtu`] puts the faces of the mesh written at `path`: `<stem>_faces.vtu`.
+pub fn faces_path(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!("{stem}_faces.vtu"))
+}
+
+/// Writes the tets as VTK XML UnstructuredGrid with the cell arrays `region` (the
+/// region id: 1 matrix, l particle l), `min_dihedral_deg`, `max_dihedral_deg` and
+/// `radius_ratio`; and [`faces_path`] with the triangles and the cell array `tag`
+/// (the face tag id, names in the JSON summary).
 pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
-    let points: Vec<f64> = mesh.points.iter().flatten().copied().collect();
-    let connectivity: Vec<u64> = mesh.tets.iter().flatten().map(|&v| u64::from(v)).collect();
-    let offsets: Vec<u64> = (1..=mesh.tets.len() as u64).map(|i| 4 * i).collect();
+    let shapes: Vec<(f64, f64, f64)> = mesh
+        .tets
+        .par_iter()
+        .map(|t| {
+            let p = t.map(|v| mesh.points[v as usize]);
+            let (lo, hi) = dihedral_range(p);
+            (lo, hi, radius_ratio(p))
+        })
+        .collect();
     let regions: Vec<i32> = mesh.tet_region.iter().map(|&r| r as i32).collect();
-    let vtk = Vtk {
+    let tets = grid(
+        mesh,
+        mesh.tets.iter().flatten(),
+        4,
+        CellType::Tetra,
+        vec![
+            Attribute::scalars("region", 1).with_data(regions),
+            Attribute::scalars("min_dihedral_deg", 1)
+                .with_data(shapes.iter().map(|s| s.0).collect::<Vec<f64>>()),
+            Attribute::scalars("max_dihedral_deg", 1)
+                .with_data(shapes.iter().map(|s| s.1).collect::<Vec<f64>>()),
+            Attribute::scalars("radius_ratio", 1)
+                .with_data(shapes.iter().map(|s| s.2).collect::<Vec<f64>>()),
+        ],
+    );
+    let tags: Vec<i32> = mesh.face_tag.iter().map(|&t| t as i32).collect();
+    let faces = grid(
+        mesh,
+        mesh.faces.iter().flatten(),
+        3,
+        CellType::Triangle,
+        vec![Attribute::scalars("tag", 1).with_data(tags)],
+    );
+    let faces_file = faces_path(path);
+    write_xml(&faces_file, faces)?;
+    write_xml(path, tets).inspect_err(|_| {
+        let _ = std::fs::remove_file(&faces_file);
+    })
+}
+
+fn grid<'a>(
+    mesh: &TetMesh,
+    vertices: impl Iterator<Item = &'a u32>,
+    per_cell: u64,
+    cell_type: CellType,
+    cell_data: Vec<Attribute>,
+) -> Vtk {
+    let connectivity: Vec<u64> = vertices.map(|&v| u64::from(v)).collect();
+    let cells = connectivity.len() as u64 / per_cell;
+    Vtk {
         version: Version::new_xml(1, 0),
         title: String::new(),
         byte_order: ByteOrder::LittleEndian,
         file_path: None,
         data: DataSet::inline(UnstructuredGridPiece {
-            points: points.into(),
+            points: mesh
+                .points
+                .iter()
+                .flatten()
+                .copied()
+                .collect::<Vec<f64>>()
+                .into(),
             cells: Cells {
                 cell_verts: VertexNumbers::XML {
                     connectivity,
-                    offsets,
+                    offsets: (1..=cells).map(|i| per_cell * i).collect(),
                 },
-                types: vec![CellType::Tetra; mesh.tets.len()],
+                types: vec![cell_type; cells as usize],
             },
             data: Attributes {
                 point: vec![],
-                cell: vec![Attribute::scalars("region", 1).with_data(regions)],
+                cell: cell_data,
             },
         }),
-    };
+    }
+}
+
+fn write_xml(path: &Path, vtk: Vtk) -> Result<()> {
     let mut text = Vec::new();
     vtk.write_xml(&mut text)
         .map_err(|e| Error::output(path, std::io::Error::other(e.to_string())))?;

@@ -3,8 +3,8 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::TetMesh;
+pub use crate::shared::tet_shape::{dihedral_range, radius_ratio};
 
 /// The quality a production FE mesh needs: every tet's dihedral angles within
 /// `[min_dihedral_deg, max_dihedral_deg]` and at least `min_share_at_least_20` of
@@ -214,68 +214,6 @@ fn worst_tets(mesh: &TetMesh, per_tet: &[(f64, f64, f64, f64)]) -> Vec<WorstTet>
             }
         })
         .collect()
-}
-
-/// Smallest and largest interior dihedral angle of a tet, in degrees.
-pub fn dihedral_range(p: [[f64; 3]; 4]) -> (f64, f64) {
-    // Outward face normals; the dihedral angle at the edge shared by faces i and j
-    // is pi minus the angle between their normals.
-    let faces = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
-    let normals: Vec<[f64; 3]> = faces
-        .iter()
-        .map(|f| {
-            let n = cross(sub(p[f[1]], p[f[0]]), sub(p[f[2]], p[f[0]]));
-            let len = dot(n, n).sqrt();
-            if len > 0.0 {
-                [n[0] / len, n[1] / len, n[2] / len]
-            } else {
-                [0.0; 3]
-            }
-        })
-        .collect();
-    let mut lo = f64::INFINITY;
-    let mut hi: f64 = 0.0;
-    for i in 0..4 {
-        for j in i + 1..4 {
-            let c = (-dot(normals[i], normals[j])).clamp(-1.0, 1.0);
-            let angle = c.acos().to_degrees();
-            lo = lo.min(angle);
-            hi = hi.max(angle);
-        }
-    }
-    (lo, hi)
-}
-
-/// 3 * inradius / circumradius.
-pub fn radius_ratio(p: [[f64; 3]; 4]) -> f64 {
-    let vol = crate::model::mesh_math::signed_volume(p[0], p[1], p[2], p[3]).abs();
-    if vol == 0.0 {
-        return 0.0;
-    }
-    let faces = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
-    let area: f64 = faces
-        .iter()
-        .map(|f| {
-            let n = cross(sub(p[f[1]], p[f[0]]), sub(p[f[2]], p[f[0]]));
-            0.5 * dot(n, n).sqrt()
-        })
-        .sum();
-    let r_in = 3.0 * vol / area;
-    // Circumradius: |a|^2 (b x c) + |b|^2 (c x a) + |c|^2 (a x b) over 12 V, with a, b, c from p0.
-    let a = sub(p[1], p[0]);
-    let b = sub(p[2], p[0]);
-    let c = sub(p[3], p[0]);
-    let (la, lb, lc) = (dot(a, a), dot(b, b), dot(c, c));
-    let bc = cross(b, c);
-    let ca = cross(c, a);
-    let ab = cross(a, b);
-    let num = [
-        la * bc[0] + lb * ca[0] + lc * ab[0],
-        la * bc[1] + lb * ca[1] + lc * ab[1],
-        la * bc[2] + lb * ca[2] + lc * ab[2],
-    ];
-    let r_circ = dot(num, num).sqrt() / (12.0 * vol);
-    3.0 * r_in / r_circ
 }
 
 #[cfg(test)]

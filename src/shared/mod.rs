@@ -9,5 +9,6 @@ pub mod gaussian;
 pub mod histogram;
 pub(crate) mod isolate;
 pub mod measures;
+pub mod tet_shape;
 
 pub use atomic::write_atomic;
