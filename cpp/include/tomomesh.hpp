@@ -230,6 +230,8 @@ public:
         return text ? std::string(text.get()) : std::string();
     }
 
+    /// Sets (or, with an empty function, removes) the progress callback; set it before
+    /// runs start, not while one is under way.
     Job &on_progress(Progress progress) {
         {
             std::lock_guard<std::mutex> lock(callback_->mutex);
