@@ -137,12 +137,13 @@ pub(crate) fn guarded(slot: Option<&ErrorSlot>, f: impl FnOnce() -> Result<()>) 
     status
 }
 
-/// A NULL handle: a parameter error, recorded for the thread.
-pub(crate) fn null_handle(what: &str) -> TomomeshStatus {
+/// A NULL handle: a parameter error, recorded for the thread. `made_by` names the
+/// function that makes such handles.
+pub(crate) fn null_handle(what: &str, made_by: &str) -> TomomeshStatus {
     guarded(None, || {
         Err(Error::parameter(
             format!("the {what} handle is NULL"),
-            format!("pass a handle made by tomomesh_{what}_new (or a job run) and not yet freed"),
+            format!("pass a handle made by {made_by} and not yet freed"),
         ))
     })
 }

@@ -103,7 +103,7 @@ unsafe fn handle<'a>(
     job: *const TomomeshJob,
 ) -> std::result::Result<&'a TomomeshJob, TomomeshStatus> {
     // SAFETY: a live handle made by tomomesh_job_new, by the caller's contract.
-    unsafe { job.as_ref() }.ok_or_else(|| null_handle("job"))
+    unsafe { job.as_ref() }.ok_or_else(|| null_handle("job", "tomomesh_job_new"))
 }
 
 /// A new job with every parameter at its default (`tomomesh config` prints them).

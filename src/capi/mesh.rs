@@ -169,7 +169,7 @@ pub unsafe extern "C" fn tomomesh_mesh_view(
 ) -> TomomeshStatus {
     // SAFETY: by the caller's contract.
     let Some(mesh) = (unsafe { handle(mesh) }) else {
-        return null_handle("mesh");
+        return null_handle("mesh", "tomomesh_job_mesh_volume or tomomesh_job_mesh_file");
     };
     guarded(Some(&mesh.errors), || {
         if view.is_null() {
@@ -316,7 +316,7 @@ pub unsafe extern "C" fn tomomesh_mesh_write(
 ) -> TomomeshStatus {
     // SAFETY: by the caller's contract.
     let Some(mesh) = (unsafe { handle(mesh) }) else {
-        return null_handle("mesh");
+        return null_handle("mesh", "tomomesh_job_mesh_volume or tomomesh_job_mesh_file");
     };
     guarded(Some(&mesh.errors), || {
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
