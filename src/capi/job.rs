@@ -95,15 +95,20 @@ impl TomomeshJob {
     }
 }
 
-/// The handle behind `job`, or the status that says it is NULL.
+/// Runs `f` on the handle behind `job` under the guard (its failure recorded on the
+/// handle), or says that the handle is NULL.
 ///
 /// # Safety
 /// `job` is NULL or a live handle.
-unsafe fn handle<'a>(
+unsafe fn with_job(
     job: *const TomomeshJob,
-) -> std::result::Result<&'a TomomeshJob, TomomeshStatus> {
+    f: impl FnOnce(&TomomeshJob) -> Result<()>,
+) -> TomomeshStatus {
     // SAFETY: a live handle made by tomomesh_job_new, by the caller's contract.
-    unsafe { job.as_ref() }.ok_or_else(|| null_handle("job", "tomomesh_job_new"))
+    match unsafe { job.as_ref() } {
+        Some(job) => guarded(Some(&job.errors), || f(job)),
+        None => null_handle("job", "tomomesh_job_new"),
+    }
 }
 
 /// A new job with every parameter at its default (`tomomesh config` prints them).
@@ -154,12 +159,7 @@ pub unsafe extern "C" fn tomomesh_job_load_config(
     job: *mut TomomeshJob,
     path: *const c_char,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let job = match unsafe { handle(job) } {
-        Ok(job) => job,
-        Err(status) => return status,
-    };
-    guarded(Some(&job.errors), || {
+    let run = |job: &TomomeshJob| {
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
         let path = unsafe { text_arg(path, "the job file path") }?;
         let config = JobConfig::from_file(Path::new(path))?;
@@ -167,7 +167,9 @@ pub unsafe extern "C" fn tomomesh_job_load_config(
             *c = config;
             Ok(())
         })
-    })
+    };
+    // SAFETY: `job` is NULL or live, by the caller's contract.
+    unsafe { with_job(job, run) }
 }
 
 /// Replaces the whole configuration with TOML text in the job file's layout.
@@ -179,12 +181,7 @@ pub unsafe extern "C" fn tomomesh_job_set_config_toml(
     job: *mut TomomeshJob,
     toml: *const c_char,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let job = match unsafe { handle(job) } {
-        Ok(job) => job,
-        Err(status) => return status,
-    };
-    guarded(Some(&job.errors), || {
+    let run = |job: &TomomeshJob| {
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
         let text = unsafe { text_arg(toml, "the configuration") }?;
         let config = JobConfig::from_toml(text)?;
@@ -192,7 +189,9 @@ pub unsafe extern "C" fn tomomesh_job_set_config_toml(
             *c = config;
             Ok(())
         })
-    })
+    };
+    // SAFETY: `job` is NULL or live, by the caller's contract.
+    unsafe { with_job(job, run) }
 }
 
 /// Sets one parameter: `key` dotted as `tomomesh config` prints it
@@ -208,16 +207,13 @@ pub unsafe extern "C" fn tomomesh_job_set(
     key: *const c_char,
     value: *const c_char,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let job = match unsafe { handle(job) } {
-        Ok(job) => job,
-        Err(status) => return status,
-    };
-    guarded(Some(&job.errors), || {
+    let run = |job: &TomomeshJob| {
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
         let (key, value) = unsafe { (text_arg(key, "the key")?, text_arg(value, "the value")?) };
         job.update(|c| c.set(key, value))
-    })
+    };
+    // SAFETY: `job` is NULL or live, by the caller's contract.
+    unsafe { with_job(job, run) }
 }
 
 /// The configuration as TOML, every key with its value; free it with
@@ -254,19 +250,16 @@ pub unsafe extern "C" fn tomomesh_job_set_progress(
     callback: TomomeshProgressFn,
     user_data: *mut c_void,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let job = match unsafe { handle(job) } {
-        Ok(job) => job,
-        Err(status) => return status,
-    };
-    guarded(Some(&job.errors), || {
+    let run = |job: &TomomeshJob| {
         *job.progress.lock().unwrap_or_else(|p| p.into_inner()) =
             callback.map(|function| Callback {
                 function,
                 user_data,
             });
         Ok(())
-    })
+    };
+    // SAFETY: `job` is NULL or live, by the caller's contract.
+    unsafe { with_job(job, run) }
 }
 
 /// The whole job on a volume in memory: sample, labels, surfaces, tets. On success
@@ -282,12 +275,7 @@ pub unsafe extern "C" fn tomomesh_job_mesh_volume(
     volume: *const TomomeshVolume,
     mesh: *mut *mut TomomeshMesh,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let job = match unsafe { handle(job) } {
-        Ok(job) => job,
-        Err(status) => return status,
-    };
-    guarded(Some(&job.errors), || {
+    let run = |job: &TomomeshJob| {
         let out = out_arg(mesh)?;
         // SAFETY: NULL or a valid volume description, by the caller's contract.
         let volume = unsafe { volume.as_ref() }.ok_or_else(|| {
@@ -302,7 +290,9 @@ pub unsafe extern "C" fn tomomesh_job_mesh_volume(
         // SAFETY: `out` is writable (checked non-NULL by out_arg).
         unsafe { *out = Box::into_raw(Box::new(TomomeshMesh::new(output)?)) };
         Ok(())
-    })
+    };
+    // SAFETY: `job` is NULL or live, by the caller's contract.
+    unsafe { with_job(job, run) }
 }
 
 /// The whole job on a scan file (TIFF stack or folder, npy, npz, vti; a raw file
@@ -321,12 +311,7 @@ pub unsafe extern "C" fn tomomesh_job_mesh_file(
     voxel_size_mm: f64,
     mesh: *mut *mut TomomeshMesh,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let job = match unsafe { handle(job) } {
-        Ok(job) => job,
-        Err(status) => return status,
-    };
-    guarded(Some(&job.errors), || {
+    let run = |job: &TomomeshJob| {
         let out = out_arg(mesh)?;
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
         let path = unsafe { text_arg(path, "the scan path") }?;
@@ -342,7 +327,9 @@ pub unsafe extern "C" fn tomomesh_job_mesh_file(
         // SAFETY: `out` is writable (checked non-NULL by out_arg).
         unsafe { *out = Box::into_raw(Box::new(TomomeshMesh::new(output)?)) };
         Ok(())
-    })
+    };
+    // SAFETY: `job` is NULL or live, by the caller's contract.
+    unsafe { with_job(job, run) }
 }
 
 /// The output argument, set to NULL until a result is there.

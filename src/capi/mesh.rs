@@ -134,6 +134,21 @@ unsafe fn handle<'a>(mesh: *const TomomeshMesh) -> Option<&'a TomomeshMesh> {
     unsafe { mesh.as_ref() }
 }
 
+/// Runs `f` on the handle behind `mesh` under the guard, or says that it is NULL.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle.
+unsafe fn with_mesh(
+    mesh: *const TomomeshMesh,
+    f: impl FnOnce(&TomomeshMesh) -> Result<()>,
+) -> TomomeshStatus {
+    // SAFETY: by the caller's contract.
+    match unsafe { handle(mesh) } {
+        Some(mesh) => guarded(Some(&mesh.errors), || f(mesh)),
+        None => null_handle("mesh", "tomomesh_job_mesh_volume or tomomesh_job_mesh_file"),
+    }
+}
+
 /// Frees a mesh (NULL is accepted); its arrays and names go with it.
 ///
 /// # Safety
@@ -167,11 +182,7 @@ pub unsafe extern "C" fn tomomesh_mesh_view(
     mesh: *const TomomeshMesh,
     view: *mut TomomeshMeshView,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let Some(mesh) = (unsafe { handle(mesh) }) else {
-        return null_handle("mesh", "tomomesh_job_mesh_volume or tomomesh_job_mesh_file");
-    };
-    guarded(Some(&mesh.errors), || {
+    let run = |mesh: &TomomeshMesh| {
         if view.is_null() {
             return Err(Error::parameter(
                 "the view argument is NULL",
@@ -181,7 +192,9 @@ pub unsafe extern "C" fn tomomesh_mesh_view(
         // SAFETY: non-NULL and writable, by the caller's contract.
         unsafe { *view = mesh.view() };
         Ok(())
-    })
+    };
+    // SAFETY: `mesh` is NULL or live, by the caller's contract.
+    unsafe { with_mesh(mesh, run) }
 }
 
 /// The tets' node indices as 64-bit integers (`nodes_per_tet * n_tets`), for codes
@@ -314,11 +327,7 @@ pub unsafe extern "C" fn tomomesh_mesh_write(
     path: *const c_char,
     format: *const c_char,
 ) -> TomomeshStatus {
-    // SAFETY: by the caller's contract.
-    let Some(mesh) = (unsafe { handle(mesh) }) else {
-        return null_handle("mesh", "tomomesh_job_mesh_volume or tomomesh_job_mesh_file");
-    };
-    guarded(Some(&mesh.errors), || {
+    let run = |mesh: &TomomeshMesh| {
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
         let path = Path::new(unsafe { text_arg(path, "the output path") }?);
         let names: Vec<&str> = MeshFormat::ALL.iter().map(|f| f.name()).collect();
@@ -340,5 +349,7 @@ pub unsafe extern "C" fn tomomesh_mesh_write(
             })?
         };
         crate::export::write_format(&mesh.mesh, format, path)
-    })
+    };
+    // SAFETY: `mesh` is NULL or live, by the caller's contract.
+    unsafe { with_mesh(mesh, run) }
 }

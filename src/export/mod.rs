@@ -21,7 +21,6 @@ pub use abaqus::write_abaqus;
 pub use medit::write_medit;
 pub use msh::write_msh22;
 pub use msh41::write_msh41;
-pub use sides::{face_sides, Side, C3D4_FACES};
 pub use surface::{complex_tags, write_particle_stls, write_ply};
 pub use vtu::write_vtu;
 pub use xdmf::write_xdmf;

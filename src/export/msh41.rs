@@ -232,34 +232,31 @@ pub fn write_msh41(path: &Path, mesh: &TetMesh, binary: bool) -> Result<()> {
             s.size(v)?;
         }
         s.end_line()?;
-        // Element tags: faces 1.., then tets, each numbered by its index.
-        for (&tag, e) in &surfaces {
-            s.int(2)?;
-            s.int(tag as i32)?;
-            s.int(2)?;
-            s.size(e.elements.len())?;
-            s.end_line()?;
-            for &f in &e.elements {
-                s.size(f + 1)?;
-                for n in mesh.faces[f] {
-                    s.size(n as usize + 1)?;
-                }
-                s.end_line()?;
+        // Element tags: faces 1.., then tets, each numbered by its index. Gmsh element
+        // types: 2 the 3-node triangle, 4 the 4-node tet.
+        let element_nodes = |dim: i32, i: usize| -> &[u32] {
+            if dim == 2 {
+                &mesh.faces[i]
+            } else {
+                &mesh.tets[i]
             }
-        }
-        let first_tet = mesh.faces.len() + 1;
-        for (&region, e) in &volumes {
-            s.int(3)?;
-            s.int(region as i32)?;
-            s.int(4)?;
-            s.size(e.elements.len())?;
-            s.end_line()?;
-            for &t in &e.elements {
-                s.size(first_tet + t)?;
-                for n in mesh.tets[t] {
-                    s.size(n as usize + 1)?;
-                }
+        };
+        for (dim, element_type, entities, first_tag) in
+            [(2, 2, &surfaces, 1), (3, 4, &volumes, mesh.faces.len() + 1)]
+        {
+            for (&tag, e) in entities {
+                s.int(dim)?;
+                s.int(tag as i32)?;
+                s.int(element_type)?;
+                s.size(e.elements.len())?;
                 s.end_line()?;
+                for &i in &e.elements {
+                    s.size(first_tag + i)?;
+                    for &n in element_nodes(dim, i) {
+                        s.size(n as usize + 1)?;
+                    }
+                    s.end_line()?;
+                }
             }
         }
         if binary {

@@ -31,15 +31,6 @@ pub fn write_xdmf(path: &Path, mesh: &TetMesh) -> Result<()> {
         write_heavy_data(tmp, mesh).map_err(|e| std::io::Error::other(format!("HDF5: {e}")))
     })?;
     let (n, t, f) = (mesh.points.len(), mesh.tets.len(), mesh.faces.len());
-    let table = |entries: &[(u32, String)]| {
-        entries
-            .iter()
-            .map(|(id, name)| format!("{id} {name}"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
-    let geometry_include =
-        r#"<xi:include xpointer="xpointer(/Xdmf/Domain/Grid[@GridType='Uniform'][1]/Geometry)" />"#;
     write_atomic(path, |w| {
         write!(
             w,
@@ -55,38 +46,46 @@ pub fn write_xdmf(path: &Path, mesh: &TetMesh) -> Result<()> {
         <DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" Format="HDF">{h5}:/Mesh/mesh/geometry</DataItem>
       </Geometry>
     </Grid>
-    <Grid Name="cell_tags" GridType="Uniform">
-      {include}
-      <Topology TopologyType="Tetrahedron" NumberOfElements="{t}" NodesPerElement="4">
-        <DataItem Dimensions="{t} 4" NumberType="Int" Precision="8" Format="HDF">{h5}:/MeshTags/cell_tags/topology</DataItem>
-      </Topology>
-      <Attribute Name="cell_tags" AttributeType="Scalar" Center="Cell">
-        <DataItem Dimensions="{t} 1" NumberType="Int" Precision="4" Format="HDF">{h5}:/MeshTags/cell_tags/Values</DataItem>
-      </Attribute>
-      <Information Name="regions" Value="{regions}" />
-    </Grid>
-    <Grid Name="facet_tags" GridType="Uniform">
-      {include}
-      <Topology TopologyType="Triangle" NumberOfElements="{f}" NodesPerElement="3">
-        <DataItem Dimensions="{f} 3" NumberType="Int" Precision="8" Format="HDF">{h5}:/MeshTags/facet_tags/topology</DataItem>
-      </Topology>
-      <Attribute Name="facet_tags" AttributeType="Scalar" Center="Cell">
-        <DataItem Dimensions="{f} 1" NumberType="Int" Precision="4" Format="HDF">{h5}:/MeshTags/facet_tags/Values</DataItem>
-      </Attribute>
-      <Information Name="face_tags" Value="{faces}" />
-    </Grid>
-  </Domain>
+{cells}{facets}  </Domain>
 </Xdmf>
 "#,
             h5 = xml_escape(&h5_name),
-            include = geometry_include,
-            regions = xml_escape(&table(&mesh.tags.regions)),
-            faces = xml_escape(&table(&mesh.tags.faces)),
+            cells = tag_grid(&h5_name, "cell_tags", "Tetrahedron", t, 4, "regions", &mesh.tags.regions),
+            facets = tag_grid(&h5_name, "facet_tags", "Triangle", f, 3, "face_tags", &mesh.tags.faces),
         )
     })
     .inspect_err(|_| {
         let _ = std::fs::remove_file(&h5_path);
     })
+}
+
+/// A tag grid as dolfinx's `write_meshtags` writes it (geometry shared with the mesh
+/// grid), with the id-name table of the tags in an `Information` element.
+fn tag_grid(
+    h5: &str,
+    name: &str,
+    topology: &str,
+    count: usize,
+    per_element: usize,
+    table_name: &str,
+    table: &[(u32, String)],
+) -> String {
+    let h5 = xml_escape(h5);
+    let names: Vec<String> = table.iter().map(|(id, n)| format!("{id} {n}")).collect();
+    let names = xml_escape(&names.join("\n"));
+    format!(
+        r#"    <Grid Name="{name}" GridType="Uniform">
+      <xi:include xpointer="xpointer(/Xdmf/Domain/Grid[@GridType='Uniform'][1]/Geometry)" />
+      <Topology TopologyType="{topology}" NumberOfElements="{count}" NodesPerElement="{per_element}">
+        <DataItem Dimensions="{count} {per_element}" NumberType="Int" Precision="8" Format="HDF">{h5}:/MeshTags/{name}/topology</DataItem>
+      </Topology>
+      <Attribute Name="{name}" AttributeType="Scalar" Center="Cell">
+        <DataItem Dimensions="{count} 1" NumberType="Int" Precision="4" Format="HDF">{h5}:/MeshTags/{name}/Values</DataItem>
+      </Attribute>
+      <Information Name="{table_name}" Value="{names}" />
+    </Grid>
+"#
+    )
 }
 
 fn xml_escape(text: &str) -> String {
