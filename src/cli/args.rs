@@ -155,6 +155,31 @@ pub enum Command {
         #[command(flatten)]
         raw: RawArgs,
     },
+    /// Holds mesh B against mesh A (e.g. tomomesh's against another workflow's):
+    /// particles matched by overlap, volumes, centroids, IoU, interface distances,
+    /// aggregate fractions and quality side by side. Reads .msh (Gmsh 2.2 ASCII,
+    /// 4.1 ASCII/binary), .vtu, .inp, .mesh (MEDIT) and .xdmf. Exits 0 whatever the
+    /// differences; non-zero only for unreadable input.
+    Compare {
+        /// The reference mesh.
+        a: PathBuf,
+        /// The mesh held against it.
+        b: PathBuf,
+        /// Also write the comparison as JSON (keys `matched_fraction`,
+        /// `aggregate_fraction_a`, `aggregate_fraction_b`, `interface_hausdorff_mm`, ...).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Edge of the common grid's cells in mm [default: longest side / 160].
+        #[arg(long)]
+        grid_step: Option<f64>,
+        /// Least IoU for a 1:1 match [default: 0.5].
+        #[arg(long, default_value_t = 0.5)]
+        min_iou: f64,
+        /// What a particle is: each non-matrix region, each connected piece of one,
+        /// or auto (pieces when a mesh has a single aggregate region).
+        #[arg(long, value_enum, default_value = "auto")]
+        particles: ParticlesArg,
+    },
 }
 
 /// Imaging and labelling parameters shared by `mesh` and `label`. A flag given here
@@ -288,4 +313,11 @@ pub struct RawArgs {
     /// Raw files: bytes to skip before the data.
     #[arg(long, default_value_t = 0)]
     pub header_bytes: u64,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ParticlesArg {
+    Auto,
+    Regions,
+    Components,
 }

@@ -14,7 +14,7 @@ use tomomesh::phantom::PhantomOptions;
 use tomomesh::pipeline::{self, Job, JobConfig, ScanSource, SurfaceSample};
 use tomomesh::surface::Smoothing;
 
-use args::{Cli, Command, SampleArg, SmoothArg};
+use args::{Cli, Command, ParticlesArg, SampleArg, SmoothArg};
 
 /// Job-file keys as the library's messages name them, and the flag that sets each.
 const FLAGS: &[(&str, &str)] = &[
@@ -224,6 +224,27 @@ fn dispatch(command: Command) -> Result<()> {
             };
             let run = Job::new(job)?.surface_file(&source, sample, &output, stl_dir.as_deref())?;
             print::surface(&run, stl_dir.as_deref());
+            Ok(())
+        }
+        Command::Compare {
+            a,
+            b,
+            output,
+            grid_step,
+            min_iou,
+            particles,
+        } => {
+            let options = tomomesh::report::CompareOptions {
+                grid_step_mm: grid_step,
+                min_iou,
+                split: match particles {
+                    ParticlesArg::Auto => tomomesh::report::ParticleSplit::Auto,
+                    ParticlesArg::Regions => tomomesh::report::ParticleSplit::Regions,
+                    ParticlesArg::Components => tomomesh::report::ParticleSplit::Components,
+                },
+            };
+            let c = pipeline::compare_files(&a, &b, &options, output.as_deref())?;
+            print::compare(&c, &a, &b, output.as_deref());
             Ok(())
         }
         Command::Label {

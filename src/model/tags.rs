@@ -86,6 +86,15 @@ impl TagTable {
         }
     }
 
+    /// A table of names only, as a mesh file read back gives them (no [`FaceTag`]s).
+    pub fn named(regions: Vec<(u32, String)>, faces: Vec<(u32, String)>) -> Self {
+        TagTable {
+            regions,
+            faces,
+            face_tags: Vec::new(),
+        }
+    }
+
     /// The id of a face tag, if it is in the table.
     pub fn face_id(&self, tag: FaceTag) -> Option<u32> {
         // `face_tags` is sorted: top, bottom, lateral lead, as in `FaceTag`'s order.

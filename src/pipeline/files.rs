@@ -379,3 +379,20 @@ pub fn describe_scan(path: &Path, read: &ReadOptions) -> Result<ScanInfo> {
         non_finite,
     })
 }
+
+/// `tomomesh compare`: reads two meshes (any format [`crate::export::read_mesh`]
+/// reads), holds `b` against `a` and, with `json`, writes the comparison there.
+pub fn compare_files(
+    a: &Path,
+    b: &Path,
+    options: &crate::report::CompareOptions,
+    json: Option<&Path>,
+) -> Result<crate::report::Comparison> {
+    let mesh_a = crate::export::read_mesh(a)?;
+    let mesh_b = crate::export::read_mesh(b)?;
+    let comparison = crate::report::compare(&mesh_a, &mesh_b, options)?;
+    if let Some(path) = json {
+        write_json(path, &comparison)?;
+    }
+    Ok(comparison)
+}

@@ -29,8 +29,8 @@ use crate::shared::measures::LabelMeasure;
 use crate::surface::{SurfaceOptions, SurfaceReport};
 
 pub use files::{
-    describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo, ScanSource,
-    SurfaceRun, SurfaceSample,
+    compare_files, describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo,
+    ScanSource, SurfaceRun, SurfaceSample,
 };
 pub use summary::{MeshSummary, RegionVolume, StageTime, VolumeErrors};
 

@@ -64,3 +64,12 @@ pub fn radius_ratio(p: [[f64; 3]; 4]) -> f64 {
     let r_circ = dot(num, num).sqrt() / (12.0 * vol);
     3.0 * r_in / r_circ
 }
+
+/// Swaps two vertices of `tet` if its signed volume is negative, so that every tet
+/// read from a file has the orientation [`crate::model::TetMesh`] promises.
+pub fn orient_positive(tet: &mut [u32; 4], points: &[[f64; 3]]) {
+    let [a, b, c, d] = tet.map(|v| points[v as usize]);
+    if signed_volume(a, b, c, d) < 0.0 {
+        tet.swap(2, 3);
+    }
+}
