@@ -440,3 +440,62 @@ fn format_lists_every_mesh_format_and_a_bad_name_exits_2_before_any_work() {
     let binary = std::fs::read(d.join("mesh/m_v41b.msh")).unwrap();
     assert!(binary.starts_with(b"$MeshFormat\n4.1 1 8\n\x01\0\0\0"));
 }
+
+#[test]
+fn presets_remake_the_published_workflows_and_refuse_unknown_names() {
+    for name in ["seed-workflow1", "seed-workflow2"] {
+        let o = tomomesh(&["config", "--preset", name]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let printed = tomomesh::pipeline::JobConfig::from_toml(&String::from_utf8_lossy(&o.stdout))
+            .expect("the printed preset is a job file");
+        let preset = tomomesh::pipeline::JobConfig::preset(name).unwrap();
+        assert_eq!(printed.to_toml(), preset.to_toml());
+        assert_ne!(
+            preset.to_toml(),
+            tomomesh::pipeline::JobConfig::default().to_toml()
+        );
+    }
+    let o = tomomesh(&["config", "--preset", "gibbon"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("seed-workflow1"), "{}", stderr(&o));
+
+    let d = tempfile::tempdir().unwrap();
+    let ph = d.path().join("ph");
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "40",
+        "--seed",
+        "7",
+        "--out",
+        ph.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let scan = ph.join("scan.tif");
+    let out = d.path().join("wf2.msh");
+    let o = tomomesh(&[
+        "mesh",
+        scan.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--preset",
+        "seed-workflow2",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // The preset's formats: Gmsh 4.1 and XDMF.
+    assert!(std::fs::read_to_string(&out)
+        .unwrap()
+        .starts_with("$MeshFormat\n4.1 0 8"));
+    assert!(d.path().join("wf2.xdmf").exists() && d.path().join("wf2.h5").exists());
+    let o = tomomesh(&[
+        "mesh",
+        scan.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--preset",
+        "seed-workflow2",
+        "--config",
+        "x.toml",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "--preset and --config conflict");
+}

@@ -22,8 +22,13 @@ pub enum Command {
         raw: RawArgs,
     },
     /// Prints every parameter of the mesh and label jobs with its default, as TOML
-    /// for `--config`.
-    Config,
+    /// for `--config`; with --preset, that preset's file (its settings and what
+    /// they stand for).
+    Config {
+        /// seed-workflow1 or seed-workflow2.
+        #[arg(long)]
+        preset: Option<String>,
+    },
     /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
     Phantom {
         /// Edge of the cubic volume in voxels.
@@ -189,6 +194,11 @@ pub struct ImagingArgs {
     /// TOML file with the job's parameters (`tomomesh config` prints every key).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Start from a published workflow's parameters instead of the defaults:
+    /// seed-workflow1 (MATLAB/GIBBON + TetGen) or seed-workflow2 (PyVista + Gmsh);
+    /// flags still win. `tomomesh config --preset NAME` prints it.
+    #[arg(long, conflicts_with = "config")]
+    pub preset: Option<String>,
     /// Voxel edge in mm; overrides the file's metadata.
     #[arg(long)]
     pub voxel_size: Option<f64>,

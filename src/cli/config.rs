@@ -14,9 +14,10 @@ use super::args::{ImagingArgs, PolarityArg, RawArgs, ShapeArg};
 impl ImagingArgs {
     /// The job file (or the defaults) with every flag given here applied on top.
     pub fn config(&self) -> Result<JobConfig> {
-        let mut config = match &self.config {
-            Some(path) => JobConfig::from_file(path)?,
-            None => JobConfig::default(),
+        let mut config = match (&self.config, &self.preset) {
+            (Some(path), _) => JobConfig::from_file(path)?,
+            (None, Some(name)) => JobConfig::preset(name)?,
+            (None, None) => JobConfig::default(),
         };
         if let Some(t) = &self.threshold {
             config.imaging.threshold = parse_threshold(t)?;

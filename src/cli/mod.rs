@@ -106,7 +106,16 @@ fn dispatch(command: Command) -> Result<()> {
             print::demo(&run, size);
             Ok(())
         }
-        Command::Config => {
+        Command::Config { preset: Some(name) } => {
+            JobConfig::preset(&name)?;
+            let (_, text) = pipeline::PRESETS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .expect("checked");
+            print::print_out(text);
+            Ok(())
+        }
+        Command::Config { preset: None } => {
             print::print_out(&format!(
                 "# tomomesh job parameters with their defaults (lengths in mm), for --config.\n\
                  # [imaging] threshold: \"auto\" or a grey value; polarity: \"dark\" or \"bright\" (omit to infer);\n\

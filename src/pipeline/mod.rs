@@ -441,3 +441,30 @@ impl Timer<'_> {
         self.job.stage_done(stage)
     }
 }
+
+/// The published workflows' parameters as job files (`--preset`), so that a mesh
+/// can be remade the old way and `compare`d with the default.
+pub const PRESETS: [(&str, &str); 2] = [
+    (
+        "seed-workflow1",
+        include_str!("presets/seed-workflow1.toml"),
+    ),
+    (
+        "seed-workflow2",
+        include_str!("presets/seed-workflow2.toml"),
+    ),
+];
+
+impl JobConfig {
+    /// The job of a preset of [`PRESETS`] (keys it does not set keep their defaults).
+    pub fn preset(name: &str) -> Result<JobConfig> {
+        let (_, text) = PRESETS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+            let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+            Error::parameter(
+                format!("no preset named '{name}'"),
+                format!("use one of {}", names.join(", ")),
+            )
+        })?;
+        JobConfig::from_toml(text)
+    }
+}
