@@ -475,3 +475,213 @@ print(json.dumps({"min": float(lo.min()), "max": float(hi.max()), "rr_min": floa
         );
     }
 }
+
+/// The inertia of a cube of edge 2 mm (six tets), about its centre: 2^5 / 6 on the
+/// diagonal, nothing off it, any axes.
+#[test]
+fn dem_inertia_of_a_cube_is_exact() {
+    let c = |x: f64, y: f64, z: f64| [x + 5.0, y - 3.0, z + 1.0];
+    let points = vec![
+        c(0., 0., 0.),
+        c(2., 0., 0.),
+        c(2., 2., 0.),
+        c(0., 2., 0.),
+        c(0., 0., 2.),
+        c(2., 0., 2.),
+        c(2., 2., 2.),
+        c(0., 2., 2.),
+    ];
+    // Kuhn triangulation along the 0-6 diagonal.
+    let tets = vec![
+        [0, 1, 2, 6],
+        [0, 2, 3, 6],
+        [0, 3, 7, 6],
+        [0, 7, 4, 6],
+        [0, 4, 5, 6],
+        [0, 5, 1, 6],
+    ];
+    let mut mesh = TetMesh {
+        points,
+        tets,
+        tet_region: vec![2; 6],
+        ..TetMesh::default()
+    };
+    for t in 0..6 {
+        if mesh.tet_volume(t) < 0.0 {
+            mesh.tets[t].swap(2, 3);
+        }
+    }
+    let p = &tomomesh::export::particle_inertia(&mesh)[0];
+    assert!((p.volume_mm3 - 8.0).abs() < 1e-12);
+    assert!(p
+        .centroid
+        .iter()
+        .zip([6.0, -2.0, 2.0])
+        .all(|(a, b)| (a - b).abs() < 1e-12));
+    let expected = 32.0 / 6.0;
+    for k in 0..3 {
+        assert!((p.inertia[k] - expected).abs() < 1e-12, "{:?}", p.inertia);
+        assert!(p.inertia[k + 3].abs() < 1e-12, "{:?}", p.inertia);
+        assert!((p.principal[k] - expected).abs() < 1e-12);
+    }
+}
+
+/// DEM outputs: the CSV's spheres have the particles' volumes, their inertia is a
+/// physical one with orthonormal axes, LIGGGHTS reads the data file (count and total
+/// mass), and each particle's STL, read by meshio, is closed with the region's volume.
+#[test]
+fn dem_spheres_parse_in_liggghts_and_stls_are_closed() {
+    let mesh = mesh();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.msh");
+    let written = tomomesh::export::write(
+        mesh,
+        &tomomesh::export::ExportOptions {
+            formats: vec![MeshFormat::Dem, MeshFormat::Stl],
+        },
+        &out,
+    )
+    .unwrap();
+    let csv = dir.path().join("m_spheres.csv");
+    let data = dir.path().join("m_spheres.data");
+    assert!(
+        written.contains(&csv) && written.contains(&data),
+        "{written:?}"
+    );
+    let (regions, _) = expected(mesh);
+    let particles: BTreeMap<u32, f64> = regions
+        .iter()
+        .filter(|(&r, _)| r != 1)
+        .map(|(&r, &(_, v))| (r, v))
+        .collect();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut rows = text.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let mut total = 0.0;
+    let mut count = 0;
+    for row in rows {
+        let f: Vec<&str> = row.split(',').collect();
+        let num = |name: &str| f[col(name)].parse::<f64>().unwrap();
+        let region: u32 = f[0].parse().unwrap();
+        let v = num("volume_mm3");
+        assert!((v - particles[&region]).abs() < 1e-9 * v, "region {region}");
+        let r = num("radius_mm");
+        assert!((4.0 / 3.0 * std::f64::consts::PI * r.powi(3) - v).abs() < 1e-6 * v);
+        let i = [num("i1_mm5"), num("i2_mm5"), num("i3_mm5")];
+        assert!(i[0] > 0.0 && i[0] <= i[1] && i[1] <= i[2] && i[0] + i[1] >= i[2] * (1.0 - 1e-9));
+        // Of all bodies of one volume the sphere has the least polar moment.
+        let sphere = 0.4 * v * r * r;
+        assert!(
+            i.iter().sum::<f64>() >= 3.0 * sphere * (1.0 - 1e-9),
+            "{i:?} {sphere}"
+        );
+        let axes: Vec<[f64; 3]> = (1..=3)
+            .map(|a| ["x", "y", "z"].map(|c| num(&format!("axis{a}_{c}"))))
+            .collect();
+        for a in 0..3 {
+            for b in 0..3 {
+                let d: f64 = (0..3).map(|k| axes[a][k] * axes[b][k]).sum();
+                assert!((d - f64::from(u8::from(a == b))).abs() < 1e-9);
+            }
+        }
+        // The principal frame diagonalises the tensor: sum of l_i a_i a_i^T is it.
+        let tensor = [
+            ("ixx_mm5", 0, 0),
+            ("iyy_mm5", 1, 1),
+            ("izz_mm5", 2, 2),
+            ("ixy_mm5", 0, 1),
+            ("iyz_mm5", 1, 2),
+            ("ixz_mm5", 0, 2),
+        ];
+        for (name, p, q) in tensor {
+            let rebuilt: f64 = (0..3).map(|a| i[a] * axes[a][p] * axes[a][q]).sum();
+            assert!(
+                (rebuilt - num(name)).abs() < 1e-9 * i[2],
+                "{name}: {rebuilt} vs {}",
+                num(name)
+            );
+        }
+        total += v;
+        count += 1;
+    }
+    assert_eq!(count, particles.len());
+
+    let script = dir.path().join("in.read");
+    std::fs::write(
+        &script,
+        format!(
+            "atom_style sphere\natom_modify map array\nboundary f f f\nnewton off\n\
+             communicate single vel yes\nunits si\nread_data {}\n\
+             variable n equal count(all)\nvariable m equal mass(all)\n\
+             print \"ATOMS ${{n}} MASS ${{m}}\"\n",
+            data.display()
+        ),
+    )
+    .unwrap();
+    let o = Command::new("liggghts")
+        .args([
+            "-in",
+            script.to_str().unwrap(),
+            "-echo",
+            "none",
+            "-log",
+            "none",
+        ])
+        .current_dir(dir.path())
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("liggghts runs (Debian's liggghts package)");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("ATOMS "))
+        .expect(&stdout);
+    let f: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(f[1].parse::<usize>().unwrap(), count);
+    let mass: f64 = f[3].parse().unwrap();
+    let expected_mass = tomomesh::export::DEM_DENSITY_KG_M3 * total * 1e-9;
+    assert!(
+        (mass - expected_mass).abs() < 1e-6 * expected_mass,
+        "{mass} vs {expected_mass}"
+    );
+
+    let stl_dir = dir.path().join("m_stl");
+    let check = r#"
+import sys, glob, os, json
+import numpy as np, meshio
+out = {}
+for f in sorted(glob.glob(os.path.join(sys.argv[1], "*.stl"))):
+    m = meshio.read(f)
+    t = m.cells_dict["triangle"]
+    p = m.points.astype(float)
+    a, b, c = p[t[:, 0]], p[t[:, 1]], p[t[:, 2]]
+    vol = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    # Closed and consistently oriented: every directed edge has its reverse as often.
+    d = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    fwd, nf = np.unique(d, axis=0, return_counts=True)
+    rev, nr = np.unique(d[:, ::-1], axis=0, return_counts=True)
+    out[os.path.basename(f)] = [vol, bool(fwd.shape == rev.shape and (fwd == rev).all() and (nf == nr).all())]
+print(json.dumps(out))
+"#;
+    let result: serde_json::Value = serde_json::from_str(&python(check, &[&stl_dir])).unwrap();
+    assert_eq!(result.as_object().unwrap().len(), particles.len());
+    for (region, v) in &particles {
+        let entry = &result[format!("particle_{region}.stl")];
+        let stl_volume = entry[0].as_f64().unwrap();
+        // meshio merges STL vertices written as f32: volumes agree to f32 precision.
+        assert!(
+            (stl_volume - v).abs() < 1e-4 * v,
+            "particle {region}: {stl_volume} vs {v}"
+        );
+        assert!(
+            entry[1].as_bool().unwrap(),
+            "particle {region}'s STL is not closed"
+        );
+    }
+}

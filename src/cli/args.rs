@@ -81,9 +81,10 @@ pub enum Command {
         #[arg(long)]
         max_tet_volume: Option<f64>,
         /// Mesh formats, comma separated: msh (Gmsh 2.2), msh41, msh41b (binary),
-        /// vtu, inp (Abaqus/CalculiX), mesh (MEDIT), xdmf (FEniCSx, with .h5)
-        /// [default: msh,vtu]. The first Gmsh one goes to --output, the others
-        /// beside it.
+        /// vtu, inp (Abaqus/CalculiX), mesh (MEDIT), xdmf (FEniCSx, with .h5), dem
+        /// (OUT_spheres.csv + LIGGGHTS OUT_spheres.data), stl (OUT_stl/, one per
+        /// particle) [default: msh,vtu]. The first Gmsh one goes to --output, the
+        /// others beside it.
         #[arg(long, value_delimiter = ',')]
         format: Vec<String>,
         /// Downscale the grey scan by this integer factor (block mean) before

@@ -2,6 +2,7 @@
 //! Every writer goes through a temporary file renamed into place.
 
 mod abaqus;
+mod dem;
 mod medit;
 mod msh;
 mod msh41;
@@ -19,6 +20,7 @@ use crate::error::{Error, Result};
 use crate::model::TetMesh;
 
 pub use abaqus::write_abaqus;
+pub use dem::{particle_inertia, write_dem, write_region_stls, ParticleInertia, DEM_DENSITY_KG_M3};
 pub use medit::write_medit;
 pub use msh::write_msh22;
 pub use msh41::write_msh41;
@@ -54,10 +56,17 @@ pub enum MeshFormat {
     /// (`OUT.xdmf` and its heavy data `OUT.h5`, which dolfinx expects beside it).
     #[serde(rename = "xdmf")]
     Xdmf,
+    /// DEM: per particle its equivalent-volume sphere and inertia (`OUT_spheres.csv`)
+    /// and the spheres as a LIGGGHTS `read_data` file (`OUT_spheres.data`, SI units).
+    #[serde(rename = "dem")]
+    Dem,
+    /// One closed STL per particle region (`OUT_stl/particle_<l>.stl`).
+    #[serde(rename = "stl")]
+    Stl,
 }
 
 impl MeshFormat {
-    pub const ALL: [MeshFormat; 7] = [
+    pub const ALL: [MeshFormat; 9] = [
         MeshFormat::Msh22,
         MeshFormat::Msh41,
         MeshFormat::Msh41Binary,
@@ -65,6 +74,8 @@ impl MeshFormat {
         MeshFormat::Abaqus,
         MeshFormat::Medit,
         MeshFormat::Xdmf,
+        MeshFormat::Dem,
+        MeshFormat::Stl,
     ];
 
     /// The name the command line's `--format` and the summary use.
@@ -77,6 +88,8 @@ impl MeshFormat {
             MeshFormat::Abaqus => "inp",
             MeshFormat::Medit => "mesh",
             MeshFormat::Xdmf => "xdmf",
+            MeshFormat::Dem => "dem",
+            MeshFormat::Stl => "stl",
         }
     }
 
@@ -90,6 +103,8 @@ impl MeshFormat {
             "inp" | "abaqus" => Some(MeshFormat::Abaqus),
             "mesh" | "medit" => Some(MeshFormat::Medit),
             "xdmf" => Some(MeshFormat::Xdmf),
+            "dem" => Some(MeshFormat::Dem),
+            "stl" => Some(MeshFormat::Stl),
             _ => None,
         }
     }
@@ -147,6 +162,8 @@ pub fn output_paths(output: &Path, formats: &[MeshFormat]) -> Vec<(MeshFormat, P
                 MeshFormat::Abaqus => output.with_extension("inp"),
                 MeshFormat::Medit => output.with_extension("mesh"),
                 MeshFormat::Xdmf => output.with_extension("xdmf"),
+                MeshFormat::Dem => beside("_spheres.csv"),
+                MeshFormat::Stl => beside("_stl"),
             };
             (format, path)
         })
@@ -183,10 +200,15 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
     }
     let mut written = Vec::with_capacity(targets.len());
     for (format, path) in targets {
+        if format == MeshFormat::Stl {
+            written.extend(write_region_stls(&path, mesh)?);
+            continue;
+        }
         write_format(mesh, format, &path)?;
         match format {
             MeshFormat::Xdmf => written.push(path.with_extension("h5")),
             MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
+            MeshFormat::Dem => written.push(dem::liggghts_path(&path)),
             _ => {}
         }
         written.push(path);
@@ -204,5 +226,7 @@ pub fn write_format(mesh: &TetMesh, format: MeshFormat, path: &Path) -> Result<(
         MeshFormat::Abaqus => write_abaqus(path, mesh),
         MeshFormat::Medit => write_medit(path, mesh),
         MeshFormat::Xdmf => write_xdmf(path, mesh),
+        MeshFormat::Dem => write_dem(path, mesh),
+        MeshFormat::Stl => write_region_stls(path, mesh).map(|_| ()),
     }
 }

@@ -84,28 +84,12 @@ pub fn write_particle_stls(dir: &Path, complex: &SurfaceComplex) -> Result<Vec<P
             continue;
         }
         let path = dir.join(format!("particle_{label}.stl"));
-        write_atomic(&path, |w| {
-            let mut header = [0u8; 80];
-            let text = format!("tomomesh particle {label}, mm");
-            header[..text.len()].copy_from_slice(text.as_bytes());
-            w.write_all(&header)?;
-            w.write_all(&(tris.len() as u32).to_le_bytes())?;
-            for tri in tris {
-                let [a, b, c] = tri.map(|v| complex.vertices[v as usize]);
-                let n = crate::model::mesh_math::cross(
-                    crate::model::mesh_math::sub(b, a),
-                    crate::model::mesh_math::sub(c, a),
-                );
-                let len = crate::model::mesh_math::dot(n, n)
-                    .sqrt()
-                    .max(f64::MIN_POSITIVE);
-                for value in n.map(|c| c / len).iter().chain(&a).chain(&b).chain(&c) {
-                    w.write_all(&(*value as f32).to_le_bytes())?;
-                }
-                w.write_all(&[0u8; 2])?;
-            }
-            Ok(())
-        })?;
+        super::dem::write_stl(
+            &path,
+            &format!("tomomesh particle {label}, mm"),
+            &complex.vertices,
+            tris,
+        )?;
         written.push(path);
     }
     Ok(written)

@@ -1,0 +1,315 @@
+//! DEM outputs: per particle its equivalent-volume sphere and inertia (CSV), the
+//! spheres as a LIGGGHTS `read_data` file, and each particle's closed surface as STL,
+//! all from the tets (so they hold for any mesher).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::model::mesh_math::{cross, dot, sub};
+use crate::model::{TetMesh, MATRIX_LABEL};
+use crate::shared::measures::equivalent_radius;
+use crate::shared::write_atomic;
+
+/// Density written for every sphere of the LIGGGHTS file (kg/m^3, a siliceous
+/// aggregate); the file's `density` column is where a user sets their own.
+pub const DEM_DENSITY_KG_M3: f64 = 2650.0;
+
+/// One particle's mass properties per unit density (lengths in mm).
+#[derive(Debug, Clone)]
+pub struct ParticleInertia {
+    pub region: u32,
+    pub volume_mm3: f64,
+    pub centroid: [f64; 3],
+    /// Of the volume about the centroid (mm^5): `[xx, yy, zz, xy, yz, xz]`.
+    pub inertia: [f64; 6],
+    /// Principal moments, ascending, and their unit axes (right-handed).
+    pub principal: [f64; 3],
+    pub axes: [[f64; 3]; 3],
+}
+
+/// Mass properties of every particle region of `mesh` (the matrix left out), by
+/// region id.
+pub fn particle_inertia(mesh: &TetMesh) -> Vec<ParticleInertia> {
+    let mut ids: Vec<u32> = mesh
+        .tet_region
+        .iter()
+        .copied()
+        .filter(|&r| r != MATRIX_LABEL)
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let slot = |r: u32| ids.binary_search(&r).ok();
+    let mut volume = vec![0.0; ids.len()];
+    let mut moment = vec![[0.0; 3]; ids.len()];
+    for (t, &r) in mesh.tet_region.iter().enumerate() {
+        if let Some(i) = slot(r) {
+            let v = mesh.tet_volume(t);
+            let p = mesh.tets[t].map(|k| mesh.points[k as usize]);
+            volume[i] += v;
+            for k in 0..3 {
+                moment[i][k] += v * (p[0][k] + p[1][k] + p[2][k] + p[3][k]) / 4.0;
+            }
+        }
+    }
+    let centroid: Vec<[f64; 3]> = moment
+        .iter()
+        .zip(&volume)
+        .map(|(m, &v)| m.map(|c| c / v.max(f64::MIN_POSITIVE)))
+        .collect();
+    // Second moments about each centroid: a tet's is V/20 (sum p p^T + s s^T).
+    let mut second = vec![[[0.0; 3]; 3]; ids.len()];
+    for (t, &r) in mesh.tet_region.iter().enumerate() {
+        if let Some(i) = slot(r) {
+            let v = mesh.tet_volume(t);
+            let p = mesh.tets[t].map(|k| sub(mesh.points[k as usize], centroid[i]));
+            let s = [0, 1, 2].map(|k| p.iter().map(|q| q[k]).sum::<f64>());
+            for a in 0..3 {
+                for b in 0..3 {
+                    let pp: f64 = p.iter().map(|q| q[a] * q[b]).sum();
+                    second[i][a][b] += v / 20.0 * (pp + s[a] * s[b]);
+                }
+            }
+        }
+    }
+    ids.iter()
+        .enumerate()
+        .map(|(i, &region)| {
+            let m = second[i];
+            let trace = m[0][0] + m[1][1] + m[2][2];
+            let mut tensor = [[0.0; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    tensor[a][b] = if a == b { trace } else { 0.0 } - m[a][b];
+                }
+            }
+            let (principal, axes) = symmetric_eigen(tensor);
+            ParticleInertia {
+                region,
+                volume_mm3: volume[i],
+                centroid: centroid[i],
+                inertia: [
+                    tensor[0][0],
+                    tensor[1][1],
+                    tensor[2][2],
+                    tensor[0][1],
+                    tensor[1][2],
+                    tensor[0][2],
+                ],
+                principal,
+                axes,
+            }
+        })
+        .collect()
+}
+
+/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix, by
+/// cyclic Jacobi rotations. Each vector's largest component is made positive and
+/// the third is the cross product of the first two, so the frame is right-handed
+/// and the same on every run.
+fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..50 {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        let scale = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
+        if off <= 1e-15 * scale.max(f64::MIN_POSITIVE) {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for row in a.iter_mut() {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
+            }
+            let (row_p, row_q) = (a[p], a[q]);
+            for k in 0..3 {
+                a[p][k] = c * row_p[k] - s * row_q[k];
+                a[q][k] = s * row_p[k] + c * row_q[k];
+            }
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let mut order = [0, 1, 2];
+    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let values = order.map(|i| a[i][i]);
+    let mut axes = order.map(|i| [v[0][i], v[1][i], v[2][i]]);
+    for axis in axes.iter_mut().take(2) {
+        let big = (0..3)
+            .max_by(|&i, &j| axis[i].abs().total_cmp(&axis[j].abs()))
+            .unwrap();
+        if axis[big] < 0.0 {
+            *axis = axis.map(|c| -c);
+        }
+    }
+    axes[2] = cross(axes[0], axes[1]);
+    (values, axes)
+}
+
+/// Where [`write_dem`] puts the LIGGGHTS file for the CSV at `path`.
+pub fn liggghts_path(path: &Path) -> PathBuf {
+    path.with_extension("data")
+}
+
+/// Writes `path` (CSV, mm): per particle region its volume, equivalent-volume
+/// sphere (centre = centroid, radius), inertia tensor per unit density about the
+/// centroid (mm^5) and principal moments and axes; and [`liggghts_path`]: the
+/// spheres as a LIGGGHTS `read_data` file (`atom_style sphere`, SI units: metres,
+/// kg/m^3 at [`DEM_DENSITY_KG_M3`]), the box the mesh's bounding box.
+pub fn write_dem(path: &Path, mesh: &TetMesh) -> Result<()> {
+    let particles = particle_inertia(mesh);
+    if particles.is_empty() {
+        return Err(Error::parameter(
+            "the mesh has no particle, so there are no spheres to write",
+            "drop `dem` from the formats, or lower `labelling.sieve_radius_mm`",
+        ));
+    }
+    let data_path = liggghts_path(path);
+    write_atomic(&data_path, |w| {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in &mesh.points {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let m = |mm: f64| mm * 1e-3;
+        writeln!(
+            w,
+            "LIGGGHTS data file from tomomesh: equivalent-volume spheres of {} particles (SI units)\n",
+            particles.len()
+        )?;
+        writeln!(w, "{} atoms\n1 atom types\n", particles.len())?;
+        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+            writeln!(w, "{:.9e} {:.9e} {axis}lo {axis}hi", m(lo[k]), m(hi[k]))?;
+        }
+        writeln!(w, "\nAtoms\n")?;
+        for (i, p) in particles.iter().enumerate() {
+            // atom_style sphere: id type diameter density x y z
+            writeln!(
+                w,
+                "{} 1 {:.9e} {DEM_DENSITY_KG_M3} {:.9e} {:.9e} {:.9e}",
+                i + 1,
+                m(2.0 * equivalent_radius(p.volume_mm3)),
+                m(p.centroid[0]),
+                m(p.centroid[1]),
+                m(p.centroid[2])
+            )?;
+        }
+        Ok(())
+    })?;
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "region,name,volume_mm3,radius_mm,x_mm,y_mm,z_mm,\
+             ixx_mm5,iyy_mm5,izz_mm5,ixy_mm5,iyz_mm5,ixz_mm5,\
+             i1_mm5,i2_mm5,i3_mm5,\
+             axis1_x,axis1_y,axis1_z,axis2_x,axis2_y,axis2_z,axis3_x,axis3_y,axis3_z"
+        )?;
+        for p in &particles {
+            let name = mesh
+                .tags
+                .region_name(p.region)
+                .map_or_else(|| format!("particle_{}", p.region), str::to_string);
+            let mut row = format!(
+                "{},{name},{:.9e},{:.9e}",
+                p.region,
+                p.volume_mm3,
+                equivalent_radius(p.volume_mm3)
+            );
+            for v in p
+                .centroid
+                .iter()
+                .chain(&p.inertia)
+                .chain(&p.principal)
+                .chain(p.axes.iter().flatten())
+            {
+                row.push_str(&format!(",{v:.9e}"));
+            }
+            writeln!(w, "{row}")?;
+        }
+        Ok(())
+    })
+    .inspect_err(|_| {
+        let _ = std::fs::remove_file(&data_path);
+    })
+}
+
+/// Writes `dir/particle_<l>.stl` for every particle region of the mesh: the faces
+/// of its tets not shared with another of its tets, oriented outward: closed and
+/// consistently oriented (where a particle touches itself along an edge, that edge
+/// has four triangles). Returns the files written.
+pub fn write_region_stls(dir: &Path, mesh: &TetMesh) -> Result<Vec<PathBuf>> {
+    use std::collections::HashMap;
+    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+    // Faces of each particle region: a face met twice inside a region is interior.
+    let mut faces: HashMap<(u32, [u32; 3]), [u32; 3]> = HashMap::new();
+    for (tet, &region) in mesh.tets.iter().zip(&mesh.tet_region) {
+        if region == MATRIX_LABEL {
+            continue;
+        }
+        let [a, b, c, d] = *tet;
+        // Outward for a positively oriented tet.
+        for f in [[b, c, d], [a, d, c], [a, b, d], [a, c, b]] {
+            let mut key = f;
+            key.sort_unstable();
+            if faces.remove(&(region, key)).is_none() {
+                faces.insert((region, key), f);
+            }
+        }
+    }
+    let mut per_region: Vec<(u32, [u32; 3], [u32; 3])> =
+        faces.into_iter().map(|((r, k), f)| (r, k, f)).collect();
+    per_region.sort_unstable();
+    let mut written = Vec::new();
+    for chunk in per_region.chunk_by(|x, y| x.0 == y.0) {
+        let region = chunk[0].0;
+        let tris: Vec<[u32; 3]> = chunk.iter().map(|x| x.2).collect();
+        let path = dir.join(format!("particle_{region}.stl"));
+        write_stl(
+            &path,
+            &format!("tomomesh particle {region}, mm"),
+            &mesh.points,
+            &tris,
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// Binary STL of `tris` over `points`, through a temporary file.
+pub(super) fn write_stl(
+    path: &Path,
+    title: &str,
+    points: &[[f64; 3]],
+    tris: &[[u32; 3]],
+) -> Result<()> {
+    write_atomic(path, |w| {
+        let mut header = [0u8; 80];
+        let n = title.len().min(80);
+        header[..n].copy_from_slice(&title.as_bytes()[..n]);
+        w.write_all(&header)?;
+        w.write_all(&(tris.len() as u32).to_le_bytes())?;
+        for tri in tris {
+            let [a, b, c] = tri.map(|v| points[v as usize]);
+            let n = cross(sub(b, a), sub(c, a));
+            let len = dot(n, n).sqrt().max(f64::MIN_POSITIVE);
+            for value in n.map(|c| c / len).iter().chain(&a).chain(&b).chain(&c) {
+                w.write_all(&(*value as f32).to_le_bytes())?;
+            }
+            w.write_all(&[0u8; 2])?;
+        }
+        Ok(())
+    })
+}
