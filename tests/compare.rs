@@ -116,6 +116,13 @@ fn every_written_format_reads_back_and_compares_as_identical() {
             &compare(mesh, &read, &CompareOptions::default()).unwrap(),
             name,
         );
+        // 10-node tets read back as their corners.
+        if format != MeshFormat::Medit {
+            let quadratic = dir.path().join(format!("q_{name}"));
+            tomomesh::export::write_format_order(mesh, format, 2, &quadratic).unwrap();
+            let read = read_mesh(&quadratic).unwrap_or_else(|e| panic!("order 2 {name}: {e}"));
+            assert_same_regions(&read, mesh, &format!("order 2 {name}"));
+        }
     }
 }
 

@@ -181,43 +181,41 @@ print(json.dumps({"points": len(m.points), "cells": out}))
 
 /// The electrode nodes of a face set name on a z plane: the faces of `tag` and the
 /// particle faces the plane cuts (tagged `particle_<l>_cut`).
-fn plane_nodes(mesh: &TetMesh, tag: &str) -> Vec<u32> {
-    let id = mesh.tags.faces.iter().find(|(_, n)| n == tag).unwrap().0;
-    let z = mesh.points
-        [mesh.faces[mesh.face_tag.iter().position(|&t| t == id).unwrap()][0] as usize][2];
-    let cut: Vec<u32> = mesh
-        .tags
-        .faces
-        .iter()
-        .filter(|(_, n)| n.ends_with("_cut"))
-        .map(|(t, _)| *t)
-        .collect();
-    let mut nodes: Vec<u32> = mesh
-        .faces
-        .iter()
-        .zip(&mesh.face_tag)
-        .filter(|(_, &t)| t == id || cut.contains(&t))
-        .map(|(f, _)| *f)
-        .filter(|f| {
-            f.iter()
-                .all(|&n| (mesh.points[n as usize][2] - z).abs() < 1e-9)
+/// The nodes of an Abaqus file, 1-based ids in order, from its `*NODE` block.
+fn inp_nodes(inp: &str) -> Vec<[f64; 3]> {
+    inp.lines()
+        .skip_while(|l| !l.starts_with("*NODE"))
+        .skip(1)
+        .take_while(|l| !l.starts_with('*'))
+        .map(|l| {
+            let f: Vec<f64> = l
+                .split(',')
+                .skip(1)
+                .map(|t| t.trim().parse().unwrap())
+                .collect();
+            [f[0], f[1], f[2]]
         })
-        .flatten()
-        .collect();
-    nodes.sort_unstable();
-    nodes.dedup();
-    nodes
+        .collect()
 }
 
-#[test]
-fn calculix_compresses_the_abaqus_mesh_between_the_voigt_and_reuss_bounds() {
-    let mesh = mesh();
+/// CalculiX compresses the mesh written at `order` (bottom fixed in z, top moved
+/// down by a strain of 1e-4); returns the stiffness, the Voigt and Reuss bounds.
+fn calculix_compression(mesh: &TetMesh, order: u8) -> (f64, f64, f64) {
     let dir = tempfile::tempdir().unwrap();
-    write_format(mesh, MeshFormat::Abaqus, &dir.path().join("mesh.inp")).unwrap();
-    let top = plane_nodes(mesh, "top");
-    let bottom = plane_nodes(mesh, "bottom");
-    let height = mesh.points[top[0] as usize][2] - mesh.points[bottom[0] as usize][2];
-    let list = |nodes: &[u32]| {
+    let inp = dir.path().join("mesh.inp");
+    tomomesh::export::write_format_order(mesh, MeshFormat::Abaqus, order, &inp).unwrap();
+    let nodes = inp_nodes(&std::fs::read_to_string(&inp).unwrap());
+    // The electrodes: every node on the top and bottom planes (corner and mid-side).
+    let z_top = nodes.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
+    let z_bottom = nodes.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+    let on = |z: f64| -> Vec<usize> {
+        (0..nodes.len())
+            .filter(|&n| (nodes[n][2] - z).abs() < 1e-9)
+            .collect()
+    };
+    let (top, bottom) = (on(z_top), on(z_bottom));
+    let height = z_top - z_bottom;
+    let list = |nodes: &[usize]| {
         nodes
             .chunks(16)
             .map(|c| {
@@ -234,10 +232,7 @@ fn calculix_compresses_the_abaqus_mesh_between_the_voigt_and_reuss_bounds() {
     let far = *bottom
         .iter()
         .max_by(|&&a, &&b| {
-            let d = |n: u32| {
-                let (p, q) = (mesh.points[n as usize], mesh.points[pin as usize]);
-                (p[0] - q[0]).hypot(p[1] - q[1])
-            };
+            let d = |n: usize| (nodes[n][0] - nodes[pin][0]).hypot(nodes[n][1] - nodes[pin][1]);
             d(a).total_cmp(&d(b))
         })
         .unwrap();
@@ -303,15 +298,23 @@ RF
         .map(|t| mesh.tet_volume(t))
         .sum();
     let f = aggregate / volume;
+    assert!(f > 0.1, "aggregate fraction {f}");
     let area = volume / height;
     let stiffness = -force[2] / area / strain;
     let voigt = (1.0 - f) * e_mortar + f * e_aggregate;
     let reuss = 1.0 / ((1.0 - f) / e_mortar + f / e_aggregate);
-    assert!(f > 0.1, "aggregate fraction {f}");
-    assert!(
-        reuss < stiffness && stiffness < voigt,
-        "E = {stiffness:.1} MPa outside Reuss {reuss:.1} .. Voigt {voigt:.1} at aggregate fraction {f:.3}"
-    );
+    (stiffness, voigt, reuss)
+}
+
+#[test]
+fn calculix_compresses_the_abaqus_mesh_between_the_voigt_and_reuss_bounds() {
+    for order in [1, 2] {
+        let (stiffness, voigt, reuss) = calculix_compression(mesh(), order);
+        assert!(
+            reuss < stiffness && stiffness < voigt,
+            "order {order}: E = {stiffness:.1} MPa outside Reuss {reuss:.1} .. Voigt {voigt:.1}"
+        );
+    }
 }
 
 const DOLFINX_READ: &str = r#"
@@ -353,6 +356,7 @@ fn dolfinx_reads_the_xdmf_mesh_and_both_tag_sets_and_integrates_them() {
         mesh,
         &tomomesh::export::ExportOptions {
             formats: vec![MeshFormat::Xdmf],
+            ..Default::default()
         },
         &path,
     )
@@ -426,6 +430,7 @@ fn meshio_reads_the_vtu_quality_arrays_and_the_tagged_faces_beside_it() {
     let path = dir.path().join("m.vtu");
     let options = tomomesh::export::ExportOptions {
         formats: vec![MeshFormat::Vtu],
+        ..Default::default()
     };
     let written = tomomesh::export::write(mesh, &options, &path).unwrap();
     assert_eq!(written, [dir.path().join("m_faces.vtu"), path.clone()]);
@@ -538,6 +543,7 @@ fn dem_spheres_parse_in_liggghts_and_stls_are_closed() {
         mesh,
         &tomomesh::export::ExportOptions {
             formats: vec![MeshFormat::Dem, MeshFormat::Stl],
+            ..Default::default()
         },
         &out,
     )
@@ -684,4 +690,108 @@ print(json.dumps(out))
             "particle {region}'s STL is not closed"
         );
     }
+}
+
+const GMSH_QUADRATIC_VOLUME: &str = r#"
+import sys, json, gmsh
+import numpy as np
+gmsh.initialize()
+gmsh.option.setNumber("General.Terminal", 0)
+gmsh.open(sys.argv[1])
+# The isoparametric volume of the 10-node tets, from Gmsh's own Jacobians.
+local, weights = gmsh.model.mesh.getIntegrationPoints(11, "Gauss4")
+_, det, _ = gmsh.model.mesh.getJacobians(11, local)
+det = det.reshape(-1, len(weights))
+types = [int(t) for t in gmsh.model.mesh.getElementTypes()]
+print(json.dumps({"volume": float((det * weights).sum()), "min_det": float(det.min()),
+                  "tets": int(det.shape[0]), "types": types}))
+gmsh.finalize()
+"#;
+
+const DOLFINX_VOLUME: &str = r#"
+import sys, json
+from mpi4py import MPI
+import ufl
+from dolfinx import fem
+from dolfinx.io import XDMFFile
+with XDMFFile(MPI.COMM_WORLD, sys.argv[1], "r") as xdmf:
+    mesh = xdmf.read_mesh(name="mesh")
+    cells = xdmf.read_meshtags(mesh, name="cell_tags")
+    mesh.topology.create_connectivity(2, 3)
+    facets = xdmf.read_meshtags(mesh, name="facet_tags")
+one = fem.Constant(mesh, 1.0)
+print(json.dumps({"volume": fem.assemble_scalar(fem.form(one * ufl.dx)),
+                  "degree": mesh.geometry.cmap.degree, "cells": len(cells.values),
+                  "facets": len(facets.values)}))
+"#;
+
+/// Second order: the mid-side nodes on the sample wall lie on the cylinder, so the
+/// volume Gmsh and dolfinx integrate over the curved tets is closer to the
+/// cylinder's than the linear mesh's chords give; every Jacobian is positive.
+#[test]
+fn second_order_tets_curve_onto_the_cylinder_in_gmsh_and_dolfinx() {
+    let mesh = mesh();
+    let Some(tomomesh::model::SampleShape::Cylinder(c)) = mesh.sample else {
+        panic!("the phantom's mesh knows its cylinder");
+    };
+    let z = |f: fn(f64, f64) -> f64, start: f64| mesh.points.iter().map(|p| p[2]).fold(start, f);
+    let height = z(f64::max, f64::NEG_INFINITY) - z(f64::min, f64::INFINITY);
+    let cylinder = std::f64::consts::PI * c.radius * c.radius * height;
+    let linear: f64 = (0..mesh.tets.len()).map(|t| mesh.tet_volume(t)).sum();
+    assert!(linear < cylinder, "chords lie inside the cylinder");
+    let dir = tempfile::tempdir().unwrap();
+    for format in [MeshFormat::Msh22, MeshFormat::Msh41Binary] {
+        let path = dir.path().join(format!("q_{}.msh", format.name()));
+        tomomesh::export::write_format_order(mesh, format, 2, &path).unwrap();
+        let read: serde_json::Value =
+            serde_json::from_str(&python(GMSH_QUADRATIC_VOLUME, &[&path])).unwrap();
+        assert_eq!(
+            read["tets"].as_u64(),
+            Some(mesh.tets.len() as u64),
+            "{format:?}"
+        );
+        assert!(
+            read["types"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|t| t == 9 || t == 11),
+            "{read}"
+        );
+        assert!(
+            read["min_det"].as_f64().unwrap() > 0.0,
+            "{format:?}: {read}"
+        );
+        let quadratic = read["volume"].as_f64().unwrap();
+        assert!(
+            (quadratic - cylinder).abs() < 0.25 * (cylinder - linear),
+            "{format:?}: cylinder {cylinder}, linear {linear}, quadratic {quadratic}"
+        );
+    }
+    let xdmf = dir.path().join("q.xdmf");
+    tomomesh::export::write_format_order(mesh, MeshFormat::Xdmf, 2, &xdmf).unwrap();
+    let out = Command::new("/usr/bin/python3")
+        .arg("-c")
+        .arg(DOLFINX_VOLUME)
+        .arg(&xdmf)
+        .output()
+        .expect("Debian's python3 runs");
+    assert!(
+        out.status.success(),
+        "dolfinx failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(read["degree"].as_u64(), Some(2), "{read}");
+    assert_eq!(read["cells"].as_u64(), Some(mesh.tets.len() as u64));
+    assert_eq!(read["facets"].as_u64(), Some(mesh.faces.len() as u64));
+    let quadratic = read["volume"].as_f64().unwrap();
+    assert!(
+        (quadratic - cylinder).abs() < 0.25 * (cylinder - linear),
+        "dolfinx: cylinder {cylinder}, linear {linear}, quadratic {quadratic}"
+    );
+    // MEDIT has no second order here: refused, nothing written.
+    let medit = dir.path().join("q.mesh");
+    assert!(tomomesh::export::write_format_order(mesh, MeshFormat::Medit, 2, &medit).is_err());
+    assert!(!medit.exists());
 }

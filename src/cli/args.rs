@@ -87,6 +87,11 @@ pub enum Command {
         /// others beside it.
         #[arg(long, value_delimiter = ',')]
         format: Vec<String>,
+        /// Element order: 1 (4-node tets) or 2 (10-node tets, mid-side nodes on the
+        /// sample cylinder where an edge lies on it; Gmsh, VTU, Abaqus C3D10, XDMF)
+        /// [default: 1].
+        #[arg(long)]
+        order: Option<u8>,
         /// Downscale the grey scan by this integer factor (block mean) before
         /// labelling, for scans finer than the mesh needs [default: 1].
         #[arg(long)]

@@ -32,6 +32,7 @@ const FLAGS: &[(&str, &str)] = &[
     ("`surface.strength`", "--strength"),
     ("`surface.edge_length_mm`", "--edge-length"),
     ("`mesh.max_tet_volume`", "--max-tet-volume"),
+    ("`export.order`", "--order"),
     ("`imaging.sample_margin_mm`", "--sample-margin"),
     ("`labelling.neck_ratio`", "--neck-ratio"),
 ];
@@ -136,6 +137,7 @@ fn dispatch(command: Command) -> Result<()> {
             downscale,
             max_tet_volume,
             format,
+            order,
             grey_downscale,
             edge_length,
             no_remesh,
@@ -144,6 +146,9 @@ fn dispatch(command: Command) -> Result<()> {
             let mut config = imaging.config()?;
             if !format.is_empty() {
                 config.export.formats = config::mesh_formats(&format)?;
+            }
+            if let Some(order) = order {
+                config.export.order = order;
             }
             if no_remesh {
                 config.surface.remesh = false;

@@ -8,6 +8,7 @@ use crate::error::Result;
 use crate::model::TetMesh;
 use crate::shared::write_atomic;
 
+use super::nodes::ElementNodes;
 use super::sides::face_sides;
 
 /// Writes nodes, `C3D4` elements in one `*ELSET` per region (`matrix`,
@@ -16,7 +17,18 @@ use super::sides::face_sides;
 /// A surface takes the faces of the tets on one side: the outer boundary's, a
 /// particle's for `interface_<l>` (normals point into the matrix), the lower label's
 /// for `contact_<a>_<b>`. Node and element numbers are 1-based mesh indices.
-pub fn write_abaqus(path: &Path, mesh: &TetMesh) -> Result<()> {
+/// Second order: `C3D10` elements (mid-side nodes after the corners, in Abaqus's
+/// order), face node sets with their mid-side nodes.
+pub(super) fn write_abaqus(
+    path: &Path,
+    mesh: &TetMesh,
+    element_nodes: &ElementNodes,
+) -> Result<()> {
+    let element_type = if element_nodes.quadratic() {
+        "C3D10"
+    } else {
+        "C3D4"
+    };
     let sides = face_sides(mesh);
     let mut regions: Vec<u32> = mesh.tet_region.clone();
     regions.sort_unstable();
@@ -33,30 +45,33 @@ pub fn write_abaqus(path: &Path, mesh: &TetMesh) -> Result<()> {
         writeln!(w, "*HEADING")?;
         writeln!(
             w,
-            "tomomesh mesh: {} nodes, {} C3D4 elements, {} regions, {} face tags (mm)",
-            mesh.points.len(),
+            "tomomesh mesh: {} nodes, {} {element_type} elements, {} regions, {} face tags (mm)",
+            element_nodes.points.len(),
             mesh.tets.len(),
             regions.len(),
             tags.len()
         )?;
         writeln!(w, "*NODE, NSET=all_nodes")?;
-        for (i, p) in mesh.points.iter().enumerate() {
+        for (i, p) in element_nodes.points.iter().enumerate() {
             // 14 significant digits: CalculiX reads the first 20 characters of a field.
             writeln!(w, "{}, {:.13e}, {:.13e}, {:.13e}", i + 1, p[0], p[1], p[2])?;
         }
         for &region in &regions {
-            writeln!(w, "*ELEMENT, TYPE=C3D4, ELSET={}", region_name(region))?;
-            for (t, tet) in mesh.tets.iter().enumerate() {
+            writeln!(
+                w,
+                "*ELEMENT, TYPE={element_type}, ELSET={}",
+                region_name(region)
+            )?;
+            for t in 0..mesh.tets.len() {
                 if mesh.tet_region[t] == region {
-                    writeln!(
-                        w,
-                        "{}, {}, {}, {}, {}",
-                        t + 1,
-                        tet[0] + 1,
-                        tet[1] + 1,
-                        tet[2] + 1,
-                        tet[3] + 1
-                    )?;
+                    write!(w, "{}", t + 1)?;
+                    for (k, n) in element_nodes.tet(t).iter().enumerate() {
+                        // Eight nodes a line keeps lines under 80 characters; a
+                        // trailing comma continues the element on the next line.
+                        let sep = if k == 8 { ",\n" } else { ", " };
+                        write!(w, "{sep}{}", n + 1)?;
+                    }
+                    writeln!(w)?;
                 }
             }
         }
@@ -80,7 +95,7 @@ pub fn write_abaqus(path: &Path, mesh: &TetMesh) -> Result<()> {
                 if mesh.face_tag[f] != tag {
                     continue;
                 }
-                nodes.extend(mesh.faces[f]);
+                nodes.extend_from_slice(element_nodes.face(f));
                 // The side the surface's normals point away from.
                 let side = side_list
                     .iter()

@@ -6,6 +6,7 @@ mod dem;
 mod medit;
 mod msh;
 mod msh41;
+mod nodes;
 mod read;
 mod sides;
 mod surface;
@@ -19,15 +20,15 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::model::TetMesh;
 
-pub use abaqus::write_abaqus;
+use abaqus::write_abaqus;
 pub use dem::{particle_inertia, write_dem, write_region_stls, ParticleInertia, DEM_DENSITY_KG_M3};
 pub use medit::write_medit;
-pub use msh::write_msh22;
-pub use msh41::write_msh41;
+use msh::write_msh22;
+use msh41::write_msh41;
 pub use read::{read_mesh, READ_EXTENSIONS};
 pub use surface::{complex_tags, write_particle_stls, write_ply};
-pub use vtu::write_vtu;
-pub use xdmf::write_xdmf;
+use vtu::write_vtu;
+use xdmf::write_xdmf;
 
 /// A tet mesh file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -127,15 +128,21 @@ impl MeshFormat {
 #[serde(default, deny_unknown_fields)]
 pub struct ExportOptions {
     /// The mesh formats written (default msh22 and vtu; also msh41, msh41b, inp,
-    /// mesh, xdmf). The first Gmsh format goes to the output path itself, the others
-    /// beside it (see [`output_paths`]).
+    /// mesh, xdmf, dem, stl). The first Gmsh format goes to the output path itself,
+    /// the others beside it (see [`output_paths`]).
     pub formats: Vec<MeshFormat>,
+    /// Element order: 1 (4-node tets, default) or 2 (10-node tets, mid-side nodes on
+    /// the analytic sample cylinder where an edge lies on it) in the Gmsh, VTU,
+    /// Abaqus and XDMF files; MEDIT is written at order 1 only, DEM and STL outputs
+    /// are of the corners.
+    pub order: u8,
 }
 
 impl Default for ExportOptions {
     fn default() -> Self {
         ExportOptions {
             formats: vec![MeshFormat::Msh22, MeshFormat::Vtu],
+            order: 1,
         }
     }
 }
@@ -184,6 +191,18 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
             formats.push(f);
         }
     }
+    if !matches!(options.order, 1 | 2) {
+        return Err(Error::parameter(
+            format!("element order {} is not 1 or 2", options.order),
+            "give `export.order` 1 (4-node tets) or 2 (10-node tets)",
+        ));
+    }
+    if options.order == 2 && formats.contains(&MeshFormat::Medit) {
+        return Err(Error::parameter(
+            "second-order tets are not written in MEDIT",
+            "drop `mesh` from the formats, or write order 1",
+        ));
+    }
     let targets = output_paths(output, &formats);
     for (i, (format, path)) in targets.iter().enumerate() {
         if let Some((other, _)) = targets[..i].iter().find(|(_, p)| p == path) {
@@ -204,7 +223,7 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
             written.extend(write_region_stls(&path, mesh)?);
             continue;
         }
-        write_format(mesh, format, &path)?;
+        write_format_order(mesh, format, options.order, &path)?;
         match format {
             MeshFormat::Xdmf => written.push(path.with_extension("h5")),
             MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
@@ -216,17 +235,39 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
     Ok(written)
 }
 
-/// Writes `mesh` in `format` at exactly `path`.
+/// Writes `mesh` in `format` at exactly `path`, 4-node tets.
 pub fn write_format(mesh: &TetMesh, format: MeshFormat, path: &Path) -> Result<()> {
+    write_format_order(mesh, format, 1, path)
+}
+
+/// Writes `mesh` in `format` at exactly `path`, elements of `order` 1 or 2 (see
+/// [`ExportOptions::order`]).
+pub fn write_format_order(
+    mesh: &TetMesh,
+    format: MeshFormat,
+    order: u8,
+    path: &Path,
+) -> Result<()> {
     match format {
-        MeshFormat::Msh22 => write_msh22(path, mesh),
-        MeshFormat::Msh41 => write_msh41(path, mesh, false),
-        MeshFormat::Msh41Binary => write_msh41(path, mesh, true),
-        MeshFormat::Vtu => write_vtu(path, mesh),
-        MeshFormat::Abaqus => write_abaqus(path, mesh),
-        MeshFormat::Medit => write_medit(path, mesh),
-        MeshFormat::Xdmf => write_xdmf(path, mesh),
-        MeshFormat::Dem => write_dem(path, mesh),
-        MeshFormat::Stl => write_region_stls(path, mesh).map(|_| ()),
+        MeshFormat::Dem => return write_dem(path, mesh),
+        MeshFormat::Stl => return write_region_stls(path, mesh).map(|_| ()),
+        MeshFormat::Medit if order == 2 => {
+            return Err(Error::parameter(
+                "second-order tets are not written in MEDIT",
+                "write MEDIT at order 1",
+            ))
+        }
+        MeshFormat::Medit => return write_medit(path, mesh),
+        _ => {}
+    }
+    let nodes = nodes::ElementNodes::new(mesh, order)?;
+    match format {
+        MeshFormat::Msh22 => write_msh22(path, mesh, &nodes),
+        MeshFormat::Msh41 => write_msh41(path, mesh, &nodes, false),
+        MeshFormat::Msh41Binary => write_msh41(path, mesh, &nodes, true),
+        MeshFormat::Vtu => write_vtu(path, mesh, &nodes),
+        MeshFormat::Abaqus => write_abaqus(path, mesh, &nodes),
+        MeshFormat::Xdmf => write_xdmf(path, mesh, &nodes),
+        MeshFormat::Dem | MeshFormat::Stl | MeshFormat::Medit => unreachable!("written above"),
     }
 }

@@ -3,14 +3,27 @@
 use std::io::Write;
 use std::path::Path;
 
+use super::nodes::{ElementNodes, GMSH_TET10};
 use crate::error::Result;
 use crate::model::TetMesh;
 use crate::shared::write_atomic;
 
+/// Gmsh element types of a triangle and a tet with `nodes`' order, and the
+/// position in our node list of each node Gmsh lists.
+pub(super) fn gmsh_types(nodes: &ElementNodes) -> (i32, i32, &'static [usize]) {
+    if nodes.quadratic() {
+        (9, 11, &GMSH_TET10)
+    } else {
+        (2, 4, &GMSH_TET10[..4])
+    }
+}
+
 /// Writes Gmsh 2.2 ASCII: `$PhysicalNames` with every region and face tag present,
-/// tets (type 4) tagged by region id, triangles (type 2) tagged by face tag id; the
-/// elementary tag equals the physical tag. Node ids are 1-based.
-pub fn write_msh22(path: &Path, mesh: &TetMesh) -> Result<()> {
+/// tets (type 4, or 11 with 10 nodes) tagged by region id, triangles (type 2, or 9)
+/// tagged by face tag id; the elementary tag equals the physical tag. Node ids are
+/// 1-based.
+pub(super) fn write_msh22(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Result<()> {
+    let (triangle_type, tet_type, tet_order) = gmsh_types(nodes);
     let mut face_ids: Vec<u32> = mesh.face_tag.clone();
     face_ids.sort_unstable();
     face_ids.dedup();
@@ -35,32 +48,28 @@ pub fn write_msh22(path: &Path, mesh: &TetMesh) -> Result<()> {
             writeln!(w, "3 {id} \"{name}\"")?;
         }
         writeln!(w, "$EndPhysicalNames")?;
-        writeln!(w, "$Nodes\n{}", mesh.points.len())?;
-        for (i, p) in mesh.points.iter().enumerate() {
+        writeln!(w, "$Nodes\n{}", nodes.points.len())?;
+        for (i, p) in nodes.points.iter().enumerate() {
             writeln!(w, "{} {:.17e} {:.17e} {:.17e}", i + 1, p[0], p[1], p[2])?;
         }
         writeln!(w, "$EndNodes")?;
         writeln!(w, "$Elements\n{}", mesh.faces.len() + mesh.tets.len())?;
         let mut id = 1usize;
-        for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
-            writeln!(
-                w,
-                "{id} 2 2 {tag} {tag} {} {} {}",
-                f[0] + 1,
-                f[1] + 1,
-                f[2] + 1
-            )?;
+        for (f, &tag) in mesh.face_tag.iter().enumerate() {
+            write!(w, "{id} {triangle_type} 2 {tag} {tag}")?;
+            for &n in nodes.face(f) {
+                write!(w, " {}", n + 1)?;
+            }
+            writeln!(w)?;
             id += 1;
         }
-        for (t, &region) in mesh.tets.iter().zip(&mesh.tet_region) {
-            writeln!(
-                w,
-                "{id} 4 2 {region} {region} {} {} {} {}",
-                t[0] + 1,
-                t[1] + 1,
-                t[2] + 1,
-                t[3] + 1
-            )?;
+        for (t, &region) in mesh.tet_region.iter().enumerate() {
+            write!(w, "{id} {tet_type} 2 {region} {region}")?;
+            let tet = nodes.tet(t);
+            for &k in tet_order {
+                write!(w, " {}", tet[k] + 1)?;
+            }
+            writeln!(w)?;
             id += 1;
         }
         writeln!(w, "$EndElements")

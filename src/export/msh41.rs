@@ -7,6 +7,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::Path;
 
+use super::msh::gmsh_types;
+use super::nodes::ElementNodes;
 use crate::error::Result;
 use crate::model::TetMesh;
 use crate::shared::write_atomic;
@@ -86,21 +88,27 @@ impl Entity {
 /// Writes Gmsh 4.1, ASCII or binary (`$PhysicalNames` stays text in both, as Gmsh
 /// writes it). Node and element tags are 1-based: node `i` of the mesh is tag `i + 1`;
 /// faces come first, then tets, as in the 2.2 file.
-pub fn write_msh41(path: &Path, mesh: &TetMesh, binary: bool) -> Result<()> {
-    let points = &mesh.points;
+pub(super) fn write_msh41(
+    path: &Path,
+    mesh: &TetMesh,
+    nodes: &ElementNodes,
+    binary: bool,
+) -> Result<()> {
+    let points: &[[f64; 3]] = &nodes.points;
+    let (triangle_type, tet_type, tet_order) = gmsh_types(nodes);
     let mut surfaces: BTreeMap<u32, Entity> = BTreeMap::new();
-    for (f, (face, &tag)) in mesh.faces.iter().zip(&mesh.face_tag).enumerate() {
+    for (f, &tag) in mesh.face_tag.iter().enumerate() {
         surfaces
             .entry(tag)
             .or_insert_with(Entity::new)
-            .add(f, face, points);
+            .add(f, nodes.face(f), points);
     }
     let mut volumes: BTreeMap<u32, Entity> = BTreeMap::new();
-    for (t, (tet, &region)) in mesh.tets.iter().zip(&mesh.tet_region).enumerate() {
+    for (t, &region) in mesh.tet_region.iter().enumerate() {
         volumes
             .entry(region)
             .or_insert_with(Entity::new)
-            .add(t, tet, points);
+            .add(t, nodes.tet(t), points);
     }
     // The surfaces that bound each volume: the tags of the faces its tets touch.
     let mut bounding: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
@@ -116,14 +124,14 @@ pub fn write_msh41(path: &Path, mesh: &TetMesh, binary: bool) -> Result<()> {
     let mut node_entity: Vec<Option<(i32, u32)>> = vec![None; points.len()];
     for (&tag, e) in &surfaces {
         for &f in &e.elements {
-            for &n in &mesh.faces[f] {
+            for &n in nodes.face(f) {
                 node_entity[n as usize].get_or_insert((2, tag));
             }
         }
     }
     for (&region, e) in &volumes {
         for &t in &e.elements {
-            for &n in &mesh.tets[t] {
+            for &n in nodes.tet(t) {
                 node_entity[n as usize].get_or_insert((3, region));
             }
         }
@@ -232,18 +240,20 @@ pub fn write_msh41(path: &Path, mesh: &TetMesh, binary: bool) -> Result<()> {
             s.size(v)?;
         }
         s.end_line()?;
-        // Element tags: faces 1.., then tets, each numbered by its index. Gmsh element
-        // types: 2 the 3-node triangle, 4 the 4-node tet.
-        let element_nodes = |dim: i32, i: usize| -> &[u32] {
+        // Element tags: faces 1.., then tets, each numbered by its index; nodes in
+        // Gmsh's order.
+        let identity: Vec<usize> = (0..nodes.per_face).collect();
+        let element_nodes = |dim: i32, i: usize| -> Vec<u32> {
             if dim == 2 {
-                &mesh.faces[i]
+                identity.iter().map(|&k| nodes.face(i)[k]).collect()
             } else {
-                &mesh.tets[i]
+                tet_order.iter().map(|&k| nodes.tet(i)[k]).collect()
             }
         };
-        for (dim, element_type, entities, first_tag) in
-            [(2, 2, &surfaces, 1), (3, 4, &volumes, mesh.faces.len() + 1)]
-        {
+        for (dim, element_type, entities, first_tag) in [
+            (2, triangle_type, &surfaces, 1),
+            (3, tet_type, &volumes, mesh.faces.len() + 1),
+        ] {
             for (&tag, e) in entities {
                 s.int(dim)?;
                 s.int(tag as i32)?;
@@ -252,7 +262,7 @@ pub fn write_msh41(path: &Path, mesh: &TetMesh, binary: bool) -> Result<()> {
                 s.end_line()?;
                 for &i in &e.elements {
                     s.size(first_tag + i)?;
-                    for &n in element_nodes(dim, i) {
+                    for n in element_nodes(dim, i) {
                         s.size(n as usize + 1)?;
                     }
                     s.end_line()?;

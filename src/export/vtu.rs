@@ -9,6 +9,7 @@ use vtkio::model::{
     VertexNumbers, Vtk,
 };
 
+use super::nodes::ElementNodes;
 use crate::error::{Error, Result};
 use crate::model::TetMesh;
 use crate::shared::tet_shape::{dihedral_range, radius_ratio};
@@ -26,8 +27,14 @@ pub fn faces_path(path: &Path) -> PathBuf {
 /// Writes the tets as VTK XML UnstructuredGrid with the cell arrays `region` (the
 /// region id: 1 matrix, l particle l), `min_dihedral_deg`, `max_dihedral_deg` and
 /// `radius_ratio`; and [`faces_path`] with the triangles and the cell array `tag`
-/// (the face tag id, names in the JSON summary).
-pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
+/// (the face tag id, names in the JSON summary). Second-order elements are VTK's
+/// quadratic tets and triangles; the quality arrays are of the corner tets.
+pub(super) fn write_vtu(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Result<()> {
+    let (tet_type, triangle_type) = if nodes.quadratic() {
+        (CellType::QuadraticTetra, CellType::QuadraticTriangle)
+    } else {
+        (CellType::Tetra, CellType::Triangle)
+    };
     let shapes: Vec<(f64, f64, f64)> = mesh
         .tets
         .par_iter()
@@ -39,10 +46,10 @@ pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
         .collect();
     let regions: Vec<i32> = mesh.tet_region.iter().map(|&r| r as i32).collect();
     let tets = grid(
-        mesh,
-        mesh.tets.iter().flatten(),
-        4,
-        CellType::Tetra,
+        nodes,
+        (0..nodes.tet_count()).flat_map(|t| nodes.tet(t)),
+        nodes.per_tet as u64,
+        tet_type,
         vec![
             Attribute::scalars("region", 1).with_data(regions),
             Attribute::scalars("min_dihedral_deg", 1)
@@ -55,10 +62,10 @@ pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
     );
     let tags: Vec<i32> = mesh.face_tag.iter().map(|&t| t as i32).collect();
     let faces = grid(
-        mesh,
-        mesh.faces.iter().flatten(),
-        3,
-        CellType::Triangle,
+        nodes,
+        (0..nodes.face_count()).flat_map(|f| nodes.face(f)),
+        nodes.per_face as u64,
+        triangle_type,
         vec![Attribute::scalars("tag", 1).with_data(tags)],
     );
     let faces_file = faces_path(path);
@@ -69,7 +76,7 @@ pub fn write_vtu(path: &Path, mesh: &TetMesh) -> Result<()> {
 }
 
 fn grid<'a>(
-    mesh: &TetMesh,
+    nodes: &ElementNodes,
     vertices: impl Iterator<Item = &'a u32>,
     per_cell: u64,
     cell_type: CellType,
@@ -83,7 +90,7 @@ fn grid<'a>(
         byte_order: ByteOrder::LittleEndian,
         file_path: None,
         data: DataSet::inline(UnstructuredGridPiece {
-            points: mesh
+            points: nodes
                 .points
                 .iter()
                 .flatten()

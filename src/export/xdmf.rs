@@ -7,6 +7,7 @@ use std::path::Path;
 
 use ndarray::Array2;
 
+use super::nodes::ElementNodes;
 use crate::error::Result;
 use crate::model::TetMesh;
 use crate::shared::atomic::write_atomic_by_name;
@@ -21,16 +22,25 @@ use crate::shared::write_atomic;
 /// In dolfinx: `mesh = xdmf.read_mesh(name="mesh")`,
 /// `xdmf.read_meshtags(mesh, name="cell_tags")`, then after
 /// `mesh.topology.create_connectivity(2, 3)`, `read_meshtags(mesh, name="facet_tags")`.
-pub fn write_xdmf(path: &Path, mesh: &TetMesh) -> Result<()> {
+///
+/// Second order: `Tetrahedron_10` and `Triangle_6` topologies (VTK's node order,
+/// which dolfinx reads).
+pub(super) fn write_xdmf(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Result<()> {
+    let (tet_topology, triangle_topology) = if nodes.quadratic() {
+        ("Tetrahedron_10", "Triangle_6")
+    } else {
+        ("Tetrahedron", "Triangle")
+    };
+    let (per_tet, per_face) = (nodes.per_tet, nodes.per_face);
     let h5_path = path.with_extension("h5");
     let h5_name = h5_path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     write_atomic_by_name(&h5_path, |tmp| {
-        write_heavy_data(tmp, mesh).map_err(|e| std::io::Error::other(format!("HDF5: {e}")))
+        write_heavy_data(tmp, mesh, nodes).map_err(|e| std::io::Error::other(format!("HDF5: {e}")))
     })?;
-    let (n, t, f) = (mesh.points.len(), mesh.tets.len(), mesh.faces.len());
+    let (n, t, f) = (nodes.points.len(), mesh.tets.len(), mesh.faces.len());
     write_atomic(path, |w| {
         write!(
             w,
@@ -39,8 +49,8 @@ pub fn write_xdmf(path: &Path, mesh: &TetMesh) -> Result<()> {
 <Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">
   <Domain>
     <Grid Name="mesh" GridType="Uniform">
-      <Topology TopologyType="Tetrahedron" NumberOfElements="{t}" NodesPerElement="4">
-        <DataItem Dimensions="{t} 4" NumberType="Int" Precision="8" Format="HDF">{h5}:/Mesh/mesh/topology</DataItem>
+      <Topology TopologyType="{tet_topology}" NumberOfElements="{t}" NodesPerElement="{per_tet}">
+        <DataItem Dimensions="{t} {per_tet}" NumberType="Int" Precision="8" Format="HDF">{h5}:/Mesh/mesh/topology</DataItem>
       </Topology>
       <Geometry GeometryType="XYZ">
         <DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" Format="HDF">{h5}:/Mesh/mesh/geometry</DataItem>
@@ -50,8 +60,8 @@ pub fn write_xdmf(path: &Path, mesh: &TetMesh) -> Result<()> {
 </Xdmf>
 "#,
             h5 = xml_escape(&h5_name),
-            cells = tag_grid(&h5_name, "cell_tags", "Tetrahedron", t, 4, "regions", &mesh.tags.regions),
-            facets = tag_grid(&h5_name, "facet_tags", "Triangle", f, 3, "face_tags", &mesh.tags.faces),
+            cells = tag_grid(&h5_name, "cell_tags", tet_topology, t, per_tet, "regions", &mesh.tags.regions),
+            facets = tag_grid(&h5_name, "facet_tags", triangle_topology, f, per_face, "face_tags", &mesh.tags.faces),
         )
     })
     .inspect_err(|_| {
@@ -96,22 +106,28 @@ fn xml_escape(text: &str) -> String {
         .replace('\n', "&#10;")
 }
 
-fn write_heavy_data(path: &Path, mesh: &TetMesh) -> hdf5::Result<()> {
+fn write_heavy_data(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> hdf5::Result<()> {
     let file = hdf5::File::create(path)?;
     let index = |v: &u32| i64::from(*v);
     let geometry = Array2::from_shape_vec(
-        (mesh.points.len(), 3),
-        mesh.points.iter().flatten().copied().collect(),
+        (nodes.points.len(), 3),
+        nodes.points.iter().flatten().copied().collect(),
     )
     .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
     let tets = Array2::from_shape_vec(
-        (mesh.tets.len(), 4),
-        mesh.tets.iter().flatten().map(index).collect(),
+        (nodes.tet_count(), nodes.per_tet),
+        (0..nodes.tet_count())
+            .flat_map(|t| nodes.tet(t))
+            .map(index)
+            .collect(),
     )
     .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
     let faces = Array2::from_shape_vec(
-        (mesh.faces.len(), 3),
-        mesh.faces.iter().flatten().map(index).collect(),
+        (nodes.face_count(), nodes.per_face),
+        (0..nodes.face_count())
+            .flat_map(|f| nodes.face(f))
+            .map(index)
+            .collect(),
     )
     .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
     // Values as (n, 1), the shape dolfinx writes and the only one it reads back.

@@ -324,6 +324,7 @@ mod tests {
             faces: vec![[0, 1, 2]],
             face_tag: vec![interface],
             tags,
+            sample: None,
         };
         assert_eq!(relabel_unseeded_pockets(&mut mesh).unwrap(), 1);
         assert_eq!(mesh.tet_region, vec![1, 2]);

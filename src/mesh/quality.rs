@@ -230,6 +230,7 @@ mod tests {
             faces: vec![[0, 1, 2]],
             face_tag: vec![1],
             tags: TagTable::default(),
+            sample: None,
         }
     }
 

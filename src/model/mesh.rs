@@ -1,7 +1,7 @@
 //! The tet mesh: points, tets with a region id, boundary and interface faces with a
 //! tag id, and the names of both; small vector helpers.
 
-use super::TagTable;
+use super::{SampleShape, TagTable};
 
 /// A linear tetrahedral mesh with a region id per tet and a tag id per face.
 #[derive(Debug, Clone, Default)]
@@ -15,6 +15,9 @@ pub struct TetMesh {
     pub faces: Vec<[u32; 3]>,
     pub face_tag: Vec<u32>,
     pub tags: TagTable,
+    /// The analytic sample surface the outer vertices lie on, when known; a
+    /// second-order export puts the mid-side nodes of its faces on it.
+    pub sample: Option<SampleShape>,
 }
 
 impl TetMesh {

@@ -385,6 +385,7 @@ impl Job {
         } = self.tetrahedralize(&complex)?;
         timer.lap(STAGE_TETGEN)?;
         let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
+        mesh.sample = Some(sample);
         timer.lap(STAGE_SLIVERS)?;
         let summary = summary::summarize(
             &labelled,

@@ -129,6 +129,7 @@ impl Soup {
             faces: Vec::new(),
             face_tag: Vec::new(),
             tags: TagTable::named(regions, Vec::new()),
+            sample: None,
         })
     }
 }

@@ -204,6 +204,7 @@ fn into_mesh(raw: ffi::RawMesh, tags: TagTable) -> Result<TetMesh> {
         faces,
         face_tag,
         tags,
+        sample: None,
     };
     orient_positive(&mut mesh);
     Ok(mesh)
