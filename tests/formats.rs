@@ -795,3 +795,54 @@ fn second_order_tets_curve_onto_the_cylinder_in_gmsh_and_dolfinx() {
     assert!(tomomesh::export::write_format_order(mesh, MeshFormat::Medit, 2, &medit).is_err());
     assert!(!medit.exists());
 }
+
+/// The faces as PLY: plyfile reads them with the regions on both sides and the tag;
+/// by the divergence theorem over each region's faces (normals from inside to
+/// outside) the regions' volumes are the mesh's.
+#[test]
+fn plyfile_reads_the_mesh_faces_with_both_regions_and_they_enclose_the_volumes() {
+    let mesh = mesh();
+    let (regions, faces) = expected(mesh);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.msh");
+    let options = tomomesh::export::ExportOptions {
+        formats: vec![MeshFormat::Ply],
+        ..Default::default()
+    };
+    let written = tomomesh::export::write(mesh, &options, &out).unwrap();
+    let ply = dir.path().join("m_surface.ply");
+    assert_eq!(written, [ply.clone()]);
+    let script = r#"
+import sys, json
+import numpy as np
+from plyfile import PlyData
+d = PlyData.read(sys.argv[1])
+v = d["vertex"]
+p = np.stack([v["x"], v["y"], v["z"]], axis=1)
+f = d["face"]
+tri = np.stack(f["vertex_indices"])
+a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+contribution = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+volumes, tags = {}, {}
+for i, (inside, outside, tag) in enumerate(zip(f["inside"], f["outside"], f["tag"])):
+    volumes[int(inside)] = volumes.get(int(inside), 0.0) + contribution[i]
+    volumes[int(outside)] = volumes.get(int(outside), 0.0) - contribution[i]
+    tags[int(tag)] = tags.get(int(tag), 0) + 1
+print(json.dumps({"volumes": {str(k): v for k, v in volumes.items()}, "tags": {str(k): n for k, n in tags.items()}}))
+"#;
+    let read: serde_json::Value = serde_json::from_str(&python(script, &[&ply])).unwrap();
+    for (&id, &(_, volume)) in &regions {
+        let v = read["volumes"][id.to_string()].as_f64().unwrap();
+        assert!(
+            (v - volume).abs() < 1e-9 * volume,
+            "region {id}: {v} vs {volume}"
+        );
+    }
+    for (&id, &count) in &faces {
+        assert_eq!(
+            read["tags"][id.to_string()].as_u64(),
+            Some(count as u64),
+            "tag {id}"
+        );
+    }
+}

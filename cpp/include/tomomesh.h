@@ -291,7 +291,8 @@ const char *tomomesh_mesh_report_json(const struct TomomeshMesh *mesh);
 // (Gmsh 4.1 ASCII, binary), `"vtu"` (VTK XML, cell data `region`), `"inp"` (Abaqus /
 // CalculiX), `"mesh"` (MEDIT), `"xdmf"` (FEniCSx: with its heavy data beside it,
 // `.h5`), `"dem"` (sphere and inertia CSV, with a LIGGGHTS `.data` beside it),
-// `"stl"` (`path` is a folder: one STL per particle); or with `format` NULL the one the path's extension names (`.msh` is Gmsh
+// `"stl"` (`path` is a folder: one STL per particle), `"ply"` (the faces with the
+// regions on both sides and their tag); or with `format` NULL the one the path's extension names (`.msh` is Gmsh
 // 2.2). A file appears whole or not at all.
 //
 // # Safety

@@ -83,7 +83,8 @@ pub enum Command {
         /// Mesh formats, comma separated: msh (Gmsh 2.2), msh41, msh41b (binary),
         /// vtu, inp (Abaqus/CalculiX), mesh (MEDIT), xdmf (FEniCSx, with .h5), dem
         /// (OUT_spheres.csv + LIGGGHTS OUT_spheres.data), stl (OUT_stl/, one per
-        /// particle) [default: msh,vtu]. The first Gmsh one goes to --output, the
+        /// particle), ply (OUT_surface.ply, the faces with both regions and their tag)
+        /// [default: msh,vtu]. The first Gmsh one goes to --output, the
         /// others beside it.
         #[arg(long, value_delimiter = ',')]
         format: Vec<String>,

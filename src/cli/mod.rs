@@ -125,7 +125,7 @@ fn dispatch(command: Command) -> Result<()> {
                  # [labelling] sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
                  # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; remesh: false keeps voxel-scale surfaces; edge_length_mm: omit for two voxel edges;\n\
                  # [mesh] max_tet_volume: omit for no bound (tets grow away from the surfaces);\n\
-                 # [export] formats: any of \"msh22\", \"msh41\", \"msh41b\", \"vtu\", \"inp\", \"mesh\", \"xdmf\", \"dem\", \"stl\".\n{}",
+                 # [export] formats: any of \"msh22\", \"msh41\", \"msh41b\", \"vtu\", \"inp\", \"mesh\", \"xdmf\", \"dem\", \"stl\", \"ply\".\n{}",
                 JobConfig::default().to_toml()
             ));
             Ok(())

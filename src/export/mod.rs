@@ -26,7 +26,7 @@ pub use medit::write_medit;
 use msh::write_msh22;
 use msh41::write_msh41;
 pub use read::{read_mesh, READ_EXTENSIONS};
-pub use surface::{complex_tags, write_particle_stls, write_ply};
+pub use surface::{complex_tags, mesh_surface, write_particle_stls, write_ply};
 use vtu::write_vtu;
 use xdmf::write_xdmf;
 
@@ -64,10 +64,14 @@ pub enum MeshFormat {
     /// One closed STL per particle region (`OUT_stl/particle_<l>.stl`).
     #[serde(rename = "stl")]
     Stl,
+    /// The boundary and interface faces as binary PLY with the regions on both sides
+    /// and the tag of each (`OUT_surface.ply`, as `tomomesh surface` writes it).
+    #[serde(rename = "ply")]
+    Ply,
 }
 
 impl MeshFormat {
-    pub const ALL: [MeshFormat; 9] = [
+    pub const ALL: [MeshFormat; 10] = [
         MeshFormat::Msh22,
         MeshFormat::Msh41,
         MeshFormat::Msh41Binary,
@@ -77,6 +81,7 @@ impl MeshFormat {
         MeshFormat::Xdmf,
         MeshFormat::Dem,
         MeshFormat::Stl,
+        MeshFormat::Ply,
     ];
 
     /// The name the command line's `--format` and the summary use.
@@ -91,6 +96,7 @@ impl MeshFormat {
             MeshFormat::Xdmf => "xdmf",
             MeshFormat::Dem => "dem",
             MeshFormat::Stl => "stl",
+            MeshFormat::Ply => "ply",
         }
     }
 
@@ -106,6 +112,7 @@ impl MeshFormat {
             "xdmf" => Some(MeshFormat::Xdmf),
             "dem" => Some(MeshFormat::Dem),
             "stl" => Some(MeshFormat::Stl),
+            "ply" => Some(MeshFormat::Ply),
             _ => None,
         }
     }
@@ -171,6 +178,7 @@ pub fn output_paths(output: &Path, formats: &[MeshFormat]) -> Vec<(MeshFormat, P
                 MeshFormat::Xdmf => output.with_extension("xdmf"),
                 MeshFormat::Dem => beside("_spheres.csv"),
                 MeshFormat::Stl => beside("_stl"),
+                MeshFormat::Ply => beside("_surface.ply"),
             };
             (format, path)
         })
@@ -248,26 +256,22 @@ pub fn write_format_order(
     order: u8,
     path: &Path,
 ) -> Result<()> {
+    let nodes = || nodes::ElementNodes::new(mesh, order);
     match format {
-        MeshFormat::Dem => return write_dem(path, mesh),
-        MeshFormat::Stl => return write_region_stls(path, mesh).map(|_| ()),
-        MeshFormat::Medit if order == 2 => {
-            return Err(Error::parameter(
-                "second-order tets are not written in MEDIT",
-                "write MEDIT at order 1",
-            ))
-        }
-        MeshFormat::Medit => return write_medit(path, mesh),
-        _ => {}
-    }
-    let nodes = nodes::ElementNodes::new(mesh, order)?;
-    match format {
-        MeshFormat::Msh22 => write_msh22(path, mesh, &nodes),
-        MeshFormat::Msh41 => write_msh41(path, mesh, &nodes, false),
-        MeshFormat::Msh41Binary => write_msh41(path, mesh, &nodes, true),
-        MeshFormat::Vtu => write_vtu(path, mesh, &nodes),
-        MeshFormat::Abaqus => write_abaqus(path, mesh, &nodes),
-        MeshFormat::Xdmf => write_xdmf(path, mesh, &nodes),
-        MeshFormat::Dem | MeshFormat::Stl | MeshFormat::Medit => unreachable!("written above"),
+        MeshFormat::Msh22 => write_msh22(path, mesh, &nodes()?),
+        MeshFormat::Msh41 => write_msh41(path, mesh, &nodes()?, false),
+        MeshFormat::Msh41Binary => write_msh41(path, mesh, &nodes()?, true),
+        MeshFormat::Vtu => write_vtu(path, mesh, &nodes()?),
+        MeshFormat::Abaqus => write_abaqus(path, mesh, &nodes()?),
+        MeshFormat::Xdmf => write_xdmf(path, mesh, &nodes()?),
+        MeshFormat::Medit if order == 2 => Err(Error::parameter(
+            "second-order tets are not written in MEDIT",
+            "write MEDIT at order 1",
+        )),
+        MeshFormat::Medit => write_medit(path, mesh),
+        // Of the corners, at any order.
+        MeshFormat::Dem => write_dem(path, mesh),
+        MeshFormat::Stl => write_region_stls(path, mesh).map(|_| ()),
+        MeshFormat::Ply => write_ply(path, &mesh_surface(mesh)?),
     }
 }

@@ -4,8 +4,9 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::error::Result;
-use crate::model::{SurfaceComplex, TagTable, OUTSIDE_LABEL};
+use crate::error::{Error, Result};
+use crate::model::mesh_math::signed_volume;
+use crate::model::{SurfaceComplex, SurfaceTriangle, TagTable, TetMesh, OUTSIDE_LABEL};
 use crate::shared::write_atomic;
 
 /// The tag table of a complex: regions are the labels present, faces their tags.
@@ -58,6 +59,58 @@ pub fn write_ply(path: &Path, complex: &SurfaceComplex) -> Result<()> {
             }
         }
         Ok(())
+    })
+}
+
+/// The boundary and interface faces of a tet mesh as a surface complex: each face
+/// with the regions on its two sides (the normal from `inside` to `outside`) and
+/// its tag; only the vertices the faces use.
+pub fn mesh_surface(mesh: &TetMesh) -> Result<SurfaceComplex> {
+    let sides = super::sides::face_sides(mesh);
+    let mut index = vec![u32::MAX; mesh.points.len()];
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::with_capacity(mesh.faces.len());
+    for (f, face) in mesh.faces.iter().enumerate() {
+        let tag = mesh.tags.face_tag(mesh.face_tag[f]).ok_or_else(|| {
+            Error::internal(format!(
+                "face tag id {} is not in the table",
+                mesh.face_tag[f]
+            ))
+        })?;
+        let first = sides[f]
+            .first()
+            .ok_or_else(|| Error::internal(format!("face {f} belongs to no tet")))?;
+        let tet = mesh.tets[first.tet];
+        let apex = *tet
+            .iter()
+            .find(|v| !face.contains(v))
+            .expect("a tet has a fourth vertex");
+        let [a, b, c] = face.map(|v| mesh.points[v as usize]);
+        // The normal points to the apex: that tet is outside.
+        let toward = signed_volume(a, b, c, mesh.points[apex as usize]) > 0.0;
+        let near = mesh.tet_region[first.tet];
+        let far = sides[f]
+            .get(1)
+            .map_or(OUTSIDE_LABEL, |s| mesh.tet_region[s.tet]);
+        let (inside, outside) = if toward { (far, near) } else { (near, far) };
+        let vertices_of = face.map(|v| {
+            if index[v as usize] == u32::MAX {
+                index[v as usize] = vertices.len() as u32;
+                vertices.push(mesh.points[v as usize]);
+            }
+            index[v as usize]
+        });
+        triangles.push(SurfaceTriangle {
+            vertices: vertices_of,
+            inside,
+            outside,
+            tag,
+        });
+    }
+    Ok(SurfaceComplex {
+        vertices,
+        triangles,
+        ..SurfaceComplex::default()
     })
 }
 
