@@ -811,7 +811,7 @@ fn plyfile_reads_the_mesh_faces_with_both_regions_and_they_enclose_the_volumes()
     };
     let written = tomomesh::export::write(mesh, &options, &out).unwrap();
     let ply = dir.path().join("m_surface.ply");
-    assert_eq!(written, [ply.clone()]);
+    assert_eq!(written, std::slice::from_ref(&ply));
     let script = r#"
 import sys, json
 import numpy as np
