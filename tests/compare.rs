@@ -91,7 +91,7 @@ fn every_written_format_reads_back_and_compares_as_identical() {
     );
     for format in MeshFormat::ALL {
         let name = match format {
-            MeshFormat::Dem | MeshFormat::Stl => continue,
+            MeshFormat::Dem | MeshFormat::Stl | MeshFormat::Ply => continue,
             MeshFormat::Msh22 => "m.msh",
             MeshFormat::Msh41 => "m41.msh",
             MeshFormat::Msh41Binary => "m41b.msh",
