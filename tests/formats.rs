@@ -846,3 +846,48 @@ print(json.dumps({"volumes": {str(k): v for k, v in volumes.items()}, "tags": {s
         );
     }
 }
+
+/// CGAL's own MEDIT reader (`CGAL::IO::read_MEDIT`, as its tetrahedral remeshing
+/// reads meshes) builds a valid triangulation from the file with every tet in its
+/// region.
+#[test]
+fn cgal_reads_the_medit_mesh_into_a_valid_triangulation() {
+    let mesh = mesh();
+    let (regions, _) = expected(mesh);
+    let dir = tempfile::tempdir().unwrap();
+    let reader = dir.path().join("cgal_read_medit");
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/cgal_read_medit.cpp");
+    let built = Command::new(std::env::var("CXX").unwrap_or_else(|_| "c++".into()))
+        .args(["-std=c++17", "-O1", "-o"])
+        .arg(&reader)
+        .arg(&source)
+        .args(["-lgmp", "-lmpfr"])
+        .output()
+        .expect("a C++ compiler runs");
+    assert!(
+        built.status.success(),
+        "{}",
+        String::from_utf8_lossy(&built.stderr)
+    );
+    let path = dir.path().join("m.mesh");
+    write_format(mesh, MeshFormat::Medit, &path).unwrap();
+    let out = Command::new(&reader).arg(&path).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(read["valid"], true, "{read}");
+    // The count leaves CGAL's infinite vertex out.
+    assert_eq!(read["vertices"].as_u64(), Some(mesh.points.len() as u64));
+    let cells = read["cells"].as_object().unwrap();
+    assert_eq!(cells.len(), regions.len());
+    for (id, (count, _)) in &regions {
+        assert_eq!(
+            cells[&id.to_string()].as_u64(),
+            Some(*count as u64),
+            "region {id}"
+        );
+    }
+}
