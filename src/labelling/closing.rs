@@ -4,9 +4,9 @@
 use ndarray::Array3;
 use serde::Serialize;
 
-use super::edt::distance_transform;
 use super::opening::particle_windows;
 use crate::model::MATRIX_LABEL;
+use crate::shared::edt::distance_transform;
 
 /// What the closing changed.
 #[derive(Debug, Clone, Default, Serialize)]

@@ -10,7 +10,6 @@ use serde::{Deserialize, Serialize};
 
 use super::closing::{close_particles, ClosingReport};
 use super::despeckle::{despeckle, DespeckleReport};
-use super::edt::distance_transform;
 use super::fill::{fill_enclosed_matrix, fill_undecided, grow_particles};
 use super::gap::{enforce_gap, GapReport};
 use super::islands::{remove_islands, IslandReport};
@@ -20,6 +19,7 @@ use super::watershed::watershed;
 use crate::error::Result;
 use crate::model::{zone, LabelVolume, PhaseMasks, MATRIX_LABEL, OUTSIDE_LABEL};
 use crate::shared::components::{connected_components, Connectivity};
+use crate::shared::edt::distance_transform;
 use crate::shared::measures::{measure_labels, LabelMeasure};
 
 /// How touching particles are told apart.

@@ -6,7 +6,6 @@
 mod closing;
 mod despeckle;
 mod downscale;
-mod edt;
 mod fill;
 mod gap;
 mod islands;
@@ -15,10 +14,10 @@ mod opening;
 mod sieve;
 mod watershed;
 
+pub use crate::shared::edt::distance_transform;
 pub use closing::{close_particles, ClosingReport};
 pub use despeckle::{despeckle, DespeckleReport};
 pub use downscale::{downscale_labels, downscale_labels_within};
-pub use edt::distance_transform;
 pub use fill::{fill_enclosed_matrix, fill_undecided, grow_particles, neighbour_majority};
 pub use gap::{enforce_gap, GapReport};
 pub use islands::{remove_islands, IslandReport};

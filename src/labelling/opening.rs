@@ -4,8 +4,8 @@
 use ndarray::Array3;
 use serde::Serialize;
 
-use super::edt::distance_transform;
 use crate::model::MATRIX_LABEL;
+use crate::shared::edt::distance_transform;
 use crate::shared::measures::measure_array;
 
 /// What the opening changed.

@@ -11,6 +11,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::TetMesh;
+use crate::shared::raster::CellGrid;
 use crate::shared::tet_shape::dihedral_range;
 
 /// How particles are found in a mesh.
@@ -291,92 +292,22 @@ fn find_particles(
     }
 }
 
-/// A regular grid of cell centres over a box.
-struct Raster {
-    min: [f64; 3],
-    step: f64,
-    dims: [usize; 3],
-}
-
-impl Raster {
-    /// Per cell: 0 outside the mesh, 1 matrix, `2 + p` particle `p`. Tets are
-    /// rasterised in parallel and written in tet order, so the result does not
-    /// depend on the thread count.
-    fn rasterise(&self, mesh: &TetMesh, particles: &Particles) -> Vec<u32> {
-        let [nx, ny, nz] = self.dims;
-        let cells_of: Vec<Vec<u32>> = (0..mesh.tets.len())
-            .into_par_iter()
-            .map(|t| {
-                let p = tet_points(mesh, t);
-                let mut lo = [0usize; 3];
-                let mut hi = [0usize; 3];
-                for k in 0..3 {
-                    let (a, b) = p
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
-                            (a.min(q[k]), b.max(q[k]))
-                        });
-                    lo[k] = ((a - self.min[k]) / self.step - 0.5).ceil().max(0.0) as usize;
-                    hi[k] =
-                        (((b - self.min[k]) / self.step - 0.5).floor().max(-1.0) + 1.0) as usize;
-                    hi[k] = hi[k].min(self.dims[k]);
-                }
-                let mut cells = Vec::new();
-                let inside = Barycentric::new(p);
-                for z in lo[2]..hi[2] {
-                    for y in lo[1]..hi[1] {
-                        for x in lo[0]..hi[0] {
-                            let c = [x, y, z].map(|i| i as f64 + 0.5);
-                            let q = [0, 1, 2].map(|k| self.min[k] + c[k] * self.step);
-                            if inside.contains(q) {
-                                cells.push(((z * ny + y) * nx + x) as u32);
-                            }
-                        }
-                    }
-                }
-                cells
-            })
-            .collect();
-        let mut grid = vec![0u32; nx * ny * nz];
-        for (t, cells) in cells_of.iter().enumerate() {
-            let value = particles.of_tet[t].map_or(1, |p| p + 2);
-            for &c in cells {
-                grid[c as usize] = value;
-            }
-        }
-        grid
-    }
-}
-
-/// Point-in-tet by barycentric coordinates, a little tolerant so that cell centres
-/// on shared faces are claimed.
-struct Barycentric {
-    origin: [f64; 3],
-    inverse: [[f64; 3]; 3],
-    ok: bool,
-}
-
-impl Barycentric {
-    fn new(p: [[f64; 3]; 4]) -> Self {
-        let (a, b, c) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
-        let det = dot(a, cross(b, c));
-        let ok = det.abs() > 0.0;
-        let inv = |u: [f64; 3]| u.map(|x| if ok { x / det } else { 0.0 });
-        Barycentric {
-            origin: p[0],
-            inverse: [inv(cross(b, c)), inv(cross(c, a)), inv(cross(a, b))],
-            ok,
+/// Per cell of `grid`: 0 outside the mesh, 1 matrix, `2 + p` particle `p`. Tets
+/// are rasterised in parallel and written in tet order, so the result does not
+/// depend on the thread count.
+fn rasterise(grid: &CellGrid, mesh: &TetMesh, particles: &Particles) -> Vec<u32> {
+    let cells_of: Vec<Vec<usize>> = (0..mesh.tets.len())
+        .into_par_iter()
+        .map(|t| grid.tet_cells(tet_points(mesh, t)))
+        .collect();
+    let mut values = vec![0u32; grid.len()];
+    for (t, cells) in cells_of.iter().enumerate() {
+        let value = particles.of_tet[t].map_or(1, |p| p + 2);
+        for &c in cells {
+            values[c] = value;
         }
     }
-    fn contains(&self, q: [f64; 3]) -> bool {
-        if !self.ok {
-            return false;
-        }
-        const EPS: f64 = 1e-12;
-        let d = sub(q, self.origin);
-        let l = self.inverse.map(|row| dot(row, d));
-        l.iter().all(|&x| x >= -EPS) && l[0] + l[1] + l[2] <= 1.0 + EPS
-    }
+    values
 }
 
 fn side(mesh: &TetMesh, particles: &Particles) -> MeshSide {
@@ -761,13 +692,13 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
             "give a coarser grid step",
         ));
     }
-    let raster = Raster {
+    let grid = CellGrid {
         min: lo,
         step,
         dims,
     };
-    let grid_a = raster.rasterise(a, &pa);
-    let grid_b = raster.rasterise(b, &pb);
+    let grid_a = rasterise(&grid, a, &pa);
+    let grid_b = rasterise(&grid, b, &pb);
     let overlaps = Overlaps::new(&grid_a, &grid_b, pa.keys.len(), pb.keys.len());
     let (agg_shared, agg_union) =
         grid_a

@@ -5,10 +5,12 @@
 
 pub mod atomic;
 pub mod components;
+pub mod edt;
 pub mod gaussian;
 pub mod histogram;
 pub(crate) mod isolate;
 pub mod measures;
+pub mod raster;
 pub mod tet_shape;
 
 pub use atomic::write_atomic;
