@@ -891,3 +891,71 @@ fn cgal_reads_the_medit_mesh_into_a_valid_triangulation() {
         );
     }
 }
+
+/// Clumps: more spheres cover more of every particle, and the stated volume error
+/// is what a Monte Carlo estimate of the spheres' union (numpy) gives.
+#[test]
+fn dem_clumps_state_their_volume_error() {
+    let mesh = mesh();
+    let (regions, _) = expected(mesh);
+    let one = tomomesh::export::particle_clumps(mesh, 1, 0.9);
+    let many = tomomesh::export::particle_clumps(mesh, 30, 0.9);
+    assert_eq!(one.len(), regions.len() - 1);
+    for (a, b) in one.iter().zip(&many) {
+        assert_eq!(a.region, b.region);
+        assert_eq!(a.spheres.len(), 1);
+        assert!(!b.spheres.is_empty() && b.spheres.len() <= 30);
+        assert!(b.volume_error >= a.volume_error, "region {}", a.region);
+        assert!(
+            b.volume_error > -0.6 && b.volume_error < 0.05,
+            "region {}: {}",
+            b.region,
+            b.volume_error
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("clumps.csv");
+    tomomesh::export::write_clumps(&path, &many).unwrap();
+    let volumes: Vec<String> = regions
+        .iter()
+        .filter(|(&r, _)| r != 1)
+        .map(|(r, (_, v))| format!("{r}:{v}"))
+        .collect();
+    let script = r#"
+import sys, csv, json
+import numpy as np
+volume = {int(k): float(v) for k, v in (a.split(":") for a in sys.argv[2:])}
+spheres = {}
+stated = {}
+for row in csv.DictReader(open(sys.argv[1])):
+    r = int(row["region"])
+    spheres.setdefault(r, []).append([float(row[k]) for k in ("x_mm", "y_mm", "z_mm", "radius_mm")])
+    stated[r] = float(row["volume_error"])
+rng = np.random.default_rng(7)
+out = {}
+for r, s in spheres.items():
+    s = np.array(s)
+    lo = (s[:, :3] - s[:, 3:]).min(axis=0)
+    hi = (s[:, :3] + s[:, 3:]).max(axis=0)
+    p = lo + (hi - lo) * rng.random((200000, 3))
+    inside = np.zeros(len(p), bool)
+    for x, y, z, rad in s:
+        inside |= ((p - [x, y, z]) ** 2).sum(axis=1) <= rad * rad
+    union = inside.mean() * np.prod(hi - lo)
+    out[str(r)] = [union / volume[r] - 1.0, stated[r]]
+print(json.dumps(out))
+"#;
+    let mut args: Vec<&Path> = vec![&path];
+    let volume_args: Vec<std::path::PathBuf> =
+        volumes.iter().map(std::path::PathBuf::from).collect();
+    args.extend(volume_args.iter().map(|p| p.as_path()));
+    let read: serde_json::Value = serde_json::from_str(&python(script, &args)).unwrap();
+    for (region, pair) in read.as_object().unwrap() {
+        let (measured, stated) = (pair[0].as_f64().unwrap(), pair[1].as_f64().unwrap());
+        // The stated error is counted on the fitting grid (24 cells per diameter).
+        assert!(
+            (measured - stated).abs() < 0.04,
+            "region {region}: measured {measured}, stated {stated}"
+        );
+    }
+}

@@ -93,6 +93,11 @@ pub enum Command {
         /// [default: 1].
         #[arg(long)]
         order: Option<u8>,
+        /// With the DEM output: also fit every particle with at most N spheres
+        /// (OUT_clumps.csv, with each particle's volume error); adds `dem` to the
+        /// formats [default: 0, none].
+        #[arg(long)]
+        clumps: Option<usize>,
         /// Downscale the grey scan by this integer factor (block mean) before
         /// labelling, for scans finer than the mesh needs [default: 1].
         #[arg(long)]

@@ -138,6 +138,7 @@ fn dispatch(command: Command) -> Result<()> {
             max_tet_volume,
             format,
             order,
+            clumps,
             grey_downscale,
             edge_length,
             no_remesh,
@@ -149,6 +150,20 @@ fn dispatch(command: Command) -> Result<()> {
             }
             if let Some(order) = order {
                 config.export.order = order;
+            }
+            if let Some(n) = clumps {
+                config.export.clump_spheres = n;
+                if n > 0
+                    && !config
+                        .export
+                        .formats
+                        .contains(&tomomesh::export::MeshFormat::Dem)
+                {
+                    config
+                        .export
+                        .formats
+                        .push(tomomesh::export::MeshFormat::Dem);
+                }
             }
             if no_remesh {
                 config.surface.remesh = false;

@@ -313,3 +313,166 @@ pub(super) fn write_stl(
         Ok(())
     })
 }
+
+/// A multi-sphere (clump) approximation of one particle.
+#[derive(Debug, Clone)]
+pub struct Clump {
+    pub region: u32,
+    /// Centre (mm) and radius (mm) of each sphere, largest first.
+    pub spheres: Vec<([f64; 3], f64)>,
+    /// (union of the spheres - particle) / particle, by volume on the fitting grid.
+    pub volume_error: f64,
+}
+
+/// Cells across a particle's equivalent diameter on the grid clumps are fitted on.
+const CLUMP_CELLS_PER_DIAMETER: f64 = 24.0;
+
+/// Clumps of every particle region: spheres inscribed in the particle, each centred
+/// on the particle cell farthest inside among those no sphere covers yet (the
+/// Euclidean-map method), until `coverage` of the particle's cells are covered or
+/// `max_spheres` are placed. On a grid of about 24 cells per equivalent diameter.
+pub fn particle_clumps(mesh: &TetMesh, max_spheres: usize, coverage: f64) -> Vec<Clump> {
+    use rayon::prelude::*;
+
+    let mut ids: Vec<u32> = mesh
+        .tet_region
+        .iter()
+        .copied()
+        .filter(|&r| r != MATRIX_LABEL)
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut tets_of: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
+    for (t, r) in mesh.tet_region.iter().enumerate() {
+        if let Ok(i) = ids.binary_search(r) {
+            tets_of[i].push(t);
+        }
+    }
+    ids.par_iter()
+        .zip(&tets_of)
+        .map(|(&region, tets)| clump(mesh, region, tets, max_spheres, coverage))
+        .collect()
+}
+
+fn clump(mesh: &TetMesh, region: u32, tets: &[usize], max_spheres: usize, coverage: f64) -> Clump {
+    use crate::shared::edt::distance_transform;
+    use crate::shared::raster::CellGrid;
+    use ndarray::Array3;
+
+    let volume: f64 = tets.iter().map(|&t| mesh.tet_volume(t)).sum();
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for &t in tets {
+        for v in mesh.tets[t] {
+            let p = mesh.points[v as usize];
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+    }
+    let step = 2.0 * equivalent_radius(volume) / CLUMP_CELLS_PER_DIAMETER;
+    // One empty cell around the particle, so the distance map sees its boundary.
+    let min = lo.map(|c| c - step);
+    let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / step).ceil() as usize + 2);
+    let grid = CellGrid { min, step, dims };
+    let [nx, ny, nz] = dims;
+    let mut inside = Array3::from_elem((nz, ny, nx), false);
+    for &t in tets {
+        let p = mesh.tets[t].map(|v| mesh.points[v as usize]);
+        for c in grid.tet_cells(p) {
+            inside[[c / (nx * ny), (c / nx) % ny, c % nx]] = true;
+        }
+    }
+    let cells = inside.iter().filter(|&&b| b).count();
+    // Distance from a cell centre to the nearest outside centre, less half a cell:
+    // the sphere then stays inside the particle's cells.
+    let distance = distance_transform(&inside, [step; 3]);
+    let mut covered = Array3::from_elem((nz, ny, nx), false);
+    let mut covered_inside = 0usize;
+    let mut spheres = Vec::new();
+    while spheres.len() < max_spheres && (covered_inside as f64) < coverage * cells as f64 {
+        // The uncovered particle cell farthest inside (ties: the first in raster order).
+        let mut best: Option<([usize; 3], f32)> = None;
+        for ((z, y, x), &d) in distance.indexed_iter() {
+            if d > 0.0 && !covered[[z, y, x]] && best.is_none_or(|(_, b)| d > b) {
+                best = Some(([z, y, x], d));
+            }
+        }
+        let Some(([z, y, x], d)) = best else { break };
+        let radius = (f64::from(d) - 0.5 * step).max(0.5 * step);
+        let centre = grid.centre([x, y, z]);
+        let reach = (radius / step).ceil() as isize + 1;
+        for dz in -reach..=reach {
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    let (cz, cy, cx) = (z as isize + dz, y as isize + dy, x as isize + dx);
+                    if cz < 0
+                        || cy < 0
+                        || cx < 0
+                        || cz >= nz as isize
+                        || cy >= ny as isize
+                        || cx >= nx as isize
+                    {
+                        continue;
+                    }
+                    let (cz, cy, cx) = (cz as usize, cy as usize, cx as usize);
+                    let q = grid.centre([cx, cy, cz]);
+                    let d2: f64 = (0..3).map(|k| (q[k] - centre[k]).powi(2)).sum();
+                    if d2 <= radius * radius && !covered[[cz, cy, cx]] {
+                        covered[[cz, cy, cx]] = true;
+                        if inside[[cz, cy, cx]] {
+                            covered_inside += 1;
+                        }
+                    }
+                }
+            }
+        }
+        spheres.push((centre, radius));
+    }
+    let union_cells = covered.iter().filter(|&&b| b).count();
+    Clump {
+        region,
+        spheres,
+        volume_error: union_cells as f64 / cells.max(1) as f64 - 1.0,
+    }
+}
+
+/// Where [`write_clumps`] writes for the spheres CSV at `path`: `<stem>` with
+/// `_clumps.csv` in place of `_spheres.csv`.
+pub fn clumps_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().replace("_spheres.csv", "_clumps.csv"))
+        .unwrap_or_else(|| "clumps.csv".into());
+    path.with_file_name(if name.ends_with("_clumps.csv") {
+        name
+    } else {
+        format!("{name}_clumps.csv")
+    })
+}
+
+/// Writes the clumps as CSV (mm): per sphere its particle region, index, centre and
+/// radius, with the particle's sphere count and stated volume error.
+pub fn write_clumps(path: &Path, clumps: &[Clump]) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(
+            w,
+            "region,sphere,x_mm,y_mm,z_mm,radius_mm,spheres,volume_error"
+        )?;
+        for c in clumps {
+            for (i, (p, r)) in c.spheres.iter().enumerate() {
+                writeln!(
+                    w,
+                    "{},{i},{:.9e},{:.9e},{:.9e},{r:.9e},{},{:.6}",
+                    c.region,
+                    p[0],
+                    p[1],
+                    p[2],
+                    c.spheres.len(),
+                    c.volume_error
+                )?;
+            }
+        }
+        Ok(())
+    })
+}

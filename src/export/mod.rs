@@ -21,7 +21,10 @@ use crate::error::{Error, Result};
 use crate::model::TetMesh;
 
 use abaqus::write_abaqus;
-pub use dem::{particle_inertia, write_dem, write_region_stls, ParticleInertia, DEM_DENSITY_KG_M3};
+pub use dem::{
+    particle_clumps, particle_inertia, write_clumps, write_dem, write_region_stls, Clump,
+    ParticleInertia, DEM_DENSITY_KG_M3,
+};
 pub use medit::write_medit;
 use msh::write_msh22;
 use msh41::write_msh41;
@@ -143,6 +146,12 @@ pub struct ExportOptions {
     /// Abaqus and XDMF files; MEDIT is written at order 1 only, DEM and STL outputs
     /// are of the corners.
     pub order: u8,
+    /// With `dem`: also a multi-sphere (clump) approximation of every particle
+    /// with at most this many spheres (`OUT_clumps.csv`); 0 (default) for none.
+    pub clump_spheres: usize,
+    /// The share of a particle's volume its clump must cover before the sphere
+    /// count runs out (default 0.9).
+    pub clump_coverage: f64,
 }
 
 impl Default for ExportOptions {
@@ -150,6 +159,8 @@ impl Default for ExportOptions {
         ExportOptions {
             formats: vec![MeshFormat::Msh22, MeshFormat::Vtu],
             order: 1,
+            clump_spheres: 0,
+            clump_coverage: 0.9,
         }
     }
 }
@@ -205,6 +216,23 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
             "give `export.order` 1 (4-node tets) or 2 (10-node tets)",
         ));
     }
+    if options.clump_spheres > 0 {
+        if !formats.contains(&MeshFormat::Dem) {
+            return Err(Error::parameter(
+                "clumps (`export.clump_spheres`) come with the DEM output",
+                "add `dem` to the formats, or set `export.clump_spheres` to 0",
+            ));
+        }
+        if !(options.clump_coverage > 0.0 && options.clump_coverage <= 1.0) {
+            return Err(Error::parameter(
+                format!(
+                    "`export.clump_coverage` {} is not in (0, 1]",
+                    options.clump_coverage
+                ),
+                "give the share of each particle's volume to cover, e.g. 0.9",
+            ));
+        }
+    }
     if options.order == 2 && formats.contains(&MeshFormat::Medit) {
         return Err(Error::parameter(
             "second-order tets are not written in MEDIT",
@@ -235,7 +263,16 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
         match format {
             MeshFormat::Xdmf => written.push(path.with_extension("h5")),
             MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
-            MeshFormat::Dem => written.push(dem::liggghts_path(&path)),
+            MeshFormat::Dem => {
+                written.push(dem::liggghts_path(&path));
+                if options.clump_spheres > 0 {
+                    let clumps =
+                        particle_clumps(mesh, options.clump_spheres, options.clump_coverage);
+                    let clumps_path = dem::clumps_path(&path);
+                    write_clumps(&clumps_path, &clumps)?;
+                    written.push(clumps_path);
+                }
+            }
             _ => {}
         }
         written.push(path);
