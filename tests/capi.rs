@@ -198,6 +198,9 @@ fn a_phantom_meshed_through_the_c_api_gives_consistent_borrowed_arrays() {
     let msh = dir.path().join("m.msh");
     let vtu = dir.path().join("m.data");
     let bad = dir.path().join("m.xyz");
+    let quadratic = dir.path().join("q.msh");
+    let msh3 = dir.path().join("q3.msh");
+    let medit2 = dir.path().join("q.mesh");
     let path = |p: &std::path::Path| c(p.to_str().unwrap());
     unsafe {
         assert_eq!(
@@ -213,7 +216,27 @@ fn a_phantom_meshed_through_the_c_api_gives_consistent_borrowed_arrays() {
             TomomeshStatus::Parameter
         );
         assert!(text(tomomesh_mesh_last_error(mesh.0)).contains("m.xyz"));
+        // Second order: Gmsh 10-node tets; order 3 and second-order MEDIT refused.
+        assert_eq!(
+            tomomesh_mesh_write_order(mesh.0, path(&quadratic).as_ptr(), std::ptr::null(), 2),
+            TomomeshStatus::Ok
+        );
+        for (file, order) in [(&msh3, 3), (&medit2, 2)] {
+            assert_eq!(
+                tomomesh_mesh_write_order(mesh.0, path(file).as_ptr(), std::ptr::null(), order),
+                TomomeshStatus::Parameter
+            );
+            assert!(!file.exists());
+        }
     }
+    let quadratic_text = std::fs::read_to_string(&quadratic).unwrap();
+    let elements = &quadratic_text[quadratic_text.find("$Elements").unwrap()..];
+    // Type 11 with 10 nodes: `id 11 2 region region n1 .. n10`.
+    let first_tet = elements
+        .lines()
+        .find(|l| l.split_whitespace().nth(1) == Some("11"))
+        .unwrap();
+    assert_eq!(first_tet.split_whitespace().count(), 15, "{first_tet}");
     assert!(std::fs::read_to_string(&msh)
         .unwrap()
         .starts_with("$MeshFormat"));

@@ -292,14 +292,26 @@ const char *tomomesh_mesh_report_json(const struct TomomeshMesh *mesh);
 // CalculiX), `"mesh"` (MEDIT), `"xdmf"` (FEniCSx: with its heavy data beside it,
 // `.h5`), `"dem"` (sphere and inertia CSV, with a LIGGGHTS `.data` beside it),
 // `"stl"` (`path` is a folder: one STL per particle), `"ply"` (the faces with the
-// regions on both sides and their tag); or with `format` NULL the one the path's extension names (`.msh` is Gmsh
-// 2.2). A file appears whole or not at all.
+// regions on both sides and their tag); or with `format` NULL the one the path's
+// extension names (`.msh` is Gmsh 2.2). 4-node tets. A file appears whole or not at
+// all.
 //
 // # Safety
 // `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.
 enum TomomeshStatus tomomesh_mesh_write(const struct TomomeshMesh *mesh,
                                         const char *path,
                                         const char *format);
+
+// [`tomomesh_mesh_write`] with the element order: 1 (4-node tets) or 2 (10-node
+// tets and 6-node faces in the Gmsh, VTU, Abaqus `C3D10` and XDMF files, mid-side
+// nodes of the sample wall on its cylinder; refused for MEDIT).
+//
+// # Safety
+// `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.
+enum TomomeshStatus tomomesh_mesh_write_order(const struct TomomeshMesh *mesh,
+                                              const char *path,
+                                              const char *format,
+                                              uint32_t order);
 
 // Makes a phantom: a `size`^3 scan (at least 32) of a concrete cylinder about 40 mm
 // across, neutron contrast (aggregates dark) or with `xray` x-ray contrast

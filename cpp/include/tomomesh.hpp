@@ -162,11 +162,14 @@ public:
     /// The run's summary as JSON (quality, volumes, timings).
     std::string_view report_json() const { return tomomesh_mesh_report_json(handle_.get()); }
 
-    /// Writes the mesh; `format` "msh", "msh41", "msh41b", "vtu", "inp", "mesh" or
-    /// "xdmf" (with its .h5 beside it), or empty for the path's extension.
-    void write(const std::string &path, const std::string &format = {}) const {
-        detail::check(tomomesh_mesh_write(handle_.get(), path.c_str(),
-                                          format.empty() ? nullptr : format.c_str()),
+    /// Writes the mesh; `format` "msh", "msh41", "msh41b", "vtu", "inp", "mesh",
+    /// "xdmf" (with its .h5 beside it), "dem", "stl" or "ply", or empty for the path's
+    /// extension; `order` 2 for 10-node tets (not for "mesh").
+    void write(const std::string &path, const std::string &format = {},
+               unsigned order = 1) const {
+        detail::check(tomomesh_mesh_write_order(handle_.get(), path.c_str(),
+                                                format.empty() ? nullptr : format.c_str(),
+                                                order),
                       tomomesh_mesh_last_error(handle_.get()));
     }
 

@@ -318,8 +318,9 @@ pub unsafe extern "C" fn tomomesh_mesh_report_json(mesh: *const TomomeshMesh) ->
 /// CalculiX), `"mesh"` (MEDIT), `"xdmf"` (FEniCSx: with its heavy data beside it,
 /// `.h5`), `"dem"` (sphere and inertia CSV, with a LIGGGHTS `.data` beside it),
 /// `"stl"` (`path` is a folder: one STL per particle), `"ply"` (the faces with the
-/// regions on both sides and their tag); or with `format` NULL the one the path's extension names (`.msh` is Gmsh
-/// 2.2). A file appears whole or not at all.
+/// regions on both sides and their tag); or with `format` NULL the one the path's
+/// extension names (`.msh` is Gmsh 2.2). 4-node tets. A file appears whole or not at
+/// all.
 ///
 /// # Safety
 /// `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.
@@ -328,6 +329,23 @@ pub unsafe extern "C" fn tomomesh_mesh_write(
     mesh: *const TomomeshMesh,
     path: *const c_char,
     format: *const c_char,
+) -> TomomeshStatus {
+    // SAFETY: the caller's contract is this function's.
+    unsafe { tomomesh_mesh_write_order(mesh, path, format, 1) }
+}
+
+/// [`tomomesh_mesh_write`] with the element order: 1 (4-node tets) or 2 (10-node
+/// tets and 6-node faces in the Gmsh, VTU, Abaqus `C3D10` and XDMF files, mid-side
+/// nodes of the sample wall on its cylinder; refused for MEDIT).
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `path` and `format` are NULL or NUL-terminated.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_write_order(
+    mesh: *const TomomeshMesh,
+    path: *const c_char,
+    format: *const c_char,
+    order: u32,
 ) -> TomomeshStatus {
     let run = |mesh: &TomomeshMesh| {
         // SAFETY: NULL or NUL-terminated, by the caller's contract.
@@ -350,7 +368,16 @@ pub unsafe extern "C" fn tomomesh_mesh_write(
                 )
             })?
         };
-        crate::export::write_format(&mesh.mesh, format, path)
+        let order = u8::try_from(order)
+            .ok()
+            .filter(|o| matches!(o, 1 | 2))
+            .ok_or_else(|| {
+                Error::parameter(
+                    format!("element order {order} is not 1 or 2"),
+                    "pass 1 or 2",
+                )
+            })?;
+        crate::export::write_format_order(&mesh.mesh, format, order, path)
     };
     // SAFETY: `mesh` is NULL or live, by the caller's contract.
     unsafe { with_mesh(mesh, run) }
