@@ -59,12 +59,9 @@ fn assert_same_regions(read: &TetMesh, original: &TetMesh, what: &str) {
 fn assert_identical(c: &Comparison, what: &str) {
     assert_eq!(c.matched_fraction, 1.0, "{what}");
     assert_eq!(c.matches_a.matched, c.a.particles, "{what}");
-    assert!(
-        c.interface_hausdorff_mm < 1e-9,
-        "{what}: {}",
-        c.interface_hausdorff_mm
-    );
-    assert!(c.interface_mean_mm < 1e-9, "{what}");
+    let hausdorff = c.interface_hausdorff_mm.expect("measured");
+    assert!(hausdorff < 1e-9, "{what}: {hausdorff}");
+    assert!(c.interface_mean_mm.expect("measured") < 1e-9, "{what}");
     assert!(c.max_abs_volume_difference < 1e-9, "{what}");
     assert!(c.max_centroid_distance_mm < 1e-9, "{what}");
     assert_eq!(c.min_iou, 1.0, "{what}");
@@ -313,4 +310,34 @@ fn unreadable_mesh_exits_3_naming_the_file_and_writes_no_json() {
         assert!(!json.exists());
     }
     assert!(!Path::new(&json).exists());
+}
+
+/// A mesh in metres (as the seed's Gmsh workflow writes it) is flagged as in another
+/// frame, and matches itself once B is scaled back to mm.
+#[test]
+fn a_mesh_in_metres_is_flagged_and_matches_once_scaled() {
+    let (mesh, _) = meshes();
+    let mut metres = mesh.clone();
+    for p in &mut metres.points {
+        *p = p.map(|c| c * 1e-3);
+    }
+    let c = compare(mesh, &metres, &CompareOptions::default()).unwrap();
+    assert!(c.frames_differ);
+    assert_eq!(c.matched_fraction, 0.0);
+    assert!(c.interface.is_none() && c.interface_hausdorff_mm.is_none());
+    let scaled = CompareOptions {
+        scale_b: 1000.0,
+        ..CompareOptions::default()
+    };
+    let c = compare(mesh, &metres, &scaled).unwrap();
+    assert!(!c.frames_differ);
+    assert_eq!(c.matched_fraction, 1.0);
+    let hausdorff = c.interface_hausdorff_mm.expect("measured");
+    assert!(hausdorff < 1e-9, "{hausdorff}");
+    assert!(c.min_iou > 0.999 && c.max_abs_volume_difference < 1e-9);
+    let bad = CompareOptions {
+        scale_b: 0.0,
+        ..CompareOptions::default()
+    };
+    assert!(compare(mesh, &metres, &bad).is_err());
 }

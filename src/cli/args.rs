@@ -196,6 +196,13 @@ pub enum Command {
         /// or auto (pieces when a mesh has a single aggregate region).
         #[arg(long, value_enum, default_value = "auto")]
         particles: ParticlesArg,
+        /// Multiply B's coordinates by this: 1000 for a mesh in metres, the voxel
+        /// size in mm for one in voxel units (a GIBBON mesh) [default: 1].
+        #[arg(long, default_value_t = 1.0)]
+        scale_b: f64,
+        /// Then add this to B's coordinates, in mm: X,Y,Z [default: 0,0,0].
+        #[arg(long, value_delimiter = ',')]
+        offset_b: Option<Vec<f64>>,
     },
 }
 

@@ -262,7 +262,16 @@ fn dispatch(command: Command) -> Result<()> {
             grid_step,
             min_iou,
             particles,
+            scale_b,
+            offset_b,
         } => {
+            let offset = offset_b.unwrap_or_else(|| vec![0.0; 3]);
+            let [x, y, z] = offset[..] else {
+                return Err(Error::parameter(
+                    format!("--offset-b takes three numbers, got {}", offset.len()),
+                    "pass --offset-b X,Y,Z in mm",
+                ));
+            };
             let options = tomomesh::report::CompareOptions {
                 grid_step_mm: grid_step,
                 min_iou,
@@ -271,6 +280,8 @@ fn dispatch(command: Command) -> Result<()> {
                     ParticlesArg::Regions => tomomesh::report::ParticleSplit::Regions,
                     ParticlesArg::Components => tomomesh::report::ParticleSplit::Components,
                 },
+                scale_b,
+                offset_b_mm: [x, y, z],
             };
             let c = pipeline::compare_files(&a, &b, &options, output.as_deref())?;
             print::compare(&c, &a, &b, output.as_deref());

@@ -524,18 +524,40 @@ pub fn compare(c: &Comparison, a: &Path, b: &Path, json: Option<&Path>) {
         c.aggregate_iou,
         100.0 * c.total_volume_difference
     );
-    let i = &c.interface;
-    outln!(
-        out,
-        "interfaces: Hausdorff {:.3} mm (A->B {:.3}, B->A {:.3}), mean {:.4} mm ({} + {} samples)",
-        i.hausdorff_mm,
-        i.a_to_b_max_mm,
-        i.b_to_a_max_mm,
-        i.mean_mm,
-        i.samples_a,
-        i.samples_b
-    );
+    match &c.interface {
+        Some(i) => outln!(
+            out,
+            "interfaces: Hausdorff {:.3} mm (A->B {:.3}, B->A {:.3}), mean {:.4} mm ({} + {} samples)",
+            i.hausdorff_mm,
+            i.a_to_b_max_mm,
+            i.b_to_a_max_mm,
+            i.mean_mm,
+            i.samples_a,
+            i.samples_b
+        ),
+        None => outln!(out, "interfaces: not measured (the meshes hardly overlap, see below)"),
+    }
     outln!(out, "grid step {:.4} mm", c.grid_step_mm);
+    if c.frames_differ {
+        let bbox = |s: &MeshSide| {
+            format!(
+                "x {:.4}..{:.4}, y {:.4}..{:.4}, z {:.4}..{:.4}",
+                s.bbox_min_mm[0],
+                s.bbox_max_mm[0],
+                s.bbox_min_mm[1],
+                s.bbox_max_mm[1],
+                s.bbox_min_mm[2],
+                s.bbox_max_mm[2]
+            )
+        };
+        outln!(
+            out,
+            "warning: the meshes hardly overlap (A {}; B {}): are they in one unit and frame? \
+             --scale-b 1000 takes a mesh in metres, --scale-b VOXEL_MM one in voxels, --offset-b X,Y,Z moves it",
+            bbox(sa),
+            bbox(sb)
+        );
+    }
     if let Some(path) = json {
         outln!(out, "wrote {}", path.display());
     }

@@ -37,6 +37,10 @@ pub struct CompareOptions {
     /// Least intersection over union for two particles to count as matched 1:1.
     pub min_iou: f64,
     pub split: ParticleSplit,
+    /// B's coordinates are multiplied by this, then `offset_b_mm` is added: for a
+    /// mesh in other units (1000 for metres, the voxel size for voxel units) or frame.
+    pub scale_b: f64,
+    pub offset_b_mm: [f64; 3],
 }
 
 impl Default for CompareOptions {
@@ -45,6 +49,8 @@ impl Default for CompareOptions {
             grid_step_mm: None,
             min_iou: 0.5,
             split: ParticleSplit::Auto,
+            scale_b: 1.0,
+            offset_b_mm: [0.0; 3],
         }
     }
 }
@@ -64,6 +70,9 @@ pub struct MeshSide {
     /// Whether particles are the connected pieces of regions.
     pub particles_from_components: bool,
     pub particles: usize,
+    /// Bounding box (B's after `scale_b` and `offset_b_mm`).
+    pub bbox_min_mm: [f64; 3],
+    pub bbox_max_mm: [f64; 3],
     pub volume_mm3: f64,
     /// Particle volume over total volume.
     pub aggregate_fraction: f64,
@@ -125,8 +134,9 @@ pub struct Comparison {
     pub matched_fraction: f64,
     pub aggregate_fraction_a: f64,
     pub aggregate_fraction_b: f64,
-    pub interface_hausdorff_mm: f64,
-    pub interface_mean_mm: f64,
+    /// `None` when the frames differ (see `frames_differ`): not measured.
+    pub interface_hausdorff_mm: Option<f64>,
+    pub interface_mean_mm: Option<f64>,
     /// (B - A) / A of the total volume.
     pub total_volume_difference: f64,
     /// Of matched pairs: the median and largest |volume difference|, centroid
@@ -140,11 +150,14 @@ pub struct Comparison {
     /// IoU of the union of all particles (the aggregate phase) on the grid.
     pub aggregate_iou: f64,
     pub grid_step_mm: f64,
+    /// The two meshes' bounding boxes share less than half of the smaller one: they
+    /// are likely in different units or frames (see `scale_b`, `offset_b_mm`).
+    pub frames_differ: bool,
     pub a: MeshSide,
     pub b: MeshSide,
     pub matches_a: MatchCounts,
     pub matches_b: MatchCounts,
-    pub interface: InterfaceDistance,
+    pub interface: Option<InterfaceDistance>,
     pub pairs: Vec<ParticlePair>,
     pub dihedral_bins_deg: Vec<f64>,
 }
@@ -328,7 +341,10 @@ fn side(mesh: &TetMesh, particles: &Particles) -> MeshSide {
     let mut regions = mesh.tet_region.clone();
     regions.sort_unstable();
     regions.dedup();
+    let (bbox_min_mm, bbox_max_mm) = bounding_box(&mesh.points);
     MeshSide {
+        bbox_min_mm,
+        bbox_max_mm,
         nodes: mesh.points.len(),
         tets: mesh.tets.len(),
         regions: regions.len(),
@@ -568,15 +584,22 @@ impl<'a> TriangleGrid<'a> {
     fn distance(&self, p: [f64; 3]) -> f64 {
         let c = p.map(|x| (x / self.cell).floor() as i64);
         let mut best = f64::INFINITY;
-        // Cells at Chebyshev distance r hold every triangle nearer than r cells.
+        // Cells at Chebyshev distance r hold every triangle nearer than r cells; none
+        // is nearer than the occupied box.
         let reach = (0..3)
             .map(|k| (c[k] - self.lo[k]).abs().max((self.hi[k] - c[k]).abs()))
             .max()
             .unwrap_or(0);
-        for r in 0..=reach {
-            for z in c[2] - r..=c[2] + r {
-                for y in c[1] - r..=c[1] + r {
-                    for x in c[0] - r..=c[0] + r {
+        let start = (0..3)
+            .map(|k| (self.lo[k] - c[k]).max(c[k] - self.hi[k]).max(0))
+            .max()
+            .unwrap_or(0);
+        for r in start..=reach {
+            // Only the shell's cells inside the occupied box.
+            let span = |k: usize| (c[k] - r).max(self.lo[k])..=(c[k] + r).min(self.hi[k]);
+            for z in span(2) {
+                for y in span(1) {
+                    for x in span(0) {
                         let shell = (x - c[0]).abs().max((y - c[1]).abs()).max((z - c[2]).abs());
                         if shell != r {
                             continue;
@@ -652,8 +675,53 @@ fn median(values: &mut [f64]) -> f64 {
     }
 }
 
+fn bounding_box(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
+/// Whether two boxes share less than half of the smaller one's volume.
+fn boxes_differ(a: ([f64; 3], [f64; 3]), b: ([f64; 3], [f64; 3])) -> bool {
+    let volume =
+        |lo: [f64; 3], hi: [f64; 3]| (0..3).map(|k| (hi[k] - lo[k]).max(0.0)).product::<f64>();
+    let shared = volume(
+        [0, 1, 2].map(|k| a.0[k].max(b.0[k])),
+        [0, 1, 2].map(|k| a.1[k].min(b.1[k])),
+    );
+    shared < 0.5 * volume(a.0, a.1).min(volume(b.0, b.1))
+}
+
 /// Holds mesh `b` against mesh `a` (see the module's description).
 pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Comparison> {
+    if !(options.scale_b > 0.0 && options.scale_b.is_finite())
+        || options.offset_b_mm.iter().any(|c| !c.is_finite())
+    {
+        return Err(Error::parameter(
+            format!(
+                "B's scale {} and offset {:?} mm are not a positive factor and finite numbers",
+                options.scale_b, options.offset_b_mm
+            ),
+            "give e.g. a scale of 1000 for a mesh in metres",
+        ));
+    }
+    let moved;
+    let b = if options.scale_b != 1.0 || options.offset_b_mm != [0.0; 3] {
+        let mut m = b.clone();
+        for p in &mut m.points {
+            *p = [0, 1, 2].map(|k| p[k] * options.scale_b + options.offset_b_mm[k]);
+        }
+        moved = m;
+        &moved
+    } else {
+        b
+    };
     if !(options.min_iou > 0.0 && options.min_iou <= 1.0) {
         return Err(Error::parameter(
             format!(
@@ -756,30 +824,38 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
         &matched_b,
     );
 
-    let tri_a = interfaces(a, &pa, &faces_a);
-    let tri_b = interfaces(b, &pb, &faces_b);
-    // Samples at the grid step: the Hausdorff distance is then exact to ~step / 2.
-    let spacing = step;
-    let (samples_a, samples_b) = (samples(&tri_a, spacing), samples(&tri_b, spacing));
-    let (grid_tri_a, grid_tri_b) = (
-        TriangleGrid::new(&tri_a, step * 2.0),
-        TriangleGrid::new(&tri_b, step * 2.0),
-    );
-    let (ab_max, ab_mean) = directed(&samples_a, &grid_tri_b);
-    let (ba_max, ba_mean) = directed(&samples_b, &grid_tri_a);
-    let interface = InterfaceDistance {
-        hausdorff_mm: ab_max.max(ba_max),
-        mean_mm: 0.5 * (ab_mean + ba_mean),
-        a_to_b_max_mm: ab_max,
-        b_to_a_max_mm: ba_max,
-        a_to_b_mean_mm: ab_mean,
-        b_to_a_mean_mm: ba_mean,
-        samples_a: samples_a.len(),
-        samples_b: samples_b.len(),
-    };
-
     let side_a = side(a, &pa);
     let side_b = side(b, &pb);
+    let frames_differ = boxes_differ(
+        (side_a.bbox_min_mm, side_a.bbox_max_mm),
+        (side_b.bbox_min_mm, side_b.bbox_max_mm),
+    );
+    // Distances between meshes in different frames measure the frames, not the
+    // interfaces (and take long): left out.
+    let interface = (!frames_differ).then(|| {
+        let tri_a = interfaces(a, &pa, &faces_a);
+        let tri_b = interfaces(b, &pb, &faces_b);
+        // Samples at the grid step: the Hausdorff distance is then exact to ~step / 2.
+        let spacing = step;
+        let (samples_a, samples_b) = (samples(&tri_a, spacing), samples(&tri_b, spacing));
+        let (grid_tri_a, grid_tri_b) = (
+            TriangleGrid::new(&tri_a, step * 2.0),
+            TriangleGrid::new(&tri_b, step * 2.0),
+        );
+        let (ab_max, ab_mean) = directed(&samples_a, &grid_tri_b);
+        let (ba_max, ba_mean) = directed(&samples_b, &grid_tri_a);
+        InterfaceDistance {
+            hausdorff_mm: ab_max.max(ba_max),
+            mean_mm: 0.5 * (ab_mean + ba_mean),
+            a_to_b_max_mm: ab_max,
+            b_to_a_max_mm: ba_max,
+            a_to_b_mean_mm: ab_mean,
+            b_to_a_mean_mm: ba_mean,
+            samples_a: samples_a.len(),
+            samples_b: samples_b.len(),
+        }
+    });
+
     let mut vol: Vec<f64> = pairs.iter().map(|p| p.volume_difference.abs()).collect();
     let mut dist: Vec<f64> = pairs.iter().map(|p| p.centroid_distance_mm).collect();
     let mut ious: Vec<f64> = pairs.iter().map(|p| p.iou).collect();
@@ -791,8 +867,8 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
         },
         aggregate_fraction_a: side_a.aggregate_fraction,
         aggregate_fraction_b: side_b.aggregate_fraction,
-        interface_hausdorff_mm: interface.hausdorff_mm,
-        interface_mean_mm: interface.mean_mm,
+        interface_hausdorff_mm: interface.as_ref().map(|i| i.hausdorff_mm),
+        interface_mean_mm: interface.as_ref().map(|i| i.mean_mm),
         total_volume_difference: (side_b.volume_mm3 - side_a.volume_mm3) / side_a.volume_mm3,
         max_abs_volume_difference: vol.iter().copied().fold(0.0, f64::max),
         median_abs_volume_difference: median(&mut vol),
@@ -809,6 +885,7 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
             1.0
         },
         grid_step_mm: step,
+        frames_differ,
         a: side_a,
         b: side_b,
         matches_a,
