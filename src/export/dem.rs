@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::{TetMesh, MATRIX_LABEL};
-use crate::shared::measures::equivalent_radius;
+use crate::shared::measures::{equivalent_radius, symmetric_eigen};
 use crate::shared::write_atomic;
 
 /// Density written for every sphere of the LIGGGHTS file (kg/m^3, a siliceous
@@ -28,9 +28,8 @@ pub struct ParticleInertia {
     pub axes: [[f64; 3]; 3],
 }
 
-/// Mass properties of every particle region of `mesh` (the matrix left out), by
-/// region id.
-pub fn particle_inertia(mesh: &TetMesh) -> Vec<ParticleInertia> {
+/// The particle region ids of `mesh` (the matrix left out), ascending.
+fn particle_regions(mesh: &TetMesh) -> Vec<u32> {
     let mut ids: Vec<u32> = mesh
         .tet_region
         .iter()
@@ -39,6 +38,13 @@ pub fn particle_inertia(mesh: &TetMesh) -> Vec<ParticleInertia> {
         .collect();
     ids.sort_unstable();
     ids.dedup();
+    ids
+}
+
+/// Mass properties of every particle region of `mesh` (the matrix left out), by
+/// region id.
+pub fn particle_inertia(mesh: &TetMesh) -> Vec<ParticleInertia> {
+    let ids = particle_regions(mesh);
     let slot = |r: u32| ids.binary_search(&r).ok();
     let mut volume = vec![0.0; ids.len()];
     let mut moment = vec![[0.0; 3]; ids.len()];
@@ -101,60 +107,6 @@ pub fn particle_inertia(mesh: &TetMesh) -> Vec<ParticleInertia> {
             }
         })
         .collect()
-}
-
-/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix, by
-/// cyclic Jacobi rotations. Each vector's largest component is made positive and
-/// the third is the cross product of the first two, so the frame is right-handed
-/// and the same on every run.
-fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..50 {
-        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        let scale = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
-        if off <= 1e-15 * scale.max(f64::MIN_POSITIVE) {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for row in a.iter_mut() {
-                let (akp, akq) = (row[p], row[q]);
-                row[p] = c * akp - s * akq;
-                row[q] = s * akp + c * akq;
-            }
-            let (row_p, row_q) = (a[p], a[q]);
-            for k in 0..3 {
-                a[p][k] = c * row_p[k] - s * row_q[k];
-                a[q][k] = s * row_p[k] + c * row_q[k];
-            }
-            for row in v.iter_mut() {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
-    let mut order = [0, 1, 2];
-    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
-    let values = order.map(|i| a[i][i]);
-    let mut axes = order.map(|i| [v[0][i], v[1][i], v[2][i]]);
-    for axis in axes.iter_mut().take(2) {
-        let big = (0..3)
-            .max_by(|&i, &j| axis[i].abs().total_cmp(&axis[j].abs()))
-            .unwrap();
-        if axis[big] < 0.0 {
-            *axis = axis.map(|c| -c);
-        }
-    }
-    axes[2] = cross(axes[0], axes[1]);
-    (values, axes)
 }
 
 /// Where [`write_dem`] puts the LIGGGHTS file for the CSV at `path`.
@@ -334,14 +286,7 @@ const CLUMP_CELLS_PER_DIAMETER: f64 = 24.0;
 pub fn particle_clumps(mesh: &TetMesh, max_spheres: usize, coverage: f64) -> Vec<Clump> {
     use rayon::prelude::*;
 
-    let mut ids: Vec<u32> = mesh
-        .tet_region
-        .iter()
-        .copied()
-        .filter(|&r| r != MATRIX_LABEL)
-        .collect();
-    ids.sort_unstable();
-    ids.dedup();
+    let ids = particle_regions(mesh);
     let mut tets_of: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
     for (t, r) in mesh.tet_region.iter().enumerate() {
         if let Ok(i) = ids.binary_search(r) {

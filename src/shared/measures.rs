@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use ndarray::Array3;
 use serde::Serialize;
 
+use crate::model::mesh_math::cross;
 use crate::model::{Grid, LabelVolume, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// Measures of one particle label.
@@ -37,15 +38,26 @@ pub fn equivalent_radius(volume_mm3: f64) -> f64 {
     (3.0 * volume_mm3 / (4.0 * std::f64::consts::PI)).cbrt()
 }
 
-/// Eigenvalues of a symmetric 3x3 matrix, largest first (cyclic Jacobi).
-fn symmetric_eigenvalues(mut a: [[f64; 3]; 3]) -> [f64; 3] {
+/// Eigenvalues of a symmetric 3x3 matrix, largest first.
+fn symmetric_eigenvalues(a: [[f64; 3]; 3]) -> [f64; 3] {
+    let ([small, middle, large], _) = symmetric_eigen(a);
+    [large, middle, small]
+}
+
+/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix, by
+/// cyclic Jacobi rotations. Each vector's largest component is made positive and
+/// the third is the cross product of the first two, so the frame is right-handed
+/// and the same on every run.
+pub fn symmetric_eigen(mut a: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     for _ in 0..50 {
         let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        if off < 1e-15 * (a[0][0].abs() + a[1][1].abs() + a[2][2].abs()).max(1e-300) {
+        let scale = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
+        if off <= 1e-15 * scale.max(f64::MIN_POSITIVE) {
             break;
         }
         for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q].abs() < 1e-300 {
+            if a[p][q] == 0.0 {
                 continue;
             }
             let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
@@ -53,22 +65,37 @@ fn symmetric_eigenvalues(mut a: [[f64; 3]; 3]) -> [f64; 3] {
             let t = if theta == 0.0 { 1.0 } else { t };
             let c = 1.0 / (t * t + 1.0).sqrt();
             let s = t * c;
-            let mut r = a;
-            for k in 0..3 {
-                r[k][p] = c * a[k][p] - s * a[k][q];
-                r[k][q] = s * a[k][p] + c * a[k][q];
+            for row in a.iter_mut() {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
             }
-            let mut out = r;
+            let (row_p, row_q) = (a[p], a[q]);
             for k in 0..3 {
-                out[p][k] = c * r[p][k] - s * r[q][k];
-                out[q][k] = s * r[p][k] + c * r[q][k];
+                a[p][k] = c * row_p[k] - s * row_q[k];
+                a[q][k] = s * row_p[k] + c * row_q[k];
             }
-            a = out;
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
         }
     }
-    let mut e = [a[0][0], a[1][1], a[2][2]];
-    e.sort_by(|x, y| y.total_cmp(x));
-    e
+    let mut order = [0, 1, 2];
+    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let values = order.map(|i| a[i][i]);
+    let mut axes = order.map(|i| [v[0][i], v[1][i], v[2][i]]);
+    for axis in axes.iter_mut().take(2) {
+        let big = (0..3)
+            .max_by(|&i, &j| axis[i].abs().total_cmp(&axis[j].abs()))
+            .unwrap();
+        if axis[big] < 0.0 {
+            *axis = axis.map(|c| -c);
+        }
+    }
+    axes[2] = cross(axes[0], axes[1]);
+    (values, axes)
 }
 
 /// Measures every particle (label >= 2), in label order.
