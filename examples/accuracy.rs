@@ -2,7 +2,13 @@
 //! range of watershed h, with the default imaging parameters otherwise.
 //!
 //! `cargo run --release --example accuracy -- [SIZE] [SEED] [--xray] [--list-missed]
-//! [--neck-ratio R]`
+//! [--neck-ratio R] [--default-only] [--contrast C] [--noise N] [--noise-correlation V]
+//! [--pores N] [--container-wall V] [--container-gap V] [--container-grey G]
+//! [--gaussian] [--otsu] [--refine-denoised] [--seed-confidence P]`
+//!
+//! The phantom options model harder scans (see `PhantomOptions`): e.g. low-contrast
+//! x-ray is `--xray --contrast 0.1 --noise 0.02`, a bright touching mould
+//! `--container-wall 3 --container-grey 1.25`.
 //!
 //! Scores the truth aggregates above the sieve size: matched 1:1 (IoU >= 0.6),
 //! merged, split, missed (see `tomomesh::report::match_labels`), the median IoU and
@@ -22,17 +28,27 @@ fn main() {
     let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let xray = args.iter().any(|a| a == "--xray");
     let list_missed = args.iter().any(|a| a == "--list-missed");
-    let neck_ratio = args
-        .iter()
-        .position(|a| a == "--neck-ratio")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.0);
+    let value = |name: &str| -> Option<f64> {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|v| v.parse().ok())
+    };
+    let neck_ratio = value("--neck-ratio").unwrap_or(0.0);
+    let default_only = args.iter().any(|a| a == "--default-only");
+    let defaults = PhantomOptions::default();
     let p = generate(&PhantomOptions {
         size,
         seed,
         xray,
-        ..PhantomOptions::default()
+        aggregate_contrast: value("--contrast"),
+        noise: value("--noise"),
+        noise_correlation_vox: value("--noise-correlation").unwrap_or(0.0),
+        pore_count: value("--pores").map_or(defaults.pore_count, |v| v as usize),
+        container_wall_vox: value("--container-wall").unwrap_or(0.0),
+        container_gap_vox: value("--container-gap").unwrap_or(0.0),
+        container_grey: value("--container-grey"),
+        ..defaults
     })
     .expect("phantom");
     let grey = Volume::new(p.scan.grid, p.scan.data.mapv(f32::from));
@@ -54,7 +70,16 @@ fn main() {
         "{:>8} {:>7} {:>8} {:>7} {:>6} {:>7} {:>7} {:>8} {:>8}",
         "h_vox", "labels", "matched", "merged", "split", "missed", "medIoU", "fraction", "seconds"
     );
-    for h in [None, Some(0.5), Some(1.0), Some(1.5), Some(2.0), Some(3.0)] {
+    let default_h = match JobConfig::default().labelling.separation {
+        Separation::Watershed { h_mm, .. } => Some(h_mm.map_or(0.5, |h| h / vs)),
+        Separation::Components => None,
+    };
+    let hs = if default_only {
+        vec![default_h]
+    } else {
+        vec![None, Some(0.5), Some(1.0), Some(1.5), Some(2.0), Some(3.0)]
+    };
+    for h in hs {
         let separation = match h {
             Some(h) => Separation::Watershed {
                 h_mm: Some(h * vs),
@@ -64,7 +89,21 @@ fn main() {
         };
         let mut config = JobConfig::default();
         config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
-        config.labelling.separation = separation;
+        if !default_only {
+            config.labelling.separation = separation;
+        }
+        if args.iter().any(|a| a == "--gaussian") {
+            config.imaging.denoise = tomomesh::imageops::Denoise::Gaussian;
+        }
+        if args.iter().any(|a| a == "--otsu") {
+            config.imaging.phases = tomomesh::imageops::PhaseModel::Otsu;
+        }
+        if args.iter().any(|a| a == "--refine-denoised") {
+            config.imaging.refine_sigma_vox = None;
+        }
+        if let Some(p) = value("--seed-confidence") {
+            config.imaging.seed_confidence = p;
+        }
         let start = std::time::Instant::now();
         let l = Job::new(config)
             .and_then(|job| job.label(&grey))
@@ -97,7 +136,7 @@ fn main() {
             "         touching pairs separated: {separated} of {}",
             p.truth.near_touching_pairs.len()
         );
-        if h.is_none() {
+        if h.is_none() || default_only {
             let c = &p.truth.cylinder;
             println!(
                 "         threshold {:.0}; sample: {} (truth: centre ({:.3}, {:.3}) r = {:.3}, z {:.3}..{:.3} mm)",
@@ -109,6 +148,34 @@ fn main() {
                 c.z_min_mm,
                 c.z_max_mm
             );
+            if let Some(n) = &l.report.imaging.noise {
+                println!(
+                    "         noise in the mortar {:.1} -> {:.1}, CNR {:.1} -> {:.1}; unseeded {}{}",
+                    n.mortar_sigma_raw,
+                    n.mortar_sigma_denoised,
+                    n.cnr_raw,
+                    n.cnr_denoised,
+                    l.report.imaging.unseeded_regions,
+                    n.warning.as_deref().map_or(String::new(), |w| format!("\n  warning: {w}"))
+                );
+            }
+            if let Some(c) = &l.report.imaging.classes {
+                let f = |g: &tomomesh::imageops::GreyClass| {
+                    format!("{:.0}±{:.0} ({:.3})", g.mean, g.sigma, g.weight)
+                };
+                println!(
+                    "         classes: pores {}, mortar {}, aggregate {}",
+                    f(&c.pores),
+                    f(&c.mortar),
+                    f(&c.aggregate)
+                );
+            }
+            if let Some(f) = &l.report.imaging.sample_fit {
+                println!(
+                    "         walls {:.3} / {:.3} / {:.3} mm",
+                    f.lateral_wall_mm, f.bottom_wall_mm, f.top_wall_mm
+                );
+            }
         }
         if list_missed && h == Some(1.0) {
             for a in p.truth.aggregates.iter().filter(|a| a.above_sieve) {

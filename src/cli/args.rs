@@ -51,6 +51,27 @@ pub enum Command {
         /// A homogeneous container tube this many voxels thick around the sample.
         #[arg(long, default_value_t = 0.0)]
         container_wall: f64,
+        /// Air between the sample and the container, in voxels (0: touching).
+        #[arg(long, default_value_t = 0.0)]
+        container_gap: f64,
+        /// Container grey level as a multiple of the mortar's (e.g. 1.25 for a bright
+        /// mould) [default: between air and the phases].
+        #[arg(long)]
+        container_grey: Option<f64>,
+        /// Aggregate/mortar contrast as a fraction of the mortar-air step (e.g. 0.1
+        /// for low-contrast x-ray) [default: 0.5 neutron, 0.67 x-ray].
+        #[arg(long)]
+        contrast: Option<f64>,
+        /// Noise deviation as a fraction of the mortar-air step [default: 0.025 of
+        /// full scale].
+        #[arg(long)]
+        noise: Option<f64>,
+        /// Correlation length of the noise in voxels (0: white).
+        #[arg(long, default_value_t = 0.0)]
+        noise_correlation: f64,
+        /// Dark pores in the mortar.
+        #[arg(long, default_value_t = 12)]
+        pores: usize,
     },
     /// Phantom plus the whole pipeline with defaults; prints the summary.
     Demo {

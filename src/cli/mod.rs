@@ -81,6 +81,12 @@ fn dispatch(command: Command) -> Result<()> {
             voxel_size,
             no_air_caps,
             container_wall,
+            container_gap,
+            container_grey,
+            contrast,
+            noise,
+            noise_correlation,
+            pores,
         } => {
             let start = Instant::now();
             let p = tomomesh::phantom::generate(&PhantomOptions {
@@ -90,6 +96,12 @@ fn dispatch(command: Command) -> Result<()> {
                 voxel_size,
                 air_caps: !no_air_caps,
                 container_wall_vox: container_wall,
+                container_gap_vox: container_gap,
+                container_grey,
+                aggregate_contrast: contrast,
+                noise,
+                noise_correlation_vox: noise_correlation,
+                pore_count: pores,
             })?;
             pipeline::write_phantom(&p, &out)?;
             print::phantom(&p.truth, size, &out, start.elapsed().as_secs_f64());

@@ -2,7 +2,9 @@
 //! operations it is made of (filters, thresholds, sample fitting, flattening,
 //! resampling).
 
+mod classes;
 mod container;
+mod diffusion;
 mod filter;
 mod flatten;
 mod resample;
@@ -11,11 +13,14 @@ mod segment;
 mod threshold;
 
 pub use crate::model::Cylinder;
+pub use classes::{fit_phases, GreyClass, PhaseClasses};
+pub use diffusion::{anisotropic_diffusion, diffusion_steps, robust_sigma};
 pub use filter::{gaussian_blur_within, median_filter};
 pub use flatten::{apply_flattening, measure_flattening, Flattening};
 pub use resample::downscale_mean;
 pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
 pub use segment::{
-    segment, ImagingOptions, ImagingReport, Polarity, SampleSpec, Segmented, Threshold,
+    segment, Denoise, ImagingOptions, ImagingReport, NoiseReport, PhaseModel, Polarity, SampleSpec,
+    Segmented, Threshold,
 };
 pub use threshold::{class_stats, multi_otsu3, otsu};

@@ -12,12 +12,17 @@ use std::borrow::Cow;
 use ndarray::{Array3, Zip};
 use serde::{Deserialize, Serialize};
 
+use super::classes::{fit_phases, PhaseClasses};
+use super::diffusion::{
+    anisotropic_diffusion, diffusion_steps, quantile_of, robust_sigma, robust_step_sigma,
+};
 use super::filter::{gaussian_blur_within, median_filter};
 use super::flatten::{apply_flattening, measure_flattening, Flattening};
 use super::sample::{fit_sample, SampleFit, ShapeKind};
 use super::threshold::{class_stats, multi_otsu3, otsu};
 use crate::error::{Error, Result};
 use crate::model::{zone, Cylinder, PhaseMasks, SampleBox, SampleShape, Volume};
+use crate::shared::components::{connected_components, Connectivity};
 use crate::shared::gaussian::blur_in_place;
 use crate::shared::histogram::{histogram, Histogram};
 
@@ -72,6 +77,45 @@ impl From<Threshold> for ThresholdRepr {
     }
 }
 
+/// How the scan is denoised before the phases are separated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Denoise {
+    /// A Gaussian of `denoise_sigma_vox` (shrinks curved particles and blurs
+    /// low-contrast boundaries into the noise).
+    Gaussian,
+    /// Anisotropic diffusion guided by that Gaussian (see
+    /// [`super::diffusion::anisotropic_diffusion`]): smooths within phases, not
+    /// across their boundaries; its edge scale is set from the noise measured in
+    /// the mortar.
+    Diffusion,
+}
+
+/// How the phases inside the sample are told apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PhaseModel {
+    /// Otsu's two classes of the solid voxels (needs two well-separated peaks).
+    Otsu,
+    /// Pores, mortar and aggregates as a Gaussian mixture of the histogram (see
+    /// [`super::classes::fit_phases`]).
+    Mixture,
+}
+
+/// Noise and contrast measured in the sample.
+#[derive(Debug, Clone, Serialize)]
+pub struct NoiseReport {
+    /// Robust deviation of the grey values in the mortar, before and after
+    /// denoising (scan units, after flattening).
+    pub mortar_sigma_raw: f64,
+    pub mortar_sigma_denoised: f64,
+    /// Aggregate/mortar step over those deviations.
+    pub cnr_raw: f64,
+    pub cnr_denoised: f64,
+    /// Set when the contrast-to-noise ratio is too low to trust the boundaries.
+    pub warning: Option<String>,
+}
+
 /// Where the sample is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -94,8 +138,27 @@ pub struct ImagingOptions {
     pub threshold: Threshold,
     /// None: inferred (aggregates are the minority phase of the sample).
     pub polarity: Option<Polarity>,
-    /// Gaussian denoising before thresholding, in voxels (default 1; 0 for none).
+    /// How the scan is denoised before the phases are separated (default:
+    /// edge-preserving diffusion).
+    pub denoise: Denoise,
+    /// Gaussian smoothing in voxels (default 1; 0 for none): the denoising itself
+    /// with `denoise = "gaussian"`, the guide that tells edges from noise with
+    /// `"diffusion"`.
     pub denoise_sigma_vox: f64,
+    /// With diffusion: how far it smooths flat regions, as the sigma in voxels of
+    /// the Gaussian that would smooth them alike (default 1.5).
+    pub diffusion_sigma_vox: f64,
+    /// How the phases inside the sample are told apart (default: a mixture model of
+    /// pores, mortar and aggregates).
+    pub phases: PhaseModel,
+    /// With the mixture model: particles must hold a voxel that is aggregate with at
+    /// least this posterior probability (hysteresis from confident seeds); their
+    /// boundaries are then at the half-contrast level. 0.5: no hysteresis
+    /// (default 0.97).
+    pub seed_confidence: f64,
+    /// Below this aggregate/mortar contrast-to-noise ratio after denoising, the run
+    /// warns that particle boundaries are uncertain (default 3).
+    pub min_cnr: f64,
     /// 3D median filter radius in voxels, applied before the Gaussian (default 0).
     pub median_radius_vox: usize,
     /// Restore particle extent from the scan smoothed with this sigma (voxels;
@@ -124,7 +187,12 @@ impl Default for ImagingOptions {
         ImagingOptions {
             threshold: Threshold::Auto,
             polarity: None,
+            denoise: Denoise::Diffusion,
             denoise_sigma_vox: 1.0,
+            diffusion_sigma_vox: 1.5,
+            phases: PhaseModel::Mixture,
+            seed_confidence: 0.97,
+            min_cnr: 3.0,
             median_radius_vox: 0,
             refine_sigma_vox: Some(0.0),
             sample: SampleSpec::Fit,
@@ -147,6 +215,13 @@ pub struct ImagingReport {
     /// How the sample was fitted (None: given).
     pub sample_fit: Option<SampleFit>,
     pub flattening: Flattening,
+    /// The phases fitted to the denoised values inside the sample (None when the
+    /// histogram could not be fitted, e.g. a single grey value).
+    pub classes: Option<PhaseClasses>,
+    /// None without a mixture fit to say where the mortar is.
+    pub noise: Option<NoiseReport>,
+    /// Particles given up because no voxel of theirs was a confident seed.
+    pub unseeded_regions: usize,
 }
 
 /// The imaging stage's result.
@@ -234,27 +309,32 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
     } else {
         Flattening::none(sample, &grid)
     };
-    // Flattened (and, when flattening, set to air outside), then denoised; when
-    // flattening the blur averages sample voxels only.
-    let prepare = |mut v: Array3<f32>, sigma: f64| {
-        if options.flatten {
-            apply_flattening(&mut v, &grid, &flattening);
+    // The flattened scan (set to air outside when flattening); the scan itself is
+    // freed here when it was given owned.
+    let mut flat = match median {
+        Some(m) => m,
+        None => match scan {
+            Cow::Owned(v) => v.data,
+            Cow::Borrowed(v) => v.data.clone(),
+        },
+    };
+    if options.flatten {
+        apply_flattening(&mut flat, &grid, &flattening);
+    }
+    // The Gaussian: the denoised image itself, or the diffusion's guide. When
+    // flattening it averages sample voxels only.
+    let sigma = options.denoise_sigma_vox;
+    let smooth = match (sigma > 0.0, options.flatten) {
+        (false, _) => flat.clone(),
+        (true, true) => {
+            gaussian_blur_within(flat.clone(), &grid, &sample, [sigma; 3], air_level as f32)
         }
-        match (sigma > 0.0, options.flatten) {
-            (false, _) => v,
-            (true, true) => gaussian_blur_within(v, &grid, &sample, [sigma; 3], air_level as f32),
-            (true, false) => {
-                blur_in_place(&mut v, [sigma; 3]);
-                v
-            }
+        (true, false) => {
+            let mut v = flat.clone();
+            blur_in_place(&mut v, [sigma; 3]);
+            v
         }
     };
-    // The median is worked on in place; the scan itself is needed again for the
-    // particles' extent.
-    let smooth = prepare(
-        median.unwrap_or_else(|| scan.data.clone()),
-        options.denoise_sigma_vox,
-    );
     // The rim: voxels whose grey value says little (the outermost, mixed with air,
     // where the flat-field gain is below 0.3; two voxels deep without flattening)
     // take the labels of their inner neighbours.
@@ -280,55 +360,140 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
             (true, true) => zone::INNER,
         }
     });
-    let solid = Zip::from(&smooth)
-        .and(&zones)
-        .par_map_collect(|&v, &z| z == zone::INNER && f64::from(v) > air_threshold);
-    let hist = histogram(&smooth, Some(&solid), 256);
-    let (aggregate_threshold, polarity, polarity_inferred) = {
-        let t = match options.threshold {
-            Threshold::Auto => otsu(&hist),
-            Threshold::Value(v) => v,
-        };
-        let below = Zip::from(&smooth)
-            .and(&solid)
-            .fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
-        let total = solid.iter().filter(|&&s| s).count() as u64;
-        match options.polarity {
-            Some(p) => (t, p, false),
-            None => (
-                t,
-                if 2 * below < total {
-                    Polarity::Dark
-                } else {
-                    Polarity::Bright
-                },
-                true,
-            ),
+    let inner = zones.mapv(|z| z == zone::INNER);
+    // The phases are fitted to the voxels inside them: the flattest of the guide,
+    // where no boundary blurs two phases together.
+    let flat_inner =
+        (options.phases == PhaseModel::Mixture).then(|| flattest(&smooth, &inner, FLAT_FRACTION));
+    let phase_fit = |values: &Array3<f32>| {
+        flat_inner
+            .as_ref()
+            .and_then(|m| fit_phases(&histogram(values, Some(m), MIXTURE_BINS), air_level))
+    };
+    // The noise is measured in the flattest mortar, away from boundaries.
+    let mortar_where =
+        |c: &PhaseClasses, values| surely_mortar(*c, values, flat_inner.as_ref().unwrap_or(&inner));
+    let guide_classes = phase_fit(&smooth);
+    let raw_sigma = guide_classes
+        .as_ref()
+        .and_then(|c| robust_sigma(&flat, mortar_where(c, &smooth)));
+    let denoised = match options.denoise {
+        Denoise::Gaussian => None,
+        Denoise::Diffusion => {
+            // The edge scale: three deviations of the guide's voxel-to-voxel steps in
+            // the mortar, so that noise diffuses and boundaries do not. Without a fit,
+            // the guide's steps everywhere inside.
+            let steps = match &guide_classes {
+                Some(c) => robust_step_sigma(&smooth, mortar_where(c, &smooth)),
+                None => robust_step_sigma(&smooth, |z, y, x| inner[[z, y, x]]),
+            };
+            steps.filter(|s| *s > 0.0).map(|s| {
+                anisotropic_diffusion(
+                    flat.clone(),
+                    &smooth,
+                    &zones,
+                    (3.0 * s) as f32,
+                    diffusion_steps(options.diffusion_sigma_vox),
+                )
+            })
         }
     };
-    let particle = aggregate_mask(&smooth, &solid, polarity, aggregate_threshold);
-    drop(smooth);
-    // The smoothed image decides which particles exist and where they touch; a less
+    let values = denoised.as_ref().unwrap_or(&smooth);
+    let classes = match (&denoised, guide_classes) {
+        (Some(d), _) => phase_fit(d),
+        (None, c) => c,
+    };
+    let noise = classes.as_ref().zip(raw_sigma).and_then(|(c, raw)| {
+        let denoised_sigma = robust_sigma(values, mortar_where(c, values))?;
+        let step = (c.aggregate.mean - c.mortar.mean).abs();
+        let (cnr_raw, cnr_denoised) = (step / raw.max(1e-12), step / denoised_sigma.max(1e-12));
+        let warning = (cnr_denoised < options.min_cnr).then(|| {
+            format!(
+                "the aggregate/mortar contrast-to-noise ratio is {cnr_denoised:.1} after \
+                 denoising ({cnr_raw:.1} before): particle boundaries are uncertain; raise \
+                 imaging.diffusion_sigma_vox (now {}), add imaging.median_radius_vox = 1, \
+                 or scan with more exposure",
+                options.diffusion_sigma_vox
+            )
+        });
+        Some(NoiseReport {
+            mortar_sigma_raw: raw,
+            mortar_sigma_denoised: denoised_sigma,
+            cnr_raw,
+            cnr_denoised,
+            warning,
+        })
+    });
+    drop(flat_inner);
+    let solid = Zip::from(values)
+        .and(&inner)
+        .par_map_collect(|&v, &i| i && f64::from(v) > air_threshold);
+    drop(inner);
+    let hist = histogram(values, Some(&solid), 256);
+    // The mixture decides unless told otherwise, or when its aggregates are on the
+    // other side of the mortar from a given polarity.
+    let mixture = classes.filter(|c| {
+        options.threshold == Threshold::Auto
+            && options
+                .polarity
+                .is_none_or(|p| (p == Polarity::Bright) == c.aggregate_brighter())
+    });
+    let (aggregate_threshold, polarity, polarity_inferred) = match mixture {
+        Some(c) => {
+            let p = if c.aggregate_brighter() {
+                Polarity::Bright
+            } else {
+                Polarity::Dark
+            };
+            (c.half_level(), p, options.polarity.is_none())
+        }
+        None => {
+            let t = match options.threshold {
+                Threshold::Auto => otsu(&hist),
+                Threshold::Value(v) => v,
+            };
+            let below = Zip::from(values)
+                .and(&solid)
+                .fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
+            let total = solid.iter().filter(|&&s| s).count() as u64;
+            match options.polarity {
+                Some(p) => (t, p, false),
+                None => (
+                    t,
+                    if 2 * below < total {
+                        Polarity::Dark
+                    } else {
+                        Polarity::Bright
+                    },
+                    true,
+                ),
+            }
+        }
+    };
+    let mut particle = aggregate_mask(values, &solid, polarity, aggregate_threshold);
+    let unseeded_regions = match mixture {
+        Some(c) if options.seed_confidence > 0.5 => keep_seeded(
+            &mut particle,
+            values,
+            polarity,
+            c.aggregate_level(options.seed_confidence.min(0.999_999)),
+        ),
+        _ => 0,
+    };
+    // The denoised image decides which particles exist and where they touch; a less
     // smoothed one decides their extent (smoothing shrinks curved bodies).
     let fine = options.refine_sigma_vox.map(|sigma| {
         if sigma > 0.0 {
-            aggregate_mask(
-                &prepare(scan.data.clone(), sigma),
-                &solid,
-                polarity,
-                aggregate_threshold,
-            )
+            let smoothed = if options.flatten {
+                gaussian_blur_within(flat.clone(), &grid, &sample, [sigma; 3], air_level as f32)
+            } else {
+                let mut v = flat.clone();
+                blur_in_place(&mut v, [sigma; 3]);
+                v
+            };
+            aggregate_mask(&smoothed, &solid, polarity, aggregate_threshold)
         } else {
-            Zip::indexed(&scan.data)
-                .and(&solid)
-                .par_map_collect(|(z, y, x), &v, &s| {
-                    let v = if options.flatten {
-                        flattening.apply(v, grid.world([z, y, x]))
-                    } else {
-                        v
-                    };
-                    s && is_aggregate(v, polarity, aggregate_threshold)
-                })
+            aggregate_mask(&flat, &solid, polarity, aggregate_threshold)
         }
     });
     Ok(Segmented {
@@ -346,9 +511,83 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
             sample,
             sample_fit,
             flattening,
+            classes,
+            noise,
+            unseeded_regions,
         },
         sample_histogram: hist,
     })
+}
+
+/// Where `within` holds and the sample is surely mortar, by the classes fitted to
+/// `values`.
+fn surely_mortar<'a>(
+    classes: PhaseClasses,
+    values: &'a Array3<f32>,
+    within: &'a Array3<bool>,
+) -> impl Fn(usize, usize, usize) -> bool + Sync + 'a {
+    move |z, y, x| {
+        within[[z, y, x]] && classes.mortar_posterior(f64::from(values[[z, y, x]])) > 0.99
+    }
+}
+
+/// Share of the inner voxels, the flattest, that the phases are fitted to.
+const FLAT_FRACTION: f64 = 0.4;
+
+/// The `fraction` of `inside` voxels where `values` has the smallest gradient
+/// (central differences; the cut is found on a strided sample of voxels).
+fn flattest(values: &Array3<f32>, inside: &Array3<bool>, fraction: f64) -> Array3<bool> {
+    let (nz, ny, nx) = values.dim();
+    let gradient2 = |z: usize, y: usize, x: usize| {
+        let d = |a: f32, b: f32| 0.5 * (a - b);
+        let gx = d(
+            values[[z, y, (x + 1).min(nx - 1)]],
+            values[[z, y, x.saturating_sub(1)]],
+        );
+        let gy = d(
+            values[[z, (y + 1).min(ny - 1), x]],
+            values[[z, y.saturating_sub(1), x]],
+        );
+        let gz = d(
+            values[[(z + 1).min(nz - 1), y, x]],
+            values[[z.saturating_sub(1), y, x]],
+        );
+        gx * gx + gy * gy + gz * gz
+    };
+    let cut = quantile_of(values.dim(), fraction, |z, y, x| {
+        inside[[z, y, x]].then(|| gradient2(z, y, x))
+    });
+    let Some(cut) = cut else {
+        return inside.clone();
+    };
+    Zip::indexed(inside).par_map_collect(|(z, y, x), &i| i && gradient2(z, y, x) <= cut)
+}
+
+/// Bins of the histogram the phases are fitted to: fine enough that a step of a
+/// few percent of the grey range spans tens of bins.
+const MIXTURE_BINS: usize = 1024;
+
+/// Hysteresis: keeps the 6-connected pieces of `mask` that hold a voxel beyond
+/// `seed_level` (a confident aggregate); returns how many pieces were dropped.
+fn keep_seeded(
+    mask: &mut Array3<bool>,
+    values: &Array3<f32>,
+    polarity: Polarity,
+    seed_level: f64,
+) -> usize {
+    let pieces = connected_components(mask, Connectivity::Six);
+    let mut seeded = vec![false; pieces.count as usize + 1];
+    Zip::from(&pieces.ids).and(values).for_each(|&id, &v| {
+        if id != 0 && is_aggregate(v, polarity, seed_level) {
+            seeded[id as usize] = true;
+        }
+    });
+    Zip::from(mask).and(&pieces.ids).par_for_each(|m, &id| {
+        if id != 0 && !seeded[id as usize] {
+            *m = false;
+        }
+    });
+    seeded[1..].iter().filter(|&&s| !s).count()
 }
 
 /// Voxels of `solid` on the aggregate side of `threshold`.

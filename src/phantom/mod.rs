@@ -34,8 +34,26 @@ pub struct PhantomOptions {
     /// Air above and below the sample (default); else the sample fills the height.
     pub air_caps: bool,
     /// Thickness in voxels of a homogeneous container tube around the sample,
-    /// touching it and running the whole height (default 0: none).
+    /// running the whole height (default 0: none).
     pub container_wall_vox: f64,
+    /// Air between the sample and the container tube, in voxels (default 0: touching).
+    pub container_gap_vox: f64,
+    /// Grey level of the container as a multiple of the mortar's (1.25: a bright
+    /// plastic mould in neutron images); None: between air and the phases (0.6 of
+    /// the full scale, the same for both contrasts).
+    pub container_grey: Option<f64>,
+    /// Aggregate/mortar contrast as a fraction of the mortar-air step (0.1: an
+    /// aggregate 10 % of that step brighter, or darker, than the mortar). None: the
+    /// phantom's usual levels (0.5 for neutrons, 0.67 for x-rays).
+    pub aggregate_contrast: Option<f64>,
+    /// Noise standard deviation as a fraction of the mortar-air step. None: 0.025 of
+    /// the full scale (3.6 % of the step for neutrons, 5.6 % for x-rays).
+    pub noise: Option<f64>,
+    /// Correlation length of the noise in voxels (sigma of the Gaussian that colours
+    /// it; default 0: white). Reconstructed scans have noise correlated over 1-2 voxels.
+    pub noise_correlation_vox: f64,
+    /// Dark pores placed in the mortar (default 12).
+    pub pore_count: usize,
 }
 
 impl Default for PhantomOptions {
@@ -47,11 +65,17 @@ impl Default for PhantomOptions {
             voxel_size: None,
             air_caps: true,
             container_wall_vox: 0.0,
+            container_gap_vox: 0.0,
+            container_grey: None,
+            aggregate_contrast: None,
+            noise: None,
+            noise_correlation_vox: 0.0,
+            pore_count: 12,
         }
     }
 }
 
-/// Grey value of the container wall (both contrasts): between the phases.
+/// Grey value of the container wall (both contrasts) unless given: between the phases.
 const I_WALL: f64 = 0.6;
 
 /// Recommended sieve radius for phantoms: aggregates are larger, sand smaller.
@@ -81,14 +105,15 @@ impl Sample {
     }
 
     /// Partial-volume fraction of a tube of `thickness` voxels around the sample,
-    /// the whole height of the volume.
-    pub(super) fn wall_fraction(&self, p: [f64; 3], thickness: f64) -> f64 {
+    /// `gap` voxels away from it, the whole height of the volume.
+    pub(super) fn wall_fraction(&self, p: [f64; 3], thickness: f64, gap: f64) -> f64 {
         if thickness <= 0.0 {
             return 0.0;
         }
         let r = ((p[1] - self.cy).powi(2) + (p[2] - self.cx).powi(2)).sqrt();
         let f = |s: f64| (s + 0.5).clamp(0.0, 1.0);
-        f(r - self.r) * f(self.r + thickness - r)
+        let inner = self.r + gap;
+        f(r - inner) * f(inner + thickness - r)
     }
 
     /// Partial-volume fraction of the voxel centred at `p`.
@@ -109,13 +134,27 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
         ));
     }
     let room = (0.07 * n as f64).floor();
-    if !(0.0..=room).contains(&options.container_wall_vox) {
+    let (wall, gap) = (options.container_wall_vox, options.container_gap_vox);
+    if !(wall >= 0.0 && gap >= 0.0 && wall + gap <= room) {
         return Err(Error::parameter(
             format!(
-                "container wall {} voxels does not fit around the sample ({room} voxels of room)",
-                options.container_wall_vox
+                "container wall {wall} voxels with a gap of {gap} does not fit around the \
+                 sample ({room} voxels of room)"
             ),
-            format!("give `container_wall_vox` between 0 and {room}"),
+            format!("give `container_wall_vox` and `container_gap_vox` of 0 or more, together at most {room}"),
+        ));
+    }
+    let positive_or_none = |v: Option<f64>| v.is_none_or(|v| v > 0.0 && v.is_finite());
+    let valid = positive_or_none(options.aggregate_contrast)
+        && positive_or_none(options.noise)
+        && positive_or_none(options.container_grey)
+        && (0.0..=8.0).contains(&options.noise_correlation_vox);
+    if !valid {
+        return Err(Error::parameter(
+            "a phantom contrast, noise or container grey level is not positive, or the \
+             noise correlation is outside 0..8 voxels",
+            "give `aggregate_contrast`, `noise` and `container_grey` above 0 (e.g. 0.1, \
+             0.02, 1.25) and `noise_correlation_vox` between 0 and 8",
         ));
     }
     let vs = options.voxel_size.unwrap_or(48.0 / n as f64);
@@ -206,7 +245,7 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     }
     // Small pores in the mortar.
     let mut pores = 0;
-    for _ in 0..12 {
+    for _ in 0..options.pore_count {
         let d = rng.range(2.0, 5.0).min(0.05 * nf).max(1.5);
         let mut g = make_grain(&mut rng, Kind::Pore, d);
         for _ in 0..100 {

@@ -1,7 +1,8 @@
 //! Rendering a packed phantom to labels and a grey scan: partial volume, blur,
 //! noise and cupping.
 
-use ndarray::{Array3, Zip};
+use ndarray::{Array3, Axis, Zip};
+use rayon::prelude::*;
 
 use super::grain::Kind;
 use super::packing::Packer;
@@ -11,6 +12,29 @@ use super::{Phantom, PhantomOptions, Sample, I_WALL};
 use crate::error::Result;
 use crate::model::{Grid, LabelVolume, Volume, MATRIX_LABEL};
 use crate::shared::gaussian::gaussian_blur;
+
+/// Unit-variance Gaussian noise, white or coloured by a Gaussian of `correlation`
+/// voxels (then rescaled to unit variance by its measured deviation, summed slice
+/// by slice in order so that any thread count gives the same field).
+fn noise_field(n: usize, seed: u64, correlation: f64) -> Array3<f32> {
+    let mut noise = Array3::<f32>::zeros((n, n, n));
+    Zip::indexed(&mut noise).par_for_each(|(z, y, x), e| {
+        *e = normal_at(seed, ((z * n + y) * n + x) as u64) as f32;
+    });
+    if correlation <= 0.0 {
+        return noise;
+    }
+    let mut noise = gaussian_blur(&noise, [correlation; 3]);
+    let per_slice: Vec<f64> = noise
+        .axis_iter(Axis(0))
+        .into_par_iter()
+        .map(|s| s.iter().map(|&e| f64::from(e).powi(2)).sum::<f64>())
+        .collect();
+    let deviation = (per_slice.iter().sum::<f64>() / noise.len() as f64).sqrt();
+    let gain = (1.0 / deviation.max(1e-12)) as f32;
+    noise.par_mapv_inplace(|e| e * gain);
+    noise
+}
 
 pub(super) fn render(
     options: &PhantomOptions,
@@ -58,11 +82,20 @@ pub(super) fn render(
             }
         }
     }
-    let (i_air, i_agg, i_mortar) = if options.xray {
-        (0.05, 0.80, 0.50)
+    let i_air = 0.05;
+    let i_mortar = if options.xray { 0.50 } else { 0.75 };
+    let step = i_mortar - i_air;
+    let contrast = options.aggregate_contrast.unwrap_or(if options.xray {
+        0.30 / 0.45
     } else {
-        (0.05, 0.40, 0.75)
+        0.35 / 0.70
+    });
+    let i_agg = if options.xray {
+        i_mortar + contrast * step
+    } else {
+        i_mortar - contrast * step
     };
+    let i_wall = options.container_grey.map_or(I_WALL, |g| g * i_mortar);
     let mut grey = Array3::<f32>::zeros((n, n, n));
     Zip::indexed(&mut grey)
         .and(&solid)
@@ -76,20 +109,22 @@ pub(super) fn render(
                 ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
             let cupping = 1.0 - 0.06 * (1.0 - r2.min(1.0));
             let fw = sample
-                .wall_fraction(p, options.container_wall_vox)
+                .wall_fraction(p, options.container_wall_vox, options.container_gap_vox)
                 .min(1.0 - fs);
-            *v = (fs * inside * cupping + fw * I_WALL + (1.0 - fs - fw) * i_air) as f32;
+            *v = (fs * inside * cupping + fw * i_wall + (1.0 - fs - fw) * i_air) as f32;
         });
     let mut grey = gaussian_blur(&grey, [0.8; 3]);
-    let seed = options.seed;
+    let sigma = options.noise.map_or(0.025, |f| f * step);
+    let noise = noise_field(n, options.seed, options.noise_correlation_vox);
     let mut scan = Array3::<u16>::zeros((n, n, n));
-    Zip::indexed(&mut scan)
+    Zip::from(&mut scan)
         .and(&mut grey)
-        .par_for_each(|(z, y, x), out, v| {
-            let index = ((z * n + y) * n + x) as u64;
-            let noisy = f64::from(*v) + 0.025 * normal_at(seed, index);
+        .and(&noise)
+        .par_for_each(|out, v, &e| {
+            let noisy = f64::from(*v) + sigma * f64::from(e);
             *out = (noisy * 50_000.0 + 1000.0).round().clamp(0.0, 65535.0) as u16;
         });
+    drop(noise);
 
     // Sample voxels are matrix unless a grain owns them; then renumber grains.
     Zip::indexed(&mut raw_labels).par_for_each(|(z, y, x), l| {
