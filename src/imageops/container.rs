@@ -1,6 +1,13 @@
-//! Container walls (a tube, its floor or lid) inside a fitted sample shape, found by
-//! their homogeneity: concrete's grey values vary across a ring of voxels, a
-//! container's do not.
+//! Container walls (a tube, its floor or lid) inside a fitted sample shape.
+//!
+//! A tube is found on the radial profile of the mean grey value: a model of air, a
+//! wall of its own level and thickness (with or without a gap of air behind it)
+//! and the concrete, blurred, is fitted to it and kept when it explains the profile
+//! far better than air meeting the concrete directly. That finds thin walls of any
+//! grey level, brighter or darker than the concrete, touching it or not. A wall at
+//! the concrete's own mean level is invisible to the mean; it is found by its
+//! homogeneity instead (concrete's grey values vary across a ring of voxels, a
+//! container's do not), as are a floor and a lid.
 
 use ndarray::{Array3, Axis};
 use rayon::prelude::*;
@@ -92,6 +99,225 @@ fn depth_profiles(
 
 /// Thickness in mm of a container wall inside the fitted shape: lateral, bottom, top.
 pub(super) fn container_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> [f64; 3] {
+    let mut walls = homogeneous_wall(values, grid, outer);
+    if let Some(lateral) = profile_wall(values, grid, outer) {
+        walls[0] = lateral;
+    }
+    walls
+}
+
+/// Bins of the radial mean profile, in voxels.
+const PROFILE_BIN_VOX: f64 = 0.25;
+/// The profile starts this far outside the fitted surface (voxels).
+const PROFILE_OUTSIDE_VOX: f64 = 4.0;
+
+/// Standard normal cumulative distribution (Abramowitz and Stegun 7.1.26 for erf,
+/// absolute error below 1.5e-7).
+fn normal_cdf(z: f64) -> f64 {
+    let x = z.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erf = 1.0 - poly * (-x * x).exp();
+    0.5 * (1.0 + erf.copysign(z))
+}
+
+/// Mean grey value per bin of signed depth below the lateral surface (negative
+/// outside), from `PROFILE_OUTSIDE_VOX` outside to `inside_vox` inside, in slices
+/// more than four voxels from the top and bottom. Bins of voxels.
+fn radial_profile(
+    values: &Array3<f32>,
+    grid: &Grid,
+    shape: &SampleShape,
+    inside_vox: f64,
+) -> Vec<Moments> {
+    let h = grid.spacing[0];
+    let hz = grid.spacing[2];
+    let bins = ((inside_vox + PROFILE_OUTSIDE_VOX) / PROFILE_BIN_VOX) as usize;
+    let (lo, hi) = shape.z_range();
+    values
+        .axis_iter(Axis(0))
+        .into_par_iter()
+        .enumerate()
+        .map(|(z, slice)| {
+            let mut profile = vec![[0.0; 3]; bins];
+            let pz = grid.world([z, 0, 0])[2];
+            if pz - lo <= 4.0 * hz || hi - pz <= 4.0 * hz {
+                return profile;
+            }
+            for ((y, x), &v) in slice.indexed_iter() {
+                let depth = shape.lateral_depth(grid.world([z, y, x])) / h;
+                let b = ((depth + PROFILE_OUTSIDE_VOX) / PROFILE_BIN_VOX).floor();
+                if b >= 0.0 && (b as usize) < bins {
+                    let v = f64::from(v);
+                    add(&mut profile[b as usize..=b as usize], &[[1.0, v, v * v]]);
+                }
+            }
+            profile
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        // Summed in slice order: the same sums for any thread count.
+        .fold(vec![[0.0; 3]; bins], |mut a, b| {
+            add(&mut a, &b);
+            a
+        })
+}
+
+/// Weighted least squares for the levels of a profile model whose value is
+/// `basis . levels`; returns the residual sum of squares and the levels.
+fn fit_levels<const K: usize>(
+    points: &[(f64, f64, f64)],
+    basis: impl Fn(f64) -> [f64; K],
+) -> Option<(f64, [f64; K])> {
+    let mut a = [[0.0f64; K]; K];
+    let mut r = [0.0f64; K];
+    for &(d, m, w) in points {
+        let b = basis(d);
+        for i in 0..K {
+            r[i] += w * b[i] * m;
+            for j in 0..K {
+                a[i][j] += w * b[i] * b[j];
+            }
+        }
+    }
+    let levels = solve(a, r)?;
+    let rss = points
+        .iter()
+        .map(|&(d, m, w)| {
+            let b = basis(d);
+            let model: f64 = (0..K).map(|i| b[i] * levels[i]).sum();
+            w * (m - model).powi(2)
+        })
+        .sum();
+    Some((rss, levels))
+}
+
+/// Gaussian elimination with partial pivoting; None when singular.
+fn solve<const K: usize>(mut a: [[f64; K]; K], mut r: [f64; K]) -> Option<[f64; K]> {
+    for c in 0..K {
+        let p = (c..K).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() < 1e-12 {
+            return None;
+        }
+        a.swap(c, p);
+        r.swap(c, p);
+        for i in c + 1..K {
+            let f = a[i][c] / a[c][c];
+            for j in c..K {
+                a[i][j] -= f * a[c][j];
+            }
+            r[i] -= f * r[c];
+        }
+    }
+    let mut x = [0.0; K];
+    for c in (0..K).rev() {
+        let s: f64 = (c + 1..K).map(|j| a[c][j] * x[j]).sum();
+        x[c] = (r[c] - s) / a[c][c];
+    }
+    Some(x)
+}
+
+/// Thickness in mm, from the fitted lateral surface inward, of a tube around the
+/// concrete (a wall and any air gap behind it), found on the radial profiles of the
+/// mean and of the deviation of the grey values. Both are fitted with air meeting
+/// the concrete at a blurred step, and with air, a wall (own level, thickness t),
+/// optionally an air gap g, then the concrete (with a linear trend inward, e.g.
+/// cupping); positions, blur and thicknesses are searched on a grid of quarter
+/// voxels, levels by least squares, each profile's residual relative to its own
+/// direct fit. A wall is kept when it halves the residuals together, is at least a
+/// voxel thick, and stands out from the concrete by its mean (a fifth of the
+/// air-concrete step) or by its homogeneity (half the concrete's deviation): walls
+/// at the concrete's mean level differ in texture, thin blurred ones in level.
+fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Option<f64> {
+    let h = grid.spacing[0];
+    let half_width_vox = outer.lateral_half_width() / h;
+    let max_wall_vox = (0.15 * half_width_vox).clamp(2.0, 16.0);
+    let inside_vox = max_wall_vox + 8.0;
+    let profile = radial_profile(values, grid, outer, inside_vox);
+    // (depth in voxels, mean, deviation); each bin counts as one point, whatever its
+    // voxel count (outer bins of a cylinder hold more voxels than inner ones).
+    let bins: Vec<(f64, f64, f64)> = profile
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m[0] >= 8.0)
+        .map(|(b, m)| {
+            let depth = (b as f64 + 0.5) * PROFILE_BIN_VOX - PROFILE_OUTSIDE_VOX;
+            let mean = m[1] / m[0];
+            (depth, mean, (m[2] / m[0] - mean * mean).max(0.0).sqrt())
+        })
+        .collect();
+    if bins.len() < 16 {
+        return None;
+    }
+    let means: Vec<(f64, f64, f64)> = bins.iter().map(|&(d, m, _)| (d, m, 1.0)).collect();
+    let deviations: Vec<(f64, f64, f64)> = bins.iter().map(|&(d, _, s)| (d, s, 1.0)).collect();
+    let quarter = |lo: f64, hi: f64| {
+        let n = ((hi - lo) / PROFILE_BIN_VOX).round() as usize;
+        (0..=n).map(move |i| lo + i as f64 * PROFILE_BIN_VOX)
+    };
+    let blurs = [0.5, 0.7, 0.9, 1.2, 1.6];
+    let direct_basis = |s0: f64, sigma: f64| {
+        move |d: f64| {
+            let p = normal_cdf((d - s0) / sigma);
+            [1.0 - p, p, p * d]
+        }
+    };
+    let mut direct: Option<(f64, f64, [f64; 3])> = None; // mean rss, deviation rss, mean levels
+    for s0 in quarter(-2.0, 3.0) {
+        for &sigma in &blurs {
+            let (Some(m), Some(sd)) = (
+                fit_levels(&means, direct_basis(s0, sigma)),
+                fit_levels(&deviations, direct_basis(s0, sigma)),
+            ) else {
+                continue;
+            };
+            let better =
+                direct.is_none_or(|b| m.0 / b.0.max(1e-300) + sd.0 / b.1.max(1e-300) < 2.0);
+            if better {
+                direct = Some((m.0, sd.0, m.1));
+            }
+        }
+    }
+    let (direct_mean, direct_deviation, [air, concrete, _]) = direct?;
+    let step = (concrete - air).abs();
+    // (score, depth of the concrete's surface)
+    let mut best: Option<(f64, f64)> = None;
+    for s0 in quarter(-2.0, 2.0) {
+        for t in quarter(1.0, max_wall_vox) {
+            for g in std::iter::once(0.0).chain(quarter(0.5, 3.0)) {
+                for &sigma in &blurs {
+                    let basis = |d: f64| {
+                        let cdf = |at: f64| normal_cdf((d - at) / sigma);
+                        let (p0, pt, pg) = (cdf(s0), cdf(s0 + t), cdf(s0 + t + g));
+                        // Levels: air (outside and in the gap), wall, concrete.
+                        [1.0 - p0 + pt - pg, p0 - pt, pg, pg * d]
+                    };
+                    let (Some((rm, [_, wall, level, _])), Some((rs, [_, wall_sd, level_sd, _]))) =
+                        (fit_levels(&means, basis), fit_levels(&deviations, basis))
+                    else {
+                        continue;
+                    };
+                    let distinct = (wall - level).abs() >= 0.2 * step || wall_sd <= 0.5 * level_sd;
+                    if !distinct {
+                        continue;
+                    }
+                    let score = rm / direct_mean.max(1e-300) + rs / direct_deviation.max(1e-300);
+                    if best.is_none_or(|b| score < b.0) {
+                        best = Some((score, s0 + t + g));
+                    }
+                }
+            }
+        }
+    }
+    let (score, depth_vox) = best?;
+    (score < 1.0 && depth_vox > 0.0).then_some(depth_vox * h)
+}
+
+/// Walls found by their homogeneity: lateral, bottom, top, in mm.
+fn homogeneous_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> [f64; 3] {
     let h = grid.spacing[0];
     let hz = grid.spacing[2];
     let half_width_vox = outer.lateral_half_width() / h;
