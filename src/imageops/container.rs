@@ -204,10 +204,11 @@ fn solve<const K: usize>(mut a: [[f64; K]; K], mut r: [f64; K]) -> Option<[f64; 
         }
         a.swap(c, p);
         r.swap(c, p);
+        let pivot = a[c];
         for i in c + 1..K {
-            let f = a[i][c] / a[c][c];
-            for j in c..K {
-                a[i][j] -= f * a[c][j];
+            let f = a[i][c] / pivot[c];
+            for (x, &p) in a[i][c..].iter_mut().zip(&pivot[c..]) {
+                *x -= f * p;
             }
             r[i] -= f * r[c];
         }
