@@ -106,6 +106,11 @@ pub(super) fn container_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleSh
     walls
 }
 
+/// Thinnest wall the profile fit looks for, in voxels: a single brighter or darker
+/// voxel layer is more often a skin of the concrete (mortar-rich at a mould) than a
+/// container.
+const MIN_WALL_VOX: f64 = 1.5;
+
 /// Bins of the radial mean profile, in voxels.
 const PROFILE_BIN_VOX: f64 = 0.25;
 /// The profile starts this far outside the fitted surface (voxels).
@@ -228,9 +233,9 @@ fn solve<const K: usize>(mut a: [[f64; K]; K], mut r: [f64; K]) -> Option<[f64; 
 /// optionally an air gap g, then the concrete (with a linear trend inward, e.g.
 /// cupping); positions, blur and thicknesses are searched on a grid of quarter
 /// voxels, levels by least squares, each profile's residual relative to its own
-/// direct fit. A wall is kept when it halves the residuals together, is at least a
-/// voxel thick, and stands out from the concrete by its mean (a fifth of the
-/// air-concrete step) or by its homogeneity (half the concrete's deviation): walls
+/// direct fit. A wall is kept when it halves the residuals together, is at least
+/// [`MIN_WALL_VOX`] thick, and stands out from the concrete by its mean (a quarter
+/// of the air-concrete step) or by its homogeneity (half the concrete's deviation): walls
 /// at the concrete's mean level differ in texture, thin blurred ones in level.
 fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Option<f64> {
     let h = grid.spacing[0];
@@ -287,7 +292,7 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
     // (score, depth of the concrete's surface)
     let mut best: Option<(f64, f64)> = None;
     for s0 in quarter(-2.0, 2.0) {
-        for t in quarter(1.0, max_wall_vox) {
+        for t in quarter(MIN_WALL_VOX, max_wall_vox) {
             for g in std::iter::once(0.0).chain(quarter(0.5, 3.0)) {
                 for &sigma in &blurs {
                     let basis = |d: f64| {
@@ -301,7 +306,7 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
                     else {
                         continue;
                     };
-                    let distinct = (wall - level).abs() >= 0.2 * step || wall_sd <= 0.5 * level_sd;
+                    let distinct = (wall - level).abs() >= 0.25 * step || wall_sd <= 0.5 * level_sd;
                     if !distinct {
                         continue;
                     }
