@@ -125,6 +125,43 @@ fn main() {
             fraction,
             seconds
         );
+        // Volume of each truth particle's dominant label over its own: the bias of
+        // the boundaries, apart from the particles lost or merged.
+        let mut overlap: HashMap<(u32, u32), u64> = HashMap::new();
+        let mut predicted_size: HashMap<u32, u64> = HashMap::new();
+        for (&t, &q) in p.labels.data.iter().zip(l.labels.data.iter()) {
+            if q >= 2 {
+                *predicted_size.entry(q).or_insert(0) += 1;
+                if above.contains(&t) {
+                    *overlap.entry((t, q)).or_insert(0) += 1;
+                }
+            }
+        }
+        let mut best: HashMap<u32, (u64, u32)> = HashMap::new();
+        for (&(t, q), &o) in &overlap {
+            let e = best.entry(t).or_insert((0, 0));
+            if o > e.0 || (o == e.0 && q < e.1) {
+                *e = (o, q);
+            }
+        }
+        let mut ratios: Vec<f64> = p
+            .truth
+            .aggregates
+            .iter()
+            .filter_map(|a| {
+                let (_, q) = best.get(&a.label)?;
+                Some(predicted_size[q] as f64 / a.volume_voxels as f64)
+            })
+            .collect();
+        ratios.sort_by(f64::total_cmp);
+        if !ratios.is_empty() {
+            println!(
+                "         volume of the dominant label / truth: median {:.3}, quartiles {:.3} {:.3}",
+                ratios[ratios.len() / 2],
+                ratios[ratios.len() / 4],
+                ratios[3 * ratios.len() / 4]
+            );
+        }
         let label_of = |t: u32| tomomesh::report::dominant_label(&p.labels.data, &l.labels.data, t);
         let separated = p
             .truth

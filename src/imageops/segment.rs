@@ -485,11 +485,15 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
     // The denoised image decides which particles exist and where they touch; a less
     // smoothed one decides their extent (smoothing shrinks curved bodies).
     let fine = options.refine_sigma_vox.map(|sigma| {
-        // With the mixture, boundaries are placed on the edge-preserving denoised
-        // image (the raw scan is too noisy at low contrast), corrected for the
-        // shrinkage its blur gives curved particles.
+        // With the mixture, boundaries are placed on the raw scan when its noise
+        // allows, else on the edge-preserving denoised image (which loses some volume
+        // of small particles: 7 % at four voxels' radius), at a level corrected for
+        // the shrinkage the blur gives curved particles.
         let mixture_extent = mixture.filter(|_| sigma == 0.0).and_then(|c| {
-            let source = denoised.as_ref().unwrap_or(&flat);
+            let source = match (&denoised, &noise) {
+                (Some(d), Some(n)) if n.cnr_raw < RAW_BOUNDARY_MIN_CNR => d,
+                _ => &flat,
+            };
             let blur = edge_blur_vox(source, &solid, &c)?;
             Some(curvature_corrected_extent(
                 source, &smooth, &solid, &c, blur,
@@ -544,6 +548,11 @@ fn surely_mortar<'a>(
         within[[z, y, x]] && classes.mortar_posterior(f64::from(values[[z, y, x]])) > 0.99
     }
 }
+
+/// Below this contrast-to-noise ratio of the raw scan, particle boundaries are
+/// placed on the denoised image: at the phantoms' usual contrasts (8-12) the raw
+/// scan gives unbiased volumes, at low contrast (4-5) its noise roughens them.
+const RAW_BOUNDARY_MIN_CNR: f64 = 6.0;
 
 /// Share of the inner voxels, the flattest, that the phases are fitted to.
 const FLAT_FRACTION: f64 = 0.4;
@@ -611,7 +620,7 @@ fn curvature_corrected_extent(
                 return false;
             }
             let f = (f64::from(v) - mortar) / contrast;
-            if f >= 0.65 || f < 0.35 {
+            if !(0.35..0.65).contains(&f) {
                 return f >= 0.65;
             }
             let level = isophote_curvature(guide, [z, y, x], [nz, ny, nx], 0.1 * contrast.abs())
