@@ -7,7 +7,7 @@ use std::io::Write;
 use std::process::Command;
 use std::time::Instant;
 
-use tomomesh::imageops::{median_filter, otsu};
+use tomomesh::imageops::{anisotropic_diffusion, diffusion_steps, fit_phases, median_filter, otsu};
 use tomomesh::labelling::{distance_transform, watershed};
 use tomomesh::model::{LabelVolume, Volume};
 use tomomesh::phantom::{generate, PhantomOptions};
@@ -129,6 +129,25 @@ fn bench(size: usize) {
     time(&mut rows, "histogram + otsu", || {
         otsu(&histogram(&blurred, None, 256))
     });
+    // The denoising and separation of the default imaging stage, on their own.
+    let zones = ndarray::Array3::from_elem(grey.data.dim(), tomomesh::model::zone::INNER);
+    // Edge scale in scan units (about three noise deviations); the speed does not
+    // depend on it.
+    let edge = 3000.0;
+    let diffused = time(&mut rows, "guided diffusion 1.5 vox", || {
+        anisotropic_diffusion(
+            grey.data.clone(),
+            &blurred,
+            &zones,
+            edge,
+            diffusion_steps(1.5),
+        )
+    });
+    drop(zones);
+    time(&mut rows, "histogram + mixture fit", || {
+        fit_phases(&histogram(&diffused, None, 1024), 0.05 * 50_000.0 + 1000.0)
+    });
+    drop(diffused);
     // The true aggregate mask: a realistic input for the distance map and labelling.
     let mask = p.labels.data.mapv(|l| l >= 2);
     let dist = time(&mut rows, "EDT", || {
@@ -148,6 +167,9 @@ fn bench(size: usize) {
     let mut config = JobConfig::default();
     config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
     let job = Job::new(config.clone()).unwrap();
+    time(&mut rows, "whole imaging stage", || {
+        job.segment(&grey).unwrap()
+    });
     time(&mut rows, "whole labelling stage", || {
         job.label(&grey).unwrap()
     });
@@ -161,6 +183,24 @@ fn bench(size: usize) {
     time(&mut rows, "same, scan handed over", || {
         with_median.label_owned(grey.clone()).unwrap()
     });
+    // A low-contrast x-ray scan of the same specimen: the raw scan's noise then
+    // decides that boundaries are placed on the denoised image.
+    let low = generate(&PhantomOptions {
+        size,
+        seed: 1,
+        xray: true,
+        aggregate_contrast: Some(0.1),
+        noise: Some(0.02),
+        noise_correlation_vox: 1.0,
+        ..PhantomOptions::default()
+    })
+    .unwrap();
+    let low_grey = Volume::new(low.scan.grid, low.scan.data.mapv(f32::from));
+    drop(low);
+    time(&mut rows, "imaging stage, low contrast", || {
+        job.segment(&low_grey).unwrap()
+    });
+    drop(low_grey);
     let peer = peers(&mask, &grey.data);
 
     println!(

@@ -4,7 +4,7 @@
 //! `cargo run --release --example accuracy -- [SIZE] [SEED] [--xray] [--list-missed]
 //! [--neck-ratio R] [--default-only] [--contrast C] [--noise N] [--noise-correlation V]
 //! [--pores N] [--container-wall V] [--container-gap V] [--container-grey G]
-//! [--gaussian] [--otsu] [--refine-denoised] [--seed-confidence P]`
+//! [--gaussian] [--otsu] [--refine-denoised] [--seed-confidence P] [--diffusion S]`
 //!
 //! The phantom options model harder scans (see `PhantomOptions`): e.g. low-contrast
 //! x-ray is `--xray --contrast 0.1 --noise 0.02`, a bright touching mould
@@ -100,6 +100,9 @@ fn main() {
         }
         if args.iter().any(|a| a == "--refine-denoised") {
             config.imaging.refine_sigma_vox = None;
+        }
+        if let Some(s) = value("--diffusion") {
+            config.imaging.diffusion_sigma_vox = s;
         }
         if let Some(p) = value("--seed-confidence") {
             config.imaging.seed_confidence = p;

@@ -242,7 +242,8 @@ pub struct ImagingArgs {
     /// Voxel edge in mm; overrides the file's metadata.
     #[arg(long)]
     pub voxel_size: Option<f64>,
-    /// Aggregate/mortar threshold: auto (Otsu inside the sample) or a grey value [default: auto].
+    /// Aggregate/mortar threshold: auto (from the phases inside the sample, see
+    /// --phases) or a grey value [default: auto].
     #[arg(long)]
     pub threshold: Option<String>,
     /// Aggregates darker (neutrons) or brighter (x-rays) than mortar, or auto
@@ -271,14 +272,29 @@ pub struct ImagingArgs {
     /// smaller one gives way [default: 0, none].
     #[arg(long)]
     pub min_gap: Option<usize>,
-    /// Gaussian denoising sigma in voxels, 0 for none [default: 1].
+    /// Denoising: edge-preserving diffusion guided by a Gaussian (its strength set
+    /// from the noise measured in the mortar), or the Gaussian alone [default: diffusion].
+    #[arg(long, value_enum)]
+    pub denoise: Option<DenoiseArg>,
+    /// Gaussian sigma in voxels: the diffusion's guide, or the denoising itself with
+    /// --denoise gaussian; 0 for none [default: 1].
     #[arg(long)]
     pub denoise_sigma: Option<f64>,
+    /// How far the diffusion smooths within a phase, as a Gaussian sigma in voxels;
+    /// raise it when the run warns of a low contrast-to-noise ratio [default: 1.5].
+    #[arg(long)]
+    pub diffusion_sigma: Option<f64>,
+    /// Phases inside the sample: pores, mortar and aggregates as a mixture model
+    /// (boundaries at half contrast, particles grown from confident seeds), or
+    /// Otsu's two classes [default: mixture].
+    #[arg(long, value_enum)]
+    pub phases: Option<PhasesArg>,
     /// 3D median filter radius in voxels before the Gaussian, 0 for none [default: 0].
     #[arg(long)]
     pub median_radius: Option<usize>,
-    /// Particle extent from the scan smoothed with this sigma in voxels (0: raw scan;
-    /// "none": keep the denoised extent). Raise it for noisy scans [default: 0].
+    /// Particle extent from the scan smoothed with this sigma in voxels (0: the raw
+    /// scan, or the denoised one when the raw is too noisy, at a level corrected for
+    /// curvature; "none": keep the denoised extent) [default: 0].
     #[arg(long)]
     pub refine_sigma: Option<String>,
     /// Watershed depth in mm: touching particles stay apart if both rise this much
@@ -340,6 +356,18 @@ pub enum SampleArg {
     Cylinder,
     Box,
     None,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DenoiseArg {
+    Diffusion,
+    Gaussian,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PhasesArg {
+    Mixture,
+    Otsu,
 }
 
 #[derive(Clone, Copy, ValueEnum)]

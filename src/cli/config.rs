@@ -3,13 +3,13 @@
 
 use tomomesh::error::{Error, Result};
 use tomomesh::export::MeshFormat;
-use tomomesh::imageops::{Polarity, SampleSpec, Threshold};
+use tomomesh::imageops::{Denoise, PhaseModel, Polarity, SampleSpec, Threshold};
 use tomomesh::io::{Endian, RawSpec, ReadOptions};
 use tomomesh::labelling::Separation;
 use tomomesh::model::{Cylinder, SampleBox};
 use tomomesh::pipeline::JobConfig;
 
-use super::args::{ImagingArgs, PolarityArg, RawArgs, ShapeArg};
+use super::args::{DenoiseArg, ImagingArgs, PhasesArg, PolarityArg, RawArgs, ShapeArg};
 
 impl ImagingArgs {
     /// The job file (or the defaults) with every flag given here applied on top.
@@ -47,8 +47,23 @@ impl ImagingArgs {
         if let Some(v) = self.min_gap {
             config.labelling.min_gap_vox = v;
         }
+        if let Some(d) = self.denoise {
+            config.imaging.denoise = match d {
+                DenoiseArg::Diffusion => Denoise::Diffusion,
+                DenoiseArg::Gaussian => Denoise::Gaussian,
+            };
+        }
         if let Some(v) = self.denoise_sigma {
             config.imaging.denoise_sigma_vox = v;
+        }
+        if let Some(v) = self.diffusion_sigma {
+            config.imaging.diffusion_sigma_vox = v;
+        }
+        if let Some(p) = self.phases {
+            config.imaging.phases = match p {
+                PhasesArg::Mixture => PhaseModel::Mixture,
+                PhasesArg::Otsu => PhaseModel::Otsu,
+            };
         }
         if let Some(v) = self.median_radius {
             config.imaging.median_radius_vox = v;

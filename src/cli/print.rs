@@ -53,6 +53,35 @@ fn fit_note(r: &LabellingReport) -> String {
     note
 }
 
+/// The phases, the noise and the contrast-to-noise ratio the imaging measured, and
+/// its warning, as lines (empty without a mixture fit).
+fn imaging_lines(r: &LabellingReport) -> String {
+    let i = &r.imaging;
+    let mut out = String::new();
+    if let Some(c) = &i.classes {
+        out += &format!(
+            "imaging: mortar {:.1}, aggregate {:.1}, pores {:.1} % of the phases' voxels",
+            c.mortar.mean,
+            c.aggregate.mean,
+            100.0 * c.pores.weight
+        );
+        if let Some(n) = &i.noise {
+            out += &format!(
+                "; noise in the mortar {:.1} -> {:.1}, contrast-to-noise {:.1} -> {:.1}",
+                n.mortar_sigma_raw, n.mortar_sigma_denoised, n.cnr_raw, n.cnr_denoised
+            );
+        }
+        if i.boundaries_on_denoised {
+            out += "; boundaries on the denoised image";
+        }
+        out.push('\n');
+    }
+    if let Some(w) = i.noise.as_ref().and_then(|n| n.warning.as_deref()) {
+        out += &format!("warning: {w}\n");
+    }
+    out
+}
+
 fn inferred(r: &LabellingReport) -> &'static str {
     if r.imaging.polarity_inferred {
         " (inferred)"
@@ -111,6 +140,7 @@ fn summary(s: &MeshSummary, seconds: f64) {
         l.imaging.air_threshold,
         l.imaging.aggregate_threshold
     );
+    out += &imaging_lines(l);
     outln!(
         out,
         "particles: {} labelled, {} removed by the {:.3} mm sieve, {} in, {} meshed",
@@ -267,6 +297,7 @@ pub fn label(run: &LabelRun, output: &Path) {
         inferred(r),
         r.imaging.aggregate_threshold
     );
+    out += &imaging_lines(r);
     outln!(
         out,
         "particles: {} labelled, {} fragments reassigned, {} removed by the {:.3} mm sieve, {} kept; aggregate fraction {:.4} ({:.1} s)",

@@ -224,6 +224,9 @@ pub struct ImagingReport {
     pub noise: Option<NoiseReport>,
     /// Particles given up because no voxel of theirs was a confident seed.
     pub unseeded_regions: usize,
+    /// Particle boundaries were placed on the denoised image (the raw scan being
+    /// too noisy), not on the raw scan.
+    pub boundaries_on_denoised: bool,
 }
 
 /// The imaging stage's result.
@@ -484,15 +487,22 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
     };
     // The denoised image decides which particles exist and where they touch; a less
     // smoothed one decides their extent (smoothing shrinks curved bodies).
+    let on_denoised = mixture.is_some()
+        && options.refine_sigma_vox == Some(0.0)
+        && denoised.is_some()
+        && noise
+            .as_ref()
+            .is_some_and(|n| n.cnr_raw < RAW_BOUNDARY_MIN_CNR);
     let fine = options.refine_sigma_vox.map(|sigma| {
         // With the mixture, boundaries are placed on the raw scan when its noise
         // allows, else on the edge-preserving denoised image (which loses some volume
         // of small particles: 7 % at four voxels' radius), at a level corrected for
         // the shrinkage the blur gives curved particles.
         let mixture_extent = mixture.filter(|_| sigma == 0.0).and_then(|c| {
-            let source = match (&denoised, &noise) {
-                (Some(d), Some(n)) if n.cnr_raw < RAW_BOUNDARY_MIN_CNR => d,
-                _ => &flat,
+            let source = if on_denoised {
+                denoised.as_ref()?
+            } else {
+                &flat
             };
             let blur = edge_blur_vox(source, &solid, &c)?;
             Some(curvature_corrected_extent(
@@ -532,6 +542,7 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
             classes,
             noise,
             unseeded_regions,
+            boundaries_on_denoised: on_denoised,
         },
         sample_histogram: hist,
     })
@@ -597,7 +608,7 @@ const MIXTURE_BINS: usize = 1024;
 /// aggregate (0.44 for a sphere of five voxels' radius at 0.85 voxels of blur): a
 /// half-contrast boundary shrinks convex particles and loses the small ones' volume.
 /// The curvature is that of the guide's isosurface at the voxel; the level stays
-/// within 0.35..0.65, and is 0.5 where the guide's gradient is too weak to say.
+/// within 0.25..0.75, and is 0.5 where the guide's gradient is too weak to say.
 fn curvature_corrected_extent(
     values: &Array3<f32>,
     guide: &Array3<f32>,
@@ -620,12 +631,12 @@ fn curvature_corrected_extent(
                 return false;
             }
             let f = (f64::from(v) - mortar) / contrast;
-            if !(0.35..0.65).contains(&f) {
-                return f >= 0.65;
+            if !(0.25..0.75).contains(&f) {
+                return f >= 0.75;
             }
             let level = isophote_curvature(guide, [z, y, x], [nz, ny, nx], 0.1 * contrast.abs())
                 .map_or(0.5, |k| {
-                    (0.5 - 0.2 * blur_vox * orientation * k).clamp(0.35, 0.65)
+                    (0.5 - 0.2 * blur_vox * orientation * k).clamp(0.25, 0.75)
                 });
             f >= level
         })

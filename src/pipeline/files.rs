@@ -183,6 +183,7 @@ impl Job {
                     imaging.aggregate_threshold, imaging.polarity
                 ),
             )],
+            imaging.classes.as_ref(),
         )?;
         written.extend([sieve_csv, sieve_svg, hist_csv, hist_svg]);
         let sample_voxels = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;

@@ -67,12 +67,14 @@ pub fn write_sieve_curve(
     })
 }
 
-/// The grey-value histogram inside the sample with the chosen thresholds.
+/// The grey-value histogram inside the sample with the chosen thresholds and, when
+/// fitted, the phases of the mixture model drawn over it.
 pub fn write_histogram(
     csv: &Path,
     svg: &Path,
     hist: &Histogram,
     thresholds: &[(f64, String)],
+    classes: Option<&crate::imageops::PhaseClasses>,
 ) -> Result<()> {
     let width = (hist.hi - hist.lo) / hist.counts.len() as f64;
     let mut text = String::from("bin_low,bin_high,count\n");
@@ -85,16 +87,48 @@ pub fn write_histogram(
     for (t, name) in thresholds {
         text.push_str(&format!("# threshold {name}: {t}\n"));
     }
+    let mut series = vec![Series {
+        name: "histogram".into(),
+        points,
+    }];
+    if let Some(c) = classes {
+        // The phases were fitted to the flattest voxels; each is drawn with the peak
+        // height of the histogram near its mean, so that its place and width show.
+        for (name, g) in [
+            ("pores (fitted)", c.pores),
+            ("mortar (fitted)", c.mortar),
+            ("aggregate (fitted)", c.aggregate),
+        ] {
+            text.push_str(&format!(
+                "# phase {name}: mean {}, sigma {}, share of the flattest voxels {}\n",
+                g.mean, g.sigma, g.weight
+            ));
+            let bin = ((g.mean - hist.lo) / width).floor();
+            if !(0.0..hist.counts.len() as f64).contains(&bin) {
+                continue;
+            }
+            let b = bin as usize;
+            let near = &hist.counts[b.saturating_sub(1)..(b + 2).min(hist.counts.len())];
+            let peak = near.iter().copied().max().unwrap_or(0) as f64;
+            let curve = (0..hist.counts.len())
+                .map(|i| {
+                    let x = hist.lo + (i as f64 + 0.5) * width;
+                    (x, peak * (-0.5 * ((x - g.mean) / g.sigma).powi(2)).exp())
+                })
+                .collect();
+            series.push(Series {
+                name: name.into(),
+                points: curve,
+            });
+        }
+    }
     write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     let plot = Plot {
         title: "Grey values inside the sample",
         x_label: "grey value",
         y_label: "voxels",
         log_x: false,
-        series: vec![Series {
-            name: "histogram".into(),
-            points,
-        }],
+        series,
         markers: thresholds.to_vec(),
     };
     write_atomic(svg, |w| {
