@@ -183,7 +183,20 @@ impl Job {
                     imaging.aggregate_threshold, imaging.polarity
                 ),
             )],
-            imaging.classes.as_ref(),
+            &imaging.classes.map_or_else(Vec::new, |c| {
+                [
+                    ("pores", c.pores),
+                    ("mortar", c.mortar),
+                    ("aggregate", c.aggregate),
+                ]
+                .map(|(name, g)| crate::report::FittedPhase {
+                    name,
+                    mean: g.mean,
+                    sigma: g.sigma,
+                    share: g.weight,
+                })
+                .to_vec()
+            }),
         )?;
         written.extend([sieve_csv, sieve_svg, hist_csv, hist_svg]);
         let sample_voxels = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;

@@ -10,4 +10,4 @@ pub use compare::{
     ParticleSplit, DIHEDRAL_BINS,
 };
 pub use fidelity::{dominant_label, match_labels, LabelMatch};
-pub use tables::{write_histogram, write_measures_csv, write_sieve_curve};
+pub use tables::{write_histogram, write_measures_csv, write_sieve_curve, FittedPhase};

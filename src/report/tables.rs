@@ -67,6 +67,16 @@ pub fn write_sieve_curve(
     })
 }
 
+/// A phase fitted to the grey values (a normal distribution), for the histogram plot.
+#[derive(Debug, Clone)]
+pub struct FittedPhase {
+    pub name: &'static str,
+    pub mean: f64,
+    pub sigma: f64,
+    /// Its share of the voxels it was fitted to.
+    pub share: f64,
+}
+
 /// The grey-value histogram inside the sample with the chosen thresholds and, when
 /// fitted, the phases of the mixture model drawn over it.
 pub fn write_histogram(
@@ -74,7 +84,7 @@ pub fn write_histogram(
     svg: &Path,
     hist: &Histogram,
     thresholds: &[(f64, String)],
-    classes: Option<&crate::imageops::PhaseClasses>,
+    phases: &[FittedPhase],
 ) -> Result<()> {
     let width = (hist.hi - hist.lo) / hist.counts.len() as f64;
     let mut text = String::from("bin_low,bin_high,count\n");
@@ -91,36 +101,30 @@ pub fn write_histogram(
         name: "histogram".into(),
         points,
     }];
-    if let Some(c) = classes {
-        // The phases were fitted to the flattest voxels; each is drawn with the peak
-        // height of the histogram near its mean, so that its place and width show.
-        for (name, g) in [
-            ("pores (fitted)", c.pores),
-            ("mortar (fitted)", c.mortar),
-            ("aggregate (fitted)", c.aggregate),
-        ] {
-            text.push_str(&format!(
-                "# phase {name}: mean {}, sigma {}, share of the flattest voxels {}\n",
-                g.mean, g.sigma, g.weight
-            ));
-            let bin = ((g.mean - hist.lo) / width).floor();
-            if !(0.0..hist.counts.len() as f64).contains(&bin) {
-                continue;
-            }
-            let b = bin as usize;
-            let near = &hist.counts[b.saturating_sub(1)..(b + 2).min(hist.counts.len())];
-            let peak = near.iter().copied().max().unwrap_or(0) as f64;
-            let curve = (0..hist.counts.len())
-                .map(|i| {
-                    let x = hist.lo + (i as f64 + 0.5) * width;
-                    (x, peak * (-0.5 * ((x - g.mean) / g.sigma).powi(2)).exp())
-                })
-                .collect();
-            series.push(Series {
-                name: name.into(),
-                points: curve,
-            });
+    // The phases were fitted to the flattest voxels; each is drawn with the peak
+    // height of the histogram near its mean, so that its place and width show.
+    for g in phases {
+        text.push_str(&format!(
+            "# phase {}: mean {}, sigma {}, share of the voxels fitted {}\n",
+            g.name, g.mean, g.sigma, g.share
+        ));
+        let bin = ((g.mean - hist.lo) / width).floor();
+        if !(0.0..hist.counts.len() as f64).contains(&bin) {
+            continue;
         }
+        let b = bin as usize;
+        let near = &hist.counts[b.saturating_sub(1)..(b + 2).min(hist.counts.len())];
+        let peak = near.iter().copied().max().unwrap_or(0) as f64;
+        let curve = (0..hist.counts.len())
+            .map(|i| {
+                let x = hist.lo + (i as f64 + 0.5) * width;
+                (x, peak * (-0.5 * ((x - g.mean) / g.sigma).powi(2)).exp())
+            })
+            .collect();
+        series.push(Series {
+            name: format!("{} (fitted)", g.name),
+            points: curve,
+        });
     }
     write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     let plot = Plot {
