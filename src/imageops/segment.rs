@@ -3,9 +3,11 @@
 //! Air is found first (three-class Otsu on the whole volume), then the sample (a
 //! fitted cylinder or box, or the one given, less any container wall), then the
 //! grey values are flattened (cupping and the blurred rim) and denoised inside the
-//! sample, and the aggregates are thresholded there (Otsu, polarity inferred as the
-//! minority phase). The denoised mask says which particles exist; a sharper one
-//! says how far each extends.
+//! sample (guided diffusion, its edge scale from the noise in the mortar), and the
+//! phases are fitted there (pores, mortar, aggregates: a mixture of the flattest
+//! voxels; polarity: the less populous solid phase). The denoised mask, grown from
+//! confident seeds, says which particles exist; a sharper one, at a level corrected
+//! for curvature, says how far each extends.
 
 use std::borrow::Cow;
 
