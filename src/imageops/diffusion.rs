@@ -7,8 +7,9 @@
 //! a particle boundary are no larger than the noise's, so a filter that judges edges
 //! on the raw values (Perona-Malik itself, a bilateral filter) cannot tell them
 //! apart; on the guide they stand out, and the diffusion then averages along
-//! boundaries rather than across them. Non-local means would also work but costs one
-//! to two orders of magnitude more per voxel, which matters at 512^3 on two cores.
+//! boundaries rather than across them. Non-local means would also work, but by its
+//! operation count (a 3^3 patch over a 5^3 search window against 8 steps of 6
+//! neighbours) it costs about 70 times more per voxel, which matters at 512^3.
 
 use ndarray::{Array3, Axis};
 use rayon::prelude::*;
