@@ -22,8 +22,9 @@ use std::collections::HashMap;
 use serde::{Deserialize, Serialize};
 
 use super::quality::dihedral_range;
-use crate::model::mesh_math::{signed_volume, sub};
-use crate::model::{FaceTag, TagTable, TetMesh, MATRIX_LABEL, OUTSIDE_LABEL};
+use super::slide::{self, Freedom};
+use crate::model::mesh_math::{dot, signed_volume, sub};
+use crate::model::{FaceTag, SampleShape, TagTable, TetMesh, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// What the improvement aims for and may spend.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -38,8 +39,11 @@ pub struct ImproveOptions {
     /// Give slivers squeezed between surface triangles to the region across them
     /// (default true; see the module documentation).
     pub reassign_slivers: bool,
-    /// Largest volume a region may gain or lose by reassigned slivers, relative to
-    /// its own (default 0.002).
+    /// Let surface vertices slide along their sheet or junction curve, and on the
+    /// sample surface (default true; see the module documentation).
+    pub slide_surface_vertices: bool,
+    /// Largest volume a region may gain or lose by reassigned slivers and slid
+    /// surface vertices, relative to its own (default 0.002).
     pub max_region_volume_change: f64,
 }
 
@@ -49,6 +53,7 @@ impl Default for ImproveOptions {
             target_min_dihedral_deg: 20.0,
             passes: 3,
             reassign_slivers: true,
+            slide_surface_vertices: true,
             max_region_volume_change: 0.002,
         }
     }
@@ -59,6 +64,10 @@ impl Default for ImproveOptions {
 pub struct ImproveReport {
     pub passes: usize,
     pub vertices_moved: usize,
+    /// Moves of surface vertices (along their sheet or curve), and the farthest
+    /// one of them ended from where the mesher put it.
+    pub surface_vertices_moved: usize,
+    pub largest_surface_move_mm: f64,
     pub flips_2_3: usize,
     pub edges_removed: usize,
     /// Slivers given to the region across their surface faces, and dropped at the
@@ -78,6 +87,16 @@ pub struct ImproveReport {
 /// Below this smallest dihedral angle (degrees) a sliver may be given to a region
 /// that shares only one of its faces.
 const HARD_SLIVER_DEG: f64 = 10.0;
+
+/// How far a surface vertex may slide from where the mesher put it, in mean
+/// lengths of its surface edges: far enough to open a sliver's flat angle, near
+/// enough that the sheet's deviation from a curved surface stays a few percent
+/// of an edge.
+const MAX_SLIDE_EDGES: f64 = 0.3;
+
+fn norm(v: [f64; 3]) -> f64 {
+    dot(v, v).sqrt()
+}
 
 /// Smallest dihedral angle of a tet, degrees; 0 for an inverted or flat one.
 fn quality(p: [[f64; 3]; 4]) -> f64 {
@@ -103,7 +122,14 @@ struct Work<'a> {
     alive: Vec<bool>,
     /// Tets incident to each vertex (alive or not; filtered on use).
     star: Vec<Vec<u32>>,
-    fixed: Vec<bool>,
+    /// Where the mesher put each vertex.
+    origin: Vec<[f64; 3]>,
+    sample: Option<SampleShape>,
+    /// Whether surface vertices may slide, and the volume budget of every region
+    /// (relative to its own volume) that slides and reassignments share.
+    slide: bool,
+    max_change: f64,
+    surface_moves: usize,
     faces: FaceMap,
     tags: &'a TagTable,
     /// Per region id: its volume at the start, and what reassignment changed.
@@ -149,14 +175,43 @@ impl Work<'_> {
         self.alive[t as usize] = false;
     }
 
-    /// Moves free vertex `v` to the best of a few candidate positions if that raises
-    /// the worst dihedral angle of its star.
-    fn smooth(&mut self, v: u32) -> bool {
-        if self.fixed[v as usize] {
-            return false;
+    /// The tagged faces at vertex `v`, each once, with their tags.
+    fn tagged_faces_at(&self, v: u32, star: &[u32]) -> Vec<([u32; 3], FaceTag)> {
+        let mut seen = Vec::new();
+        let mut out = Vec::new();
+        for &t in star {
+            let tet = self.tets[t as usize];
+            for k in 0..4 {
+                if tet[k] == v {
+                    continue;
+                }
+                let key = face_key(face_opposite(tet, k));
+                if seen.contains(&key) {
+                    continue;
+                }
+                seen.push(key);
+                if let Some(&(face, id)) = self.faces.get(&key) {
+                    if let Some(tag) = self.tags.face_tag(id) {
+                        out.push((face, tag));
+                    }
+                }
+            }
         }
+        out
+    }
+
+    /// Moves vertex `v`, within what its [`Freedom`] allows, to the best of a few
+    /// candidate positions if that raises the worst dihedral angle of its star. A
+    /// surface vertex stays within [`MAX_SLIDE_EDGES`] of its surface edges' mean
+    /// length of where the mesher put it, and within every region's volume budget.
+    fn smooth(&mut self, v: u32) -> bool {
         let star = self.live_star(v);
         if star.is_empty() {
+            return false;
+        }
+        let surface_faces = self.tagged_faces_at(v, &star);
+        let freedom = slide::freedom(v, &surface_faces, self.points, self.sample.as_ref());
+        if freedom == Freedom::Held || (freedom != Freedom::Free && !self.slide) {
             return false;
         }
         let original = self.points[v as usize];
@@ -171,13 +226,22 @@ impl Work<'_> {
         };
         let mut best = star_quality(self, original);
         let mut best_p = original;
-        // The centroid of the star's other vertices, and steps towards it and along
-        // the axes, scaled by the star's mean edge length.
-        let mut neighbours: Vec<u32> = star
-            .iter()
-            .flat_map(|&t| self.tets[t as usize])
-            .filter(|&u| u != v)
-            .collect();
+        // The centroid of the neighbours it moves among (the star's other vertices,
+        // its sheet's, or the ends of its curve), and steps towards it and along the
+        // axes, scaled by the mean length of the edges to them.
+        let mut neighbours: Vec<u32> = match freedom {
+            Freedom::Free => star
+                .iter()
+                .flat_map(|&t| self.tets[t as usize])
+                .filter(|&u| u != v)
+                .collect(),
+            Freedom::Curve { ends, .. } => ends.to_vec(),
+            _ => surface_faces
+                .iter()
+                .flat_map(|(f, _)| *f)
+                .filter(|&u| u != v)
+                .collect(),
+        };
         neighbours.sort_unstable();
         neighbours.dedup();
         let n = neighbours.len() as f64;
@@ -190,30 +254,59 @@ impl Work<'_> {
         });
         let mean_edge = neighbours
             .iter()
-            .map(|&u| {
-                let d = sub(self.points[u as usize], original);
-                (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
-            })
+            .map(|&u| norm(sub(self.points[u as usize], original)))
             .sum::<f64>()
             / n;
+        let on_surface = freedom != Freedom::Free;
+        let origin = self.origin[v as usize];
+        let sample = self.sample;
+        // Volume each region would gain with `v` at `p` (surface vertices only: an
+        // interior vertex's star is one region, whose volume it cannot change).
+        let region_gain = |w: &Self, p: [f64; 3]| -> Vec<(u32, f64)> {
+            let mut gain: Vec<(u32, f64)> = Vec::new();
+            for &t in &star {
+                let tet = w.tets[t as usize];
+                let moved = tet.map(|u| if u == v { p } else { w.points[u as usize] });
+                let d = signed_volume(moved[0], moved[1], moved[2], moved[3]) - w.tet_volume(t);
+                let r = w.region[t as usize];
+                match gain.iter_mut().find(|(q, _)| *q == r) {
+                    Some(g) => g.1 += d,
+                    None => gain.push((r, d)),
+                }
+            }
+            gain
+        };
+        let allowed = |w: &Self, p: [f64; 3]| -> bool {
+            if !on_surface {
+                return true;
+            }
+            norm(sub(p, origin)) <= MAX_SLIDE_EDGES * mean_edge
+                && region_gain(w, p).iter().all(|&(r, d)| {
+                    (w.region_change[r as usize] + d).abs()
+                        <= w.max_change * w.region_volume[r as usize]
+                })
+        };
         for round in 0..3 {
             let from = best_p;
-            let mut candidates = vec![centroid];
+            let mut targets = vec![centroid];
             for f in [0.5, 0.25] {
-                candidates.push([0, 1, 2].map(|k| from[k] + f * (centroid[k] - from[k])));
+                targets.push([0, 1, 2].map(|k| from[k] + f * (centroid[k] - from[k])));
             }
             let h = mean_edge * [0.1, 0.04, 0.015][round];
             for k in 0..3 {
                 for s in [-1.0, 1.0] {
                     let mut c = from;
                     c[k] += s * h;
-                    candidates.push(c);
+                    targets.push(c);
                 }
             }
             let mut improved = false;
-            for c in candidates {
+            for target in targets {
+                let Some(c) = freedom.constrain(original, target, sample.as_ref()) else {
+                    continue;
+                };
                 let q = star_quality(self, c);
-                if q > best + 1e-9 {
+                if q > best + 1e-9 && allowed(self, c) {
                     best = q;
                     best_p = c;
                     improved = true;
@@ -223,12 +316,17 @@ impl Work<'_> {
                 break;
             }
         }
-        if best_p != original {
-            self.points[v as usize] = best_p;
-            true
-        } else {
-            false
+        if best_p == original {
+            return false;
         }
+        if on_surface {
+            for (r, d) in region_gain(self, best_p) {
+                self.region_change[r as usize] += d;
+            }
+            self.surface_moves += 1;
+        }
+        self.points[v as usize] = best_p;
+        true
     }
 
     /// The other tet on face `f` of tet `t` (the face opposite vertex `k`).
@@ -549,12 +647,6 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         report.min_dihedral_after_deg = report.min_dihedral_before_deg;
         return report;
     }
-    let mut fixed = vec![false; mesh.points.len()];
-    for f in &mesh.faces {
-        for &v in f {
-            fixed[v as usize] = true;
-        }
-    }
     let mut star = vec![Vec::new(); mesh.points.len()];
     for (t, tet) in mesh.tets.iter().enumerate() {
         for &v in tet {
@@ -576,13 +668,18 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     }
     let tets = std::mem::take(&mut mesh.tets);
     let region = std::mem::take(&mut mesh.tet_region);
+    let origin = mesh.points.clone();
     let mut w = Work {
         alive: vec![true; tets.len()],
         points: &mut mesh.points,
         tets,
         region,
         star,
-        fixed,
+        origin,
+        sample: mesh.sample,
+        slide: options.slide_surface_vertices,
+        max_change: options.max_region_volume_change,
+        surface_moves: 0,
         faces,
         tags: &mesh.tags,
         region_change: vec![0.0; regions],
@@ -650,6 +747,13 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
             break;
         }
     }
+    report.surface_vertices_moved = w.surface_moves;
+    report.largest_surface_move_mm = w
+        .points
+        .iter()
+        .zip(&w.origin)
+        .map(|(&p, &o)| norm(sub(p, o)))
+        .fold(0.0, f64::max);
     let (tets, region): (Vec<[u32; 4]>, Vec<u32>) = w
         .tets
         .iter()
@@ -698,7 +802,11 @@ mod tests {
             }
         }
         Work {
-            fixed: vec![true; points.len()],
+            origin: points.clone(),
+            sample: None,
+            slide: true,
+            max_change: 0.002,
+            surface_moves: 0,
             alive: vec![true; tets.len()],
             region: vec![1; tets.len()],
             points,
@@ -767,7 +875,7 @@ mod tests {
     }
 
     #[test]
-    fn a_free_vertex_moves_towards_a_better_star_and_a_fixed_one_stays() {
+    fn a_free_vertex_moves_towards_a_better_star_and_a_held_one_stays() {
         // Four tets around vertex 4, pushed close to the base of one of them.
         let mut points = vec![
             [0.0, 0.0, 0.0],
@@ -786,12 +894,16 @@ mod tests {
                 t
             })
             .collect();
-        let tags = TagTable::default();
+        let tags = TagTable::new(&[1], &[FaceTag::Lateral]);
         let mut w = work(&mut points, tets, &tags);
         assert!(live(&w).iter().all(|&q| q > 0.0), "positive tets");
         let before = live(&w).into_iter().fold(f64::INFINITY, f64::min);
-        assert!(!w.smooth(4), "fixed vertices stay");
-        w.fixed[4] = false;
+        // On an outer face with no sample surface to slide on, it is held.
+        let lateral = tags.face_id(FaceTag::Lateral).unwrap();
+        let f = face_opposite(w.tets[0], 0);
+        w.faces.insert(face_key(f), (f, lateral));
+        assert!(!w.smooth(4), "held vertices stay");
+        w.faces.clear();
         assert!(w.smooth(4));
         let after = live(&w).into_iter().fold(f64::INFINITY, f64::min);
         assert!(after > before + 5.0, "{before} -> {after}");

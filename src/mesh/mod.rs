@@ -3,6 +3,7 @@
 
 mod improve;
 mod quality;
+mod slide;
 pub mod tetgen;
 
 pub use improve::{improve, ImproveOptions, ImproveReport};
