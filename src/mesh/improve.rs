@@ -43,7 +43,7 @@ pub struct ImproveOptions {
     /// sample surface (default true; see the module documentation).
     pub slide_surface_vertices: bool,
     /// Largest volume a region may gain or lose by reassigned slivers and slid
-    /// surface vertices, relative to its own (default 0.002).
+    /// surface vertices, relative to its own (default 0.005).
     pub max_region_volume_change: f64,
 }
 
@@ -54,7 +54,7 @@ impl Default for ImproveOptions {
             passes: 3,
             reassign_slivers: true,
             slide_surface_vertices: true,
-            max_region_volume_change: 0.002,
+            max_region_volume_change: 0.005,
         }
     }
 }
@@ -729,7 +729,10 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
                     }
                 }
             }
-            if !done && options.reassign_slivers {
+            // Smoothing may have helped a little without lifting the tet past the
+            // hard bound; reassignment is then still worth a try.
+            let still_hard = w.alive[t as usize] && w.q(t as usize) < HARD_SLIVER_DEG;
+            if (!done || still_hard) && options.reassign_slivers {
                 let volume = w.tet_volume(t);
                 if let Some(dropped) = w.reassign(t, options.max_region_volume_change) {
                     if dropped {

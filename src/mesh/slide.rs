@@ -76,6 +76,27 @@ impl OnSample {
         OnSample(bits)
     }
 
+    /// The outward normal at `p` if it lies on exactly one face of the sample.
+    pub(super) fn single_normal(self, sample: &SampleShape, p: [f64; 3]) -> Option<[f64; 3]> {
+        if self.0.count_ones() != 1 {
+            return None;
+        }
+        Some(match self.0 {
+            Z_MIN => [0.0, 0.0, -1.0],
+            Z_MAX => [0.0, 0.0, 1.0],
+            X_MAX => [1.0, 0.0, 0.0],
+            Y_MIN => [0.0, -1.0, 0.0],
+            Y_MAX => [0.0, 1.0, 0.0],
+            _ => match sample {
+                SampleShape::Box(_) => [-1.0, 0.0, 0.0],
+                SampleShape::Cylinder(_) => {
+                    let c = sample.axis();
+                    unit([p[0] - c[0], p[1] - c[1], 0.0])?
+                }
+            },
+        })
+    }
+
     pub(super) fn is_empty(self) -> bool {
         self.0 == 0
     }
@@ -192,6 +213,15 @@ pub(super) fn freedom(
                 Some(normal) => Freedom::Sheet { normal, on },
                 None => Freedom::Held,
             }
+        }
+        // A curve on one face of the sample (the rim of a cut particle on it) may
+        // move within that face: a particle grazing the sample surface then meets
+        // it at a steeper angle, for the volume of the thin wedge between them.
+        2 if sample.is_some_and(|s| on.single_normal(s, p).is_some()) => {
+            let normal = on
+                .single_normal(sample.expect("checked above"), p)
+                .expect("checked above");
+            Freedom::Sheet { normal, on }
         }
         2 => {
             let ends = [curve_ends[0], curve_ends[1]];

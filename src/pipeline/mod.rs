@@ -384,8 +384,9 @@ impl Job {
             pocket_tets_relabelled,
         } = self.tetrahedralize(&complex)?;
         timer.lap(STAGE_TETGEN)?;
-        let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
+        // The improvement slides outer vertices on the sample surface.
         mesh.sample = Some(sample);
+        let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
         timer.lap(STAGE_SLIVERS)?;
         let summary = summary::summarize(
             &labelled,
