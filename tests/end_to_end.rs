@@ -150,7 +150,7 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
         "{i:?}"
     );
     assert!(
-        i.min_dihedral_after_deg >= i.min_dihedral_before_deg - 1e-9,
+        i.worst_quality_after_deg >= i.worst_quality_before_deg - 1e-9,
         "{i:?}"
     );
     assert!(q.share_min_dihedral_at_least_20 >= 0.99, "{q:?}");

@@ -1,18 +1,21 @@
-//! Sliver removal after any mesher. Interior vertices are moved to raise the worst
-//! dihedral angle of their star, and the tets of one region are re-triangulated by
-//! face flips (2-3) and edge removal (n tets around an interior edge to 2n - 4):
-//! neither moves a vertex on a surface nor changes a boundary or interface face, so
-//! surfaces, tags and region volumes stay exactly as the mesher made them.
+//! Sliver removal after any mesher. Vertices are moved to raise the worst quality
+//! of their star, and the tets of one region are re-triangulated by face flips
+//! (2-3) and edge removal (n tets around an interior edge to 2n - 4). Flips never
+//! change a boundary or interface face. Interior vertices move freely; a surface
+//! vertex slides along its sheet or its junction curve, and an outer one stays on
+//! the analytic sample surface (see `slide`), by at most [`MAX_SLIDE_EDGES`] of its
+//! edges, so tags and conformity are kept, and the volume this moves between regions
+//! is counted against each region's budget.
 //!
 //! What those cannot reach are slivers squeezed between surface triangles: a flat
 //! tet with two or more faces on the boundary of its region (so all four vertices
 //! on surfaces). Such a tet is given to the region on the other side of those faces
 //! (or dropped, where that is the outside), which moves the surface across the
 //! sliver: no vertex moves, so outer vertices stay on the sample surface, and a
-//! region's volume changes by the sliver's, bounded and reported. The sliver's faces
-//! are then inside one region, where the flips can remove it. A tet below 10 degrees
-//! that nothing else fixes may also go to a region sharing only one of its faces
-//! (never to the outside, as its fourth vertex may be off the sample surface).
+//! region's volume changes by the sliver's, within the same budget. The sliver's
+//! faces are then inside one region, where the flips can remove it. A tet below 10
+//! degrees that nothing else fixes may also go to a region sharing only one of its
+//! faces (never to the outside, as its fourth vertex may be off the sample surface).
 //!
 //! Tets are visited in index order and one at a time: the result does not depend on
 //! the thread count.
@@ -22,7 +25,7 @@ use std::collections::HashMap;
 use serde::{Deserialize, Serialize};
 
 use super::quality::dihedral_range;
-use super::slide::{self, Freedom};
+use super::slide::{self, Freedom, OnSample};
 use crate::model::mesh_math::{dot, signed_volume, sub};
 use crate::model::{FaceTag, SampleShape, TagTable, TetMesh, MATRIX_LABEL, OUTSIDE_LABEL};
 
@@ -30,12 +33,17 @@ use crate::model::{FaceTag, SampleShape, TagTable, TetMesh, MATRIX_LABEL, OUTSID
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImproveOptions {
-    /// Tets whose smallest dihedral angle is below this (degrees) are worked on
-    /// (default 20).
+    /// Tets whose quality is below this (degrees) are worked on (default 20). The
+    /// quality is the smallest dihedral angle, or two thirds of the largest one's
+    /// supplement if that is smaller: 10 at either end of the 10..165 bound.
     pub target_min_dihedral_deg: f64,
     /// Rounds of smoothing and flips over the tets still below the target
     /// (default 3; 0 turns the improvement off).
     pub passes: usize,
+    /// Further rounds, after those, over the tets still below 10 degrees (the
+    /// quality bound's end), while any remain and a round changes something
+    /// (default 6).
+    pub bound_passes: usize,
     /// Give slivers squeezed between surface triangles to the region across them
     /// (default true; see the module documentation).
     pub reassign_slivers: bool,
@@ -52,6 +60,7 @@ impl Default for ImproveOptions {
         ImproveOptions {
             target_min_dihedral_deg: 20.0,
             passes: 3,
+            bound_passes: 6,
             reassign_slivers: true,
             slide_surface_vertices: true,
             max_region_volume_change: 0.005,
@@ -79,32 +88,39 @@ pub struct ImproveReport {
     pub max_region_volume_change: f64,
     pub tets_below_target_before: usize,
     pub tets_below_target_after: usize,
-    pub min_dihedral_before_deg: f64,
-    pub min_dihedral_after_deg: f64,
+    pub worst_quality_before_deg: f64,
+    pub worst_quality_after_deg: f64,
     pub seconds: f64,
 }
 
 /// Below this smallest dihedral angle (degrees) a sliver may be given to a region
 /// that shares only one of its faces.
+/// It is also the end of the quality bound that the last rounds work towards.
 const HARD_SLIVER_DEG: f64 = 10.0;
 
 /// How far a surface vertex may slide from where the mesher put it, in mean
 /// lengths of its surface edges: far enough to open a sliver's flat angle, near
 /// enough that the sheet's deviation from a curved surface stays a few percent
 /// of an edge.
-const MAX_SLIDE_EDGES: f64 = 0.3;
+const MAX_SLIDE_EDGES: f64 = 0.6;
 
 fn norm(v: [f64; 3]) -> f64 {
     dot(v, v).sqrt()
 }
 
-/// Smallest dihedral angle of a tet, degrees; 0 for an inverted or flat one.
+/// A tet's quality in degrees: its smallest dihedral angle, or two thirds of its
+/// largest's supplement if that is smaller, so that both ends of the bound
+/// (10..165 degrees) score 10; 0 for an inverted or flat tet.
 fn quality(p: [[f64; 3]; 4]) -> f64 {
     if signed_volume(p[0], p[1], p[2], p[3]) <= 0.0 {
         return 0.0;
     }
-    dihedral_range(p).0
+    let (min, max) = dihedral_range(p);
+    min.min((180.0 - max) * MAX_DIHEDRAL_WEIGHT)
 }
+
+/// 10 / (180 - 165): see [`quality`].
+const MAX_DIHEDRAL_WEIGHT: f64 = 2.0 / 3.0;
 
 /// The boundary and interface triangles by their sorted vertices: the triangle as
 /// stored and its tag id.
@@ -564,8 +580,17 @@ impl Work<'_> {
                 outer = Some(tag);
             }
         }
-        let outer =
-            outer.filter(|t| matches!(t, FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral));
+        // Cut faces replaced by matrix ones: the sample surface the tet lies on says
+        // which (a tet with two faces on the outside has all four vertices on it).
+        let outer = outer
+            .filter(|t| matches!(t, FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral))
+            .or_else(|| {
+                let sample = self.sample.as_ref()?;
+                tet.iter()
+                    .map(|&v| OnSample::of(sample, self.points[v as usize]))
+                    .reduce(OnSample::and)?
+                    .outer_tag()
+            });
         let mut new_faces = Vec::new();
         for (face, &r) in faces.iter().zip(&across) {
             if r != to {
@@ -634,17 +659,14 @@ fn below_target(mesh: &TetMesh, target: f64) -> (usize, f64) {
 pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     let start = std::time::Instant::now();
     let target = options.target_min_dihedral_deg;
-    let mut report = ImproveReport {
-        passes: options.passes,
-        ..ImproveReport::default()
-    };
+    let mut report = ImproveReport::default();
     (
         report.tets_below_target_before,
-        report.min_dihedral_before_deg,
+        report.worst_quality_before_deg,
     ) = below_target(mesh, target);
     if options.passes == 0 || report.tets_below_target_before == 0 {
         report.tets_below_target_after = report.tets_below_target_before;
-        report.min_dihedral_after_deg = report.min_dihedral_before_deg;
+        report.worst_quality_after_deg = report.worst_quality_before_deg;
         return report;
     }
     let mut star = vec![Vec::new(); mesh.points.len()];
@@ -686,20 +708,26 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_volume,
         region_tets,
     };
-    for _ in 0..options.passes {
+    for pass in 0..options.passes + options.bound_passes {
+        let below = if pass < options.passes {
+            target
+        } else {
+            HARD_SLIVER_DEG
+        };
         let bad: Vec<u32> = {
             use rayon::prelude::*;
             (0..w.tets.len() as u32)
                 .into_par_iter()
-                .filter(|&t| w.alive[t as usize] && w.q(t as usize) < target)
+                .filter(|&t| w.alive[t as usize] && w.q(t as usize) < below)
                 .collect()
         };
+        report.passes = pass + 1;
         if bad.is_empty() {
             break;
         }
         let mut changed = false;
         for t in bad {
-            if !w.alive[t as usize] || w.q(t as usize) >= target {
+            if !w.alive[t as usize] || w.q(t as usize) >= below {
                 continue;
             }
             let tet = w.tets[t as usize];
@@ -783,7 +811,7 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     super::drop_unused_points(mesh);
     (
         report.tets_below_target_after,
-        report.min_dihedral_after_deg,
+        report.worst_quality_after_deg,
     ) = below_target(mesh, target);
     report.seconds = start.elapsed().as_secs_f64();
     report

@@ -97,6 +97,23 @@ impl OnSample {
         })
     }
 
+    /// The surfaces both `self` and `other` lie on.
+    pub(super) fn and(self, other: OnSample) -> OnSample {
+        OnSample(self.0 & other.0)
+    }
+
+    /// The tag of a matrix face whose vertices all lie on these surfaces: top,
+    /// bottom or lateral if they are all on one of those (None on none, or where
+    /// they meet).
+    pub(super) fn outer_tag(self) -> Option<FaceTag> {
+        match self.0 {
+            Z_MIN => Some(FaceTag::Bottom),
+            Z_MAX => Some(FaceTag::Top),
+            b if b != 0 && b & (Z_MIN | Z_MAX) == 0 => Some(FaceTag::Lateral),
+            _ => None,
+        }
+    }
+
     pub(super) fn is_empty(self) -> bool {
         self.0 == 0
     }
