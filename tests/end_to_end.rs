@@ -155,6 +155,43 @@ fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     );
     assert!(q.share_min_dihedral_at_least_20 >= 0.99, "{q:?}");
     assert_eq!(q.non_positive_tets, 0);
+    // The quality bound, on every tet: dihedral angles within 10..165 degrees.
+    assert!(
+        q.bound_met && q.min_dihedral_deg >= 10.0 && q.max_dihedral_deg <= 165.0,
+        "dihedral {}..{}, {} tets below 10, {} above 165; worst {:?}",
+        q.min_dihedral_deg,
+        q.max_dihedral_deg,
+        q.tets_below_10_deg,
+        q.tets_above_165_deg,
+        q.worst.first()
+    );
+    // The sliver removal slid outer vertices: they are still on the sample surface.
+    let sample = mesh.sample.expect("the mesh knows its sample surface");
+    let (z_lo, z_hi) = sample.z_range();
+    let lateral_radius = sample.lateral_half_width();
+    for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let tag = mesh.tags.face_tag(id).unwrap();
+        if !matches!(
+            tag,
+            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_)
+        ) {
+            continue;
+        }
+        for &v in f {
+            let p = mesh.points[v as usize];
+            let off = [
+                (p[2] - z_lo).abs(),
+                (p[2] - z_hi).abs(),
+                sample.lateral_depth(p).abs(),
+            ]
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+            assert!(
+                off < 1e-6 * lateral_radius,
+                "vertex {v} of a {tag:?} face is {off} mm off the sample surface"
+            );
+        }
+    }
     assert_eq!(
         q.min_dihedral_histogram.iter().sum::<u64>() as usize,
         mesh.tets.len()

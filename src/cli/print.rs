@@ -187,6 +187,25 @@ fn summary(s: &MeshSummary, seconds: f64) {
             s.pocket_tets_relabelled
         );
     }
+    let i = &s.improvement;
+    if i.passes > 0 {
+        outln!(
+            out,
+            "sliver removal: {} tets of quality below {} deg before, {} after, in {} rounds: {} edges removed, {} 2-3 flips, {} vertex moves ({} surface vertices slid, farthest {:.3} mm), {} slivers reassigned and {} dropped (largest region volume change {:.3} %)",
+            i.tets_below_target_before,
+            i.target_deg,
+            i.tets_below_target_after,
+            i.passes,
+            i.edges_removed,
+            i.flips_2_3,
+            i.vertices_moved,
+            i.surface_vertices_moved,
+            i.largest_surface_move_mm,
+            i.slivers_reassigned,
+            i.slivers_dropped,
+            100.0 * i.max_region_volume_change
+        );
+    }
     let q = &s.quality;
     outln!(
         out,
@@ -225,8 +244,8 @@ fn summary(s: &MeshSummary, seconds: f64) {
                 .find(|r| r.id == w.region)
                 .map_or(format!("region {}", w.region), |r| r.name.clone());
             let why = match w.surface_vertices {
-                4 => "all four of its vertices are on surfaces, which the mesher keeps as they are",
-                3 => "three of its vertices are on surfaces and no place of the fourth in its star is better",
+                4 => "all four of its vertices are on surfaces, which only slide along their sheets and junction curves (or are held where curves meet), and no slide within the volume budget, flip or reassignment was better",
+                3 => "three of its vertices are on surfaces and no place of the fourth in its star, no slide within the volume budget and no flip was better",
                 _ => "no flip or vertex move around it was better",
             };
             outln!(

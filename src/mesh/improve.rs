@@ -71,6 +71,8 @@ impl Default for ImproveOptions {
 /// What the improvement did.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct ImproveReport {
+    /// The quality worked towards (degrees) and the rounds made.
+    pub target_deg: f64,
     pub passes: usize,
     pub vertices_moved: usize,
     /// Moves of surface vertices (along their sheet or curve), and the farthest
@@ -659,7 +661,10 @@ fn below_target(mesh: &TetMesh, target: f64) -> (usize, f64) {
 pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
     let start = std::time::Instant::now();
     let target = options.target_min_dihedral_deg;
-    let mut report = ImproveReport::default();
+    let mut report = ImproveReport {
+        target_deg: target,
+        ..ImproveReport::default()
+    };
     (
         report.tets_below_target_before,
         report.worst_quality_before_deg,
