@@ -140,8 +140,10 @@ struct Work<'a> {
     alive: Vec<bool>,
     /// Tets incident to each vertex (alive or not; filtered on use).
     star: Vec<Vec<u32>>,
-    /// Where the mesher put each vertex.
+    /// Where the mesher put each vertex, and how far a surface vertex may slide
+    /// from there (set when it first slides, from its edges then: NaN until).
     origin: Vec<[f64; 3]>,
+    slide_limit: Vec<f64>,
     sample: Option<SampleShape>,
     /// Whether surface vertices may slide, and the volume budget of every region
     /// (relative to its own volume) that slides and reassignments share.
@@ -277,6 +279,10 @@ impl Work<'_> {
             / n;
         let on_surface = freedom != Freedom::Free;
         let origin = self.origin[v as usize];
+        if on_surface && self.slide_limit[v as usize].is_nan() {
+            self.slide_limit[v as usize] = MAX_SLIDE_EDGES * mean_edge;
+        }
+        let slide_limit = self.slide_limit[v as usize];
         let sample = self.sample;
         // Volume each region would gain with `v` at `p` (surface vertices only: an
         // interior vertex's star is one region, whose volume it cannot change).
@@ -298,7 +304,7 @@ impl Work<'_> {
             if !on_surface {
                 return true;
             }
-            norm(sub(p, origin)) <= MAX_SLIDE_EDGES * mean_edge
+            norm(sub(p, origin)) <= slide_limit
                 && region_gain(w, p).iter().all(|&(r, d)| {
                     (w.region_change[r as usize] + d).abs()
                         <= w.max_change * w.region_volume[r as usize]
@@ -702,6 +708,7 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         tets,
         region,
         star,
+        slide_limit: vec![f64::NAN; origin.len()],
         origin,
         sample: mesh.sample,
         slide: options.slide_surface_vertices,
@@ -788,7 +795,9 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         .points
         .iter()
         .zip(&w.origin)
-        .map(|(&p, &o)| norm(sub(p, o)))
+        .zip(&w.slide_limit)
+        .filter(|(_, limit)| !limit.is_nan())
+        .map(|((&p, &o), _)| norm(sub(p, o)))
         .fold(0.0, f64::max);
     let (tets, region): (Vec<[u32; 4]>, Vec<u32>) = w
         .tets
@@ -839,6 +848,7 @@ mod tests {
         }
         Work {
             origin: points.clone(),
+            slide_limit: vec![f64::NAN; points.len()],
             sample: None,
             slide: true,
             max_change: 0.002,

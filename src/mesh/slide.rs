@@ -132,9 +132,9 @@ impl OnSample {
                 if self.0 & LATERAL_OR_X_MIN != 0 {
                     let r = sample.axis_distance(p);
                     if r > 0.0 {
-                        for k in 0..2 {
-                            p[k] = c.centre[k] + (p[k] - c.centre[k]) * c.radius / r;
-                        }
+                        let scale = c.radius / r;
+                        p[0] = c.centre[0] + (p[0] - c.centre[0]) * scale;
+                        p[1] = c.centre[1] + (p[1] - c.centre[1]) * scale;
                     }
                 }
             }
@@ -300,8 +300,10 @@ mod tests {
         })
     }
 
+    type TaggedFaces = Vec<([u32; 3], FaceTag)>;
+
     /// A fan of six triangles around vertex 0 on the plane z = `z`, with tags.
-    fn fan(z: f64, tags: [FaceTag; 6]) -> (Vec<[f64; 3]>, Vec<([u32; 3], FaceTag)>) {
+    fn fan(z: f64, tags: [FaceTag; 6]) -> (Vec<[f64; 3]>, TaggedFaces) {
         let mut points = vec![[1.0, 2.0, z]];
         for k in 0..6 {
             let a = k as f64 * std::f64::consts::PI / 3.0;
