@@ -956,6 +956,54 @@ mod tests {
     }
 
     #[test]
+    fn a_vertex_on_the_top_slides_within_it_and_stays_on_the_sample() {
+        // A fan of six top faces around vertex 0, pushed towards vertex 1, over an
+        // apex inside the sample; the tets of the fan are the star of vertex 0.
+        let mut points = vec![[0.7, 0.0, 1.0]];
+        for k in 0..6 {
+            let a = k as f64 * std::f64::consts::PI / 3.0;
+            points.push([a.cos(), a.sin(), 1.0]);
+        }
+        points.push([0.0, 0.0, 0.2]);
+        let tets: Vec<[u32; 4]> = (0..6u32)
+            .map(|k| {
+                let mut t = [0, 1 + k, 1 + (k + 1) % 6, 7];
+                let [a, b, c, d] = t.map(|v| points[v as usize]);
+                if signed_volume(a, b, c, d) < 0.0 {
+                    t.swap(0, 1);
+                }
+                t
+            })
+            .collect();
+        let tags = TagTable::new(&[1], &[FaceTag::Top]);
+        let top = tags.face_id(FaceTag::Top).unwrap();
+        let mut w = work(&mut points, tets, &tags);
+        for k in 0..6u32 {
+            let f = [0, 1 + k, 1 + (k + 1) % 6];
+            w.faces.insert(face_key(f), (f, top));
+        }
+        w.sample = Some(SampleShape::Cylinder(crate::model::Cylinder {
+            centre: [0.0, 0.0],
+            radius: 10.0,
+            z_min: 0.0,
+            z_max: 1.0,
+        }));
+        let before = live(&w).into_iter().fold(f64::INFINITY, f64::min);
+        assert!(w.smooth(0));
+        let after = live(&w).into_iter().fold(f64::INFINITY, f64::min);
+        let p = w.points[0];
+        assert!(after > before + 1.0, "{before} -> {after}");
+        assert_eq!(p[2], 1.0, "on the top");
+        assert!(p[0] < 0.7, "towards the centre: {p:?}");
+        assert!(norm(sub(p, [0.7, 0.0, 1.0])) <= w.slide_limit[0], "{p:?}");
+        assert_eq!(w.surface_moves, 1);
+        // Held, it stays.
+        w.slide = false;
+        w.points[0] = [0.7, 0.0, 1.0];
+        assert!(!w.smooth(0));
+    }
+
+    #[test]
     fn a_sliver_between_two_faces_of_a_particle_joins_it_and_the_tags_follow() {
         // Sliver 0 in the matrix; across its faces opposite corners 0 and 1 lies
         // particle 2, across the other two more matrix. Only topology matters here.
