@@ -42,10 +42,7 @@ fn main() {
         let mut c = base();
         c.mesh.improve.slide_surface_vertices = false;
         c.mesh.improve.bound_passes = 0;
-        variants.push((
-            "sliver removal with surface vertices held (previous default)".into(),
-            c,
-        ));
+        variants.push(("sliver removal with surface vertices held".into(), c));
         for vox in [1.0, 4.0] {
             let mut c = base();
             c.surface.edge_length_mm = Some(vox * voxel);

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use super::quality::dihedral_range;
 use super::slide::{self, Freedom, OnSample};
-use crate::model::mesh_math::{dot, signed_volume, sub};
+use crate::model::mesh_math::{norm, signed_volume, sub};
 use crate::model::{FaceTag, SampleShape, TagTable, TetMesh, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// What the improvement aims for and may spend.
@@ -106,10 +106,6 @@ const HARD_SLIVER_DEG: f64 = 10.0;
 /// of an edge.
 const MAX_SLIDE_EDGES: f64 = 0.6;
 
-fn norm(v: [f64; 3]) -> f64 {
-    dot(v, v).sqrt()
-}
-
 /// A tet's quality in degrees: its smallest dihedral angle, or two thirds of its
 /// largest's supplement if that is smaller, so that both ends of the bound
 /// (10..165 degrees) score 10; 0 for an inverted or flat tet.
@@ -141,7 +137,7 @@ struct Work<'a> {
     /// Tets incident to each vertex (alive or not; filtered on use).
     star: Vec<Vec<u32>>,
     /// Where the mesher put each vertex, and how far a surface vertex may slide
-    /// from there (set when it first slides, from its edges then: NaN until).
+    /// from there (set from its edges there the first time it is tried; NaN until).
     origin: Vec<[f64; 3]>,
     slide_limit: Vec<f64>,
     sample: Option<SampleShape>,

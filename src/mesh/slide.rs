@@ -4,7 +4,7 @@
 //! the analytic sample surface it lies on (planes exactly, the cylinder radially).
 //! A vertex where curves meet, or whose faces do not make one fan, is held.
 
-use crate::model::mesh_math::{cross, dot, sub};
+use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{FaceTag, SampleShape};
 
 /// How a vertex may move.
@@ -163,7 +163,7 @@ fn is_outer(tag: FaceTag) -> bool {
 }
 
 fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
-    let n = dot(v, v).sqrt();
+    let n = norm(v);
     (n > 0.0 && n.is_finite()).then(|| v.map(|x| x / n))
 }
 
@@ -231,16 +231,13 @@ pub(super) fn freedom(
                 None => Freedom::Held,
             }
         }
-        // A curve on one face of the sample (the rim of a cut particle on it) may
-        // move within that face: a particle grazing the sample surface then meets
-        // it at a steeper angle, for the volume of the thin wedge between them.
-        2 if sample.is_some_and(|s| on.single_normal(s, p).is_some()) => {
-            let normal = on
-                .single_normal(sample.expect("checked above"), p)
-                .expect("checked above");
-            Freedom::Sheet { normal, on }
-        }
         2 => {
+            // A curve on one face of the sample (the rim of a cut particle on it)
+            // may move within that face: a particle grazing the sample surface then
+            // meets it at a steeper angle, for the volume of the thin wedge between.
+            if let Some(normal) = sample.and_then(|s| on.single_normal(s, p)) {
+                return Freedom::Sheet { normal, on };
+            }
             let ends = [curve_ends[0], curve_ends[1]];
             match unit(sub(points[ends[1] as usize], points[ends[0] as usize])) {
                 Some(tangent) => Freedom::Curve { tangent, ends, on },

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use super::net::{Net, Parts, VertexKind};
 use crate::error::Result;
-use crate::model::mesh_math::{cross, dot, sub};
+use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{FaceTag, PatchInput, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// What remeshing did.
@@ -328,10 +328,6 @@ fn assemble(
         triangles,
         new_ids,
     }
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
 }
 
 /// Drops vertices no triangle uses, keeping the order of the others.

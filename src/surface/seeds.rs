@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::model::mesh_math::{cross, dot, sub};
+use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{LabelVolume, SurfaceComplex, OUTSIDE_LABEL};
 use crate::shared::components::{components_by, Connectivity};
 
@@ -85,10 +85,6 @@ fn winding_number(complex: &SurfaceComplex, label: u32, p: [f64; 3]) -> f64 {
         })
         .sum();
     total / (4.0 * std::f64::consts::PI)
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
 }
 
 /// Seeds for the (smoothed) complex built from `labels`: a core voxel centre where
