@@ -72,6 +72,10 @@ pub enum Command {
         /// Dark pores in the mortar.
         #[arg(long, default_value_t = 12)]
         pores: usize,
+        /// Range of the pores' diameters in voxels, as MIN,MAX [default: 2,5, at
+        /// most 5 % of the size].
+        #[arg(long, value_delimiter = ',')]
+        pore_diameter: Option<Vec<f64>>,
     },
     /// Phantom plus the whole pipeline with defaults; prints the summary.
     Demo {
@@ -272,6 +276,15 @@ pub struct ImagingArgs {
     /// smaller one gives way [default: 0, none].
     #[arg(long)]
     pub min_gap: Option<usize>,
+    /// Pores (air voids) inside the sample: part of the matrix, holes in the mesh
+    /// (each bounded by faces tagged pore_<label>), or regions of their own
+    /// (pore_<label>) [default: matrix].
+    #[arg(long, value_enum)]
+    pub pores: Option<PoresArg>,
+    /// With --pores void or region: pores with a smaller equivalent-sphere radius
+    /// (mm) stay matrix [default: 3 voxels].
+    #[arg(long)]
+    pub pore_min_radius: Option<f64>,
     /// Denoising: edge-preserving diffusion guided by a Gaussian (its strength set
     /// from the noise measured in the mortar), or the Gaussian alone [default: diffusion].
     #[arg(long, value_enum)]
@@ -362,6 +375,13 @@ pub enum SampleArg {
 pub enum DenoiseArg {
     Diffusion,
     Gaussian,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PoresArg {
+    Matrix,
+    Void,
+    Region,
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -5,11 +5,11 @@ use tomomesh::error::{Error, Result};
 use tomomesh::export::MeshFormat;
 use tomomesh::imageops::{Denoise, PhaseModel, Polarity, SampleSpec, Threshold};
 use tomomesh::io::{Endian, RawSpec, ReadOptions};
-use tomomesh::labelling::Separation;
+use tomomesh::labelling::{PoreMode, Separation};
 use tomomesh::model::{Cylinder, SampleBox};
 use tomomesh::pipeline::JobConfig;
 
-use super::args::{DenoiseArg, ImagingArgs, PhasesArg, PolarityArg, RawArgs, ShapeArg};
+use super::args::{DenoiseArg, ImagingArgs, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg};
 
 impl ImagingArgs {
     /// The job file (or the defaults) with every flag given here applied on top.
@@ -46,6 +46,16 @@ impl ImagingArgs {
         }
         if let Some(v) = self.min_gap {
             config.labelling.min_gap_vox = v;
+        }
+        if let Some(p) = self.pores {
+            config.labelling.pores = match p {
+                PoresArg::Matrix => PoreMode::Matrix,
+                PoresArg::Void => PoreMode::Void,
+                PoresArg::Region => PoreMode::Region,
+            };
+        }
+        if self.pore_min_radius.is_some() {
+            config.labelling.pore_min_radius_mm = self.pore_min_radius;
         }
         if let Some(d) = self.denoise {
             config.imaging.denoise = match d {

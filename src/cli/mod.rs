@@ -92,8 +92,19 @@ fn dispatch(command: Command) -> Result<()> {
             noise,
             noise_correlation,
             pores,
+            pore_diameter,
         } => {
             let start = Instant::now();
+            let pore_diameter_vox = match pore_diameter.as_deref() {
+                None => None,
+                Some(&[lo, hi]) if 0.0 < lo && lo <= hi => Some([lo, hi]),
+                Some(other) => {
+                    return Err(Error::parameter(
+                        format!("--pore-diameter {other:?} is not MIN,MAX voxels"),
+                        "give two diameters in voxels, the smaller first: --pore-diameter 4,8",
+                    ))
+                }
+            };
             let p = tomomesh::phantom::generate(&PhantomOptions {
                 size,
                 seed,
@@ -107,6 +118,7 @@ fn dispatch(command: Command) -> Result<()> {
                 noise,
                 noise_correlation_vox: noise_correlation,
                 pore_count: pores,
+                pore_diameter_vox,
             })?;
             pipeline::write_phantom(&p, &out)?;
             print::phantom(&p.truth, size, &out, start.elapsed().as_secs_f64());

@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use tomomesh::labelling::PoreMode;
 use tomomesh::phantom::Truth;
 use tomomesh::pipeline::{
     DemoRun, LabelRun, LabellingReport, MeshRun, MeshSummary, ScanInfo, SurfaceRun,
@@ -150,6 +151,25 @@ fn summary(s: &MeshSummary, seconds: f64) {
         s.particles_in,
         s.particles_meshed
     );
+    if let (Some(p), Some(r)) = (&s.pores, &l.labels.pores) {
+        outln!(
+            out,
+            "pores: {} found, {} below the {:.3} mm pore cutoff left as matrix, {} meshed as {}; pore fraction {:.4} (labels {:.4}), volume error median {:.3} %, worst {:.3} % (pore {})",
+            r.found,
+            r.removed,
+            r.cutoff_radius_mm,
+            p.meshed,
+            match p.mode {
+                PoreMode::Void => "holes",
+                _ => "regions",
+            },
+            p.volume_fraction,
+            p.label_volume_fraction,
+            100.0 * p.volume_errors.median,
+            100.0 * p.volume_errors.worst,
+            p.volume_errors.worst_region
+        );
+    }
     let ss = &s.surface_stage;
     let volume_error = match &ss.remesh {
         Some(r) if r.failed.is_none() => r.max_particle_volume_error,
@@ -328,6 +348,18 @@ pub fn label(run: &LabelRun, output: &Path) {
         run.aggregate_volume_fraction,
         run.seconds
     );
+    if let Some(p) = &r.labels.pores {
+        outln!(
+            out,
+            "pores: {} found, {} below the {:.3} mm pore cutoff left as matrix, {} kept as labels {}.. ({:.3} mm^3)",
+            p.found,
+            p.removed,
+            p.cutoff_radius_mm,
+            p.kept,
+            p.first_label,
+            p.volume_mm3
+        );
+    }
     outln!(
         out,
         "wrote {} and its .csv, .json, _sieve.csv/.svg, _histogram.csv/.svg",

@@ -20,7 +20,7 @@ pub fn complex_tags(complex: &SurfaceComplex) -> TagTable {
     labels.sort_unstable();
     labels.dedup();
     let tags: Vec<_> = complex.triangles.iter().map(|t| t.tag).collect();
-    TagTable::new(&labels, &tags)
+    TagTable::new(&labels, &tags).with_pores(complex.first_pore_label)
 }
 
 /// Binary little-endian PLY: `double x y z` per vertex; per face the vertex list,
@@ -114,8 +114,9 @@ pub fn mesh_surface(mesh: &TetMesh) -> Result<SurfaceComplex> {
     })
 }
 
-/// Writes `dir/particle_<label>.stl` for every particle, each closed and oriented
-/// outward (its contact and cut faces included). Returns the files written.
+/// Writes `dir/particle_<label>.stl` for every particle (not the pores), each closed
+/// and oriented outward (its contact and cut faces included). Returns the files
+/// written.
 pub fn write_particle_stls(dir: &Path, complex: &SurfaceComplex) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::output(dir, e))?;
     let max_label = complex
@@ -132,8 +133,9 @@ pub fn write_particle_stls(dir: &Path, complex: &SurfaceComplex) -> Result<Vec<P
         per_label[t.outside as usize].push([v[0], v[2], v[1]]);
     }
     let mut written = Vec::new();
+    let is_pore = |l: usize| complex.first_pore_label.is_some_and(|f| l >= f as usize);
     for (label, tris) in per_label.iter().enumerate().skip(2) {
-        if tris.is_empty() {
+        if tris.is_empty() || is_pore(label) {
             continue;
         }
         let path = dir.join(format!("particle_{label}.stl"));

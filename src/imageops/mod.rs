@@ -7,6 +7,7 @@ mod container;
 mod diffusion;
 mod filter;
 mod flatten;
+mod pores;
 mod resample;
 mod sample;
 mod segment;
@@ -17,6 +18,7 @@ pub use classes::{fit_phases, GreyClass, PhaseClasses};
 pub use diffusion::{anisotropic_diffusion, diffusion_steps, robust_sigma};
 pub use filter::{gaussian_blur_within, median_filter};
 pub use flatten::{apply_flattening, measure_flattening, Flattening};
+pub use pores::{pore_mask, PORE_GROWTH_VOX};
 pub use resample::downscale_mean;
 pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
 pub use segment::{

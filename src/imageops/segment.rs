@@ -20,6 +20,7 @@ use super::diffusion::{
 };
 use super::filter::{gaussian_blur_within, median_filter};
 use super::flatten::{apply_flattening, measure_flattening, Flattening};
+use super::pores::{near, pore_mask, PORE_GROWTH_VOX};
 use super::sample::{fit_sample, SampleFit, ShapeKind};
 use super::threshold::{class_stats, multi_otsu3, otsu};
 use crate::error::{Error, Result};
@@ -247,9 +248,14 @@ const RIM_VOXELS: f64 = 2.0;
 const RIM_GAIN: f64 = 0.3;
 
 /// The imaging stage: sample, flattening, denoising, threshold and polarity, and
-/// the phase masks. Give the scan owned (`Cow::Owned`) to free it as soon as the
-/// masks are made, before the labelling's peak.
-pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<Segmented> {
+/// the phase masks; with `find_pores`, the pores' mask too (see [`pore_mask`]). Give
+/// the scan owned (`Cow::Owned`) to free it as soon as the masks are made, before
+/// the labelling's peak.
+pub fn segment(
+    scan: Cow<'_, Volume<f32>>,
+    options: &ImagingOptions,
+    find_pores: bool,
+) -> Result<Segmented> {
     let grid = scan.grid;
     // Intermediate volumes are dropped as soon as they are used: peak memory matters
     // at 512^3 and beyond.
@@ -477,16 +483,37 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
             }
         }
     };
+    let pores = if find_pores {
+        let c = classes.as_ref().ok_or_else(|| {
+            Error::stage(
+                "pores",
+                "the grey values inside the sample could not be fitted as pores, mortar and aggregates",
+                "mesh the pores as matrix (`--pores matrix`), or check the scan's contrast",
+            )
+        })?;
+        let blur = edge_blur_vox(values, &solid, c);
+        Some(pore_mask(values, &smooth, &zones, c, air_level, blur))
+    } else {
+        None
+    };
     let mut particle = aggregate_mask(values, &solid, polarity, aggregate_threshold);
+    // A pore's blurred rim passes through the aggregates' grey level in neutron
+    // contrast: it is neither aggregate nor a seed of one.
+    let near_pores = pores.as_ref().map(|p| {
+        remove_from(&mut particle, p);
+        near(p, PORE_GROWTH_VOX)
+    });
     let unseeded_regions = match mixture {
         Some(c) if options.seed_confidence > 0.5 => keep_seeded(
             &mut particle,
             values,
             polarity,
             c.aggregate_level(options.seed_confidence.min(0.999_999)),
+            near_pores.as_ref(),
         ),
         _ => 0,
     };
+    drop(near_pores);
     // The denoised image decides which particles exist and where they touch; a less
     // smoothed one decides their extent (smoothing shrinks curved bodies).
     let on_denoised = mixture.is_some()
@@ -526,12 +553,20 @@ pub fn segment(scan: Cow<'_, Volume<f32>>, options: &ImagingOptions) -> Result<S
             aggregate_mask(&flat, &solid, polarity, aggregate_threshold)
         }
     });
+    let fine = match (fine, &pores) {
+        (Some(mut f), Some(p)) => {
+            remove_from(&mut f, p);
+            Some(f)
+        }
+        (f, _) => f,
+    };
     Ok(Segmented {
         masks: PhaseMasks {
             grid,
             zone: zones,
             particles: particle,
             extent: fine,
+            pores,
         },
         report: ImagingReport {
             air_threshold,
@@ -679,7 +714,7 @@ fn edge_blur_vox(
 /// Divergence of the unit gradient of `g` at a voxel (the sum of the principal
 /// curvatures of its isosurface, signed along the gradient), by central differences
 /// with edges clamped; None where the gradient is below `min_gradient` per voxel.
-fn isophote_curvature(
+pub(super) fn isophote_curvature(
     g: &Array3<f32>,
     [z, y, x]: [usize; 3],
     [nz, ny, nx]: [usize; 3],
@@ -722,26 +757,36 @@ fn isophote_curvature(
 }
 
 /// Hysteresis: keeps the 6-connected pieces of `mask` that hold a voxel beyond
-/// `seed_level` (a confident aggregate); returns how many pieces were dropped.
-fn keep_seeded(
+/// `seed_level` (a confident aggregate, or pore with [`Polarity::Dark`]) outside
+/// `not_seeds`; returns how many pieces were dropped.
+pub(super) fn keep_seeded(
     mask: &mut Array3<bool>,
     values: &Array3<f32>,
     polarity: Polarity,
     seed_level: f64,
+    not_seeds: Option<&Array3<bool>>,
 ) -> usize {
     let pieces = connected_components(mask, Connectivity::Six);
     let mut seeded = vec![false; pieces.count as usize + 1];
-    Zip::from(&pieces.ids).and(values).for_each(|&id, &v| {
-        if id != 0 && is_aggregate(v, polarity, seed_level) {
-            seeded[id as usize] = true;
-        }
-    });
+    Zip::indexed(&pieces.ids)
+        .and(values)
+        .for_each(|q, &id, &v| {
+            let excluded = not_seeds.is_some_and(|n| n[q]);
+            if id != 0 && !excluded && is_aggregate(v, polarity, seed_level) {
+                seeded[id as usize] = true;
+            }
+        });
     Zip::from(mask).and(&pieces.ids).par_for_each(|m, &id| {
         if id != 0 && !seeded[id as usize] {
             *m = false;
         }
     });
     seeded[1..].iter().filter(|&&s| !s).count()
+}
+
+/// Clears `mask` where `other` holds.
+fn remove_from(mask: &mut Array3<bool>, other: &Array3<bool>) {
+    Zip::from(mask).and(other).par_for_each(|m, &o| *m &= !o);
 }
 
 /// Voxels of `solid` on the aggregate side of `threshold`.

@@ -14,6 +14,7 @@ use super::fill::{fill_enclosed_matrix, fill_undecided, grow_particles};
 use super::gap::{enforce_gap, GapReport};
 use super::islands::{remove_islands, IslandReport};
 use super::opening::{open_particles, OpeningReport};
+use super::pores::{label_pores, PoreMode, PoreReport};
 use super::sieve::{renumber_by_volume, sieve, SieveReport};
 use super::watershed::watershed;
 use crate::error::Result;
@@ -63,6 +64,12 @@ pub struct LabelOptions {
     /// Leave at least this many voxels of matrix between any two particles (across
     /// faces, edges and corners); the smaller particle gives way (default 0: none).
     pub min_gap_vox: usize,
+    /// What becomes of the pores inside the sample: matrix (default), holes in the
+    /// mesh (`void`) or regions of their own (`region`).
+    pub pores: PoreMode,
+    /// With pores as voids or regions: pores with a smaller equivalent-sphere radius
+    /// stay matrix. Default: three voxel edges.
+    pub pore_min_radius_mm: Option<f64>,
 }
 
 impl Default for LabelOptions {
@@ -78,6 +85,8 @@ impl Default for LabelOptions {
             closing_radius_mm: 0.0,
             despeckle_passes: 0,
             min_gap_vox: 0,
+            pores: PoreMode::Matrix,
+            pore_min_radius_mm: None,
         }
     }
 }
@@ -94,6 +103,8 @@ pub struct LabelReport {
     pub islands: IslandReport,
     pub enclosed_voxels_filled: u64,
     pub sieve: SieveReport,
+    /// None: pores are matrix.
+    pub pores: Option<PoreReport>,
 }
 
 /// The labelling stage's result.
@@ -104,6 +115,10 @@ pub struct Labels {
     pub measures_before_sieve: Vec<LabelMeasure>,
     /// The particles of `labels`, in label order.
     pub measures: Vec<LabelMeasure>,
+    /// The pores of `labels`, in label order (after the particles).
+    pub pore_measures: Vec<LabelMeasure>,
+    /// Every pore before the pore cutoff (for the pores' size curve).
+    pub pore_measures_before_cutoff: Vec<LabelMeasure>,
 }
 
 /// The labelling stage. Takes the masks to free each as soon as it is used (the
@@ -114,6 +129,7 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
         zone: zones,
         particles,
         extent: fine,
+        pores,
     } = masks;
     let comps = match options.separation {
         Separation::Watershed { h_mm, neck_ratio } => {
@@ -176,6 +192,15 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
         options.sieve_volume_mm3,
     );
     let measures = renumber_by_volume(&mut labels, kept);
+    let (pores, pore_measures, pore_measures_before_cutoff) = match pores {
+        Some(mask) => {
+            let first = measures.len() as u32 + 2;
+            let min_radius = options.pore_min_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
+            let (report, kept, all) = label_pores(&mut labels, &mask, first, min_radius);
+            (Some(report), kept, all)
+        }
+        None => (None, Vec::new(), Vec::new()),
+    };
     Ok(Labels {
         labels,
         report: LabelReport {
@@ -187,8 +212,11 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
             islands,
             enclosed_voxels_filled,
             sieve,
+            pores,
         },
         measures_before_sieve,
         measures,
+        pore_measures,
+        pore_measures_before_cutoff,
     })
 }

@@ -11,6 +11,7 @@ mod gap;
 mod islands;
 mod label;
 mod opening;
+mod pores;
 mod sieve;
 mod watershed;
 
@@ -23,5 +24,6 @@ pub use gap::{enforce_gap, GapReport};
 pub use islands::{remove_islands, IslandReport};
 pub use label::{label, LabelOptions, LabelReport, Labels, Separation};
 pub use opening::{open_particles, OpeningReport};
+pub use pores::{label_pores, PoreMode, PoreReport};
 pub use sieve::{renumber_by_volume, sieve, SieveReport};
 pub use watershed::watershed;

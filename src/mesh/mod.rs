@@ -5,12 +5,14 @@ mod improve;
 mod quality;
 mod slide;
 pub mod tetgen;
+mod voids;
 
 pub use improve::{improve, ImproveOptions, ImproveReport};
 pub use quality::{
     dihedral_range, mesh_quality, mesh_quality_with, radius_ratio, MeshQuality, QualityBound,
     WorstTet,
 };
+pub use voids::remove_pores;
 
 use crate::error::{Error, Result};
 use crate::model::{FaceTag, SurfaceComplex, TetMesh, OUTSIDE_LABEL};

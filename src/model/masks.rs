@@ -27,4 +27,7 @@ pub struct PhaseMasks {
     /// Aggregate voxels of a sharper scan: they decide the particles' extent
     /// (`None`: keep the denoised extent).
     pub extent: Option<Array3<bool>>,
+    /// Pore (air void) voxels, apart from the particles, when pores are a phase
+    /// of their own (`None`: pores are matrix).
+    pub pores: Option<Array3<bool>>,
 }

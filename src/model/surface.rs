@@ -24,6 +24,8 @@ pub struct SurfaceComplex {
     /// Junction curves (where three or more regions, or two boundary parts, meet)
     /// as polylines of vertex ids; a closed curve repeats its first vertex.
     pub junctions: Vec<Vec<u32>>,
+    /// Labels from this one on are pores, not particles (None: no pores).
+    pub first_pore_label: Option<u32>,
 }
 
 /// One patch to remesh: points, triangles, and which points must stay.

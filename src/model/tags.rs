@@ -37,15 +37,21 @@ impl FaceTag {
 
 /// Region and face tag ids with their names, shared by every output format.
 ///
-/// Region ids equal labels (`1` matrix, `l` particle). Face ids: `top` 1, `bottom` 2,
-/// `lateral` 3, then the other tags present, numbered from 4 in the order of
-/// [`FaceTag`] (interfaces by label, cut faces by label, contacts by label pair).
+/// Region ids equal labels (`1` matrix, `l` particle or pore). Face ids: `top` 1,
+/// `bottom` 2, `lateral` 3, then the other tags present, numbered from 4 in the
+/// order of [`FaceTag`] (interfaces by label, cut faces by label, contacts by label
+/// pair). With pores ([`TagTable::with_pores`]), a pore `p` is the region
+/// `pore_<p>`, its faces with the matrix are `pore_<p>`, with the outside
+/// `pore_<p>_cut`, and with a particle `a` the contact `contact_<a>_<p>`.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct TagTable {
     pub regions: Vec<(u32, String)>,
     pub faces: Vec<(u32, String)>,
     #[serde(skip)]
     face_tags: Vec<FaceTag>,
+    /// Labels from this one on are pores.
+    #[serde(skip)]
+    first_pore: Option<u32>,
 }
 
 impl TagTable {
@@ -54,17 +60,7 @@ impl TagTable {
         let mut labels = region_labels.to_vec();
         labels.sort_unstable();
         labels.dedup();
-        let regions = labels
-            .iter()
-            .map(|&l| {
-                let name = if l == MATRIX_LABEL {
-                    "matrix".to_string()
-                } else {
-                    format!("particle_{l}")
-                };
-                (l, name)
-            })
-            .collect();
+        let regions = labels.iter().map(|&l| (l, String::new())).collect();
         let mut tags: Vec<FaceTag> = vec![FaceTag::Top, FaceTag::Bottom, FaceTag::Lateral];
         let mut rest: Vec<FaceTag> = face_tags
             .iter()
@@ -77,13 +73,48 @@ impl TagTable {
         let faces = tags
             .iter()
             .enumerate()
-            .map(|(i, t)| (i as u32 + 1, t.name()))
+            .map(|(i, _)| (i as u32 + 1, String::new()))
             .collect();
         TagTable {
             regions,
             faces,
             face_tags: tags,
+            first_pore: None,
         }
+        .with_pores(None)
+    }
+
+    /// The same table with the labels from `first_pore` on named as pores.
+    pub fn with_pores(mut self, first_pore: Option<u32>) -> Self {
+        self.first_pore = first_pore;
+        let is_pore = |l: u32| first_pore.is_some_and(|f| l >= f);
+        for (l, name) in &mut self.regions {
+            *name = if *l == MATRIX_LABEL {
+                "matrix".to_string()
+            } else if is_pore(*l) {
+                format!("pore_{l}")
+            } else {
+                format!("particle_{l}")
+            };
+        }
+        for ((_, name), tag) in self.faces.iter_mut().zip(&self.face_tags) {
+            *name = match *tag {
+                FaceTag::Interface(p) if is_pore(p) => format!("pore_{p}"),
+                FaceTag::Cut(p) if is_pore(p) => format!("pore_{p}_cut"),
+                t => t.name(),
+            };
+        }
+        self
+    }
+
+    /// Whether label `l` is a pore.
+    pub fn is_pore(&self, l: u32) -> bool {
+        self.first_pore.is_some_and(|f| l >= f)
+    }
+
+    /// The first pore label, if pores are named.
+    pub fn first_pore(&self) -> Option<u32> {
+        self.first_pore
     }
 
     /// A table of names only, as a mesh file read back gives them (no [`FaceTag`]s).
@@ -92,6 +123,7 @@ impl TagTable {
             regions,
             faces,
             face_tags: Vec::new(),
+            first_pore: None,
         }
     }
 

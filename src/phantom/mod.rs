@@ -19,7 +19,7 @@ use crate::model::{LabelVolume, Volume};
 use grain::{make_grain, Kind};
 use packing::{fuller_diameters, place_touching, Packer};
 use rng::Rng;
-pub use truth::{TouchingPair, Truth, TruthCylinder, TruthGrain, VolumeFractions};
+pub use truth::{TouchingPair, Truth, TruthCylinder, TruthGrain, TruthPore, VolumeFractions};
 
 /// Phantom parameters.
 #[derive(Debug, Clone)]
@@ -54,6 +54,9 @@ pub struct PhantomOptions {
     pub noise_correlation_vox: f64,
     /// Dark pores placed in the mortar (default 12).
     pub pore_count: usize,
+    /// Range of the pores' diameters in voxels. None: the usual small pores, 2 to 5
+    /// voxels and at most 5 % of the volume's edge.
+    pub pore_diameter_vox: Option<[f64; 2]>,
 }
 
 impl Default for PhantomOptions {
@@ -71,6 +74,7 @@ impl Default for PhantomOptions {
             noise: None,
             noise_correlation_vox: 0.0,
             pore_count: 12,
+            pore_diameter_vox: None,
         }
     }
 }
@@ -246,9 +250,16 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     // Small pores in the mortar.
     let mut pores = 0;
     for _ in 0..options.pore_count {
-        let d = rng.range(2.0, 5.0).min(0.05 * nf).max(1.5);
+        let d = match options.pore_diameter_vox {
+            Some([lo, hi]) => rng.range(lo, hi).max(1.5),
+            None => rng.range(2.0, 5.0).min(0.05 * nf).max(1.5),
+        };
         let mut g = make_grain(&mut rng, Kind::Pore, d);
-        for _ in 0..100 {
+        // Larger pores than the usual need more tries to find room between grains,
+        // and may touch them (real air voids sit against sand and aggregates), not
+        // another pore.
+        let custom = options.pore_diameter_vox.is_some();
+        for _ in 0..if custom { 2000 } else { 100 } {
             let r = (sample.r - g.axes[0] - 1.0).max(0.0) * rng.unit().sqrt();
             let t = rng.range(0.0, std::f64::consts::TAU);
             g.centre = [
@@ -256,7 +267,12 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
                 sample.cy + r * t.sin(),
                 sample.cx + r * t.cos(),
             ];
-            if packer.fits(&g, 1.0) {
+            let fits = if custom {
+                packer.fits_pore(&g, 1.0)
+            } else {
+                packer.fits(&g, 1.0)
+            };
+            if fits {
                 packer.place(g.clone());
                 pores += 1;
                 break;

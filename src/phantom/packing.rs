@@ -3,7 +3,7 @@
 
 use ndarray::Array3;
 
-use super::grain::Grain;
+use super::grain::{Grain, Kind};
 use super::rng::Rng;
 use super::Sample;
 
@@ -30,6 +30,31 @@ impl Packer {
                         continue;
                     }
                     let allowed = if owner == partner { 0.0 } else { gap };
+                    if g.signed([z as f64, y as f64, x as f64]) > -allowed - 1e-9 {
+                        return false;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    /// Whether pore `g` keeps `gap` voxels from every placed pore and overlaps no
+    /// grain (it may touch one).
+    pub(super) fn fits_pore(&self, g: &Grain, gap: f64) -> bool {
+        let [rz, ry, rx] = g.bbox(gap, self.n);
+        for z in rz {
+            for y in ry.clone() {
+                for x in rx.clone() {
+                    let owner = self.owner[[z, y, x]];
+                    if owner == 0 {
+                        continue;
+                    }
+                    let allowed = if self.grains[owner as usize - 1].kind == Kind::Pore {
+                        gap
+                    } else {
+                        0.0
+                    };
                     if g.signed([z as f64, y as f64, x as f64]) > -allowed - 1e-9 {
                         return false;
                     }

@@ -21,6 +21,16 @@ pub struct Truth {
     pub aggregates: Vec<TruthGrain>,
     pub near_touching_pairs: Vec<TouchingPair>,
     pub pores: usize,
+    /// Each placed pore's voxels inside the sample (they are matrix in the labels).
+    pub pore_list: Vec<TruthPore>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TruthPore {
+    pub volume_voxels: u64,
+    pub volume_mm3: f64,
+    pub equivalent_radius_mm: f64,
+    pub centroid_mm: [f64; 3],
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -106,15 +116,33 @@ pub(super) fn make_truth(
             cut_bottom: c[2],
         });
     }
-    let pore_voxels: usize = labels
-        .data
-        .indexed_iter()
-        .filter(|(_, &l)| l == MATRIX_LABEL)
-        .filter(|((z, y, x), _)| {
-            packer.owner[[*z, *y, *x]] != 0
-                && packer.grains[packer.owner[[*z, *y, *x]] as usize - 1].kind == Kind::Pore
+    // Per pore grain: voxel count and the sum of its [z, y, x] indices.
+    let mut per_pore: Vec<(u64, [f64; 3])> = vec![(0, [0.0; 3]); packer.grains.len() + 1];
+    for ((z, y, x), &l) in labels.data.indexed_iter() {
+        let owner = packer.owner[[z, y, x]] as usize;
+        if l == MATRIX_LABEL && owner != 0 && packer.grains[owner - 1].kind == Kind::Pore {
+            let p = &mut per_pore[owner];
+            p.0 += 1;
+            p.1[0] += z as f64;
+            p.1[1] += y as f64;
+            p.1[2] += x as f64;
+        }
+    }
+    let pore_voxels: u64 = per_pore.iter().map(|p| p.0).sum();
+    let grid = labels.grid;
+    let pore_list = per_pore
+        .iter()
+        .filter(|p| p.0 > 0)
+        .map(|&(n, s)| {
+            let volume_mm3 = n as f64 * grid.voxel_volume();
+            TruthPore {
+                volume_voxels: n,
+                volume_mm3,
+                equivalent_radius_mm: (3.0 * volume_mm3 / (4.0 * std::f64::consts::PI)).cbrt(),
+                centroid_mm: grid.world_f(s.map(|c| c / n as f64)),
+            }
         })
-        .count();
+        .collect();
     let near_touching_pairs = pairs
         .iter()
         .filter(|(a, b)| map[*a as usize] != 0 && map[*b as usize] != 0)
@@ -147,6 +175,7 @@ pub(super) fn make_truth(
         aggregates,
         near_touching_pairs,
         pores,
+        pore_list,
     }
 }
 

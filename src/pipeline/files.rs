@@ -59,6 +59,8 @@ pub struct LabelRun {
     pub report: LabellingReport,
     pub particles: usize,
     pub aggregate_volume_fraction: f64,
+    /// Pores labelled apart (0 when pores are matrix).
+    pub pores: usize,
     pub seconds: f64,
     pub written: Vec<PathBuf>,
 }
@@ -166,6 +168,7 @@ impl Job {
             &l.measures_before_sieve,
             &l.measures,
             l.report.labels.sieve.cutoff_radius_mm,
+            "Particle size distribution",
         )?;
         let (hist_csv, hist_svg) = (
             sibling(output, "_histogram.csv"),
@@ -199,8 +202,31 @@ impl Job {
             }),
         )?;
         written.extend([sieve_csv, sieve_svg, hist_csv, hist_svg]);
+        if let Some(pores) = &l.report.labels.pores {
+            let pores_csv = sibling(output, "_pores.csv");
+            crate::report::write_measures_csv(&pores_csv, &l.pore_measures)?;
+            let (curve_csv, curve_svg) = (
+                sibling(output, "_pores_size.csv"),
+                sibling(output, "_pores_size.svg"),
+            );
+            crate::report::write_sieve_curve(
+                &curve_csv,
+                &curve_svg,
+                &l.pore_measures_before_cutoff,
+                &l.pore_measures,
+                pores.cutoff_radius_mm,
+                "Pore size distribution",
+            )?;
+            written.extend([pores_csv, curve_csv, curve_svg]);
+        }
+        let first_pore = l.first_pore_label().unwrap_or(u32::MAX);
         let sample_voxels = l.labels.data.iter().filter(|&&v| v != 0).count() as f64;
-        let particle_voxels = l.labels.data.iter().filter(|&&v| v >= 2).count() as f64;
+        let particle_voxels = l
+            .labels
+            .data
+            .iter()
+            .filter(|&&v| v >= 2 && v < first_pore)
+            .count() as f64;
         let fraction = particle_voxels / sample_voxels.max(1.0);
         let json = sibling(output, ".json");
         write_json(
@@ -210,6 +236,8 @@ impl Job {
                 "labelling": &l.report,
                 "particles": l.measures.len(),
                 "aggregate_volume_fraction": fraction,
+                "pores": l.pore_measures.len(),
+                "first_pore_label": l.first_pore_label(),
                 "seconds": seconds,
             }),
         )?;
@@ -218,6 +246,7 @@ impl Job {
             report: l.report,
             particles: l.measures.len(),
             aggregate_volume_fraction: fraction,
+            pores: l.pore_measures.len(),
             seconds,
             written,
         })

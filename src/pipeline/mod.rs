@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::export::ExportOptions;
 use crate::imageops::{ImagingOptions, ImagingReport, Segmented};
-use crate::labelling::{LabelOptions, LabelReport};
+use crate::labelling::{LabelOptions, LabelReport, PoreMode};
 use crate::mesh::{tetgen::Tetgen, MeshOptions};
 use crate::model::{LabelVolume, SampleShape, SurfaceComplex, TetMesh, Volume};
 use crate::repair::cgal::Cgal;
@@ -32,7 +32,7 @@ pub use files::{
     compare_files, describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo,
     ScanSource, SurfaceRun, SurfaceSample,
 };
-pub use summary::{MeshSummary, RegionVolume, StageTime, VolumeErrors};
+pub use summary::{MeshSummary, PoreSummary, RegionVolume, StageTime, VolumeErrors};
 
 /// Every parameter of a job, one table per stage, with documented defaults. Read
 /// from TOML (unknown keys are refused); `tomomesh config` prints it.
@@ -176,8 +176,20 @@ pub struct Labelled {
     pub measures_before_sieve: Vec<LabelMeasure>,
     /// The particles of `labels`, in label order.
     pub measures: Vec<LabelMeasure>,
+    /// The pores of `labels` (labels after the particles'), in label order; empty
+    /// when pores are matrix.
+    pub pore_measures: Vec<LabelMeasure>,
+    /// Every pore before the pore cutoff.
+    pub pore_measures_before_cutoff: Vec<LabelMeasure>,
     /// Denoised values inside the sample, where the aggregate threshold was chosen.
     pub sample_histogram: Histogram,
+}
+
+impl Labelled {
+    /// The first pore label, when pores are labelled apart and there is one.
+    pub fn first_pore_label(&self) -> Option<u32> {
+        self.pore_measures.first().map(|m| m.label)
+    }
 }
 
 /// The result of a whole job.
@@ -291,11 +303,20 @@ impl Job {
 
     /// The imaging stage alone: sample, thresholds and phase masks of a grey scan.
     pub fn segment(&self, scan: &Volume<f32>) -> Result<Segmented> {
-        crate::imageops::segment(Cow::Borrowed(scan), &self.config.imaging)
+        crate::imageops::segment(
+            Cow::Borrowed(scan),
+            &self.config.imaging,
+            self.pores_apart(),
+        )
+    }
+
+    /// Pores are a phase of their own, not matrix.
+    fn pores_apart(&self) -> bool {
+        self.config.labelling.pores != PoreMode::Matrix
     }
 
     fn label_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<Labelled> {
-        let segmented = crate::imageops::segment(scan, &self.config.imaging)?;
+        let segmented = crate::imageops::segment(scan, &self.config.imaging, self.pores_apart())?;
         let labels = crate::labelling::label(segmented.masks, &self.config.labelling)?;
         Ok(Labelled {
             labels: labels.labels,
@@ -305,6 +326,8 @@ impl Job {
             },
             measures_before_sieve: labels.measures_before_sieve,
             measures: labels.measures,
+            pore_measures: labels.pore_measures,
+            pore_measures_before_cutoff: labels.pore_measures_before_cutoff,
             sample_histogram: segmented.sample_histogram,
         })
     }
@@ -363,7 +386,8 @@ impl Job {
             Some(&|p| sample.contains(p)),
         );
         timer.lap(STAGE_DOWNSCALE)?;
-        let (complex, surface_stage) = self.surface(&meshed_labels, Some(sample))?;
+        let (mut complex, surface_stage) = self.surface(&meshed_labels, Some(sample))?;
+        complex.first_pore_label = labelled.first_pore_label();
         timer.lap(STAGE_SURFACE)?;
         // The surface stage's last step was a CGAL check that found no intersecting or
         // degenerate triangle; what is left to check is the topology.
@@ -387,6 +411,8 @@ impl Job {
         // The improvement slides outer vertices on the sample surface.
         mesh.sample = Some(sample);
         let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
+        let pore_holes = (config.labelling.pores == PoreMode::Void)
+            .then(|| crate::mesh::remove_pores(&mut mesh));
         timer.lap(STAGE_SLIVERS)?;
         let summary = summary::summarize(
             &labelled,
@@ -397,6 +423,7 @@ impl Job {
                 surface,
                 pocket_tets_relabelled,
                 improvement,
+                pore_holes,
             },
             config.downscale,
             timer.times,
@@ -406,6 +433,14 @@ impl Job {
                 "{} particles went in but {} are regions of the mesh",
                 particles_in, summary.particles_meshed
             )));
+        }
+        if let Some(pores) = &summary.pores {
+            if pores.meshed != pores.labelled {
+                return Err(Error::internal(format!(
+                    "{} pores went in but {} are in the mesh",
+                    pores.labelled, pores.meshed
+                )));
+            }
         }
         Ok(MeshOutput {
             labels: labelled.labels,

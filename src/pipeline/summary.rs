@@ -1,8 +1,11 @@
 //! The summary of a mesh job: counts at every stage, quality, volumes, tags, times.
 
+use std::collections::BTreeMap;
+
 use serde::Serialize;
 
 use super::{Labelled, LabellingReport};
+use crate::labelling::PoreMode;
 use crate::mesh::{mesh_quality, ImproveReport, MeshQuality};
 use crate::model::{Grid, LabelVolume, TetMesh, MATRIX_LABEL};
 use crate::repair::ComplexCheck;
@@ -35,9 +38,8 @@ pub struct VolumeErrors {
 }
 
 impl VolumeErrors {
-    fn of(regions: &[RegionVolume]) -> VolumeErrors {
+    fn of<'a>(regions: impl Iterator<Item = &'a RegionVolume>) -> VolumeErrors {
         let mut errors: Vec<(f64, u32)> = regions
-            .iter()
             .filter(|r| r.id > MATRIX_LABEL && r.voxel_volume_mm3 > 0.0)
             .map(|r| {
                 (
@@ -59,6 +61,24 @@ impl VolumeErrors {
             worst_region,
         }
     }
+}
+
+/// The pores, when they are a phase of their own (holes or regions).
+#[derive(Debug, Clone, Serialize)]
+pub struct PoreSummary {
+    pub mode: PoreMode,
+    /// Pores labelled (above the pore cutoff).
+    pub labelled: usize,
+    /// Pores present in the mesh: as a region, or as a hole.
+    pub meshed: usize,
+    /// Pore volume over the sample's (mesh and holes), and in the labels.
+    pub volume_fraction: f64,
+    pub label_volume_fraction: f64,
+    /// How far each pore's volume in the mesh (its region, or the hole it leaves) is
+    /// from its voxel volume.
+    pub volume_errors: VolumeErrors,
+    /// Each pore: voxel volume and mesh (region or hole) volume.
+    pub volumes: Vec<RegionVolume>,
 }
 
 /// Everything the job measured, written as the JSON summary.
@@ -93,6 +113,8 @@ pub struct MeshSummary {
     pub label_aggregate_volume_fraction: f64,
     /// How far each particle's mesh volume is from its voxel volume.
     pub particle_volume_errors: VolumeErrors,
+    /// None: pores are matrix.
+    pub pores: Option<PoreSummary>,
     pub region_volumes: Vec<RegionVolume>,
     pub face_tags: Vec<(u32, String)>,
     pub timings: Vec<StageTime>,
@@ -104,6 +126,8 @@ pub(super) struct MeshStages {
     pub surface: ComplexCheck,
     pub pocket_tets_relabelled: usize,
     pub improvement: ImproveReport,
+    /// With pores as holes: each pore's hole volume (mm^3).
+    pub pore_holes: Option<BTreeMap<u32, f64>>,
 }
 
 pub(super) fn summarize(
@@ -137,19 +161,62 @@ pub(super) fn summarize(
             mesh_volume_mm3: mesh_volume.get(*id as usize).copied().unwrap_or(0.0),
         })
         .collect();
+    let first_pore = labelled.first_pore_label();
+    let is_pore = |l: u32| first_pore.is_some_and(|f| l >= f);
     let particles_meshed = region_volumes
         .iter()
-        .filter(|r| r.id > MATRIX_LABEL && r.mesh_volume_mm3 > 0.0)
+        .filter(|r| r.id > MATRIX_LABEL && !is_pore(r.id) && r.mesh_volume_mm3 > 0.0)
         .count();
+    let pore_volumes: Vec<RegionVolume> = labelled
+        .pore_measures
+        .iter()
+        .map(|m| {
+            let in_mesh = match &stages.pore_holes {
+                Some(holes) => holes.get(&m.label).copied().unwrap_or(0.0),
+                None => mesh_volume.get(m.label as usize).copied().unwrap_or(0.0),
+            };
+            RegionVolume {
+                id: m.label,
+                name: format!("pore_{}", m.label),
+                voxel_volume_mm3: voxel_count.get(m.label as usize).copied().unwrap_or(0) as f64
+                    * vv,
+                mesh_volume_mm3: in_mesh,
+            }
+        })
+        .collect();
+    let hole_volume: f64 = stages.pore_holes.iter().flat_map(|h| h.values()).sum();
     let mesh_volume_total: f64 = mesh_volume.iter().sum();
-    let label_particles: u64 = voxel_count.iter().skip(MATRIX_LABEL as usize + 1).sum();
-    let label_sample =
-        label_particles + voxel_count.get(MATRIX_LABEL as usize).copied().unwrap_or(0);
+    let sample_volume_meshed = mesh_volume_total + hole_volume;
+    let label_pores: u64 = labelled
+        .pore_measures
+        .iter()
+        .map(|m| voxel_count.get(m.label as usize).copied().unwrap_or(0))
+        .sum();
+    let label_sample: u64 = voxel_count.iter().skip(MATRIX_LABEL as usize).sum();
+    let label_particles =
+        label_sample - label_pores - voxel_count.get(MATRIX_LABEL as usize).copied().unwrap_or(0);
     let particle_volume: f64 = region_volumes
         .iter()
-        .filter(|r| r.id > MATRIX_LABEL)
+        .filter(|r| r.id > MATRIX_LABEL && !is_pore(r.id))
         .map(|r| r.mesh_volume_mm3)
         .sum();
+    let pores = labelled.report.labels.pores.is_some().then(|| PoreSummary {
+        mode: if stages.pore_holes.is_some() {
+            PoreMode::Void
+        } else {
+            PoreMode::Region
+        },
+        labelled: pore_volumes.len(),
+        meshed: pore_volumes
+            .iter()
+            .filter(|p| p.mesh_volume_mm3 > 0.0)
+            .count(),
+        volume_fraction: pore_volumes.iter().map(|p| p.mesh_volume_mm3).sum::<f64>()
+            / sample_volume_meshed.max(f64::MIN_POSITIVE),
+        label_volume_fraction: label_pores as f64 / label_sample.max(1) as f64,
+        volume_errors: VolumeErrors::of(pore_volumes.iter()),
+        volumes: pore_volumes,
+    });
     MeshSummary {
         grid: labelled.labels.grid,
         labelling: labelled.report.clone(),
@@ -167,9 +234,10 @@ pub(super) fn summarize(
         quality: mesh_quality(mesh),
         sample_volume_mm3: labelled.report.imaging.sample.volume(),
         mesh_volume_mm3: mesh_volume_total,
-        aggregate_volume_fraction: particle_volume / mesh_volume_total.max(f64::MIN_POSITIVE),
+        aggregate_volume_fraction: particle_volume / sample_volume_meshed.max(f64::MIN_POSITIVE),
         label_aggregate_volume_fraction: label_particles as f64 / label_sample.max(1) as f64,
-        particle_volume_errors: VolumeErrors::of(&region_volumes),
+        particle_volume_errors: VolumeErrors::of(region_volumes.iter().filter(|r| !is_pore(r.id))),
+        pores,
         region_volumes,
         face_tags: mesh.tags.faces.clone(),
         timings,

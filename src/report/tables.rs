@@ -26,13 +26,15 @@ pub fn write_measures_csv(path: &Path, measures: &[LabelMeasure]) -> Result<()> 
     write_atomic(path, |w| std::io::Write::write_all(w, text.as_bytes()))
 }
 
-/// The sieve curve before and after sieving, as CSV and as an SVG plot.
+/// The sieve curve before and after sieving, as CSV and as an SVG plot titled
+/// `title` (the particles', or the pores' with the pore cutoff).
 pub fn write_sieve_curve(
     csv: &Path,
     svg: &Path,
     before: &[LabelMeasure],
     after: &[LabelMeasure],
     cutoff_radius_mm: f64,
+    title: &'static str,
 ) -> Result<()> {
     let curves = [
         ("before sieving", size_distribution(before)),
@@ -46,7 +48,7 @@ pub fn write_sieve_curve(
     }
     write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     let plot = Plot {
-        title: "Particle size distribution",
+        title,
         x_label: "equivalent-sphere diameter (mm)",
         y_label: "fraction passing by volume",
         log_x: true,

@@ -310,6 +310,7 @@ pub fn build(
         vertices: pos,
         region_seeds: Vec::new(),
         junctions,
+        first_pore_label: None,
     };
     complex.region_seeds = seeds::region_seeds(labels, &complex)?;
     lap("seeds");

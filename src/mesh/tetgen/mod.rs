@@ -24,7 +24,8 @@ impl TetMesher for Tetgen {
                 .map(|(l, _)| *l)
                 .collect::<Vec<_>>(),
             &complex.triangles.iter().map(|t| t.tag).collect::<Vec<_>>(),
-        );
+        )
+        .with_pores(complex.first_pore_label);
         let points: Vec<f64> = complex.vertices.iter().flatten().copied().collect();
         let mut facet_offsets = Vec::with_capacity(complex.triangles.len() + 1);
         let mut facet_vertices = Vec::with_capacity(complex.triangles.len() * 3);
