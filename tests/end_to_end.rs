@@ -3,220 +3,7 @@
 
 mod common;
 
-use std::collections::{BTreeSet, HashMap};
 use std::process::Command;
-
-use tomomesh::model::{FaceTag, TetMesh};
-use tomomesh::pipeline::MeshOutput;
-
-/// Faces of all tets, keyed by sorted vertices, with the regions of the tets using them.
-fn tet_faces(mesh: &TetMesh) -> HashMap<[u32; 3], Vec<u32>> {
-    let mut faces: HashMap<[u32; 3], Vec<u32>> = HashMap::new();
-    for (t, &region) in mesh.tets.iter().zip(&mesh.tet_region) {
-        for skip in 0..4 {
-            let mut f = [0u32; 3];
-            let mut k = 0;
-            for (i, &v) in t.iter().enumerate() {
-                if i != skip {
-                    f[k] = v;
-                    k += 1;
-                }
-            }
-            f.sort_unstable();
-            faces.entry(f).or_default().push(region);
-        }
-    }
-    faces
-}
-
-fn check_mesh(out: &MeshOutput, sample_volume: f64) {
-    let mesh = &out.mesh;
-    // No tet with non-positive volume.
-    for t in 0..mesh.tets.len() {
-        assert!(
-            mesh.tet_volume(t) > 0.0,
-            "tet {t} has volume {}",
-            mesh.tet_volume(t)
-        );
-    }
-    // Every node belongs to a tet: a node without an element makes a solver's
-    // stiffness matrix singular.
-    let mut used = vec![false; mesh.points.len()];
-    for &v in mesh.tets.iter().flatten() {
-        used[v as usize] = true;
-    }
-    let unused = used.iter().filter(|u| !**u).count();
-    assert_eq!(unused, 0, "{unused} nodes are in no tet");
-    // Conformal: every face is shared by exactly two tets, except the faces on the
-    // sample boundary, which are exactly the boundary-tagged triangles.
-    let faces = tet_faces(mesh);
-    let mut tagged: HashMap<[u32; 3], FaceTag> = HashMap::new();
-    for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
-        let mut key = *f;
-        key.sort_unstable();
-        let tag = mesh
-            .tags
-            .face_tag(id)
-            .unwrap_or_else(|| panic!("face tag id {id} has no name"));
-        assert!(
-            tagged.insert(key, tag).is_none(),
-            "triangle {key:?} is tagged twice"
-        );
-    }
-    for (key, regions) in &faces {
-        assert!(
-            regions.len() <= 2,
-            "face {key:?} is shared by {} tets",
-            regions.len()
-        );
-        let tag = tagged.get(key);
-        if regions.len() == 1 {
-            let tag = tag.unwrap_or_else(|| panic!("boundary face {key:?} has no tag"));
-            match *tag {
-                FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral => assert_eq!(regions[0], 1),
-                FaceTag::Cut(l) => assert_eq!(regions[0], l),
-                other => panic!("boundary face {key:?} tagged {other:?}"),
-            }
-        } else if regions[0] != regions[1] {
-            // A face between two regions is an interface with the matching tag.
-            let mut pair = [regions[0], regions[1]];
-            pair.sort_unstable();
-            let expected = if pair[0] == 1 {
-                FaceTag::Interface(pair[1])
-            } else {
-                FaceTag::Contact(pair[0], pair[1])
-            };
-            assert_eq!(
-                tag,
-                Some(&expected),
-                "interface face {key:?} between regions {pair:?}"
-            );
-        } else {
-            assert!(
-                tag.is_none(),
-                "face {key:?} inside region {} carries tag {tag:?}",
-                regions[0]
-            );
-        }
-    }
-    // Every tagged triangle is a face of the mesh.
-    assert!(tagged.keys().all(|k| faces.contains_key(k)));
-
-    // Every particle that survived sieving is a region of its own.
-    let particles: BTreeSet<u32> = out
-        .labels
-        .data
-        .iter()
-        .copied()
-        .filter(|&l| l >= 2)
-        .collect();
-    let regions: BTreeSet<u32> = mesh
-        .tet_region
-        .iter()
-        .copied()
-        .filter(|&r| r >= 2)
-        .collect();
-    assert_eq!(particles, regions);
-    assert_eq!(out.summary.particles_in, particles.len());
-    assert_eq!(out.summary.particles_meshed, particles.len());
-    assert!(particles.len() >= 5, "only {} particles", particles.len());
-
-    // Volumes: each region within 1 % of its voxel volume (the smoothed surface
-    // keeps them), and the total within 3 % of the sample.
-    for r in &out.summary.region_volumes {
-        let rel = (r.mesh_volume_mm3 - r.voxel_volume_mm3).abs() / r.voxel_volume_mm3;
-        assert!(
-            rel < 0.01,
-            "{}: mesh {} vs voxels {}",
-            r.name,
-            r.mesh_volume_mm3,
-            r.voxel_volume_mm3
-        );
-    }
-    let total = out.summary.mesh_volume_mm3;
-    assert!(
-        (total / sample_volume - 1.0).abs() < 0.03,
-        "mesh volume {total} vs sample {sample_volume}"
-    );
-    assert_eq!(out.summary.surface.self_intersections, 0);
-    assert!(out.summary.surface.open_regions.is_empty());
-
-    // Quality: the sliver removal leaves under a fifth of the tets it found below
-    // 20 degrees, never lowers the worst angle, and 99 % of tets end up at 20 or more.
-    let q = &out.summary.quality;
-    let i = &out.summary.improvement;
-    assert!(
-        i.tets_below_target_after * 5 < i.tets_below_target_before,
-        "{i:?}"
-    );
-    assert!(
-        i.worst_quality_after_deg >= i.worst_quality_before_deg - 1e-9,
-        "{i:?}"
-    );
-    assert!(q.share_min_dihedral_at_least_20 >= 0.99, "{q:?}");
-    assert_eq!(q.non_positive_tets, 0);
-    // The quality bound, on every tet: dihedral angles within 10..165 degrees.
-    assert!(
-        q.bound_met && q.min_dihedral_deg >= 10.0 && q.max_dihedral_deg <= 165.0,
-        "dihedral {}..{}, {} tets below 10, {} above 165; worst {:?}",
-        q.min_dihedral_deg,
-        q.max_dihedral_deg,
-        q.tets_below_10_deg,
-        q.tets_above_165_deg,
-        q.worst.first()
-    );
-    // The sliver removal slid outer vertices: they are still on the sample surface.
-    let sample = mesh.sample.expect("the mesh knows its sample surface");
-    let (z_lo, z_hi) = sample.z_range();
-    let lateral_radius = sample.lateral_half_width();
-    for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
-        let tag = mesh.tags.face_tag(id).unwrap();
-        if !matches!(
-            tag,
-            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_)
-        ) {
-            continue;
-        }
-        for &v in f {
-            let p = mesh.points[v as usize];
-            let off = [
-                (p[2] - z_lo).abs(),
-                (p[2] - z_hi).abs(),
-                sample.lateral_depth(p).abs(),
-            ]
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
-            assert!(
-                off < 1e-6 * lateral_radius,
-                "vertex {v} of a {tag:?} face is {off} mm off the sample surface"
-            );
-        }
-    }
-    assert_eq!(
-        q.min_dihedral_histogram.iter().sum::<u64>() as usize,
-        mesh.tets.len()
-    );
-    // The report names the worst tet truly.
-    let worst = &q.worst[0];
-    let p = mesh.tets[worst.tet].map(|v| mesh.points[v as usize]);
-    let (lo, _) = tomomesh::mesh::dihedral_range(p);
-    assert!((lo - q.min_dihedral_deg).abs() < 1e-9 && worst.region == mesh.tet_region[worst.tet]);
-    // Per-particle volume errors, as reported.
-    let e = &out.summary.particle_volume_errors;
-    assert!(
-        e.median <= e.p90 && e.p90 <= e.worst && e.worst < 0.01,
-        "{e:?}"
-    );
-    assert!(
-        (out.summary.aggregate_volume_fraction - out.summary.label_aggregate_volume_fraction).abs()
-            < 0.003
-    );
-}
-
-fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {
-    let c = &p.truth.cylinder;
-    std::f64::consts::PI * c.radius_mm.powi(2) * (c.z_max_mm - c.z_min_mm)
-}
 
 #[test]
 fn neutron_phantom_meshes_conformally() {
@@ -225,7 +12,7 @@ fn neutron_phantom_meshes_conformally() {
         out.summary.labelling.imaging.polarity,
         tomomesh::imageops::Polarity::Dark
     );
-    check_mesh(out, truth_sample_volume(p));
+    common::check_mesh(out, common::truth_sample_volume(p));
 }
 
 #[test]
@@ -235,7 +22,7 @@ fn xray_phantom_meshes_conformally() {
         out.summary.labelling.imaging.polarity,
         tomomesh::imageops::Polarity::Bright
     );
-    check_mesh(out, truth_sample_volume(p));
+    common::check_mesh(out, common::truth_sample_volume(p));
 }
 
 #[test]
@@ -496,7 +283,7 @@ fn downscaled_mesh_keeps_every_particle_and_the_sample() {
     let out = common::run_mesh_job(&common::grey(&p), &job).expect("mesh job");
     assert_eq!(out.summary.particles_meshed, out.summary.particles_in);
     assert!(out.summary.particles_in >= 5);
-    let sample = truth_sample_volume(&p);
+    let sample = common::truth_sample_volume(&p);
     assert!((out.summary.mesh_volume_mm3 / sample - 1.0).abs() < 0.03);
     let c = out
         .summary
@@ -542,6 +329,6 @@ fn container_phantoms_mesh_conformally_at_both_contrasts() {
             .as_ref()
             .expect("fitted");
         assert!(fit.lateral_wall_mm > 0.0, "seed {seed}: wall found");
-        check_mesh(&out, truth_sample_volume(&p));
+        common::check_mesh(&out, common::truth_sample_volume(&p));
     }
 }

@@ -260,7 +260,7 @@ pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
                                 (crate::model::MATRIX_LABEL, OUTSIDE_LABEL)
                             }
                             FaceTag::Interface(p) => (crate::model::MATRIX_LABEL, p),
-                            FaceTag::Cut(p) => (p, OUTSIDE_LABEL),
+                            FaceTag::Cut(p) | FaceTag::Pore(p) => (p, OUTSIDE_LABEL),
                             FaceTag::Contact(p, q) => (p, q),
                         };
                         let side = if across == a { b } else { a };

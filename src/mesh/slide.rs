@@ -158,7 +158,7 @@ impl OnSample {
 fn is_outer(tag: FaceTag) -> bool {
     matches!(
         tag,
-        FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_)
+        FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_) | FaceTag::Pore(_)
     )
 }
 

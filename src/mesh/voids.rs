@@ -7,10 +7,10 @@ use super::drop_unused_points;
 use crate::model::{FaceTag, TagTable, TetMesh};
 
 /// Takes the tets of every pore region out of `mesh` (see [`TagTable::is_pore`]).
-/// Each pore's surface becomes one boundary tag, `pore_<p>`: its faces with the
-/// matrix keep theirs, its faces with particles take it; faces between the pore and
-/// the outside or another pore go. Returns each pore's volume, the volume of the
-/// hole it leaves.
+/// Each pore's surface becomes one boundary tag, [`FaceTag::Pore`] (`pore_<p>`):
+/// its faces with the matrix and with particles take it; faces between the pore
+/// and the outside or another pore go. Returns each pore's volume, the volume of
+/// the hole it leaves.
 pub fn remove_pores(mesh: &mut TetMesh) -> BTreeMap<u32, f64> {
     let mut volumes: BTreeMap<u32, f64> = BTreeMap::new();
     let mut kept_tets = Vec::with_capacity(mesh.tets.len());
@@ -37,8 +37,9 @@ pub fn remove_pores(mesh: &mut TetMesh) -> BTreeMap<u32, f64> {
         let tag = match tag {
             FaceTag::Cut(p) if is_pore(p) => None,
             FaceTag::Contact(a, b) if is_pore(a) && is_pore(b) => None,
+            FaceTag::Interface(p) if is_pore(p) => Some(FaceTag::Pore(p)),
             FaceTag::Contact(a, p) | FaceTag::Contact(p, a) if is_pore(p) && !is_pore(a) => {
-                Some(FaceTag::Interface(p))
+                Some(FaceTag::Pore(p))
             }
             t => Some(t),
         };
@@ -71,8 +72,8 @@ pub fn remove_pores(mesh: &mut TetMesh) -> BTreeMap<u32, f64> {
 mod tests {
     use super::*;
 
-    /// Two tets sharing face 0-1-2: matrix (region 1) and pore (region 2), and a
-    /// third tet, particle 3, on face 0-1-3 of the pore.
+    /// Two tets sharing face 0-1-2: matrix (region 1) and pore (region 3), and a
+    /// third tet, particle 2, on face 0-1-3 of the pore.
     #[test]
     fn a_pore_leaves_a_hole_bounded_by_one_tag() {
         let points = vec![
@@ -86,23 +87,23 @@ mod tests {
         let tags = TagTable::new(
             &[1, 2, 3],
             &[
-                FaceTag::Interface(2),
+                FaceTag::Interface(3),
                 FaceTag::Contact(2, 3),
-                FaceTag::Cut(2),
+                FaceTag::Cut(3),
                 FaceTag::Lateral,
             ],
         )
-        .with_pores(Some(2));
+        .with_pores(Some(3));
         let id = |t| tags.face_id(t).unwrap();
         let mut mesh = TetMesh {
             points,
             tets: vec![[0, 1, 2, 3], [0, 2, 1, 4], [0, 1, 3, 5]],
-            tet_region: vec![2, 1, 3],
+            tet_region: vec![3, 1, 2],
             faces: vec![[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 4]],
             face_tag: vec![
-                id(FaceTag::Interface(2)),
+                id(FaceTag::Interface(3)),
                 id(FaceTag::Contact(2, 3)),
-                id(FaceTag::Cut(2)),
+                id(FaceTag::Cut(3)),
                 id(FaceTag::Lateral),
             ],
             tags,
@@ -111,9 +112,9 @@ mod tests {
         let pore_volume = mesh.tet_volume(0).abs();
         let volumes = remove_pores(&mut mesh);
         assert_eq!(volumes.len(), 1);
-        assert!((volumes[&2].abs() - pore_volume).abs() < 1e-12);
+        assert!((volumes[&3].abs() - pore_volume).abs() < 1e-12);
         assert_eq!(mesh.tets.len(), 2);
-        assert_eq!(mesh.tet_region, [1, 3]);
+        assert_eq!(mesh.tet_region, [1, 2]);
         // The pore's cut face is gone, its matrix and particle faces are one tag.
         assert_eq!(mesh.faces.len(), 3);
         let names: Vec<&str> = mesh
@@ -121,8 +122,9 @@ mod tests {
             .iter()
             .map(|&t| mesh.tags.face_name(t).unwrap())
             .collect();
-        assert_eq!(names, ["pore_2", "pore_2", "lateral"]);
-        assert!(mesh.tags.regions.iter().all(|(l, _)| *l != 2));
+        assert_eq!(names, ["pore_3", "pore_3", "lateral"]);
+        assert_eq!(mesh.tags.face_tag(mesh.face_tag[0]), Some(FaceTag::Pore(3)));
+        assert!(mesh.tags.regions.iter().all(|(l, _)| *l != 3));
         // Point 0..5 all still used.
         assert_eq!(mesh.points.len(), 6);
     }

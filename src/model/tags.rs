@@ -20,6 +20,8 @@ pub enum FaceTag {
     Cut(u32),
     /// Particle / particle, with `a < b`.
     Contact(u32, u32),
+    /// The surface of pore `label` left as a hole (see `mesh::remove_pores`).
+    Pore(u32),
 }
 
 impl FaceTag {
@@ -31,6 +33,7 @@ impl FaceTag {
             FaceTag::Interface(l) => format!("interface_{l}"),
             FaceTag::Cut(l) => format!("particle_{l}_cut"),
             FaceTag::Contact(a, b) => format!("contact_{a}_{b}"),
+            FaceTag::Pore(l) => format!("pore_{l}"),
         }
     }
 }
@@ -40,9 +43,10 @@ impl FaceTag {
 /// Region ids equal labels (`1` matrix, `l` particle or pore). Face ids: `top` 1,
 /// `bottom` 2, `lateral` 3, then the other tags present, numbered from 4 in the
 /// order of [`FaceTag`] (interfaces by label, cut faces by label, contacts by label
-/// pair). With pores ([`TagTable::with_pores`]), a pore `p` is the region
-/// `pore_<p>`, its faces with the matrix are `pore_<p>`, with the outside
-/// `pore_<p>_cut`, and with a particle `a` the contact `contact_<a>_<p>`.
+/// pair, the surfaces of holes by label). With pores ([`TagTable::with_pores`]), a
+/// pore `p` is the region `pore_<p>`, its faces with the matrix `interface_<p>`,
+/// with a particle `a` `contact_<a>_<p>`, and with the outside `pore_<p>_cut`; a
+/// pore left as a hole is bounded by `pore_<p>` faces alone.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct TagTable {
     pub regions: Vec<(u32, String)>,
@@ -99,7 +103,6 @@ impl TagTable {
         }
         for ((_, name), tag) in self.faces.iter_mut().zip(&self.face_tags) {
             *name = match *tag {
-                FaceTag::Interface(p) if is_pore(p) => format!("pore_{p}"),
                 FaceTag::Cut(p) if is_pore(p) => format!("pore_{p}_cut"),
                 t => t.name(),
             };

@@ -1,7 +1,10 @@
 //! Shared fixtures: small phantoms made once per test binary.
 #![allow(dead_code)]
 
+use std::collections::{BTreeSet, HashMap};
 use std::sync::OnceLock;
+
+use tomomesh::model::{FaceTag, TetMesh};
 
 use tomomesh::model::Volume;
 use tomomesh::phantom::{generate, Phantom, PhantomOptions};
@@ -55,4 +58,264 @@ pub fn xray_case() -> &'static (Phantom, MeshOutput) {
         let out = run_mesh_job(&grey(&p), &job_for(&p)).expect("mesh job");
         (p, out)
     })
+}
+
+/// Faces of all tets, keyed by sorted vertices, with the regions of the tets using them.
+pub fn tet_faces(mesh: &TetMesh) -> HashMap<[u32; 3], Vec<u32>> {
+    let mut faces: HashMap<[u32; 3], Vec<u32>> = HashMap::new();
+    for (t, &region) in mesh.tets.iter().zip(&mesh.tet_region) {
+        for skip in 0..4 {
+            let mut f = [0u32; 3];
+            let mut k = 0;
+            for (i, &v) in t.iter().enumerate() {
+                if i != skip {
+                    f[k] = v;
+                    k += 1;
+                }
+            }
+            f.sort_unstable();
+            faces.entry(f).or_default().push(region);
+        }
+    }
+    faces
+}
+
+/// Checks a mesh job's output: positive tets, every node used, conformal with the
+/// tags its region pairs give, every particle a region, volumes, the quality bound,
+/// outer vertices on the sample surface. Pores (labels from the summary's first
+/// pore label) are regions like particles, or holes bounded by `pore_<p>` faces.
+pub fn check_mesh(out: &MeshOutput, sample_volume: f64) {
+    let mesh = &out.mesh;
+    let first_pore = out
+        .summary
+        .labelling
+        .labels
+        .pores
+        .as_ref()
+        .map_or(u32::MAX, |p| p.first_label);
+    let is_pore = |l: u32| l >= first_pore;
+    let holes = out
+        .summary
+        .pores
+        .as_ref()
+        .is_some_and(|p| p.mode == tomomesh::labelling::PoreMode::Void);
+    // No tet with non-positive volume.
+    for t in 0..mesh.tets.len() {
+        assert!(
+            mesh.tet_volume(t) > 0.0,
+            "tet {t} has volume {}",
+            mesh.tet_volume(t)
+        );
+    }
+    // Every node belongs to a tet: a node without an element makes a solver's
+    // stiffness matrix singular.
+    let mut used = vec![false; mesh.points.len()];
+    for &v in mesh.tets.iter().flatten() {
+        used[v as usize] = true;
+    }
+    let unused = used.iter().filter(|u| !**u).count();
+    assert_eq!(unused, 0, "{unused} nodes are in no tet");
+    // Conformal: every face is shared by exactly two tets, except the faces on the
+    // sample boundary, which are exactly the boundary-tagged triangles.
+    let faces = tet_faces(mesh);
+    let mut tagged: HashMap<[u32; 3], FaceTag> = HashMap::new();
+    for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let mut key = *f;
+        key.sort_unstable();
+        let tag = mesh
+            .tags
+            .face_tag(id)
+            .unwrap_or_else(|| panic!("face tag id {id} has no name"));
+        assert!(
+            tagged.insert(key, tag).is_none(),
+            "triangle {key:?} is tagged twice"
+        );
+    }
+    for (key, regions) in &faces {
+        assert!(
+            regions.len() <= 2,
+            "face {key:?} is shared by {} tets",
+            regions.len()
+        );
+        let tag = tagged.get(key);
+        if regions.len() == 1 {
+            let tag = tag.unwrap_or_else(|| panic!("boundary face {key:?} has no tag"));
+            match *tag {
+                FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral => assert_eq!(regions[0], 1),
+                FaceTag::Cut(l) => assert_eq!(regions[0], l),
+                // A hole's surface, with the matrix or a particle on its one side.
+                FaceTag::Pore(p) if holes && is_pore(p) => {
+                    assert!(
+                        !is_pore(regions[0]),
+                        "a hole's face in pore region {}",
+                        regions[0]
+                    )
+                }
+                other => panic!("boundary face {key:?} tagged {other:?}"),
+            }
+        } else if regions[0] != regions[1] {
+            // A face between two regions is an interface with the matching tag.
+            let mut pair = [regions[0], regions[1]];
+            pair.sort_unstable();
+            let expected = if pair[0] == 1 {
+                FaceTag::Interface(pair[1])
+            } else {
+                FaceTag::Contact(pair[0], pair[1])
+            };
+            assert_eq!(
+                tag,
+                Some(&expected),
+                "interface face {key:?} between regions {pair:?}"
+            );
+        } else {
+            assert!(
+                tag.is_none(),
+                "face {key:?} inside region {} carries tag {tag:?}",
+                regions[0]
+            );
+        }
+    }
+    // Every tagged triangle is a face of the mesh.
+    assert!(tagged.keys().all(|k| faces.contains_key(k)));
+
+    // Every particle that survived sieving is a region of its own, and so is every
+    // pore unless pores are holes.
+    let particles: BTreeSet<u32> = out
+        .labels
+        .data
+        .iter()
+        .copied()
+        .filter(|&l| l >= 2 && !is_pore(l))
+        .collect();
+    let pores: BTreeSet<u32> = out
+        .labels
+        .data
+        .iter()
+        .copied()
+        .filter(|&l| is_pore(l))
+        .collect();
+    let regions: BTreeSet<u32> = mesh
+        .tet_region
+        .iter()
+        .copied()
+        .filter(|&r| r >= 2 && !is_pore(r))
+        .collect();
+    let pore_regions: BTreeSet<u32> = mesh
+        .tet_region
+        .iter()
+        .copied()
+        .filter(|&r| is_pore(r))
+        .collect();
+    assert_eq!(particles, regions);
+    if holes {
+        assert!(pore_regions.is_empty(), "pore tets left: {pore_regions:?}");
+    } else {
+        assert_eq!(pores, pore_regions);
+    }
+    if let Some(p) = &out.summary.pores {
+        assert_eq!((p.labelled, p.meshed), (pores.len(), pores.len()));
+    }
+    assert_eq!(out.summary.particles_in, particles.len());
+    assert_eq!(out.summary.particles_meshed, particles.len());
+    assert!(particles.len() >= 5, "only {} particles", particles.len());
+
+    // Volumes: each region within 1 % of its voxel volume (the smoothed surface
+    // keeps them), and the total within 3 % of the sample.
+    for r in &out.summary.region_volumes {
+        let rel = (r.mesh_volume_mm3 - r.voxel_volume_mm3).abs() / r.voxel_volume_mm3;
+        assert!(
+            rel < 0.01,
+            "{}: mesh {} vs voxels {}",
+            r.name,
+            r.mesh_volume_mm3,
+            r.voxel_volume_mm3
+        );
+    }
+    let hole_volume: f64 = match &out.summary.pores {
+        Some(p) if holes => p.volumes.iter().map(|v| v.mesh_volume_mm3).sum(),
+        _ => 0.0,
+    };
+    let total = out.summary.mesh_volume_mm3 + hole_volume;
+    assert!(
+        (total / sample_volume - 1.0).abs() < 0.03,
+        "mesh volume {total} vs sample {sample_volume}"
+    );
+    assert_eq!(out.summary.surface.self_intersections, 0);
+    assert!(out.summary.surface.open_regions.is_empty());
+
+    // Quality: the sliver removal leaves under a fifth of the tets it found below
+    // 20 degrees, never lowers the worst angle, and 99 % of tets end up at 20 or more.
+    let q = &out.summary.quality;
+    let i = &out.summary.improvement;
+    assert!(
+        i.tets_below_target_after * 5 < i.tets_below_target_before,
+        "{i:?}"
+    );
+    assert!(
+        i.worst_quality_after_deg >= i.worst_quality_before_deg - 1e-9,
+        "{i:?}"
+    );
+    assert!(q.share_min_dihedral_at_least_20 >= 0.99, "{q:?}");
+    assert_eq!(q.non_positive_tets, 0);
+    // The quality bound, on every tet: dihedral angles within 10..165 degrees.
+    assert!(
+        q.bound_met && q.min_dihedral_deg >= 10.0 && q.max_dihedral_deg <= 165.0,
+        "dihedral {}..{}, {} tets below 10, {} above 165; worst {:?}",
+        q.min_dihedral_deg,
+        q.max_dihedral_deg,
+        q.tets_below_10_deg,
+        q.tets_above_165_deg,
+        q.worst.first()
+    );
+    // The sliver removal slid outer vertices: they are still on the sample surface.
+    let sample = mesh.sample.expect("the mesh knows its sample surface");
+    let (z_lo, z_hi) = sample.z_range();
+    let lateral_radius = sample.lateral_half_width();
+    for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let tag = mesh.tags.face_tag(id).unwrap();
+        if !matches!(
+            tag,
+            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_)
+        ) {
+            continue;
+        }
+        for &v in f {
+            let p = mesh.points[v as usize];
+            let off = [
+                (p[2] - z_lo).abs(),
+                (p[2] - z_hi).abs(),
+                sample.lateral_depth(p).abs(),
+            ]
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+            assert!(
+                off < 1e-6 * lateral_radius,
+                "vertex {v} of a {tag:?} face is {off} mm off the sample surface"
+            );
+        }
+    }
+    assert_eq!(
+        q.min_dihedral_histogram.iter().sum::<u64>() as usize,
+        mesh.tets.len()
+    );
+    // The report names the worst tet truly.
+    let worst = &q.worst[0];
+    let p = mesh.tets[worst.tet].map(|v| mesh.points[v as usize]);
+    let (lo, _) = tomomesh::mesh::dihedral_range(p);
+    assert!((lo - q.min_dihedral_deg).abs() < 1e-9 && worst.region == mesh.tet_region[worst.tet]);
+    // Per-particle volume errors, as reported.
+    let e = &out.summary.particle_volume_errors;
+    assert!(
+        e.median <= e.p90 && e.p90 <= e.worst && e.worst < 0.01,
+        "{e:?}"
+    );
+    assert!(
+        (out.summary.aggregate_volume_fraction - out.summary.label_aggregate_volume_fraction).abs()
+            < 0.003
+    );
+}
+
+pub fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {
+    let c = &p.truth.cylinder;
+    std::f64::consts::PI * c.radius_mm.powi(2) * (c.z_max_mm - c.z_min_mm)
 }
