@@ -4,7 +4,8 @@
 //! `cargo run --release --example accuracy -- [SIZE] [SEED] [--xray] [--list-missed]
 //! [--neck-ratio R] [--default-only] [--contrast C] [--noise N] [--noise-correlation V]
 //! [--pores N] [--container-wall V] [--container-gap V] [--container-grey G]
-//! [--gaussian] [--otsu] [--refine-denoised] [--seed-confidence P] [--diffusion S]`
+//! [--gaussian] [--otsu] [--refine-denoised] [--seed-confidence P] [--diffusion S]
+//! [--pore-diameter MIN MAX] [--pores-apart]`
 //!
 //! The phantom options model harder scans (see `PhantomOptions`): e.g. low-contrast
 //! x-ray is `--xray --contrast 0.1 --noise 0.02`, a bright touching mould
@@ -12,7 +13,9 @@
 //!
 //! Scores the truth aggregates above the sieve size: matched 1:1 (IoU >= 0.6),
 //! merged, split, missed (see `tomomesh::report::match_labels`), the median IoU and
-//! the aggregate volume fraction of the labels.
+//! the aggregate volume fraction of the labels. `--pores-apart` labels pores as a
+//! phase of their own (`labelling.pores = "region"`), which keeps pore rims out of
+//! the particles.
 
 use std::collections::{HashMap, HashSet};
 
@@ -45,6 +48,13 @@ fn main() {
         noise: value("--noise"),
         noise_correlation_vox: value("--noise-correlation").unwrap_or(0.0),
         pore_count: value("--pores").map_or(defaults.pore_count, |v| v as usize),
+        pore_diameter_vox: value("--pore-diameter").map(|lo| {
+            let i = args.iter().position(|a| a == "--pore-diameter").unwrap();
+            [
+                lo,
+                args.get(i + 2).and_then(|v| v.parse().ok()).unwrap_or(lo),
+            ]
+        }),
         container_wall_vox: value("--container-wall").unwrap_or(0.0),
         container_gap_vox: value("--container-gap").unwrap_or(0.0),
         container_grey: value("--container-grey"),
@@ -89,6 +99,9 @@ fn main() {
         };
         let mut config = JobConfig::default();
         config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
+        if args.iter().any(|a| a == "--pores-apart") {
+            config.labelling.pores = tomomesh::labelling::PoreMode::Region;
+        }
         if !default_only {
             config.labelling.separation = separation;
         }

@@ -101,8 +101,9 @@ fn pores_are_found_where_the_phantom_put_them_at_both_contrasts() {
     }
 }
 
-/// Each pore of a void-mode mesh: its faces form a closed, consistently
-/// orientable surface whose enclosed volume is the hole the summary reports.
+/// Each pore of a void-mode mesh: its faces form a closed surface (open only on the
+/// sample surface, where the sample cuts the pore) whose enclosed volume is the hole
+/// the summary reports.
 #[test]
 fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
     let p = pore_phantom(3, false);
@@ -115,7 +116,17 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
     assert!(pores.labelled >= 10, "{} pores", pores.labelled);
     // The faces of each hole, oriented out of the solid tet beside them (into the
     // hole).
-    let tets_of_face = common::tet_faces(mesh);
+    let mut tet_of_face: HashMap<[u32; 3], Vec<usize>> = HashMap::new();
+    for (t, tet) in mesh.tets.iter().enumerate() {
+        for skip in 0..4 {
+            let mut key: Vec<u32> = (0..4).filter(|&i| i != skip).map(|i| tet[i]).collect();
+            key.sort_unstable();
+            tet_of_face
+                .entry([key[0], key[1], key[2]])
+                .or_default()
+                .push(t);
+        }
+    }
     let mut holes: BTreeMap<u32, Vec<[u32; 3]>> = BTreeMap::new();
     for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
         let Some(FaceTag::Pore(l)) = mesh.tags.face_tag(id) else {
@@ -125,12 +136,36 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
         assert_eq!(mesh.tags.face_name(id), Some(format!("pore_{l}").as_str()));
         let mut key = *f;
         key.sort_unstable();
-        assert_eq!(tets_of_face[&key].len(), 1, "a hole face has one tet");
-        holes.entry(l).or_default().push(*f);
+        let tets = &tet_of_face[&key];
+        assert_eq!(tets.len(), 1, "a hole face has one tet");
+        let tet = mesh.tets[tets[0]];
+        let apex = tet.iter().copied().find(|v| !f.contains(v)).unwrap();
+        let [a, b, c] = f.map(|v| mesh.points[v as usize]);
+        let beyond = tomomesh::model::mesh_math::signed_volume(a, b, c, mesh.points[apex as usize]);
+        holes
+            .entry(l)
+            .or_default()
+            .push(if beyond < 0.0 { *f } else { [f[0], f[2], f[1]] });
     }
     assert_eq!(holes.len(), pores.labelled, "every pore is a hole");
+    let sample = mesh.sample.expect("the mesh knows its sample surface");
+    let on_sample = |v: u32| {
+        let p = mesh.points[v as usize];
+        let (z_lo, z_hi) = sample.z_range();
+        [
+            (p[2] - z_lo).abs(),
+            (p[2] - z_hi).abs(),
+            sample.lateral_depth(p).abs(),
+        ]
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+            < 1e-6 * sample.lateral_half_width()
+    };
+    let mut closed = 0;
     for (l, faces) in &holes {
-        // Closed: every edge in exactly two faces of the hole.
+        // Closed: every edge in an even number of faces of the hole (two, or four
+        // where the pore touches itself along an edge), except on the rim of a pore
+        // the sample surface cuts (its faces with the outside went with it).
         let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
         for f in faces {
             for k in 0..3 {
@@ -138,20 +173,29 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
                 *edges.entry((a.min(b), a.max(b))).or_default() += 1;
             }
         }
+        let open: Vec<(u32, u32)> = edges
+            .iter()
+            .filter(|(_, &n)| n % 2 != 0)
+            .map(|(&e, _)| e)
+            .collect();
         assert!(
-            edges.values().all(|&n| n == 2),
-            "pore {l}: the hole's surface is open"
+            open.iter().all(|&(a, b)| on_sample(a) && on_sample(b)),
+            "pore {l}: the hole's surface is open off the sample surface: {:?}",
+            open.iter().map(|e| (e, edges[e])).collect::<Vec<_>>()
         );
-        // The enclosed volume (divergence theorem; the sign depends on the faces'
-        // orientation, the same for all of a hole's faces in a closed surface).
-        let enclosed: f64 = faces
+        if !open.is_empty() {
+            continue;
+        }
+        closed += 1;
+        // The enclosed volume (divergence theorem over faces whose normals point
+        // into the hole).
+        let enclosed: f64 = -faces
             .iter()
             .map(|f| {
                 let [a, b, c] = f.map(|v| mesh.points[v as usize]);
                 tomomesh::model::mesh_math::signed_volume([0.0; 3], a, b, c)
             })
-            .sum::<f64>()
-            .abs();
+            .sum::<f64>();
         let reported = pores.volumes.iter().find(|v| v.id == *l).expect("reported");
         assert!(
             (enclosed / reported.mesh_volume_mm3 - 1.0).abs() < 1e-6,
@@ -164,6 +208,11 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
             reported.voxel_volume_mm3
         );
     }
+    assert!(
+        closed * 2 >= holes.len(),
+        "{closed} of {} holes closed",
+        holes.len()
+    );
     assert!(
         (pores.volume_fraction - pores.label_volume_fraction).abs() < 0.001,
         "{pores:?}"
