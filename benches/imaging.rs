@@ -173,6 +173,14 @@ fn bench(size: usize) {
     time(&mut rows, "whole labelling stage", || {
         job.label(&grey).unwrap()
     });
+    // Pores as a phase: their mask in the imaging stage, their labels after the
+    // particles'.
+    let mut with_pores = config.clone();
+    with_pores.labelling.pores = tomomesh::labelling::PoreMode::Region;
+    let with_pores = Job::new(with_pores).unwrap();
+    time(&mut rows, "whole labelling stage, pores apart", || {
+        with_pores.label(&grey).unwrap()
+    });
     config.imaging.median_radius_vox = 1;
     let with_median = Job::new(config).unwrap();
     time(&mut rows, "whole stage, median r=1", || {

@@ -161,7 +161,7 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
         .fold(f64::INFINITY, f64::min)
             < 1e-6 * sample.lateral_half_width()
     };
-    let mut closed = 0;
+    let mut closed = Vec::new();
     for (l, faces) in &holes {
         // Closed: every edge in an even number of faces of the hole (two, or four
         // where the pore touches itself along an edge), except on the rim of a pore
@@ -186,7 +186,7 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
         if !open.is_empty() {
             continue;
         }
-        closed += 1;
+        closed.push(*l);
         // The enclosed volume (divergence theorem over faces whose normals point
         // into the hole).
         let enclosed: f64 = -faces
@@ -209,13 +209,110 @@ fn pores_as_holes_leave_closed_surfaces_tagged_pore() {
         );
     }
     assert!(
-        closed * 2 >= holes.len(),
-        "{closed} of {} holes closed",
+        closed.len() * 2 >= holes.len(),
+        "{} of {} holes closed",
+        closed.len(),
         holes.len()
     );
+    calculix_inflates_the_pores(mesh, &closed, 2.0 * p.truth.voxel_size_mm);
     assert!(
         (pores.volume_fraction - pores.label_volume_fraction).abs() < 0.001,
         "{pores:?}"
+    );
+}
+
+/// CalculiX (Debian's `calculix-ccx`) reads the Abaqus file of a mesh with holes and
+/// loads the `pore_<p>` surfaces of the closed ones with an internal pressure, the
+/// bottom held: the pressure on a closed surface has no net force, so the bottom
+/// reacts with none, against forces of the order of pressure x pore area.
+fn calculix_inflates_the_pores(
+    mesh: &tomomesh::model::TetMesh,
+    closed: &[u32],
+    min_radius_mm: f64,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let inp = dir.path().join("mesh.inp");
+    tomomesh::export::write_format_order(mesh, tomomesh::export::MeshFormat::Abaqus, 1, &inp)
+        .unwrap();
+    let z_bottom = mesh
+        .points
+        .iter()
+        .map(|p| p[2])
+        .fold(f64::INFINITY, f64::min);
+    let bottom: Vec<usize> = (0..mesh.points.len())
+        .filter(|&n| (mesh.points[n][2] - z_bottom).abs() < 1e-9)
+        .collect();
+    let (pin, far) = (bottom[0], bottom[bottom.len() / 2]);
+    let list: Vec<String> = bottom
+        .chunks(16)
+        .map(|c| {
+            c.iter()
+                .map(|n| (n + 1).to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .collect();
+    let pressure = 1.0;
+    let loads: String = closed
+        .iter()
+        .map(|l| format!("pore_{l}, P, {pressure}\n"))
+        .collect();
+    let deck = format!(
+        "*INCLUDE, INPUT=mesh.inp
+*NSET, NSET=held
+{held}
+*MATERIAL, NAME=mortar
+*ELASTIC
+20000.0, 0.2
+*MATERIAL, NAME=aggregate
+*ELASTIC
+60000.0, 0.2
+*SOLID SECTION, ELSET=matrix, MATERIAL=mortar
+*SOLID SECTION, ELSET=aggregates, MATERIAL=aggregate
+*STEP
+*STATIC
+*BOUNDARY
+held, 3, 3, 0.0
+{pin}, 1, 2, 0.0
+{far}, 2, 2, 0.0
+*DSLOAD
+{loads}*NODE PRINT, NSET=held, TOTALS=ONLY
+RF
+*END STEP
+",
+        held = list.join("\n"),
+        pin = pin + 1,
+        far = far + 1,
+    );
+    std::fs::write(dir.path().join("inflate.inp"), deck).unwrap();
+    let out = Command::new("ccx")
+        .arg("inflate")
+        .current_dir(dir.path())
+        .env("OMP_NUM_THREADS", "2")
+        .output()
+        .expect("ccx (Debian's calculix-ccx) runs");
+    let log = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "ccx failed:\n{log}");
+    assert!(!log.contains("*ERROR"), "ccx reported errors:\n{log}");
+    let dat = std::fs::read_to_string(dir.path().join("inflate.dat")).unwrap();
+    let force: Vec<f64> = dat
+        .lines()
+        .skip_while(|l| !l.contains("total force"))
+        .find_map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .filter_map(|t| t.parse().ok())
+                .collect();
+            (v.len() == 3).then_some(v)
+        })
+        .unwrap_or_else(|| panic!("no total force in the .dat file:\n{dat}"));
+    // The pressure on a sphere of the smallest pore's radius: about the force one
+    // open pore would leave.
+    let smallest = 4.0 * std::f64::consts::PI * min_radius_mm.powi(2) * pressure;
+    let net = force.iter().map(|f| f * f).sum::<f64>().sqrt();
+    assert!(
+        net < 1e-3 * smallest,
+        "the pores' pressure leaves a net reaction of {net} N (one pore: {smallest} N)"
     );
 }
 

@@ -12,7 +12,8 @@ use super::nodes::ElementNodes;
 use super::sides::face_sides;
 
 /// Writes nodes, `C3D4` elements in one `*ELSET` per region (`matrix`,
-/// `particle_<l>`), `*ELSET, ELSET=aggregates` over every particle, and for each
+/// `particle_<l>`, `pore_<p>`), `*ELSET, ELSET=aggregates` over every particle (and
+/// `pores` over every pore region), and for each
 /// face tag a `*NSET` of its nodes and an element-based `*SURFACE` of the same name.
 /// A surface takes the faces of the tets on one side: the outer boundary's, a
 /// particle's for `interface_<l>` (normals point into the matrix), the lower label's
@@ -75,14 +76,16 @@ pub(super) fn write_abaqus(
                 }
             }
         }
-        let particles: Vec<String> = regions
+        let (pores, particles): (Vec<u32>, Vec<u32>) = regions
             .iter()
-            .filter(|&&r| r != crate::model::MATRIX_LABEL)
-            .map(|&r| region_name(r))
-            .collect();
-        if !particles.is_empty() {
-            writeln!(w, "*ELSET, ELSET=aggregates")?;
-            write_list(w, &particles)?;
+            .copied()
+            .filter(|&r| r != crate::model::MATRIX_LABEL)
+            .partition(|&r| mesh.tags.is_pore(r));
+        for (set, members) in [("aggregates", particles), ("pores", pores)] {
+            if !members.is_empty() {
+                writeln!(w, "*ELSET, ELSET={set}")?;
+                write_list(w, &members.into_iter().map(region_name).collect::<Vec<_>>())?;
+            }
         }
         for &tag in &tags {
             let name = mesh

@@ -28,13 +28,13 @@ pub struct ParticleInertia {
     pub axes: [[f64; 3]; 3],
 }
 
-/// The particle region ids of `mesh` (the matrix left out), ascending.
+/// The particle region ids of `mesh` (the matrix and pores left out), ascending.
 fn particle_regions(mesh: &TetMesh) -> Vec<u32> {
     let mut ids: Vec<u32> = mesh
         .tet_region
         .iter()
         .copied()
-        .filter(|&r| r != MATRIX_LABEL)
+        .filter(|&r| r != MATRIX_LABEL && !mesh.tags.is_pore(r))
         .collect();
     ids.sort_unstable();
     ids.dedup();
@@ -198,7 +198,8 @@ pub fn write_dem(path: &Path, mesh: &TetMesh) -> Result<()> {
     })
 }
 
-/// Writes `dir/particle_<l>.stl` for every particle region of the mesh: the faces
+/// Writes `dir/particle_<l>.stl` for every particle region of the mesh (not the
+/// pores): the faces
 /// of its tets not shared with another of its tets, oriented outward: closed and
 /// consistently oriented (where a particle touches itself along an edge, that edge
 /// has four triangles). Returns the files written.
@@ -208,7 +209,7 @@ pub fn write_region_stls(dir: &Path, mesh: &TetMesh) -> Result<Vec<PathBuf>> {
     // Faces of each particle region: a face met twice inside a region is interior.
     let mut faces: HashMap<(u32, [u32; 3]), [u32; 3]> = HashMap::new();
     for (tet, &region) in mesh.tets.iter().zip(&mesh.tet_region) {
-        if region == MATRIX_LABEL {
+        if region == MATRIX_LABEL || mesh.tags.is_pore(region) {
             continue;
         }
         let [a, b, c, d] = *tet;
