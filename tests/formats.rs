@@ -215,18 +215,6 @@ fn calculix_compression(mesh: &TetMesh, order: u8) -> (f64, f64, f64) {
     };
     let (top, bottom) = (on(z_top), on(z_bottom));
     let height = z_top - z_bottom;
-    let list = |nodes: &[usize]| {
-        nodes
-            .chunks(16)
-            .map(|c| {
-                c.iter()
-                    .map(|n| (n + 1).to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            })
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
     // Two bottom nodes far apart pin the rigid motions the z supports leave free.
     let pin = bottom[0];
     let far = *bottom
@@ -263,34 +251,14 @@ electrode_top, 3, 3, {displacement}
 RF
 *END STEP
 ",
-        top = list(&top),
-        bottom = list(&bottom),
+        top = common::inp_set_lines(&top),
+        bottom = common::inp_set_lines(&bottom),
         pin = pin + 1,
         far = far + 1,
         displacement = -strain * height,
     );
     std::fs::write(dir.path().join("compression.inp"), deck).unwrap();
-    let out = Command::new("ccx")
-        .arg("compression")
-        .current_dir(dir.path())
-        .env("OMP_NUM_THREADS", "2")
-        .output()
-        .expect("ccx (Debian's calculix-ccx) runs");
-    let log = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "ccx failed:\n{log}");
-    assert!(!log.contains("*ERROR"), "ccx reported errors:\n{log}");
-    let dat = std::fs::read_to_string(dir.path().join("compression.dat")).unwrap();
-    let force: Vec<f64> = dat
-        .lines()
-        .skip_while(|l| !l.contains("total force"))
-        .find_map(|l| {
-            let v: Vec<f64> = l
-                .split_whitespace()
-                .filter_map(|t| t.parse().ok())
-                .collect();
-            (v.len() == 3).then_some(v)
-        })
-        .unwrap_or_else(|| panic!("no total force in the .dat file:\n{dat}"));
+    let force = common::ccx_total_force(dir.path(), "compression");
 
     let volume: f64 = (0..mesh.tets.len()).map(|t| mesh.tet_volume(t)).sum();
     let aggregate: f64 = (0..mesh.tets.len())

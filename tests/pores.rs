@@ -243,15 +243,6 @@ fn calculix_inflates_the_pores(
         .filter(|&n| (mesh.points[n][2] - z_bottom).abs() < 1e-9)
         .collect();
     let (pin, far) = (bottom[0], bottom[bottom.len() / 2]);
-    let list: Vec<String> = bottom
-        .chunks(16)
-        .map(|c| {
-            c.iter()
-                .map(|n| (n + 1).to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        })
-        .collect();
     let pressure = 1.0;
     let loads: String = closed
         .iter()
@@ -280,32 +271,12 @@ held, 3, 3, 0.0
 RF
 *END STEP
 ",
-        held = list.join("\n"),
+        held = common::inp_set_lines(&bottom),
         pin = pin + 1,
         far = far + 1,
     );
     std::fs::write(dir.path().join("inflate.inp"), deck).unwrap();
-    let out = Command::new("ccx")
-        .arg("inflate")
-        .current_dir(dir.path())
-        .env("OMP_NUM_THREADS", "2")
-        .output()
-        .expect("ccx (Debian's calculix-ccx) runs");
-    let log = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "ccx failed:\n{log}");
-    assert!(!log.contains("*ERROR"), "ccx reported errors:\n{log}");
-    let dat = std::fs::read_to_string(dir.path().join("inflate.dat")).unwrap();
-    let force: Vec<f64> = dat
-        .lines()
-        .skip_while(|l| !l.contains("total force"))
-        .find_map(|l| {
-            let v: Vec<f64> = l
-                .split_whitespace()
-                .filter_map(|t| t.parse().ok())
-                .collect();
-            (v.len() == 3).then_some(v)
-        })
-        .unwrap_or_else(|| panic!("no total force in the .dat file:\n{dat}"));
+    let force = common::ccx_total_force(dir.path(), "inflate");
     // The pressure on a sphere of the smallest pore's radius: about the force one
     // open pore would leave.
     let smallest = 4.0 * std::f64::consts::PI * min_radius_mm.powi(2) * pressure;

@@ -16,33 +16,30 @@ pub(super) struct Packer {
 impl Packer {
     /// Whether `g` keeps `gap` voxels from every placed grain.
     pub(super) fn fits(&self, g: &Grain, gap: f64) -> bool {
-        self.fits_beside(g, gap, 0)
+        self.fits_with(g, gap, |_| gap)
     }
 
     /// Like `fits`, but grain `partner` (id, 0 for none) may be touched, not overlapped.
     pub(super) fn fits_beside(&self, g: &Grain, gap: f64, partner: u32) -> bool {
-        let [rz, ry, rx] = g.bbox(gap, self.n);
-        for z in rz {
-            for y in ry.clone() {
-                for x in rx.clone() {
-                    let owner = self.owner[[z, y, x]];
-                    if owner == 0 {
-                        continue;
-                    }
-                    let allowed = if owner == partner { 0.0 } else { gap };
-                    if g.signed([z as f64, y as f64, x as f64]) > -allowed - 1e-9 {
-                        return false;
-                    }
-                }
-            }
-        }
-        true
+        self.fits_with(g, gap, |owner| if owner == partner { 0.0 } else { gap })
     }
 
     /// Whether pore `g` keeps `gap` voxels from every placed pore and overlaps no
     /// grain (it may touch one).
     pub(super) fn fits_pore(&self, g: &Grain, gap: f64) -> bool {
-        let [rz, ry, rx] = g.bbox(gap, self.n);
+        self.fits_with(g, gap, |owner| {
+            if self.grains[owner as usize - 1].kind == Kind::Pore {
+                gap
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// Whether `g` keeps `gap_to(owner)` voxels (at most `max_gap`) from every
+    /// placed grain.
+    fn fits_with(&self, g: &Grain, max_gap: f64, gap_to: impl Fn(u32) -> f64) -> bool {
+        let [rz, ry, rx] = g.bbox(max_gap, self.n);
         for z in rz {
             for y in ry.clone() {
                 for x in rx.clone() {
@@ -50,12 +47,7 @@ impl Packer {
                     if owner == 0 {
                         continue;
                     }
-                    let allowed = if self.grains[owner as usize - 1].kind == Kind::Pore {
-                        gap
-                    } else {
-                        0.0
-                    };
-                    if g.signed([z as f64, y as f64, x as f64]) > -allowed - 1e-9 {
+                    if g.signed([z as f64, y as f64, x as f64]) > -gap_to(owner) - 1e-9 {
                         return false;
                     }
                 }

@@ -319,3 +319,42 @@ pub fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {
     let c = &p.truth.cylinder;
     std::f64::consts::PI * c.radius_mm.powi(2) * (c.z_max_mm - c.z_min_mm)
 }
+
+/// Runs CalculiX on `dir/JOB.inp` (Debian's `calculix-ccx`), checks that it ran
+/// without errors, and returns the first `total force` its `.dat` file prints.
+pub fn ccx_total_force(dir: &std::path::Path, job: &str) -> Vec<f64> {
+    let out = std::process::Command::new("ccx")
+        .arg(job)
+        .current_dir(dir)
+        .env("OMP_NUM_THREADS", "2")
+        .output()
+        .expect("ccx (Debian's calculix-ccx) runs");
+    let log = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "ccx failed:\n{log}");
+    assert!(!log.contains("*ERROR"), "ccx reported errors:\n{log}");
+    let dat = std::fs::read_to_string(dir.join(format!("{job}.dat"))).unwrap();
+    dat.lines()
+        .skip_while(|l| !l.contains("total force"))
+        .find_map(|l| {
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .filter_map(|t| t.parse().ok())
+                .collect();
+            (v.len() == 3).then_some(v)
+        })
+        .unwrap_or_else(|| panic!("no total force in the .dat file:\n{dat}"))
+}
+
+/// 0-based node indices as the data lines of an Abaqus set: 1-based, 16 a line.
+pub fn inp_set_lines(nodes: &[usize]) -> String {
+    nodes
+        .chunks(16)
+        .map(|c| {
+            c.iter()
+                .map(|n| (n + 1).to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
