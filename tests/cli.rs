@@ -77,6 +77,9 @@ fn bad_parameters_exit_2() {
         vec!["mesh", "x.tif"],
         vec!["frobnicate"],
         vec!["info", "x.raw", "--dims", "1,2"],
+        vec!["mesh", "x.tif", "-o", "y.msh", "--pores", "holes"],
+        vec!["phantom", "--out", "p", "--pore-diameter", "5"],
+        vec!["phantom", "--out", "p", "--pore-diameter", "9,5"],
     ] {
         let o = tomomesh(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
@@ -177,6 +180,71 @@ fn label_writes_labels_on_the_scan_grid_with_tables_and_plots() {
             "{svg}"
         );
     }
+}
+
+/// `label --pores region`: pores after the particles in the label volume, their
+/// measures and size curve beside it, their count in the JSON.
+#[test]
+fn label_with_pores_apart_writes_the_pores_after_the_particles() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "64",
+        "--seed",
+        "2",
+        "--xray",
+        "--pores",
+        "30",
+        "--pore-diameter",
+        "5,8",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = d.join("labels.tif");
+    let o = tomomesh(&[
+        "label",
+        d.join("scan.tif").to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--pores",
+        "region",
+        "--pore-min-radius",
+        "1.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("pores: "));
+    for name in [
+        "labels_pores.csv",
+        "labels_pores_size.csv",
+        "labels_pores_size.svg",
+    ] {
+        assert!(d.join(name).exists(), "{name} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("labels.json")).unwrap()).unwrap();
+    let particles = report["particles"].as_u64().unwrap() as u16;
+    let pores = report["pores"].as_u64().unwrap() as u16;
+    assert!(pores >= 5, "{pores} pores");
+    assert_eq!(
+        report["first_pore_label"].as_u64(),
+        Some(u64::from(particles) + 2)
+    );
+    let labels = tomomesh::io::read_volume(&out, &Default::default()).unwrap();
+    let tomomesh::model::AnyVolume::U16(l) = labels.data else {
+        panic!("u16 labels")
+    };
+    let present: std::collections::BTreeSet<u16> = l.iter().copied().filter(|&v| v >= 2).collect();
+    assert_eq!(
+        present,
+        (2..particles + 2 + pores).collect(),
+        "particles 2..{}, then pores",
+        particles + 1
+    );
+    let csv = std::fs::read_to_string(d.join("labels_pores.csv")).unwrap();
+    assert_eq!(csv.lines().count() - 1, usize::from(pores));
 }
 
 #[test]

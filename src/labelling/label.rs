@@ -3,7 +3,8 @@
 //! Particles are separated (watershed of the distance map, or plain components),
 //! the rim takes its inner neighbours' labels, each particle is clipped to and
 //! grown into the sharper extent mask, cleaned (despeckle, opening, closing, gap,
-//! islands, enclosed pockets), sieved, and renumbered by decreasing volume.
+//! islands, enclosed pockets), sieved, and renumbered by decreasing volume; pores,
+//! when the imaging found them apart, are labelled last (see [`label_pores`]).
 
 use ndarray::Zip;
 use serde::{Deserialize, Serialize};

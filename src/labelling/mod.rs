@@ -1,5 +1,6 @@
 //! The labelling stage ([`label`]): from the imaging stage's phase masks to a stable
-//! label volume (0 outside, 1 matrix, particles from 2 by decreasing volume), with
+//! label volume (0 outside, 1 matrix, particles from 2 by decreasing volume, then
+//! pores when they are a phase of their own), with
 //! the separation, clean-up and sieving steps it is made of, and the majority-vote
 //! downscaling of label volumes.
 
