@@ -93,36 +93,34 @@ pub fn pore_mask(
                 })
             }
         });
-    grow_within(&mut pores, &allowed, PORE_GROWTH_VOX);
+    grow_within(&mut pores, |q| allowed[q], PORE_GROWTH_VOX);
     pores
 }
 
 /// Grows `mask` by up to `steps` 6-neighbour layers into voxels where `allowed`.
-fn grow_within(mask: &mut Array3<bool>, allowed: &Array3<bool>, steps: usize) {
+fn grow_within(mask: &mut Array3<bool>, allowed: impl Fn([usize; 3]) -> bool + Sync, steps: usize) {
     let (nz, ny, nx) = mask.dim();
     for _ in 0..steps {
-        let layer = Zip::indexed(&*mask)
-            .and(allowed)
-            .par_map_collect(|(z, y, x), &m, &a| {
-                a && !m && {
-                    let at = |dz: isize, dy: isize, dx: isize| {
-                        let (zz, yy, xx) = (z as isize + dz, y as isize + dy, x as isize + dx);
-                        zz >= 0
-                            && yy >= 0
-                            && xx >= 0
-                            && (zz as usize) < nz
-                            && (yy as usize) < ny
-                            && (xx as usize) < nx
-                            && mask[[zz as usize, yy as usize, xx as usize]]
-                    };
-                    at(-1, 0, 0)
-                        || at(1, 0, 0)
-                        || at(0, -1, 0)
-                        || at(0, 1, 0)
-                        || at(0, 0, -1)
-                        || at(0, 0, 1)
-                }
-            });
+        let layer = Zip::indexed(&*mask).par_map_collect(|(z, y, x), &m| {
+            !m && allowed([z, y, x]) && {
+                let at = |dz: isize, dy: isize, dx: isize| {
+                    let (zz, yy, xx) = (z as isize + dz, y as isize + dy, x as isize + dx);
+                    zz >= 0
+                        && yy >= 0
+                        && xx >= 0
+                        && (zz as usize) < nz
+                        && (yy as usize) < ny
+                        && (xx as usize) < nx
+                        && mask[[zz as usize, yy as usize, xx as usize]]
+                };
+                at(-1, 0, 0)
+                    || at(1, 0, 0)
+                    || at(0, -1, 0)
+                    || at(0, 1, 0)
+                    || at(0, 0, -1)
+                    || at(0, 0, 1)
+            }
+        });
         if !layer.iter().any(|&g| g) {
             break;
         }
@@ -135,8 +133,7 @@ fn grow_within(mask: &mut Array3<bool>, allowed: &Array3<bool>, steps: usize) {
 /// Voxels within `steps` 6-neighbour layers of `mask` (the mask included).
 pub fn near(mask: &Array3<bool>, steps: usize) -> Array3<bool> {
     let mut out = mask.clone();
-    let everywhere = Array3::from_elem(mask.dim(), true);
-    grow_within(&mut out, &everywhere, steps);
+    grow_within(&mut out, |_| true, steps);
     out
 }
 

@@ -138,7 +138,7 @@ pub(super) fn make_truth(
             TruthPore {
                 volume_voxels: n,
                 volume_mm3,
-                equivalent_radius_mm: (3.0 * volume_mm3 / (4.0 * std::f64::consts::PI)).cbrt(),
+                equivalent_radius_mm: crate::shared::measures::equivalent_radius(volume_mm3),
                 centroid_mm: grid.world_f(s.map(|c| c / n as f64)),
             }
         })
