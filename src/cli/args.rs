@@ -136,6 +136,8 @@ pub enum Command {
         #[arg(long)]
         no_remesh: bool,
         #[command(flatten)]
+        sizes: SizeArgs,
+        #[command(flatten)]
         raw: RawArgs,
     },
     /// From a label volume (0 outside, 1 matrix, particles from 2, as `label` writes
@@ -169,6 +171,8 @@ pub enum Command {
         /// Keep one surface vertex per voxel corner (no remeshing).
         #[arg(long)]
         no_remesh: bool,
+        #[command(flatten)]
+        sizes: SizeArgs,
         /// The analytic sample surface the outer faces are projected onto: a
         /// cylinder fitted to the labelled sample, its bounding box, or none.
         #[arg(long, value_enum, default_value = "cylinder")]
@@ -395,6 +399,25 @@ pub enum PolarityArg {
     Dark,
     Bright,
     Auto,
+}
+
+/// Graded surface sizes (`[surface.sizing]`), instead of one edge length.
+#[derive(clap::Args)]
+pub struct SizeArgs {
+    /// Graded remeshing with sizes up to MM, down to MM / 4 near junction curves,
+    /// thin gaps between particles and high curvature (`max_size_mm`, `min_size_mm`).
+    #[arg(long, value_name = "MM", conflicts_with_all = ["edge_length", "no_remesh"])]
+    pub size: Option<f64>,
+    /// Graded remeshing: the smallest edge in mm [default: one voxel, or --size / 4].
+    #[arg(long, value_name = "MM", conflicts_with_all = ["edge_length", "no_remesh"])]
+    pub min_size: Option<f64>,
+    /// Graded remeshing: the largest edge in mm [default: four voxels, or --size].
+    #[arg(long, value_name = "MM", conflicts_with_all = ["edge_length", "no_remesh"])]
+    pub max_size: Option<f64>,
+    /// Graded remeshing: the largest growth of the size per mm along the surface
+    /// [default: 0.5].
+    #[arg(long, conflicts_with_all = ["edge_length", "no_remesh"])]
+    pub grading: Option<f64>,
 }
 
 #[derive(clap::Args)]

@@ -8,8 +8,11 @@ use tomomesh::io::{Endian, RawSpec, ReadOptions};
 use tomomesh::labelling::{PoreMode, Separation};
 use tomomesh::model::{Cylinder, SampleBox};
 use tomomesh::pipeline::JobConfig;
+use tomomesh::surface::{SizingOptions, SurfaceOptions};
 
-use super::args::{DenoiseArg, ImagingArgs, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg};
+use super::args::{
+    DenoiseArg, ImagingArgs, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg, SizeArgs,
+};
 
 impl ImagingArgs {
     /// The job file (or the defaults) with every flag given here applied on top.
@@ -194,6 +197,35 @@ fn parse_threshold(text: &str) -> Result<Threshold> {
                 "use --threshold auto or --threshold 21500",
             )
         })
+}
+
+impl SizeArgs {
+    /// Sets graded sizes in `options` if any size flag is given.
+    pub fn apply(&self, options: &mut SurfaceOptions) {
+        if self.size.is_none()
+            && self.min_size.is_none()
+            && self.max_size.is_none()
+            && self.grading.is_none()
+        {
+            return;
+        }
+        let mut sizing = match self.size {
+            Some(s) => SizingOptions::from_size(s),
+            None => options.sizing.clone().unwrap_or_default(),
+        };
+        if self.min_size.is_some() {
+            sizing.min_size_mm = self.min_size;
+        }
+        if self.max_size.is_some() {
+            sizing.max_size_mm = self.max_size;
+        }
+        if let Some(g) = self.grading {
+            sizing.grading = g;
+        }
+        options.remesh = true;
+        options.edge_length_mm = None;
+        options.sizing = Some(sizing);
+    }
 }
 
 impl RawArgs {

@@ -172,6 +172,7 @@ fn dispatch(command: Command) -> Result<()> {
             grey_downscale,
             edge_length,
             no_remesh,
+            sizes,
             raw,
         } => {
             let mut config = imaging.config()?;
@@ -205,6 +206,7 @@ fn dispatch(command: Command) -> Result<()> {
                 config.surface.remesh = true;
                 config.surface.edge_length_mm = edge_length;
             }
+            sizes.apply(&mut config.surface);
             if let Some(d) = downscale {
                 config.downscale = d;
             }
@@ -229,6 +231,7 @@ fn dispatch(command: Command) -> Result<()> {
             strength,
             edge_length,
             no_remesh,
+            sizes,
             sample,
             cylinder,
             stl_dir,
@@ -260,6 +263,7 @@ fn dispatch(command: Command) -> Result<()> {
                 options.remesh = true;
                 options.edge_length_mm = edge_length;
             }
+            sizes.apply(options);
             let cylinder = cylinder
                 .as_deref()
                 .map(config::parse_cylinder)

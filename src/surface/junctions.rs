@@ -157,13 +157,13 @@ impl Complex<'_> {
     }
 }
 
-/// The triangles with the junction curves resampled to about `target` (mm), and
-/// how many curve vertices went.
+/// The triangles with the junction curves resampled to about `target(v)` (mm) at
+/// each curve vertex v, and how many curve vertices went.
 pub(crate) fn resample(
     net: &Net,
     positions: &[[f64; 3]],
     triangles: Vec<PatchTriangle>,
-    target: f64,
+    target: &dyn Fn(u32) -> f64,
 ) -> (Vec<PatchTriangle>, usize) {
     let mut at = vec![Vec::new(); positions.len()];
     for (t, tri) in triangles.iter().enumerate() {
@@ -191,8 +191,8 @@ pub(crate) fn resample(
         for i in 1..curve.len() - 1 {
             let (v, next) = (curve[i], curve[i + 1]);
             let removable = net.kinds[v as usize] == VertexKind::Curve
-                && distance(positions[kept as usize], positions[next as usize]) <= target;
-            if removable && c.collapse(v, kept, target) {
+                && distance(positions[kept as usize], positions[next as usize]) <= target(v);
+            if removable && c.collapse(v, kept, target(kept)) {
                 removed += 1;
             } else {
                 kept = v;

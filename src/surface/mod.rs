@@ -13,10 +13,12 @@
 
 mod caps;
 mod extract;
+mod graded;
 mod junctions;
 mod net;
 mod remesh;
 mod seeds;
+mod sizing;
 mod smooth;
 
 use serde::Serialize;
@@ -28,6 +30,7 @@ use crate::model::{
 };
 use net::{Net, VertexKind};
 pub use remesh::RemeshReport;
+pub use sizing::{SizingOptions, SizingReport};
 pub use smooth::{Smoothing, SmoothingReport, SurfaceOptions};
 
 /// What the surface stage built.
@@ -279,6 +282,7 @@ pub fn build(
             options.remesh_iterations,
             &voxel_volume,
             options.resample_junctions,
+            options.sizing.as_ref().map(|s| (s, voxel)),
             repair,
         )?;
         lap("remeshing (CGAL)");
@@ -383,6 +387,21 @@ fn validate(options: &SurfaceOptions) -> Result<()> {
             return Err(Error::parameter(
                 format!("edge length {e} mm is not positive"),
                 "give a target edge length in mm, e.g. two voxel edges",
+            ));
+        }
+    }
+    if let Some(sizing) = &options.sizing {
+        sizing.validate()?;
+        if options.edge_length_mm.is_some() {
+            return Err(Error::parameter(
+                "both an edge length (`edge_length_mm`, `--edge-length`) and graded sizes (`[surface.sizing]`, `--size`) are given",
+                "give one: the edge length for uniform remeshing, the sizes for graded",
+            ));
+        }
+        if !options.remesh {
+            return Err(Error::parameter(
+                "graded sizes (`[surface.sizing]`, `--size`) are given with remeshing off",
+                "drop `remesh = false` (`--no-remesh`) or the sizes",
             ));
         }
     }

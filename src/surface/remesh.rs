@@ -13,7 +13,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::graded;
 use super::net::{Net, Parts, VertexKind};
+use super::sizing::{self, SizingOptions, SizingReport};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{FaceTag, PatchInput, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL};
@@ -25,6 +27,9 @@ pub struct RemeshReport {
     /// held edge, at a junction or a held vertex, which cannot be split).
     pub target_edge_length_mm: f64,
     pub used_edge_length_mm: f64,
+    /// The sizing field of the graded remeshing (then the used edge length is its
+    /// median), None for the uniform one.
+    pub sizing: Option<SizingReport>,
     pub patches: usize,
     /// Junction-curve vertices removed by the resampling before remeshing.
     pub junction_vertices_removed: usize,
@@ -71,6 +76,7 @@ pub(crate) fn remesh(
     iterations: u32,
     voxel_volume: &[f64],
     resample_junctions: bool,
+    sizing: Option<(&SizingOptions, f64)>,
     repair: &dyn SurfaceRepair,
 ) -> Result<Remeshed> {
     let triangles: Vec<PatchTriangle> = triangles
@@ -90,10 +96,36 @@ pub(crate) fn remesh(
         })
         .collect();
     let triangles_before = triangles.len();
-    let (triangles, junction_vertices_removed) = if resample_junctions {
-        super::junctions::resample(net, positions, triangles, target)
-    } else {
-        (triangles, 0)
+    // The graded sizes, on the smoothed complex, before the curves are resampled
+    // to them.
+    let graded_sizes = sizing.map(|(options, voxel)| {
+        let mut patch_ids: BTreeMap<(FaceTag, Parts), u32> = BTreeMap::new();
+        for t in &triangles {
+            let next = patch_ids.len() as u32;
+            patch_ids.entry((t.tag, t.parts)).or_insert(next);
+        }
+        let patch_of: Vec<u32> = triangles
+            .iter()
+            .map(|t| patch_ids[&(t.tag, t.parts)])
+            .collect();
+        let sides: Vec<(u32, u32)> = triangles.iter().map(|t| (t.inside, t.outside)).collect();
+        let flat: Vec<[u32; 3]> = triangles.iter().map(|t| t.vertices).collect();
+        let held: Vec<bool> = (0..net.len())
+            .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
+            .collect();
+        let on_curve = |v: usize| net.kinds[v] == VertexKind::Curve;
+        sizing::sizes(
+            positions, &flat, &patch_of, &sides, &held, &on_curve, options, voxel,
+        )
+    });
+    let (triangles, junction_vertices_removed) = match &graded_sizes {
+        Some((size, _)) => {
+            super::junctions::resample(net, positions, triangles, &|v| size[v as usize])
+        }
+        None if resample_junctions => {
+            super::junctions::resample(net, positions, triangles, &|_| target)
+        }
+        None => (triangles, 0),
     };
     let constrained: Vec<bool> = (0..net.len())
         .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
@@ -106,7 +138,7 @@ pub(crate) fn remesh(
         .filter(|&(a, b)| constrained[a as usize] || constrained[b as usize])
         .map(|(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
         .fold(0.0, f64::max);
-    let used = target.max(0.76 * longest_held);
+    let mut used = target.max(0.76 * longest_held);
     let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
     for (t, tri) in triangles.iter().enumerate() {
         patches.entry((tri.tag, tri.parts)).or_default().push(t);
@@ -132,7 +164,21 @@ pub(crate) fn remesh(
             ((pts, tris, fixed), global)
         })
         .unzip();
-    let remeshed = repair.remesh_patches(&inputs, used, iterations)?;
+    let (remeshed, sizing_report) = match graded_sizes {
+        None => (repair.remesh_patches(&inputs, used, iterations)?, None),
+        Some((size, report)) => {
+            used = report.median_mm;
+            let remeshed = inputs
+                .par_iter()
+                .zip(&globals)
+                .map(|((points, tris, held), global)| {
+                    let local: Vec<f64> = global.iter().map(|&v| size[v as usize]).collect();
+                    graded::remesh_patch(points, tris, held, &local, iterations)
+                })
+                .collect();
+            (remeshed, Some(report))
+        }
+    };
     let results: Vec<PlacedPatch> = remeshed
         .into_iter()
         .zip(globals)
@@ -207,6 +253,7 @@ pub(crate) fn remesh(
             let report = RemeshReport {
                 target_edge_length_mm: target,
                 used_edge_length_mm: used,
+                sizing: sizing_report,
                 patches: patch_list.len(),
                 junction_vertices_removed,
                 patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
@@ -247,6 +294,7 @@ pub(crate) fn remesh(
         report: RemeshReport {
             target_edge_length_mm: target,
             used_edge_length_mm: used,
+            sizing: sizing_report,
             patches: patch_list.len(),
             junction_vertices_removed,
             patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),

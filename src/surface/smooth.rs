@@ -66,6 +66,10 @@ pub struct SurfaceOptions {
     pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
+    /// Graded remeshing (`[surface.sizing]`): the size follows the gaps between
+    /// sheets, the junction curves and the curvature, between a minimum and a
+    /// maximum, instead of one `edge_length_mm`. None (default): uniform.
+    pub sizing: Option<super::sizing::SizingOptions>,
 }
 
 impl Default for SurfaceOptions {
@@ -80,6 +84,7 @@ impl Default for SurfaceOptions {
             edge_length_mm: None,
             resample_junctions: false,
             remesh_iterations: 3,
+            sizing: None,
         }
     }
 }
