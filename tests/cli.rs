@@ -80,6 +80,37 @@ fn bad_parameters_exit_2() {
         vec!["mesh", "x.tif", "-o", "y.msh", "--pores", "holes"],
         vec!["phantom", "--out", "p", "--pore-diameter", "5"],
         vec!["phantom", "--out", "p", "--pore-diameter", "9,5"],
+        vec!["mesh", "x.tif", "-o", "y.msh", "--size=-1"],
+        vec!["mesh", "x.tif", "-o", "y.msh", "--grading=0"],
+        vec![
+            "mesh",
+            "x.tif",
+            "-o",
+            "y.msh",
+            "--min-size",
+            "2",
+            "--max-size",
+            "1",
+        ],
+        vec![
+            "mesh",
+            "x.tif",
+            "-o",
+            "y.msh",
+            "--size",
+            "1",
+            "--edge-length",
+            "1",
+        ],
+        vec![
+            "surface",
+            "x.tif",
+            "-o",
+            "y.ply",
+            "--size",
+            "1",
+            "--no-remesh",
+        ],
     ] {
         let o = tomomesh(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));

@@ -13,7 +13,9 @@ use tomomesh::model::{
 };
 use tomomesh::pipeline::Labelled as Labelling;
 use tomomesh::repair::{cgal::Cgal, check_complex};
-use tomomesh::surface::{build as build_surface, Smoothing, SurfaceOptions, SurfaceReport};
+use tomomesh::surface::{
+    build as build_surface, SizingOptions, Smoothing, SurfaceOptions, SurfaceReport,
+};
 
 /// The smoothed complex without remeshing: one vertex per voxel corner, which the
 /// smoothing tests reason about.
@@ -251,7 +253,11 @@ fn same_surface_whatever_the_thread_count() {
         edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
         ..SurfaceOptions::default()
     };
-    for options in [smoothed(), remeshed] {
+    let graded = SurfaceOptions {
+        sizing: Some(SizingOptions::from_size(4.0 * l.labels.grid.spacing[0])),
+        ..SurfaceOptions::default()
+    };
+    for options in [smoothed(), remeshed, graded] {
         let run = |threads| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -429,4 +435,51 @@ fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     // Fewer vertices on the junction curves than without resampling.
     let on_curves = |c: &SurfaceComplex| c.junctions.iter().map(Vec::len).sum::<usize>();
     assert!(on_curves(&c) < on_curves(&plain));
+}
+
+/// Graded sizes from one to four voxels: the complex stays closed, conforming and
+/// volume-exact, every tag stays, the sizes span the range, and the surface has
+/// fewer triangles than the uniform two-voxel remeshing (these phantoms' particles
+/// are from three voxels in radius, so curvature keeps most sizes near the minimum).
+#[test]
+fn graded_complex_stays_closed_exact_keeps_every_tag_and_is_coarser() {
+    for xray in [false, true] {
+        let l = labelled(xray);
+        let voxel = l.labels.grid.spacing[0];
+        let uniform = surface(
+            l,
+            &SurfaceOptions {
+                edge_length_mm: Some(2.0 * voxel),
+                ..SurfaceOptions::default()
+            },
+        );
+        let options = SurfaceOptions {
+            sizing: Some(SizingOptions::from_size(4.0 * voxel)),
+            ..SurfaceOptions::default()
+        };
+        let (c, report) = surface(l, &options);
+        let remesh = report.remesh.as_ref().expect("remeshing report");
+        assert!(remesh.failed.is_none(), "{remesh:?}");
+        let sizing = remesh.sizing.as_ref().expect("sizing report");
+        assert!(
+            (sizing.smallest_mm - voxel).abs() < 1e-9
+                && (sizing.largest_mm - 4.0 * voxel).abs() < 1e-9,
+            "{sizing:?}"
+        );
+        assert!(
+            remesh.patches_kept_smoothed * 20 < remesh.patches,
+            "{remesh:?}"
+        );
+        assert!(
+            c.triangles.len() * 100 < uniform.0.triangles.len() * 95,
+            "graded {} triangles, uniform {}",
+            c.triangles.len(),
+            uniform.0.triangles.len()
+        );
+        assert_valid_complex(l, &c, &report, 0.01);
+        let tags = |c: &SurfaceComplex| -> std::collections::BTreeSet<FaceTag> {
+            c.triangles.iter().map(|t| t.tag).collect()
+        };
+        assert_eq!(tags(&c), tags(&uniform.0));
+    }
 }

@@ -155,7 +155,7 @@ impl JobConfig {
                 "give `downscale` / `grey_downscale` 1 (none), 2, 3...",
             ));
         }
-        Ok(())
+        crate::surface::validate(&self.surface)
     }
 }
 

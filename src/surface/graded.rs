@@ -200,6 +200,12 @@ impl Work {
         }
     }
 
+    /// An edge between two held vertices stays as it is: it may be a junction
+    /// edge with this patch on both sides (and another patch as well).
+    fn both_held(&self, a: u32, b: u32) -> bool {
+        self.held[a as usize] && self.held[b as usize]
+    }
+
     /// An interior edge (two triangles) that is not on the border: its two
     /// triangles and the vertices opposite it.
     fn interior_edge(&self, a: u32, b: u32) -> Option<([u32; 2], [u32; 2])> {
@@ -247,6 +253,9 @@ impl Work {
 
     /// Splits an interior edge at its midpoint.
     fn split(&mut self, a: u32, b: u32) -> bool {
+        if self.both_held(a, b) {
+            return false;
+        }
         let Some((faces, _)) = self.interior_edge(a, b) else {
             return false;
         };
@@ -400,6 +409,9 @@ impl Work {
         };
         let ideal = |v: u32| if border[v as usize] { 4 } else { 6 };
         for (a, b) in self.edges() {
+            if self.both_held(a, b) {
+                continue;
+            }
             let Some((faces, [c, d])) = self.interior_edge(a, b) else {
                 continue;
             };

@@ -375,7 +375,8 @@ impl SurfaceRepair for Unchecked {
     }
 }
 
-fn validate(options: &SurfaceOptions) -> Result<()> {
+/// The surface options' own checks, before any work.
+pub fn validate(options: &SurfaceOptions) -> Result<()> {
     if !(options.strength > 0.0 && options.strength <= 1.0) {
         return Err(Error::parameter(
             format!("smoothing strength {} is outside (0, 1]", options.strength),

@@ -97,7 +97,8 @@ pub(crate) fn remesh(
         .collect();
     let triangles_before = triangles.len();
     // The graded sizes, on the smoothed complex, before the curves are resampled
-    // to them.
+    // to them (if they are: on the phantoms the resampled curves left tets below
+    // 10 degrees at junctions that the sliver removal could not mend).
     let graded_sizes = sizing.map(|(options, voxel)| {
         let mut patch_ids: BTreeMap<(FaceTag, Parts), u32> = BTreeMap::new();
         for t in &triangles {
@@ -113,19 +114,19 @@ pub(crate) fn remesh(
         let held: Vec<bool> = (0..net.len())
             .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
             .collect();
-        let on_curve = |v: usize| net.kinds[v] == VertexKind::Curve;
+        let on_curve = |v: usize| resample_junctions && net.kinds[v] == VertexKind::Curve;
         sizing::sizes(
             positions, &flat, &patch_of, &sides, &held, &on_curve, options, voxel,
         )
     });
     let (triangles, junction_vertices_removed) = match &graded_sizes {
-        Some((size, _)) => {
+        Some((size, _)) if resample_junctions => {
             super::junctions::resample(net, positions, triangles, &|v| size[v as usize])
         }
         None if resample_junctions => {
             super::junctions::resample(net, positions, triangles, &|_| target)
         }
-        None => (triangles, 0),
+        _ => (triangles, 0),
     };
     let constrained: Vec<bool> = (0..net.len())
         .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
