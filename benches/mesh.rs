@@ -1,6 +1,6 @@
 //! Meshing on phantoms: time per step, tets, dihedral angles, the share of tets at
 //! 20 degrees or more, and per-particle volume errors, for the defaults and for
-//! other surface sizes and TetGen settings side by side. Prints a table; no timing
+//! other surface sizes (uniform and graded) and TetGen settings side by side. Prints a table; no timing
 //! assertions.
 //!
 //! `cargo bench --bench mesh -- [SIZE ...]` (default 128)
@@ -47,6 +47,11 @@ fn main() {
             let mut c = base();
             c.surface.edge_length_mm = Some(vox * voxel);
             variants.push((format!("surface edges {vox} voxels"), c));
+        }
+        for vox in [1.0, 2.0, 4.0, 8.0] {
+            let mut c = base();
+            c.surface.sizing = Some(tomomesh::surface::SizingOptions::from_size(vox * voxel));
+            variants.push((format!("graded, --size {vox} voxels"), c));
         }
         let mut c = base();
         c.surface.remesh = false;

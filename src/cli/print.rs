@@ -176,9 +176,7 @@ fn summary(s: &MeshSummary, seconds: f64) {
         _ => ss.smoothing.max_particle_volume_error,
     };
     let remeshed = match &ss.remesh {
-        Some(r) if r.failed.is_none() => {
-            format!(", remeshed to {:.3} mm edges", r.used_edge_length_mm)
-        }
+        Some(r) if r.failed.is_none() => format!(", remeshed to {}", remesh_sizes(r)),
         Some(_) => ", remeshing not applied (see the JSON summary)".to_string(),
         None => String::new(),
     };
@@ -401,10 +399,10 @@ pub fn surface(run: &SurfaceRun, stl_dir: Option<&Path>) {
         match &r.failed {
             None => outln!(
                 out,
-                "remeshing: {} -> {} triangles at {:.3} mm edges ({} of {} patches kept smoothed), particle volumes within {:.3} %",
+                "remeshing: {} -> {} triangles, {} ({} of {} patches kept smoothed), particle volumes within {:.3} %",
                 r.triangles_before,
                 r.triangles_after,
-                r.used_edge_length_mm,
+                remesh_sizes(r),
                 r.patches_kept_smoothed,
                 r.patches,
                 100.0 * r.max_particle_volume_error
@@ -644,4 +642,15 @@ pub fn compare(c: &Comparison, a: &Path, b: &Path, json: Option<&Path>) {
         outln!(out, "wrote {}", path.display());
     }
     print_out(&out);
+}
+
+/// The remeshing's edge length, or its graded sizes.
+fn remesh_sizes(r: &tomomesh::surface::RemeshReport) -> String {
+    match &r.sizing {
+        Some(z) => format!(
+            "graded sizes {:.3}..{:.3} mm (median {:.3})",
+            z.smallest_mm, z.largest_mm, z.median_mm
+        ),
+        None => format!("{:.3} mm edges", r.used_edge_length_mm),
+    }
 }

@@ -19,6 +19,10 @@ use crate::model::RemeshedPatch;
 const MIN_ANGLE_DEG: f64 = 10.0;
 const MAX_TURN_COS: f64 = 0.5;
 const SPLIT_ABOVE: f64 = 4.0 / 3.0;
+/// Angle-raising flips only between triangles within 20 degrees of one plane, so
+/// the surface keeps its shape; a few passes.
+const PLANAR_COS: f64 = 0.94;
+const ANGLE_FLIP_PASSES: usize = 4;
 const COLLAPSE_BELOW: f64 = 4.0 / 5.0;
 
 /// Remeshes a consistently oriented patch: `size` is the target edge length at
@@ -39,6 +43,7 @@ pub(crate) fn remesh_patch(
         mesh.equalize_valences();
         mesh.relax(&surface);
     }
+    mesh.improve_angles();
     mesh.output()
 }
 
@@ -436,6 +441,49 @@ impl Work {
                 continue;
             }
             self.flip(faces, a, b, c, d);
+        }
+    }
+
+    /// Flips edges whose two triangles lie nearly in one plane where that raises
+    /// their smallest angle (towards a Delaunay triangulation): a thin surface
+    /// triangle makes thin tets on it.
+    fn improve_angles(&mut self) {
+        for _ in 0..ANGLE_FLIP_PASSES {
+            let mut flipped = 0;
+            for (a, b) in self.edges() {
+                if self.both_held(a, b) {
+                    continue;
+                }
+                let Some((faces, [c, d])) = self.interior_edge(a, b) else {
+                    continue;
+                };
+                if self.neighbours(c).contains(&d)
+                    || (self.held[c as usize] && self.held[d as usize])
+                {
+                    continue;
+                }
+                let normals = faces.map(|t| unit(triangle_normal(self.corners(t))));
+                let (Some(n0), Some(n1)) = (normals[0], normals[1]) else {
+                    continue;
+                };
+                if dot(n0, n1) < PLANAR_COS {
+                    continue;
+                }
+                let old = faces
+                    .iter()
+                    .map(|&t| min_angle_deg(self.corners(t)))
+                    .fold(f64::INFINITY, f64::min);
+                let new = [[a, c, d], [b, c, d]]
+                    .iter()
+                    .map(|t| min_angle_deg(t.map(|v| self.pos[v as usize])))
+                    .fold(f64::INFINITY, f64::min);
+                if new > old + 1.0 && self.flip(faces, a, b, c, d) {
+                    flipped += 1;
+                }
+            }
+            if flipped == 0 {
+                return;
+            }
         }
     }
 
