@@ -205,10 +205,12 @@ impl Work {
         }
     }
 
-    /// An edge between two held vertices stays as it is: it may be a junction
-    /// edge with this patch on both sides (and another patch as well).
-    fn both_held(&self, a: u32, b: u32) -> bool {
-        self.held[a as usize] && self.held[b as usize]
+    /// An edge at a held vertex stays as it is: it may be a junction edge with
+    /// this patch on both sides (and another patch as well), and the triangles
+    /// along the junction curves keep the curves' spacing (changing them left
+    /// slivers where particles meet the sample surface at a grazing angle).
+    fn at_held(&self, a: u32, b: u32) -> bool {
+        self.held[a as usize] || self.held[b as usize]
     }
 
     /// An interior edge (two triangles) that is not on the border: its two
@@ -258,7 +260,7 @@ impl Work {
 
     /// Splits an interior edge at its midpoint.
     fn split(&mut self, a: u32, b: u32) -> bool {
-        if self.both_held(a, b) {
+        if self.at_held(a, b) {
             return false;
         }
         let Some((faces, _)) = self.interior_edge(a, b) else {
@@ -308,18 +310,15 @@ impl Work {
         }
     }
 
-    /// Collapses edge (a, b) if that keeps the patch valid: into the held end,
-    /// or into the midpoint if neither is held.
+    /// Collapses edge (a, b) of two free vertices into its midpoint if that
+    /// keeps the patch valid.
     fn collapse(&mut self, a: u32, b: u32) -> bool {
-        let (keep, gone, place) = match (self.held[a as usize], self.held[b as usize]) {
-            (true, true) => return false,
-            (true, false) => (a, b, self.pos[a as usize]),
-            (false, true) => (b, a, self.pos[b as usize]),
-            (false, false) => {
-                let (pa, pb) = (self.pos[a as usize], self.pos[b as usize]);
-                (a, b, [0, 1, 2].map(|k| 0.5 * (pa[k] + pb[k])))
-            }
-        };
+        if self.at_held(a, b) {
+            return false;
+        }
+        let (pa, pb) = (self.pos[a as usize], self.pos[b as usize]);
+        let place = [0, 1, 2].map(|k| 0.5 * (pa[k] + pb[k]));
+        let (keep, gone) = (a, b);
         let Some((faces, opposite)) = self.interior_edge(a, b) else {
             return false;
         };
@@ -333,11 +332,7 @@ impl Work {
         if opposite.iter().any(|&c| self.neighbours(c).len() <= 3) {
             return false;
         }
-        let new_size = if self.held[keep as usize] {
-            self.size[keep as usize]
-        } else {
-            self.target(a, b)
-        };
+        let new_size = self.target(a, b);
         // No new edge longer than the split bound, no triangle turned or thin.
         for &v in na.union(&nb) {
             if v == a || v == b {
@@ -357,15 +352,6 @@ impl Work {
             .into_iter()
             .collect();
         for &t in &changed {
-            // No triangle of held vertices only, a chord across the border (see
-            // the flips).
-            if self.tris[t as usize]
-                .iter()
-                .all(|&v| v == gone || self.held[v as usize])
-                && self.held[keep as usize]
-            {
-                return false;
-            }
             let before = self.corners(t);
             let after = self.tris[t as usize].map(|v| {
                 if v == a || v == b {
@@ -395,9 +381,7 @@ impl Work {
         }
         self.pos[keep as usize] = place;
         self.size[keep as usize] = new_size;
-        if !self.held[keep as usize] {
-            self.origin[keep as usize] = None;
-        }
+        self.origin[keep as usize] = None;
         true
     }
 
@@ -414,7 +398,7 @@ impl Work {
         };
         let ideal = |v: u32| if border[v as usize] { 4 } else { 6 };
         for (a, b) in self.edges() {
-            if self.both_held(a, b) {
+            if self.at_held(a, b) {
                 continue;
             }
             let Some((faces, [c, d])) = self.interior_edge(a, b) else {
@@ -451,7 +435,7 @@ impl Work {
         for _ in 0..ANGLE_FLIP_PASSES {
             let mut flipped = 0;
             for (a, b) in self.edges() {
-                if self.both_held(a, b) {
+                if self.at_held(a, b) {
                     continue;
                 }
                 let Some((faces, [c, d])) = self.interior_edge(a, b) else {
