@@ -50,7 +50,7 @@ fn main() {
         }
         for vox in [1.0, 2.0, 4.0, 8.0] {
             let mut c = base();
-            c.surface.sizing = Some(tomomesh::surface::SizingOptions::from_size(vox * voxel));
+            c.surface.sizing = tomomesh::surface::SizingOptions::from_size(vox * voxel);
             variants.push((format!("graded, --size {vox} voxels"), c));
         }
         let mut c = base();

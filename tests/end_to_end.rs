@@ -333,40 +333,23 @@ fn container_phantoms_mesh_conformally_at_both_contrasts() {
     }
 }
 
-/// Graded surface sizes (`--size` of four voxels) on both contrasts: the mesh
-/// passes every check of the default one (conformal, every particle a region,
-/// tags, volumes, the quality bound) with fewer tets, and does not depend on the
-/// thread count.
+/// The default graded sizes against the uniform two-voxel remeshing on both
+/// contrasts: the uniform mesh passes every check too (conformal, every particle a
+/// region, tags, volumes, the quality bound), and has more tets.
 #[test]
-fn graded_sizes_mesh_conformally_with_fewer_tets() {
-    for (case, (p, default)) in [common::neutron_case(), common::xray_case()]
-        .into_iter()
-        .enumerate()
-    {
+fn graded_default_has_fewer_tets_than_uniform_remeshing() {
+    for (p, graded) in [common::neutron_case(), common::xray_case()] {
         let mut config = common::job_for(p);
-        config.surface.sizing = Some(tomomesh::surface::SizingOptions::from_size(
-            4.0 * p.truth.voxel_size_mm,
-        ));
-        let run = |threads| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| common::run_mesh_job(&common::grey(p), &config).unwrap())
-        };
-        let out = run(2);
-        common::check_mesh(&out, common::truth_sample_volume(p));
+        config.surface.edge_length_mm = Some(2.0 * p.truth.voxel_size_mm);
+        let uniform = common::run_mesh_job(&common::grey(p), &config).unwrap();
+        common::check_mesh(&uniform, common::truth_sample_volume(p));
+        let sizing = graded.summary.surface_stage.remesh.as_ref().unwrap();
+        assert!(sizing.sizing.is_some(), "the default is graded");
         assert!(
-            out.mesh.tets.len() < default.mesh.tets.len(),
-            "graded {} tets, default {}",
-            out.mesh.tets.len(),
-            default.mesh.tets.len()
+            graded.mesh.tets.len() < uniform.mesh.tets.len(),
+            "graded {} tets, uniform {}",
+            graded.mesh.tets.len(),
+            uniform.mesh.tets.len()
         );
-        if case == 0 {
-            let single = run(1);
-            assert_eq!(single.mesh.points, out.mesh.points);
-            assert_eq!(single.mesh.tets, out.mesh.tets);
-            assert_eq!(single.mesh.face_tag, out.mesh.face_tag);
-        }
     }
 }

@@ -254,7 +254,7 @@ fn same_surface_whatever_the_thread_count() {
         ..SurfaceOptions::default()
     };
     let graded = SurfaceOptions {
-        sizing: Some(SizingOptions::from_size(4.0 * l.labels.grid.spacing[0])),
+        sizing: SizingOptions::from_size(4.0 * l.labels.grid.spacing[0]),
         ..SurfaceOptions::default()
     };
     for options in [smoothed(), remeshed, graded] {
@@ -418,10 +418,14 @@ fn remeshed_complex_stays_closed_exact_and_keeps_volumes() {
 #[test]
 fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     let l = labelled(false);
-    let plain = surface(l, &SurfaceOptions::default()).0;
+    let uniform = SurfaceOptions {
+        edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
+        ..SurfaceOptions::default()
+    };
+    let plain = surface(l, &uniform).0;
     let options = SurfaceOptions {
         resample_junctions: true,
-        ..SurfaceOptions::default()
+        ..uniform
     };
     let (c, report) = surface(l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
@@ -454,7 +458,7 @@ fn graded_complex_stays_closed_exact_keeps_every_tag_and_is_coarser() {
             },
         );
         let options = SurfaceOptions {
-            sizing: Some(SizingOptions::from_size(4.0 * voxel)),
+            sizing: SizingOptions::from_size(4.0 * voxel),
             ..SurfaceOptions::default()
         };
         let (c, report) = surface(l, &options);

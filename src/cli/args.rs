@@ -127,8 +127,9 @@ pub enum Command {
         /// labelling, for scans finer than the mesh needs [default: 1].
         #[arg(long)]
         grey_downscale: Option<usize>,
-        /// Remesh the surface to this edge length in mm before TetGen (CGAL
-        /// isotropic remeshing, junction curves kept) [default: two voxel edges].
+        /// Remesh the surface uniformly to this edge length in mm before TetGen
+        /// (CGAL isotropic remeshing, junction curves kept) instead of to graded
+        /// sizes.
         #[arg(long, conflicts_with = "no_remesh")]
         edge_length: Option<f64>,
         /// Keep one surface vertex per voxel corner (no remeshing): meshes several
@@ -164,8 +165,8 @@ pub enum Command {
         /// Smoothing step lambda in (0, 1] [default: 0.5].
         #[arg(long)]
         strength: Option<f64>,
-        /// Remesh the surface to this edge length in mm (CGAL isotropic remeshing,
-        /// junction curves kept) [default: two voxel edges].
+        /// Remesh the surface uniformly to this edge length in mm (CGAL isotropic
+        /// remeshing, junction curves kept) instead of to graded sizes.
         #[arg(long, conflicts_with = "no_remesh")]
         edge_length: Option<f64>,
         /// Keep one surface vertex per voxel corner (no remeshing).
@@ -404,8 +405,9 @@ pub enum PolarityArg {
 /// Graded surface sizes (`[surface.sizing]`), instead of one edge length.
 #[derive(clap::Args)]
 pub struct SizeArgs {
-    /// Graded remeshing with sizes up to MM, down to MM / 4 near junction curves,
-    /// thin gaps between particles and high curvature (`max_size_mm`, `min_size_mm`).
+    /// Graded remeshing (the default) with sizes up to MM, down to MM / 4 near
+    /// junction curves, thin gaps between particles and high curvature
+    /// (`max_size_mm`, `min_size_mm`) [default: four voxels].
     #[arg(long, value_name = "MM", conflicts_with_all = ["edge_length", "no_remesh"])]
     pub size: Option<f64>,
     /// Graded remeshing: the smallest edge in mm [default: one voxel, or --size / 4].
@@ -415,7 +417,7 @@ pub struct SizeArgs {
     #[arg(long, value_name = "MM", conflicts_with_all = ["edge_length", "no_remesh"])]
     pub max_size: Option<f64>,
     /// Graded remeshing: the largest growth of the size per mm along the surface
-    /// [default: 0.5].
+    /// [default: 0.3].
     #[arg(long, conflicts_with_all = ["edge_length", "no_remesh"])]
     pub grading: Option<f64>,
 }

@@ -211,7 +211,7 @@ impl SizeArgs {
         }
         let mut sizing = match self.size {
             Some(s) => SizingOptions::from_size(s),
-            None => options.sizing.clone().unwrap_or_default(),
+            None => options.sizing.clone(),
         };
         if self.min_size.is_some() {
             sizing.min_size_mm = self.min_size;
@@ -224,7 +224,7 @@ impl SizeArgs {
         }
         options.remesh = true;
         options.edge_length_mm = None;
-        options.sizing = Some(sizing);
+        options.sizing = sizing;
     }
 }
 

@@ -153,8 +153,8 @@ fn dispatch(command: Command) -> Result<()> {
                  #   sample: \"fit\" (cylinder or box), \"fit_cylinder\", \"fit_box\",\n\
                  #   {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }} or {{ box = {{ min = [x, y, z], max = [x, y, z] }} }};\n\
                  # [labelling] sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
-                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; remesh: false keeps voxel-scale surfaces; edge_length_mm: omit for two voxel edges;\n\
-                 #   [surface.sizing] (graded sizes instead of one edge length): min_size_mm, max_size_mm (omit: 1 and 4 voxels), grading = 0.5, chord_error_vox = 0.2;\n\
+                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; remesh: false keeps voxel-scale surfaces; edge_length_mm: omit for graded sizes, give for uniform remeshing;\n\
+                 #   [surface.sizing] (the graded sizes): min_size_mm, max_size_mm (omit: 1 and 4 voxels), grading, chord_error_vox;\n\
                  # [mesh] max_tet_volume: omit for no bound (tets grow away from the surfaces);\n\
                  # [export] formats: any of \"msh22\", \"msh41\", \"msh41b\", \"vtu\", \"inp\", \"mesh\", \"xdmf\", \"dem\", \"stl\", \"ply\".\n{}",
                 JobConfig::default().to_toml()

@@ -282,7 +282,10 @@ pub fn build(
             options.remesh_iterations,
             &voxel_volume,
             options.resample_junctions,
-            options.sizing.as_ref().map(|s| (s, voxel)),
+            options
+                .edge_length_mm
+                .is_none()
+                .then_some((&options.sizing, voxel)),
             repair,
         )?;
         lap("remeshing (CGAL)");
@@ -391,8 +394,8 @@ pub fn validate(options: &SurfaceOptions) -> Result<()> {
             ));
         }
     }
-    if let Some(sizing) = &options.sizing {
-        sizing.validate()?;
+    options.sizing.validate()?;
+    if options.sizing != SizingOptions::default() {
         if options.edge_length_mm.is_some() {
             return Err(Error::parameter(
                 "both an edge length (`edge_length_mm`, `--edge-length`) and graded sizes (`[surface.sizing]`, `--size`) are given",

@@ -39,7 +39,8 @@ pub struct SizingOptions {
     /// Largest edge length, mm; None: four voxels.
     pub max_size_mm: Option<f64>,
     /// Largest growth of the size per unit of distance along the surface
-    /// (default 0.5).
+    /// (default 0.3; 0.5 gave 25 % fewer tets on phantoms but missed the quality
+    /// bound on one with a container).
     pub grading: f64,
     /// How far a chord may lie from the smoothed surface, in voxels (default 0.2).
     pub chord_error_vox: f64,
@@ -50,7 +51,7 @@ impl Default for SizingOptions {
         SizingOptions {
             min_size_mm: None,
             max_size_mm: None,
-            grading: 0.5,
+            grading: 0.3,
             chord_error_vox: 0.2,
         }
     }
@@ -93,7 +94,7 @@ impl SizingOptions {
         if !(self.grading.is_finite() && self.grading > 0.0) {
             return Err(Error::parameter(
                 format!("grading {} is not positive", self.grading),
-                "use a grading between 0.1 (gentle) and 1 (steep); default 0.5",
+                "use a grading between 0.1 (gentle) and 1 (steep); default 0.3",
             ));
         }
         if !(self.chord_error_vox.is_finite() && self.chord_error_vox > 0.0) {

@@ -53,11 +53,12 @@ pub struct SurfaceOptions {
     /// Move particle surfaces along their normals so that every particle keeps
     /// its voxel volume (default true).
     pub preserve_volume: bool,
-    /// Remesh every patch (CGAL isotropic remeshing, junction curves kept) to
-    /// `edge_length_mm` (default true); false keeps one vertex per voxel corner,
-    /// which makes meshes several times larger.
+    /// Remesh every patch, junction curves kept (default true): to the graded
+    /// sizes of `sizing`, or to one `edge_length_mm` when that is given; false
+    /// keeps one vertex per voxel corner, which makes meshes several times larger.
     pub remesh: bool,
-    /// The remeshing's target edge length in mm; None (default): two voxel edges.
+    /// Uniform remeshing (CGAL isotropic remeshing) to this edge length in mm
+    /// instead of graded sizes; None (default): graded.
     pub edge_length_mm: Option<f64>,
     /// Resample the junction curves to the target edge length before remeshing
     /// (default false). On the demo at two voxel edges it removed 4 000 curve
@@ -66,10 +67,10 @@ pub struct SurfaceOptions {
     pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
-    /// Graded remeshing (`[surface.sizing]`): the size follows the gaps between
-    /// sheets, the junction curves and the curvature, between a minimum and a
-    /// maximum, instead of one `edge_length_mm`. None (default): uniform.
-    pub sizing: Option<super::sizing::SizingOptions>,
+    /// The graded remeshing's sizes (`[surface.sizing]`): they follow the thin
+    /// layers between sheets, the junction curves and the curvature, between a
+    /// minimum and a maximum.
+    pub sizing: super::sizing::SizingOptions,
 }
 
 impl Default for SurfaceOptions {
@@ -84,7 +85,7 @@ impl Default for SurfaceOptions {
             edge_length_mm: None,
             resample_junctions: false,
             remesh_iterations: 3,
-            sizing: None,
+            sizing: super::sizing::SizingOptions::default(),
         }
     }
 }
