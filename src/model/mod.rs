@@ -8,7 +8,9 @@ mod masks;
 mod mesh;
 pub mod mesh_math {
     //! Small vector helpers for tets and triangles.
-    pub use crate::model::mesh::{cross, dot, norm, signed_volume, sub};
+    pub use crate::model::mesh::{
+        bounding_box, closest_on_triangle, cross, dot, norm, signed_volume, sub,
+    };
 }
 mod sample;
 mod surface;

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::model::mesh_math::{cross, dot, sub};
+use crate::model::mesh_math::{bounding_box, closest_on_triangle, cross, dot, norm, sub};
 use crate::model::TetMesh;
 use crate::shared::raster::CellGrid;
 use crate::shared::tet_shape::dihedral_range;
@@ -492,49 +492,9 @@ fn interfaces(
     out.into_iter().map(|(_, t)| t).collect()
 }
 
-/// Closest point on triangle `t` to `p` (Ericson, Real-Time Collision Detection 5.1.5).
+/// Distance from `p` to triangle `t`.
 fn distance_to_triangle(p: [f64; 3], t: &[[f64; 3]; 3]) -> f64 {
-    let [a, b, c] = *t;
-    let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
-    let (d1, d2) = (dot(ab, ap), dot(ac, ap));
-    let at = |q: [f64; 3]| {
-        let d = sub(p, q);
-        dot(d, d).sqrt()
-    };
-    let lerp =
-        |u: [f64; 3], w: [f64; 3], s: f64| [u[0] + s * w[0], u[1] + s * w[1], u[2] + s * w[2]];
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return at(a);
-    }
-    let bp = sub(p, b);
-    let (d3, d4) = (dot(ab, bp), dot(ac, bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return at(b);
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return at(lerp(a, ab, d1 / (d1 - d3)));
-    }
-    let cp = sub(p, c);
-    let (d5, d6) = (dot(ab, cp), dot(ac, cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return at(c);
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return at(lerp(a, ac, d2 / (d2 - d6)));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        return at(lerp(b, sub(c, b), (d4 - d3) / ((d4 - d3) + (d5 - d6))));
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let (v, w) = (vb * denom, vc * denom);
-    at([
-        a[0] + ab[0] * v + ac[0] * w,
-        a[1] + ab[1] * v + ac[1] * w,
-        a[2] + ab[2] * v + ac[2] * w,
-    ])
+    norm(sub(p, closest_on_triangle(p, *t).0))
 }
 
 /// Triangles bucketed in cubic cells for nearest-triangle queries.
@@ -673,18 +633,6 @@ fn median(values: &mut [f64]) -> f64 {
     } else {
         0.5 * (values[n / 2 - 1] + values[n / 2])
     }
-}
-
-fn bounding_box(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    (lo, hi)
 }
 
 /// Whether two boxes share less than half of the smaller one's volume.
