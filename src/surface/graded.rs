@@ -3,11 +3,11 @@
 //! the local size, collapse those shorter than 4/5 of it, flip towards regular
 //! valences, relax tangentially and project back onto the input triangles.
 //!
-//! CGAL 5.5's isotropic remeshing takes one edge length per call and cannot split
-//! an edge at a held vertex, so junction curves would keep voxel-scale triangles
-//! around them; here only the border edges and held vertices themselves stay, and
-//! their neighbours grade away from them. Everything runs in a fixed order, so the
-//! result does not depend on the threads.
+//! CGAL 5.5's isotropic remeshing takes one edge length per call, hence this one.
+//! Like the CGAL path it holds the border and every edge at a held vertex:
+//! changing the triangles along the junction curves left slivers where particles
+//! meet the sample surface at a grazing angle. Everything runs in a fixed order,
+//! so the result does not depend on the threads.
 
 use std::collections::BTreeSet;
 

@@ -288,7 +288,7 @@ pub fn build(
                 .then_some((&options.sizing, voxel)),
             repair,
         )?;
-        lap("remeshing (CGAL)");
+        lap("remeshing, with its CGAL checks");
         if remeshed.report.failed.is_none() {
             pos = remeshed.positions;
             complex_triangles = remeshed

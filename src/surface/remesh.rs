@@ -1,8 +1,10 @@
-//! Remeshing of the smoothed complex to a target edge length, patch by patch.
+//! Remeshing of the smoothed complex, patch by patch: to graded sizes (`sizing`,
+//! `graded`) or to one target edge length.
 //!
 //! A patch is every triangle of one tag on one part of the sample boundary. Each
-//! patch is remeshed on its own (CGAL isotropic remeshing, through the stage's `SurfaceRepair`)
-//! with its border, the junction curves, kept exactly: patches that share a curve
+//! patch is remeshed on its own (graded: our remesher; uniform: CGAL isotropic
+//! remeshing, through the stage's `SurfaceRepair`) with its border, the junction
+//! curves, kept exactly: patches that share a curve
 //! still share every vertex and edge of it, so the complex stays conforming. New
 //! vertices on the sample boundary are projected back onto the analytic surface,
 //! particle volumes are corrected again along the normals, and the result is checked
@@ -96,6 +98,9 @@ pub(crate) fn remesh(
         })
         .collect();
     let triangles_before = triangles.len();
+    let constrained: Vec<bool> = (0..net.len())
+        .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
+        .collect();
     // The graded sizes, on the smoothed complex, before the curves are resampled
     // to them (if they are: on the phantoms the resampled curves left tets below
     // 10 degrees at junctions that the sliver removal could not mend).
@@ -111,12 +116,16 @@ pub(crate) fn remesh(
             .collect();
         let sides: Vec<(u32, u32)> = triangles.iter().map(|t| (t.inside, t.outside)).collect();
         let flat: Vec<[u32; 3]> = triangles.iter().map(|t| t.vertices).collect();
-        let held: Vec<bool> = (0..net.len())
-            .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
-            .collect();
         let on_curve = |v: usize| resample_junctions && net.kinds[v] == VertexKind::Curve;
         sizing::sizes(
-            positions, &flat, &patch_of, &sides, &held, &on_curve, options, voxel,
+            positions,
+            &flat,
+            &patch_of,
+            &sides,
+            &constrained,
+            &on_curve,
+            options,
+            voxel,
         )
     });
     let (triangles, junction_vertices_removed) = match &graded_sizes {
@@ -128,9 +137,6 @@ pub(crate) fn remesh(
         }
         _ => (triangles, 0),
     };
-    let constrained: Vec<bool> = (0..net.len())
-        .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
-        .collect();
     // Held edges (junctions, and every edge at a held vertex) cannot be split: the
     // target may not be below 3/4 of the longest, or CGAL's refinement may not end.
     let longest_held = triangles
