@@ -43,10 +43,10 @@ fn main() {
         c.mesh.improve.slide_surface_vertices = false;
         c.mesh.improve.bound_passes = 0;
         variants.push(("sliver removal with surface vertices held".into(), c));
-        for vox in [1.0, 4.0] {
+        for vox in [1.0, 2.0, 4.0] {
             let mut c = base();
             c.surface.edge_length_mm = Some(vox * voxel);
-            variants.push((format!("surface edges {vox} voxels"), c));
+            variants.push((format!("uniform surface edges {vox} voxels"), c));
         }
         for vox in [1.0, 2.0, 4.0, 8.0] {
             let mut c = base();
