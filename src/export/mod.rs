@@ -15,6 +15,7 @@ mod xdmf;
 
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -253,30 +254,46 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
             ));
         }
     }
-    let mut written = Vec::with_capacity(targets.len());
-    for (format, path) in targets {
-        if format == MeshFormat::Stl {
-            written.extend(write_region_stls(&path, mesh)?);
-            continue;
-        }
-        write_format_order(mesh, format, options.order, &path)?;
-        match format {
-            MeshFormat::Xdmf => written.push(path.with_extension("h5")),
-            MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
-            MeshFormat::Dem => {
-                written.push(dem::liggghts_path(&path));
-                if options.clump_spheres > 0 {
-                    let clumps =
-                        particle_clumps(mesh, options.clump_spheres, options.clump_coverage);
-                    let clumps_path = dem::clumps_path(&path);
-                    write_clumps(&clumps_path, &clumps)?;
-                    written.push(clumps_path);
-                }
-            }
-            _ => {}
-        }
-        written.push(path);
+    // The formats are written side by side (each through its own temporary
+    // file); the list of files keeps their order.
+    let per_format: Vec<Result<Vec<PathBuf>>> = targets
+        .into_par_iter()
+        .map(|(format, path)| write_one(mesh, options, format, path))
+        .collect();
+    let mut written = Vec::new();
+    for files in per_format {
+        written.extend(files?);
     }
+    Ok(written)
+}
+
+/// Writes one format of [`write`]; returns the files it wrote.
+fn write_one(
+    mesh: &TetMesh,
+    options: &ExportOptions,
+    format: MeshFormat,
+    path: PathBuf,
+) -> Result<Vec<PathBuf>> {
+    if format == MeshFormat::Stl {
+        return write_region_stls(&path, mesh);
+    }
+    write_format_order(mesh, format, options.order, &path)?;
+    let mut written = Vec::new();
+    match format {
+        MeshFormat::Xdmf => written.push(path.with_extension("h5")),
+        MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
+        MeshFormat::Dem => {
+            written.push(dem::liggghts_path(&path));
+            if options.clump_spheres > 0 {
+                let clumps = particle_clumps(mesh, options.clump_spheres, options.clump_coverage);
+                let clumps_path = dem::clumps_path(&path);
+                write_clumps(&clumps_path, &clumps)?;
+                written.push(clumps_path);
+            }
+        }
+        _ => {}
+    }
+    written.push(path);
     Ok(written)
 }
 

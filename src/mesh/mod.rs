@@ -224,17 +224,26 @@ pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
         let [a, b, c, d] = mesh.tets[t];
         [[b, c, d], [a, c, d], [a, b, d], [a, b, c]].map(key)
     };
-    let mut by_face: HashMap<[u32; 3], Vec<usize>> = HashMap::new();
+    // Only the faces of pocket tets matter: the tets on them, found in one pass.
+    let mut by_face: HashMap<[u32; 3], Vec<usize>> = pocket
+        .iter()
+        .flat_map(|&t| faces_of(t))
+        .map(|f| (f, Vec::new()))
+        .collect();
     for t in 0..mesh.tets.len() {
         for f in faces_of(t) {
-            by_face.entry(f).or_default().push(t);
+            if let Some(tets) = by_face.get_mut(&f) {
+                tets.push(t);
+            }
         }
     }
     let tagged: HashMap<[u32; 3], FaceTag> = mesh
         .faces
         .iter()
         .zip(&mesh.face_tag)
-        .filter_map(|(&f, &id)| Some((key(f), mesh.tags.face_tag(id)?)))
+        .map(|(&f, &id)| (key(f), id))
+        .filter(|(f, _)| by_face.contains_key(f))
+        .filter_map(|(f, id)| Some((f, mesh.tags.face_tag(id)?)))
         .collect();
     let in_pocket: BTreeSet<usize> = pocket.iter().copied().collect();
     let mut label: BTreeMap<usize, u32> = BTreeMap::new();

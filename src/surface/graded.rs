@@ -11,6 +11,7 @@
 
 use std::collections::BTreeSet;
 
+use super::min_angle_deg;
 use crate::model::mesh_math::{bounding_box, closest_on_triangle, cross, dot, norm, sub};
 use crate::model::RemeshedPatch;
 
@@ -66,12 +67,6 @@ fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
 
 fn triangle_normal(p: [[f64; 3]; 3]) -> [f64; 3] {
     cross(sub(p[1], p[0]), sub(p[2], p[0]))
-}
-
-fn min_angle_deg(p: [[f64; 3]; 3]) -> f64 {
-    super::triangle_angles(p)
-        .into_iter()
-        .fold(f64::INFINITY, f64::min)
 }
 
 impl Work {
@@ -132,12 +127,16 @@ impl Work {
             .collect()
     }
 
-    fn neighbours(&self, v: u32) -> BTreeSet<u32> {
-        self.at[v as usize]
+    /// The vertices joined to `v` by an edge, sorted.
+    fn neighbours(&self, v: u32) -> Vec<u32> {
+        let mut around: Vec<u32> = self.at[v as usize]
             .iter()
             .flat_map(|&t| self.tris[t as usize])
             .filter(|&x| x != v)
-            .collect()
+            .collect();
+        around.sort_unstable();
+        around.dedup();
+        around
     }
 
     /// Whether the triangles at an interior vertex form one closed fan.
@@ -324,7 +323,11 @@ impl Work {
         };
         // Link condition: a and b share exactly the two vertices across the edge.
         let (na, nb) = (self.neighbours(a), self.neighbours(b));
-        let common: Vec<u32> = na.intersection(&nb).copied().collect();
+        let common: Vec<u32> = na
+            .iter()
+            .copied()
+            .filter(|x| nb.binary_search(x).is_ok())
+            .collect();
         if common.len() != 2 || !common.contains(&opposite[0]) || !common.contains(&opposite[1]) {
             return false;
         }
@@ -334,7 +337,7 @@ impl Work {
         }
         let new_size = self.target(a, b);
         // No new edge longer than the split bound, no triangle turned or thin.
-        for &v in na.union(&nb) {
+        for &v in na.iter().chain(&nb) {
             if v == a || v == b {
                 continue;
             }
@@ -694,9 +697,23 @@ impl<'a> Projector<'a> {
                     }
                 }
             }
-            // Every cell within `ring` cells has been seen: a point closer than
-            // that distance is the closest.
-            let covered = ring as f64 * self.cell;
+            // Every triangle that reaches into the cells seen so far has been
+            // tried: a point closer than the nearest unseen cell is the closest.
+            let covered = (0..3)
+                .map(|k| {
+                    let below = if lo[k] == 0 {
+                        f64::INFINITY
+                    } else {
+                        p[k] - (self.origin[k] + lo[k] as f64 * self.cell)
+                    };
+                    let above = if hi[k] == self.dims[k] - 1 {
+                        f64::INFINITY
+                    } else {
+                        self.origin[k] + (hi[k] + 1) as f64 * self.cell - p[k]
+                    };
+                    below.min(above)
+                })
+                .fold(f64::INFINITY, f64::min);
             let whole = lo == [0, 0, 0] && hi == self.dims.map(|d| d - 1);
             if let Some((d, q, size)) = best {
                 if d <= covered || whole {

@@ -14,6 +14,7 @@
 
 use std::collections::{BTreeSet, HashMap};
 
+use super::min_angle_deg;
 use super::net::{Net, Parts, VertexKind};
 use super::remesh::PatchTriangle;
 use crate::model::mesh_math::{cross, dot, sub};
@@ -36,12 +37,6 @@ fn unit_normal(p: [[f64; 3]; 3]) -> Option<[f64; 3]> {
     let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
     let len = dot(n, n).sqrt();
     (len > 0.0).then(|| n.map(|x| x / len))
-}
-
-fn min_angle_deg(p: [[f64; 3]; 3]) -> f64 {
-    super::triangle_angles(p)
-        .into_iter()
-        .fold(f64::INFINITY, f64::min)
 }
 
 struct Complex<'a> {

@@ -78,11 +78,26 @@ pub struct ParticleSurface {
 /// Triangles with an angle below this are needles.
 const NEEDLE_DEG: f64 = 5.0;
 
-/// Smallest angle of a triangle, degrees.
-fn min_angle_deg(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
-    triangle_angles([a, b, c])
-        .into_iter()
-        .fold(f64::INFINITY, f64::min)
+/// Smallest angle of a triangle, degrees (0 at a repeated point): the one
+/// opposite the shortest side, so one `acos` instead of three.
+pub(crate) fn min_angle_deg(p: [[f64; 3]; 3]) -> f64 {
+    use crate::model::mesh_math::{dot, sub};
+    let side = |i: usize| {
+        let d = sub(p[(i + 2) % 3], p[(i + 1) % 3]);
+        dot(d, d)
+    };
+    let squared = [side(0), side(1), side(2)];
+    let i = (0..3)
+        .min_by(|&x, &y| squared[x].total_cmp(&squared[y]))
+        .expect("three sides");
+    let (b, c) = (squared[(i + 1) % 3], squared[(i + 2) % 3]);
+    if b == 0.0 || c == 0.0 {
+        return 0.0;
+    }
+    ((b + c - squared[i]) / (2.0 * (b * c).sqrt()))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 /// The angles of a triangle at its three corners, degrees (0 at a repeated point).
@@ -117,7 +132,7 @@ fn particle_surfaces(
         .collect();
     for t in &complex.triangles {
         let [a, b, c] = t.vertices.map(|v| complex.vertices[v as usize]);
-        let angle = min_angle_deg(a, b, c);
+        let angle = min_angle_deg([a, b, c]);
         for l in [t.inside, t.outside] {
             if l as usize >= 2 && (l as usize) <= max_label {
                 let p = &mut out[l as usize];
