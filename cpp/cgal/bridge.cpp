@@ -35,10 +35,10 @@ bool improperly_intersect(const std::vector<Point> &pts, const std::array<uint32
         ia = i;
         ib = j;
       }
+  if (shared == 3) return true;  // duplicated face
   const Triangle ta(pts[a[0]], pts[a[1]], pts[a[2]]);
   const Triangle tb(pts[b[0]], pts[b[1]], pts[b[2]]);
   if (shared == 0) return CGAL::do_intersect(ta, tb);
-  if (shared == 3) return true;  // duplicated face
   if (shared == 2) {
     // Sharing an edge, they overlap only if coplanar with both apexes on one side.
     uint32_t apex_a = 0, apex_b = 0;
@@ -55,7 +55,17 @@ bool improperly_intersect(const std::vector<Point> &pts, const std::array<uint32
     return CGAL::coplanar_orientation(pts[e0], pts[e1], pts[apex_a], pts[apex_b]) ==
            CGAL::POSITIVE;
   }
-  // One shared vertex: they meet elsewhere iff an opposite edge meets the other triangle.
+  // One shared vertex: if the other two vertices of one triangle lie strictly on
+  // one side of the other's plane, they meet only there (the common case, decided
+  // by two orientation predicates).
+  const auto one_side = [&](const std::array<uint32_t, 3> &t, const std::array<uint32_t, 3> &u,
+                            int iu) {
+    const auto s1 = CGAL::orientation(pts[t[0]], pts[t[1]], pts[t[2]], pts[u[(iu + 1) % 3]]);
+    const auto s2 = CGAL::orientation(pts[t[0]], pts[t[1]], pts[t[2]], pts[u[(iu + 2) % 3]]);
+    return s1 != CGAL::COPLANAR && s1 == s2;
+  };
+  if (one_side(a, b, ib) || one_side(b, a, ia)) return false;
+  // Otherwise they meet elsewhere iff an opposite edge meets the other triangle.
   const Segment opp_a(pts[a[(ia + 1) % 3]], pts[a[(ia + 2) % 3]]);
   const Segment opp_b(pts[b[(ib + 1) % 3]], pts[b[(ib + 2) % 3]]);
   return CGAL::do_intersect(opp_a, tb) || CGAL::do_intersect(opp_b, ta);
@@ -105,7 +115,7 @@ SoupCheck cgal_check_triangle_soup(rust::Slice<const double> points,
           }
           ++result.intersecting_count;
         };
-        CGAL::box_self_intersection_d(boxes.begin(), boxes.end(), report);
+        CGAL::box_self_intersection_d(boxes.begin(), boxes.end(), report, std::ptrdiff_t(1000));
         return result;
       },
       [](int code) { return "CGAL threw code " + std::to_string(code); });

@@ -213,3 +213,36 @@ impl SurfaceRepair for Cgal {
         remesh_patches(patches, target_edge_length, iterations)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::check_triangle_soup;
+
+    /// Pairs found among two triangles that share vertex 0.
+    fn pairs(second: [[f64; 3]; 2]) -> usize {
+        let points = [
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [0.0, 2.0, 0.0],
+            second[0],
+            second[1],
+        ];
+        let report = check_triangle_soup(&points, &[[0, 1, 2], [0, 3, 4]], 10).unwrap();
+        report.pairs.len()
+    }
+
+    #[test]
+    fn triangles_sharing_one_vertex_meet_only_there_or_are_found() {
+        // Above the first triangle's plane: they meet at the shared vertex only.
+        assert_eq!(pairs([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]), 0);
+        // One corner above, one below, the edge between them piercing the first.
+        assert_eq!(pairs([[0.5, 0.5, 1.0], [0.5, 0.5, -1.0]]), 1);
+        // Corners on either side, the second triangle crossing the first's plane
+        // inside it, then outside it.
+        assert_eq!(pairs([[3.0, 3.0, 1.0], [3.0, 3.0, -1.0]]), 1);
+        assert_eq!(pairs([[-1.0, -1.0, 1.0], [-1.0, -1.0, -1.0]]), 0);
+        // In the same plane: overlapping (folded over), and side by side.
+        assert_eq!(pairs([[1.0, 0.5, 0.0], [0.5, 1.0, 0.0]]), 1);
+        assert_eq!(pairs([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]), 0);
+    }
+}
