@@ -17,7 +17,7 @@
 //! the smallest outwards (Dijkstra over the surface edges).
 
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -299,10 +299,14 @@ fn grade(
     mut size: Vec<f64>,
     grading: f64,
 ) -> Vec<f64> {
-    // Sizes are positive, so their bit patterns order as the numbers do.
+    // Sizes are positive, so their bit patterns order as the numbers do. A vertex
+    // at the largest size lowers none of its neighbours: it enters the heap only
+    // once one lowers it.
+    let largest = size.iter().copied().fold(0.0, f64::max);
     let mut heap: BinaryHeap<Reverse<(u64, u32)>> = size
         .iter()
         .enumerate()
+        .filter(|(_, &h)| h < largest)
         .map(|(v, h)| Reverse((h.to_bits(), v as u32)))
         .collect();
     let mut done = vec![false; size.len()];
@@ -324,51 +328,88 @@ fn grade(
     size
 }
 
-/// Points hashed into cubic cells, for the nearest point that passes a test within
-/// one cell's edge.
+/// Points sorted into cubic cells of a dense grid over their bounding box, for the
+/// nearest point that passes a test within one cell's edge.
 struct PointGrid<'a> {
     points: &'a [[f64; 3]],
     cell: f64,
-    cells: HashMap<[i64; 3], Vec<u32>>,
+    origin: [f64; 3],
+    dims: [usize; 3],
+    /// Points of cell c: `members[starts[c]..starts[c + 1]]`.
+    starts: Vec<u32>,
+    members: Vec<u32>,
 }
 
 impl<'a> PointGrid<'a> {
-    fn new(points: &'a [[f64; 3]], cell: f64) -> Self {
-        let mut cells: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
-        for (i, p) in points.iter().enumerate() {
-            cells.entry(Self::key(p, cell)).or_default().push(i as u32);
-        }
-        PointGrid {
+    fn new(points: &'a [[f64; 3]], radius: f64) -> Self {
+        let (origin, hi) = crate::model::mesh_math::bounding_box(points);
+        let origin = origin.map(|x| if x.is_finite() { x } else { 0.0 });
+        let extent = (0..3)
+            .map(|k| (hi[k] - origin[k]).max(0.0))
+            .fold(0.0, f64::max);
+        // Cells of at least the search radius, and no more than 256 along an axis.
+        let cell = radius.max(extent / 256.0).max(f64::MIN_POSITIVE);
+        let dims = [0, 1, 2].map(|k| (((hi[k] - origin[k]).max(0.0) / cell) as usize) + 1);
+        let mut grid = PointGrid {
             points,
             cell,
-            cells,
+            origin,
+            dims,
+            starts: vec![0; dims[0] * dims[1] * dims[2] + 1],
+            members: vec![0; points.len()],
+        };
+        let cells: Vec<usize> = points
+            .iter()
+            .map(|p| grid.cell_of(grid.coords(p)))
+            .collect();
+        for &c in &cells {
+            grid.starts[c + 1] += 1;
         }
+        for c in 1..grid.starts.len() {
+            grid.starts[c] += grid.starts[c - 1];
+        }
+        let mut next = grid.starts.clone();
+        for (i, &c) in cells.iter().enumerate() {
+            grid.members[next[c] as usize] = i as u32;
+            next[c] += 1;
+        }
+        grid
     }
 
-    fn key(p: &[f64; 3], cell: f64) -> [i64; 3] {
-        p.map(|x| (x / cell).floor() as i64)
+    fn coords(&self, p: &[f64; 3]) -> [usize; 3] {
+        [0, 1, 2].map(|k| {
+            (((p[k] - self.origin[k]) / self.cell).max(0.0) as usize).min(self.dims[k] - 1)
+        })
+    }
+
+    fn cell_of(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
     /// Distance to the nearest point within `cell` that `accept` takes.
     fn nearest(&self, p: [f64; 3], accept: impl Fn(u32) -> bool) -> Option<f64> {
-        let c = Self::key(&p, self.cell);
-        let mut best: Option<f64> = None;
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let Some(list) = self.cells.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                        continue;
-                    };
-                    for &u in list {
-                        let d = norm(sub(self.points[u as usize], p));
-                        if d <= self.cell && best.is_none_or(|b| d < b) && accept(u) {
-                            best = Some(d);
+        let c = self.coords(&p);
+        let range = |k: usize| c[k].saturating_sub(1)..=(c[k] + 1).min(self.dims[k] - 1);
+        let mut best = self.cell * self.cell;
+        let mut found = false;
+        for z in range(2) {
+            for y in range(1) {
+                for x in range(0) {
+                    let cell = self.cell_of([x, y, z]);
+                    let members =
+                        &self.members[self.starts[cell] as usize..self.starts[cell + 1] as usize];
+                    for &u in members {
+                        let d = sub(self.points[u as usize], p);
+                        let squared = dot(d, d);
+                        if squared <= best && (!found || squared < best) && accept(u) {
+                            best = squared;
+                            found = true;
                         }
                     }
                 }
             }
         }
-        best
+        found.then(|| best.sqrt())
     }
 }
 
