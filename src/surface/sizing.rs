@@ -329,9 +329,10 @@ fn grade(
 }
 
 /// Points sorted into cubic cells of a dense grid over their bounding box, for the
-/// nearest point that passes a test within one cell's edge.
+/// nearest point that passes a test within a radius of at most one cell's edge.
 struct PointGrid<'a> {
     points: &'a [[f64; 3]],
+    radius: f64,
     cell: f64,
     origin: [f64; 3],
     dims: [usize; 3],
@@ -352,6 +353,7 @@ impl<'a> PointGrid<'a> {
         let dims = [0, 1, 2].map(|k| (((hi[k] - origin[k]).max(0.0) / cell) as usize) + 1);
         let mut grid = PointGrid {
             points,
+            radius,
             cell,
             origin,
             dims,
@@ -386,11 +388,11 @@ impl<'a> PointGrid<'a> {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Distance to the nearest point within `cell` that `accept` takes.
+    /// Distance to the nearest point within the radius that `accept` takes.
     fn nearest(&self, p: [f64; 3], accept: impl Fn(u32) -> bool) -> Option<f64> {
         let c = self.coords(&p);
         let range = |k: usize| c[k].saturating_sub(1)..=(c[k] + 1).min(self.dims[k] - 1);
-        let mut best = self.cell * self.cell;
+        let mut best = self.radius * self.radius;
         let mut found = false;
         for z in range(2) {
             for y in range(1) {
@@ -416,6 +418,25 @@ impl<'a> PointGrid<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn point_grid_finds_the_nearest_accepted_point_within_the_radius_only() {
+        // The extent makes cells wider than the radius: the radius still holds.
+        let points = [
+            [0.0, 0.0, 0.0],
+            [0.3, 0.0, 0.0],
+            [0.05, 0.05, 0.0],
+            [0.08, 0.0, 0.0],
+            [100.0, 0.0, 0.0],
+        ];
+        let grid = PointGrid::new(&points, 0.1);
+        assert!(grid.cell > grid.radius);
+        let from_origin = |accept: &dyn Fn(u32) -> bool| grid.nearest([0.0; 3], |u| accept(u));
+        assert_eq!(from_origin(&|u| u == 1), None);
+        let near = |d: Option<f64>, expected: f64| d.is_some_and(|d| (d - expected).abs() < 1e-12);
+        assert!(near(from_origin(&|u| u != 0), 0.05f64.hypot(0.05)));
+        assert!(near(from_origin(&|u| u == 3), 0.08));
+    }
 
     #[test]
     fn grading_bounds_the_growth_and_keeps_the_smallest() {
