@@ -431,7 +431,7 @@ mod tests {
         ];
         let grid = PointGrid::new(&points, 0.1);
         assert!(grid.cell > grid.radius);
-        let from_origin = |accept: &dyn Fn(u32) -> bool| grid.nearest([0.0; 3], |u| accept(u));
+        let from_origin = |accept: &dyn Fn(u32) -> bool| grid.nearest([0.0; 3], accept);
         assert_eq!(from_origin(&|u| u == 1), None);
         let near = |d: Option<f64>, expected: f64| d.is_some_and(|d| (d - expected).abs() < 1e-12);
         assert!(near(from_origin(&|u| u != 0), 0.05f64.hypot(0.05)));
