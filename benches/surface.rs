@@ -1,5 +1,7 @@
 //! Surface-stage throughput on labelled phantoms: extraction in Mvox/s and every
-//! step of the stage, smoothed only and with the defaults (remeshed to two voxel edges). Prints a table; no timing assertions.
+//! step of the stage: smoothed only, remeshed uniformly to two voxel edges (the
+//! previous default) and with the defaults (graded sizes). Prints a table; no timing
+//! assertions.
 //!
 //! `cargo bench --bench surface -- [SIZE ...]` (default 256)
 
@@ -32,12 +34,13 @@ fn main() {
         config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
         let labelling = Job::new(config).unwrap().label(&scan).expect("labelling");
         let voxel = labelling.labels.grid.spacing[0];
-        for (name, edge) in [
-            ("smoothed, not remeshed", None),
-            ("defaults: remeshed to 2 voxels", Some(2.0 * voxel)),
+        for (name, remesh, edge) in [
+            ("smoothed, not remeshed", false, None),
+            ("uniform remeshing to 2 voxels", true, Some(2.0 * voxel)),
+            ("defaults: graded sizes", true, None),
         ] {
             let options = SurfaceOptions {
-                remesh: edge.is_some(),
+                remesh,
                 edge_length_mm: edge,
                 ..SurfaceOptions::default()
             };
