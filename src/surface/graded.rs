@@ -11,6 +11,7 @@
 
 use std::collections::BTreeSet;
 
+use super::grid::CellGrid;
 use super::min_angle_deg;
 use crate::model::mesh_math::{bounding_box, closest_on_triangle, cross, dot, norm, sub};
 use crate::model::RemeshedPatch;
@@ -607,71 +608,50 @@ struct Projector<'a> {
     points: &'a [[f64; 3]],
     triangles: &'a [[u32; 3]],
     size: &'a [f64],
-    origin: [f64; 3],
-    cell: f64,
-    dims: [usize; 3],
+    grid: CellGrid,
     /// Triangles per cell, by cell index.
     cells: Vec<Vec<u32>>,
 }
 
 impl<'a> Projector<'a> {
     fn new(points: &'a [[f64; 3]], triangles: &'a [[u32; 3]], size: &'a [f64]) -> Self {
-        let (lo, hi) = bounding_box(points);
         let mean_edge = triangles
             .iter()
             .map(|t| norm(sub(points[t[0] as usize], points[t[1] as usize])))
             .sum::<f64>()
             / triangles.len().max(1) as f64;
-        let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
         // About two edges per cell, and no more than 128 cells along an axis.
-        let cell = (2.0 * mean_edge).max(extent / 128.0).max(1e-9);
-        let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / cell).floor() as usize + 1);
-        let mut cells = vec![Vec::new(); dims[0] * dims[1] * dims[2]];
-        let mut projector = Projector {
-            points,
-            triangles,
-            size,
-            origin: lo,
-            cell,
-            dims,
-            cells: Vec::new(),
-        };
+        let grid = CellGrid::over(points, 2.0 * mean_edge, 128);
+        let mut cells = vec![Vec::new(); grid.len()];
         for (t, tri) in triangles.iter().enumerate() {
-            let p = tri.map(|v| points[v as usize]);
-            let a = [0, 1, 2].map(|k| {
-                projector.coordinate(p.iter().map(|q| q[k]).fold(f64::INFINITY, f64::min), k)
-            });
-            let b = [0, 1, 2].map(|k| {
-                projector.coordinate(p.iter().map(|q| q[k]).fold(f64::NEG_INFINITY, f64::max), k)
-            });
+            let (lo, hi) = bounding_box(&tri.map(|v| points[v as usize]));
+            let (a, b) = (grid.coords(lo), grid.coords(hi));
             for i in a[0]..=b[0] {
                 for j in a[1]..=b[1] {
                     for l in a[2]..=b[2] {
-                        cells[projector.index([i, j, l])].push(t as u32);
+                        cells[grid.index([i, j, l])].push(t as u32);
                     }
                 }
             }
         }
-        projector.cells = cells;
-        projector
-    }
-
-    fn coordinate(&self, x: f64, k: usize) -> usize {
-        (((x - self.origin[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1)
-    }
-
-    fn index(&self, c: [usize; 3]) -> usize {
-        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+        Projector {
+            points,
+            triangles,
+            size,
+            grid,
+            cells,
+        }
     }
 
     /// The closest point of the input triangles to `p`, and the size there.
     fn project(&self, p: [f64; 3]) -> ([f64; 3], f64) {
-        let centre = [0, 1, 2].map(|k| self.coordinate(p[k], k));
+        let grid = &self.grid;
+        let centre = grid.coords(p);
         let mut best: Option<(f64, [f64; 3], f64)> = None;
         let mut ring = 0usize;
         loop {
             let lo = centre.map(|c| c.saturating_sub(ring));
-            let hi = [0, 1, 2].map(|k| (centre[k] + ring).min(self.dims[k] - 1));
+            let hi = [0, 1, 2].map(|k| (centre[k] + ring).min(grid.dims[k] - 1));
             for i in lo[0]..=hi[0] {
                 for j in lo[1]..=hi[1] {
                     for l in lo[2]..=hi[2] {
@@ -683,7 +663,7 @@ impl<'a> Projector<'a> {
                         if !on_shell {
                             continue;
                         }
-                        for &t in &self.cells[self.index([i, j, l])] {
+                        for &t in &self.cells[grid.index([i, j, l])] {
                             let tri = self.triangles[t as usize];
                             let corners = tri.map(|v| self.points[v as usize]);
                             let (q, bary) = closest_on_triangle(p, corners);
@@ -704,17 +684,17 @@ impl<'a> Projector<'a> {
                     let below = if lo[k] == 0 {
                         f64::INFINITY
                     } else {
-                        p[k] - (self.origin[k] + lo[k] as f64 * self.cell)
+                        p[k] - (grid.origin[k] + lo[k] as f64 * grid.cell)
                     };
-                    let above = if hi[k] == self.dims[k] - 1 {
+                    let above = if hi[k] == grid.dims[k] - 1 {
                         f64::INFINITY
                     } else {
-                        self.origin[k] + (hi[k] + 1) as f64 * self.cell - p[k]
+                        grid.origin[k] + (hi[k] + 1) as f64 * grid.cell - p[k]
                     };
                     below.min(above)
                 })
                 .fold(f64::INFINITY, f64::min);
-            let whole = lo == [0, 0, 0] && hi == self.dims.map(|d| d - 1);
+            let whole = lo == [0, 0, 0] && hi == grid.dims.map(|d| d - 1);
             if let Some((d, q, size)) = best {
                 if d <= covered || whole {
                     return (q, size);

@@ -14,6 +14,7 @@
 mod caps;
 mod extract;
 mod graded;
+mod grid;
 mod junctions;
 mod net;
 mod remesh;

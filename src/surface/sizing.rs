@@ -22,6 +22,7 @@ use std::collections::BinaryHeap;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::grid::CellGrid;
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, norm, sub};
 
@@ -328,14 +329,12 @@ fn grade(
     size
 }
 
-/// Points sorted into cubic cells of a dense grid over their bounding box, for the
-/// nearest point that passes a test within a radius of at most one cell's edge.
+/// Points sorted into the cells of a grid over their bounding box, for the nearest
+/// point that passes a test within a radius of at most one cell's edge.
 struct PointGrid<'a> {
     points: &'a [[f64; 3]],
     radius: f64,
-    cell: f64,
-    origin: [f64; 3],
-    dims: [usize; 3],
+    grid: CellGrid,
     /// Points of cell c: `members[starts[c]..starts[c + 1]]`.
     starts: Vec<u32>,
     members: Vec<u32>,
@@ -343,75 +342,55 @@ struct PointGrid<'a> {
 
 impl<'a> PointGrid<'a> {
     fn new(points: &'a [[f64; 3]], radius: f64) -> Self {
-        let (origin, hi) = crate::model::mesh_math::bounding_box(points);
-        let origin = origin.map(|x| if x.is_finite() { x } else { 0.0 });
-        let extent = (0..3)
-            .map(|k| (hi[k] - origin[k]).max(0.0))
-            .fold(0.0, f64::max);
         // Cells of at least the search radius, and no more than 256 along an axis.
-        let cell = radius.max(extent / 256.0).max(f64::MIN_POSITIVE);
-        let dims = [0, 1, 2].map(|k| (((hi[k] - origin[k]).max(0.0) / cell) as usize) + 1);
-        let mut grid = PointGrid {
-            points,
-            radius,
-            cell,
-            origin,
-            dims,
-            starts: vec![0; dims[0] * dims[1] * dims[2] + 1],
-            members: vec![0; points.len()],
-        };
-        let cells: Vec<usize> = points
-            .iter()
-            .map(|p| grid.cell_of(grid.coords(p)))
-            .collect();
+        let grid = CellGrid::over(points, radius, 256);
+        let cells: Vec<usize> = points.iter().map(|&p| grid.index(grid.coords(p))).collect();
+        let mut starts = vec![0u32; grid.len() + 1];
         for &c in &cells {
-            grid.starts[c + 1] += 1;
+            starts[c + 1] += 1;
         }
-        for c in 1..grid.starts.len() {
-            grid.starts[c] += grid.starts[c - 1];
+        for c in 1..starts.len() {
+            starts[c] += starts[c - 1];
         }
-        let mut next = grid.starts.clone();
+        let mut next = starts.clone();
+        let mut members = vec![0; points.len()];
         for (i, &c) in cells.iter().enumerate() {
-            grid.members[next[c] as usize] = i as u32;
+            members[next[c] as usize] = i as u32;
             next[c] += 1;
         }
-        grid
-    }
-
-    fn coords(&self, p: &[f64; 3]) -> [usize; 3] {
-        [0, 1, 2].map(|k| {
-            (((p[k] - self.origin[k]) / self.cell).max(0.0) as usize).min(self.dims[k] - 1)
-        })
-    }
-
-    fn cell_of(&self, c: [usize; 3]) -> usize {
-        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+        PointGrid {
+            points,
+            radius,
+            grid,
+            starts,
+            members,
+        }
     }
 
     /// Distance to the nearest point within the radius that `accept` takes.
     fn nearest(&self, p: [f64; 3], accept: impl Fn(u32) -> bool) -> Option<f64> {
-        let c = self.coords(&p);
-        let range = |k: usize| c[k].saturating_sub(1)..=(c[k] + 1).min(self.dims[k] - 1);
-        let mut best = self.radius * self.radius;
-        let mut found = false;
+        let c = self.grid.coords(p);
+        let range = |k: usize| c[k].saturating_sub(1)..=(c[k] + 1).min(self.grid.dims[k] - 1);
+        let mut best: Option<f64> = None;
         for z in range(2) {
             for y in range(1) {
                 for x in range(0) {
-                    let cell = self.cell_of([x, y, z]);
+                    let cell = self.grid.index([x, y, z]);
                     let members =
                         &self.members[self.starts[cell] as usize..self.starts[cell + 1] as usize];
                     for &u in members {
                         let d = sub(self.points[u as usize], p);
                         let squared = dot(d, d);
-                        if squared <= best && (!found || squared < best) && accept(u) {
-                            best = squared;
-                            found = true;
+                        let closer =
+                            best.map_or(squared <= self.radius * self.radius, |b| squared < b);
+                        if closer && accept(u) {
+                            best = Some(squared);
                         }
                     }
                 }
             }
         }
-        found.then(|| best.sqrt())
+        best.map(f64::sqrt)
     }
 }
 
@@ -430,7 +409,7 @@ mod tests {
             [100.0, 0.0, 0.0],
         ];
         let grid = PointGrid::new(&points, 0.1);
-        assert!(grid.cell > grid.radius);
+        assert!(grid.grid.cell > grid.radius);
         let from_origin = |accept: &dyn Fn(u32) -> bool| grid.nearest([0.0; 3], accept);
         assert_eq!(from_origin(&|u| u == 1), None);
         let near = |d: Option<f64>, expected: f64| d.is_some_and(|d| (d - expected).abs() < 1e-12);
