@@ -420,6 +420,7 @@ fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     let l = labelled(false);
     let uniform = SurfaceOptions {
         edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
+        resample_junctions: false,
         ..SurfaceOptions::default()
     };
     let plain = surface(l, &uniform).0;
@@ -439,6 +440,32 @@ fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     // Fewer vertices on the junction curves than without resampling.
     let on_curves = |c: &SurfaceComplex| c.junctions.iter().map(Vec::len).sum::<usize>();
     assert!(on_curves(&c) < on_curves(&plain));
+}
+
+/// On this phantom in a container tube, remeshing with every junction curve
+/// resampled leaves triangles intersecting that putting patches back cannot
+/// mend (those patches have the collapsed curves); the retry keeps the curves
+/// around them, so the remeshing is not lost and the complex stays valid.
+#[test]
+fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
+    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+        size: 96,
+        seed: 8,
+        container_wall_vox: 3.0,
+        ..tomomesh::phantom::PhantomOptions::default()
+    })
+    .expect("phantom");
+    let l = label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling");
+    let (c, report) = surface(&l, &SurfaceOptions::default());
+    let remesh = report.remesh.as_ref().expect("remeshing report");
+    assert!(remesh.failed.is_none(), "{remesh:?}");
+    assert_eq!(remesh.junction_resampling_retries, 1, "{remesh:?}");
+    assert!(remesh.junction_vertices_removed > 1000, "{remesh:?}");
+    assert!(
+        remesh.triangles_after * 3 < remesh.triangles_before,
+        "{remesh:?}"
+    );
+    assert_valid_complex(&l, &c, &report, 0.01);
 }
 
 /// Graded sizes from one to four voxels: the complex stays closed, conforming and

@@ -20,10 +20,6 @@ use super::remesh::PatchTriangle;
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::FaceTag;
 
-fn patch_of(t: &PatchTriangle) -> (FaceTag, Parts) {
-    (t.tag, t.parts)
-}
-
 const MIN_ANGLE_DEG: f64 = 5.0;
 const MAX_TURN_DEG: f64 = 60.0;
 const MAX_EDGE_TARGETS: f64 = 1.3;
@@ -94,7 +90,7 @@ impl Complex<'_> {
         }
         let mut taken: HashMap<(FaceTag, Parts), usize> = HashMap::new();
         for &t in &removed {
-            *taken.entry(patch_of(&self.triangles[t])).or_default() += 1;
+            *taken.entry(self.triangles[t].patch_key()).or_default() += 1;
         }
         if taken
             .iter()
@@ -141,7 +137,7 @@ impl Complex<'_> {
             self.alive[t] = false;
             *self
                 .per_patch
-                .get_mut(&patch_of(&self.triangles[t]))
+                .get_mut(&self.triangles[t].patch_key())
                 .expect("every triangle's patch is counted") -= 1;
         }
         for (t, moved) in new {
@@ -153,12 +149,13 @@ impl Complex<'_> {
 }
 
 /// The triangles with the junction curves resampled to about `target(v)` (mm) at
-/// each curve vertex v, and how many curve vertices went.
+/// each curve vertex v, the `held` vertices kept, and how many curve vertices went.
 pub(crate) fn resample(
     net: &Net,
     positions: &[[f64; 3]],
     triangles: Vec<PatchTriangle>,
     target: &dyn Fn(u32) -> f64,
+    held: &[bool],
 ) -> (Vec<PatchTriangle>, usize) {
     let mut at = vec![Vec::new(); positions.len()];
     for (t, tri) in triangles.iter().enumerate() {
@@ -168,7 +165,7 @@ pub(crate) fn resample(
     }
     let mut per_patch: HashMap<(FaceTag, Parts), usize> = HashMap::new();
     for t in &triangles {
-        *per_patch.entry(patch_of(t)).or_default() += 1;
+        *per_patch.entry(t.patch_key()).or_default() += 1;
     }
     let mut c = Complex {
         per_patch,
@@ -186,6 +183,7 @@ pub(crate) fn resample(
         for i in 1..curve.len() - 1 {
             let (v, next) = (curve[i], curve[i + 1]);
             let removable = net.kinds[v as usize] == VertexKind::Curve
+                && !held[v as usize]
                 && distance(positions[kept as usize], positions[next as usize]) <= target(v);
             if removable && c.collapse(v, kept, target(kept)) {
                 removed += 1;

@@ -20,7 +20,9 @@ use super::net::{Net, Parts, VertexKind};
 use super::sizing::{self, SizingOptions, SizingReport};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, norm, sub};
-use crate::model::{FaceTag, PatchInput, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{
+    FaceTag, PatchInput, RemeshedPatch, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL,
+};
 
 /// What remeshing did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -35,6 +37,10 @@ pub struct RemeshReport {
     pub patches: usize,
     /// Junction-curve vertices removed by the resampling before remeshing.
     pub junction_vertices_removed: usize,
+    /// 0 when every junction curve was resampled; 1 when the curves around the
+    /// patches put back kept their vertices (resampling them had left a particle's
+    /// volume off or triangles intersecting); 2 when no curve was resampled.
+    pub junction_resampling_retries: u32,
     /// Patches put back to their smoothed triangles because their remeshed ones
     /// intersected another patch, and their tags.
     pub patches_kept_smoothed: usize,
@@ -61,6 +67,13 @@ pub(crate) struct PatchTriangle {
     pub patch: u32,
 }
 
+impl PatchTriangle {
+    /// The patch: its tag and the part of the sample boundary it is on.
+    pub(crate) fn patch_key(&self) -> (FaceTag, Parts) {
+        (self.tag, self.parts)
+    }
+}
+
 pub(crate) struct Remeshed {
     pub positions: Vec<[f64; 3]>,
     pub triangles: Vec<PatchTriangle>,
@@ -81,6 +94,7 @@ pub(crate) fn remesh(
     sizing: Option<(&SizingOptions, f64)>,
     repair: &dyn SurfaceRepair,
 ) -> Result<Remeshed> {
+    let input_triangles = triangles;
     let triangles: Vec<PatchTriangle> = triangles
         .iter()
         .enumerate()
@@ -102,17 +116,16 @@ pub(crate) fn remesh(
         .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
         .collect();
     // The graded sizes, on the smoothed complex, before the curves are resampled
-    // to them (if they are: on the phantoms the resampled curves left tets below
-    // 10 degrees at junctions that the sliver removal could not mend).
+    // to them.
     let graded_sizes = sizing.map(|(options, voxel)| {
         let mut patch_ids: BTreeMap<(FaceTag, Parts), u32> = BTreeMap::new();
         for t in &triangles {
             let next = patch_ids.len() as u32;
-            patch_ids.entry((t.tag, t.parts)).or_insert(next);
+            patch_ids.entry(t.patch_key()).or_insert(next);
         }
         let patch_of: Vec<u32> = triangles
             .iter()
-            .map(|t| patch_ids[&(t.tag, t.parts)])
+            .map(|t| patch_ids[&t.patch_key()])
             .collect();
         let sides: Vec<(u32, u32)> = triangles.iter().map(|t| (t.inside, t.outside)).collect();
         let flat: Vec<[u32; 3]> = triangles.iter().map(|t| t.vertices).collect();
@@ -128,192 +141,327 @@ pub(crate) fn remesh(
             voxel,
         )
     });
-    let (triangles, junction_vertices_removed) = match &graded_sizes {
-        Some((size, _)) if resample_junctions => {
-            super::junctions::resample(net, positions, triangles, &|v| size[v as usize])
-        }
-        None if resample_junctions => {
-            super::junctions::resample(net, positions, triangles, &|_| target)
-        }
-        _ => (triangles, 0),
+    let pass = Pass {
+        net,
+        positions,
+        constrained: &constrained,
+        target,
+        iterations,
+        voxel_volume,
+        graded_sizes: graded_sizes.as_ref(),
+        repair,
+        triangles_before,
     };
-    // Held edges (junctions, and every edge at a held vertex) cannot be split: the
-    // target may not be below 3/4 of the longest, or CGAL's refinement may not end.
-    let longest_held = triangles
-        .iter()
-        .flat_map(|t| (0..3).map(move |k| (t.vertices[k], t.vertices[(k + 1) % 3])))
-        .filter(|&(a, b)| constrained[a as usize] || constrained[b as usize])
-        .map(|(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
-        .fold(0.0, f64::max);
-    let mut used = target.max(0.76 * longest_held);
-    let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
-    for (t, tri) in triangles.iter().enumerate() {
-        patches.entry((tri.tag, tri.parts)).or_default().push(t);
+    if !resample_junctions {
+        return Ok(pass.run(triangles, 0, None)?.remeshed);
     }
-    let patch_list: Vec<(&(FaceTag, Parts), &Vec<usize>)> = patches.iter().collect();
-    // Per patch: its vertices in a local numbering, and the global id of each.
-    let (inputs, globals): (Vec<PatchInput>, Vec<Vec<u32>>) = patch_list
-        .par_iter()
-        .map(|(_, members)| {
-            let mut local: BTreeMap<u32, u32> = BTreeMap::new();
-            let mut global = Vec::new();
-            let mut tris = Vec::with_capacity(members.len());
-            for &t in members.iter() {
-                tris.push(triangles[t].vertices.map(|v| {
-                    *local.entry(v).or_insert_with(|| {
-                        global.push(v);
-                        global.len() as u32 - 1
-                    })
-                }));
+    // Every curve resampled first. Where that leaves a particle's volume off or
+    // triangles intersecting (a patch put back then has the collapsed curves, not
+    // its smoothed triangles), the curves around the patches put back keep their
+    // vertices in a second try; if that fails too, no curve is resampled.
+    let size_at = |v: u32| {
+        graded_sizes
+            .as_ref()
+            .map_or(target, |(size, _)| size[v as usize])
+    };
+    let mut held = vec![false; positions.len()];
+    let mut previous: Option<Outcome> = None;
+    for retries in 0..2 {
+        let (resampled, removed) =
+            super::junctions::resample(net, positions, triangles.clone(), &size_at, &held);
+        let mut outcome = pass.run(resampled, removed, previous.as_ref())?;
+        let report = &mut outcome.remeshed.report;
+        report.junction_resampling_retries = retries;
+        if report.failed.is_none() && report.max_particle_volume_error <= VOLUME_TOLERANCE {
+            return Ok(outcome.remeshed);
+        }
+        let put_back: BTreeSet<(FaceTag, Parts)> = outcome
+            .keys
+            .iter()
+            .zip(&outcome.reverted)
+            .filter(|(_, &r)| r)
+            .map(|(key, _)| *key)
+            .collect();
+        for t in triangles
+            .iter()
+            .filter(|t| put_back.contains(&t.patch_key()))
+        {
+            for v in t.vertices {
+                held[v as usize] = true;
             }
-            let pts: Vec<[f64; 3]> = global.iter().map(|&v| positions[v as usize]).collect();
-            let fixed: Vec<bool> = global.iter().map(|&v| constrained[v as usize]).collect();
-            ((pts, tris, fixed), global)
-        })
-        .unzip();
-    let (remeshed, sizing_report) = match graded_sizes {
-        None => (repair.remesh_patches(&inputs, used, iterations)?, None),
-        Some((size, report)) => {
+        }
+        previous = Some(outcome);
+    }
+    // The sizes at curve vertices are then their curve edges' lengths again.
+    let mut remeshed = remesh(
+        net,
+        positions,
+        input_triangles,
+        target,
+        iterations,
+        voxel_volume,
+        false,
+        sizing,
+        repair,
+    )?;
+    remeshed.report.junction_resampling_retries = 2;
+    Ok(remeshed)
+}
+
+/// What every remeshing pass shares.
+struct Pass<'a> {
+    net: &'a Net,
+    positions: &'a [[f64; 3]],
+    constrained: &'a [bool],
+    target: f64,
+    iterations: u32,
+    voxel_volume: &'a [f64],
+    graded_sizes: Option<&'a (Vec<f64>, SizingReport)>,
+    repair: &'a dyn SurfaceRepair,
+    triangles_before: usize,
+}
+
+/// One pass's result, and what the next pass may reuse: a patch whose input is
+/// the same (same vertices, triangles, held vertices, edge length) remeshes the
+/// same, so it is not remeshed again.
+struct Outcome {
+    remeshed: Remeshed,
+    keys: Vec<(FaceTag, Parts)>,
+    reverted: Vec<bool>,
+    used: f64,
+    inputs: Vec<PatchInput>,
+    globals: Vec<Vec<u32>>,
+    results: Vec<PlacedPatch>,
+}
+
+impl Pass<'_> {
+    /// Remeshes every patch of `triangles`, then puts patches back to these
+    /// triangles until nothing intersects and every particle's volume is kept.
+    fn run(
+        &self,
+        triangles: Vec<PatchTriangle>,
+        junction_vertices_removed: usize,
+        previous: Option<&Outcome>,
+    ) -> Result<Outcome> {
+        let (net, positions, constrained) = (self.net, self.positions, self.constrained);
+        let (target, iterations, voxel_volume) = (self.target, self.iterations, self.voxel_volume);
+        let triangles_before = self.triangles_before;
+        // Held edges (junctions, and every edge at a held vertex) cannot be split: the
+        // target may not be below 3/4 of the longest, or CGAL's refinement may not end.
+        let longest_held = triangles
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t.vertices[k], t.vertices[(k + 1) % 3])))
+            .filter(|&(a, b)| constrained[a as usize] || constrained[b as usize])
+            .map(|(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
+            .fold(0.0, f64::max);
+        let mut used = target.max(0.76 * longest_held);
+        if let Some((_, report)) = self.graded_sizes {
             used = report.median_mm;
-            let remeshed = inputs
+        }
+        let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
+        for (t, tri) in triangles.iter().enumerate() {
+            patches.entry(tri.patch_key()).or_default().push(t);
+        }
+        let patch_list: Vec<(&(FaceTag, Parts), &Vec<usize>)> = patches.iter().collect();
+        let keys: Vec<(FaceTag, Parts)> = patches.keys().copied().collect();
+        // Per patch: its vertices in a local numbering, and the global id of each.
+        let (inputs, globals): (Vec<PatchInput>, Vec<Vec<u32>>) = patch_list
+            .par_iter()
+            .map(|(_, members)| {
+                let mut local: BTreeMap<u32, u32> = BTreeMap::new();
+                let mut global = Vec::new();
+                let mut tris = Vec::with_capacity(members.len());
+                for &t in members.iter() {
+                    tris.push(triangles[t].vertices.map(|v| {
+                        *local.entry(v).or_insert_with(|| {
+                            global.push(v);
+                            global.len() as u32 - 1
+                        })
+                    }));
+                }
+                let pts: Vec<[f64; 3]> = global.iter().map(|&v| positions[v as usize]).collect();
+                let fixed: Vec<bool> = global.iter().map(|&v| constrained[v as usize]).collect();
+                ((pts, tris, fixed), global)
+            })
+            .unzip();
+        let reusable = |p: usize| {
+            previous.is_some_and(|o| {
+                o.keys == keys
+                    && o.used == used
+                    && o.inputs[p] == inputs[p]
+                    && o.globals[p] == globals[p]
+            })
+        };
+        let fresh: Vec<usize> = (0..inputs.len()).filter(|&p| !reusable(p)).collect();
+        let remeshed: Vec<RemeshedPatch> = match self.graded_sizes {
+            None => {
+                let fresh_inputs: Vec<PatchInput> =
+                    fresh.iter().map(|&p| inputs[p].clone()).collect();
+                self.repair
+                    .remesh_patches(&fresh_inputs, used, iterations)?
+            }
+            Some((size, _)) => fresh
                 .par_iter()
-                .zip(&globals)
-                .map(|((points, tris, held), global)| {
-                    let local: Vec<f64> = global.iter().map(|&v| size[v as usize]).collect();
+                .map(|&p| {
+                    let (points, tris, held) = &inputs[p];
+                    let local: Vec<f64> = globals[p].iter().map(|&v| size[v as usize]).collect();
                     graded::remesh_patch(points, tris, held, &local, iterations)
                 })
-                .collect();
-            (remeshed, Some(report))
-        }
-    };
-    let results: Vec<PlacedPatch> = remeshed
-        .into_iter()
-        .zip(globals)
-        .map(|((p, mut t, kept), global)| {
-            super::caps::flip_caps(&p, &mut t);
-            (p, t, kept, global)
-        })
-        .collect();
-    // Patches whose remeshed triangles intersect another's go back to their
-    // smoothed triangles (their borders are the same, so the complex stays
-    // conforming), round by round, until the check passes.
-    let mut reverted = vec![false; patch_list.len()];
-    // Patches put back that still intersect: the volume correction pushed their
-    // smoothed vertices into a neighbour, so it leaves them alone from then on.
-    let mut frozen = vec![false; patch_list.len()];
-    for round in 0..=MAX_REVERT_ROUNDS {
-        let assembled = assemble(
-            net,
-            positions,
-            &constrained,
-            &triangles,
-            &patch_list,
-            &results,
-            &reverted,
-        );
-        let Assembled {
-            positions: mut out_positions,
-            fixed,
-            triangles: out_triangles,
-            mut new_ids,
-        } = assembled;
-        new_ids.truncate(positions.len());
-        let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles, &frozen);
-        correct_volumes(&mut out_positions, &out_triangles, &movable, voxel_volume);
-        let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
-        let mut bad = repair.offending_triangles(&out_positions, &flat)?;
-        bad.extend(
-            flat.iter()
-                .enumerate()
-                .filter(|(_, t)| t[0] == t[1] || t[1] == t[2] || t[0] == t[2])
-                .map(|(i, _)| i as u32),
-        );
-        let volumes = region_volumes(&out_positions, &out_triangles, voxel_volume.len());
-        let volume_error = |l: usize| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l];
-        if bad.is_empty() {
-            // A particle whose volume the correction could not restore (its movable
-            // vertices were all frozen, or it has none: a particle inside another)
-            // gets its smoothed patches back.
-            let off: Vec<bool> = (0..voxel_volume.len())
-                .map(|l| {
-                    l > MATRIX_LABEL as usize
-                        && voxel_volume[l] > 0.0
-                        && volume_error(l) > VOLUME_TOLERANCE
-                })
-                .collect();
-            let to_revert: BTreeSet<usize> = out_triangles
-                .iter()
-                .filter(|t| off[t.inside as usize] || off[t.outside as usize])
-                .map(|t| t.patch as usize)
-                .filter(|&p| !reverted[p])
-                .collect();
-            if !to_revert.is_empty() && round < MAX_REVERT_ROUNDS {
-                for p in to_revert {
-                    reverted[p] = true;
+                .collect(),
+        };
+        let mut fresh_results = fresh
+            .iter()
+            .zip(remeshed)
+            .map(|(&p, (points, mut tris, kept))| {
+                super::caps::flip_caps(&points, &mut tris);
+                (points, tris, kept, globals[p].clone())
+            });
+        let results: Vec<PlacedPatch> = (0..inputs.len())
+            .map(|p| match previous {
+                Some(o) if reusable(p) => o.results[p].clone(),
+                _ => fresh_results.next().expect("one result per fresh patch"),
+            })
+            .collect();
+        // Patches whose remeshed triangles intersect another's go back to their
+        // smoothed triangles (their borders are the same, so the complex stays
+        // conforming), round by round, until the check passes.
+        let mut reverted = vec![false; patch_list.len()];
+        // Patches put back that still intersect: the volume correction pushed their
+        // smoothed vertices into a neighbour, so it leaves them alone from then on.
+        let mut frozen = vec![false; patch_list.len()];
+        for round in 0..=MAX_REVERT_ROUNDS {
+            let assembled = assemble(
+                net,
+                positions,
+                &constrained,
+                &triangles,
+                &patch_list,
+                &results,
+                &reverted,
+            );
+            let Assembled {
+                positions: mut out_positions,
+                fixed,
+                triangles: out_triangles,
+                mut new_ids,
+            } = assembled;
+            new_ids.truncate(positions.len());
+            let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles, &frozen);
+            correct_volumes(&mut out_positions, &out_triangles, &movable, voxel_volume);
+            let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
+            let mut bad = self.repair.offending_triangles(&out_positions, &flat)?;
+            bad.extend(
+                flat.iter()
+                    .enumerate()
+                    .filter(|(_, t)| t[0] == t[1] || t[1] == t[2] || t[0] == t[2])
+                    .map(|(i, _)| i as u32),
+            );
+            let volumes = region_volumes(&out_positions, &out_triangles, voxel_volume.len());
+            let volume_error = |l: usize| (volumes[l] - voxel_volume[l]).abs() / voxel_volume[l];
+            if bad.is_empty() {
+                // A particle whose volume the correction could not restore (its movable
+                // vertices were all frozen, or it has none: a particle inside another)
+                // gets its smoothed patches back.
+                let off: Vec<bool> = (0..voxel_volume.len())
+                    .map(|l| {
+                        l > MATRIX_LABEL as usize
+                            && voxel_volume[l] > 0.0
+                            && volume_error(l) > VOLUME_TOLERANCE
+                    })
+                    .collect();
+                let to_revert: BTreeSet<usize> = out_triangles
+                    .iter()
+                    .filter(|t| off[t.inside as usize] || off[t.outside as usize])
+                    .map(|t| t.patch as usize)
+                    .filter(|&p| !reverted[p])
+                    .collect();
+                if !to_revert.is_empty() && round < MAX_REVERT_ROUNDS {
+                    for p in to_revert {
+                        reverted[p] = true;
+                    }
+                    continue;
                 }
-                continue;
+                let max_particle_volume_error = (2..voxel_volume.len())
+                    .filter(|&l| voxel_volume[l] > 0.0)
+                    .map(volume_error)
+                    .fold(0.0, f64::max);
+                let report = RemeshReport {
+                    target_edge_length_mm: target,
+                    used_edge_length_mm: used,
+                    sizing: self.graded_sizes.map(|(_, report)| report.clone()),
+                    patches: patch_list.len(),
+                    junction_vertices_removed,
+                    junction_resampling_retries: 0,
+                    patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+                    kept_smoothed_tags: patch_list
+                        .iter()
+                        .zip(&reverted)
+                        .filter(|(_, &r)| r)
+                        .map(|((key, _), _)| key.0)
+                        .collect(),
+                    triangles_before,
+                    triangles_after: out_triangles.len(),
+                    max_particle_volume_error,
+                    failed: None,
+                };
+                return Ok(Outcome {
+                    remeshed: Remeshed {
+                        positions: out_positions,
+                        triangles: out_triangles,
+                        new_ids,
+                        report,
+                    },
+                    keys,
+                    reverted,
+                    used,
+                    inputs,
+                    globals,
+                    results,
+                });
             }
-            let max_particle_volume_error = (2..voxel_volume.len())
-                .filter(|&l| voxel_volume[l] > 0.0)
-                .map(volume_error)
-                .fold(0.0, f64::max);
-            let report = RemeshReport {
+            if round == MAX_REVERT_ROUNDS {
+                break;
+            }
+            let bad_patches: BTreeSet<usize> = bad
+                .iter()
+                .map(|&t| out_triangles[t as usize].patch as usize)
+                .collect();
+            for patch in bad_patches {
+                frozen[patch] = reverted[patch];
+                reverted[patch] = true;
+            }
+        }
+        let failed = Remeshed {
+            positions: Vec::new(),
+            triangles: Vec::new(),
+            new_ids: Vec::new(),
+            report: RemeshReport {
                 target_edge_length_mm: target,
                 used_edge_length_mm: used,
-                sizing: sizing_report,
+                sizing: self.graded_sizes.map(|(_, report)| report.clone()),
                 patches: patch_list.len(),
                 junction_vertices_removed,
+                junction_resampling_retries: 0,
                 patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
-                kept_smoothed_tags: patch_list
-                    .iter()
-                    .zip(&reverted)
-                    .filter(|(_, &r)| r)
-                    .map(|((key, _), _)| key.0)
-                    .collect(),
+                kept_smoothed_tags: Vec::new(),
                 triangles_before,
-                triangles_after: out_triangles.len(),
-                max_particle_volume_error,
-                failed: None,
-            };
-            return Ok(Remeshed {
-                positions: out_positions,
-                triangles: out_triangles,
-                new_ids,
-                report,
-            });
-        }
-        if round == MAX_REVERT_ROUNDS {
-            break;
-        }
-        let bad_patches: BTreeSet<usize> = bad
-            .iter()
-            .map(|&t| out_triangles[t as usize].patch as usize)
-            .collect();
-        for patch in bad_patches {
-            frozen[patch] = reverted[patch];
-            reverted[patch] = true;
-        }
+                triangles_after: triangles_before,
+                max_particle_volume_error: f64::NAN,
+                failed: Some(format!(
+                    "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"
+                )),
+            },
+        };
+        Ok(Outcome {
+            remeshed: failed,
+            keys,
+            reverted,
+            used,
+            inputs,
+            globals,
+            results,
+        })
     }
-    Ok(Remeshed {
-        positions: Vec::new(),
-        triangles: Vec::new(),
-        new_ids: Vec::new(),
-        report: RemeshReport {
-            target_edge_length_mm: target,
-            used_edge_length_mm: used,
-            sizing: sizing_report,
-            patches: patch_list.len(),
-            junction_vertices_removed,
-            patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
-            kept_smoothed_tags: Vec::new(),
-            triangles_before,
-            triangles_after: triangles_before,
-            max_particle_volume_error: f64::NAN,
-            failed: Some(format!(
-                "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"
-            )),
-        },
-    })
 }
 
 const MAX_REVERT_ROUNDS: usize = 6;

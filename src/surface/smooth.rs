@@ -60,10 +60,11 @@ pub struct SurfaceOptions {
     /// Uniform remeshing (CGAL isotropic remeshing) to this edge length in mm
     /// instead of graded sizes; None (default): graded.
     pub edge_length_mm: Option<f64>,
-    /// Resample the junction curves to the target edge length before remeshing
-    /// (default false). On the demo at two voxel edges it removed 4 000 curve
-    /// vertices and halved the tets below 5 degrees, but left more below 10 and a
-    /// worse worst angle: not the default until sizes follow thin gaps.
+    /// Resample the junction curves to the sizes (or the target edge length)
+    /// before remeshing (default true): without it they keep one vertex per voxel
+    /// and the surface is finer along them. Where the resampled curves leave a
+    /// particle's volume off or triangles intersecting, the curves around the
+    /// patches concerned keep their vertices (see `RemeshReport`).
     pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
@@ -83,7 +84,7 @@ impl Default for SurfaceOptions {
             preserve_volume: true,
             remesh: true,
             edge_length_mm: None,
-            resample_junctions: false,
+            resample_junctions: true,
             remesh_iterations: 3,
             sizing: super::sizing::SizingOptions::default(),
         }
