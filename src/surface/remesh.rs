@@ -44,6 +44,8 @@ pub struct RemeshReport {
     /// Patches put back to their smoothed triangles because their remeshed ones
     /// intersected another patch, and their tags.
     pub patches_kept_smoothed: usize,
+    /// Graded patches kept smoothed only around their intersecting triangles.
+    pub patches_put_back_locally: usize,
     #[serde(skip)]
     pub kept_smoothed_tags: Vec<FaceTag>,
     pub triangles_before: usize,
@@ -326,6 +328,11 @@ impl Pass<'_> {
         // smoothed triangles (their borders are the same, so the complex stays
         // conforming), round by round, until the check passes.
         let mut reverted = vec![false; patch_list.len()];
+        // Graded patches go back to their smoothed triangles only around the
+        // triangles that intersect at first (remeshed again with the smoothed
+        // vertices there held); all of a patch only if that still intersects.
+        let mut placed = results.clone();
+        let mut put_back_locally = vec![false; patch_list.len()];
         // Patches put back that still intersect: the volume correction pushed their
         // smoothed vertices into a neighbour, so it leaves them alone from then on.
         let mut frozen = vec![false; patch_list.len()];
@@ -336,7 +343,7 @@ impl Pass<'_> {
                 &constrained,
                 &triangles,
                 &patch_list,
-                &results,
+                &placed,
                 &reverted,
             );
             let Assembled {
@@ -393,6 +400,11 @@ impl Pass<'_> {
                     junction_vertices_removed,
                     junction_resampling_retries: 0,
                     patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+                    patches_put_back_locally: put_back_locally
+                        .iter()
+                        .zip(&reverted)
+                        .filter(|(&l, &r)| l && !r)
+                        .count(),
                     kept_smoothed_tags: patch_list
                         .iter()
                         .zip(&reverted)
@@ -426,9 +438,49 @@ impl Pass<'_> {
                 .iter()
                 .map(|&t| out_triangles[t as usize].patch as usize)
                 .collect();
+            let mut local = Vec::new();
             for patch in bad_patches {
-                frozen[patch] = reverted[patch];
-                reverted[patch] = true;
+                match self.graded_sizes {
+                    Some((size, _)) if !put_back_locally[patch] && !reverted[patch] => {
+                        let centres: Vec<[f64; 3]> = bad
+                            .iter()
+                            .map(|&t| out_triangles[t as usize])
+                            .filter(|t| t.patch as usize == patch)
+                            .flat_map(|t| t.vertices.map(|v| out_positions[v as usize]))
+                            .collect();
+                        local.push((patch, size, centres));
+                        put_back_locally[patch] = true;
+                    }
+                    _ => {
+                        frozen[patch] = reverted[patch];
+                        reverted[patch] = true;
+                    }
+                }
+            }
+            let again: Vec<(usize, PlacedPatch)> = local
+                .par_iter()
+                .map(|(patch, size, centres)| {
+                    let (points, tris, held) = &inputs[*patch];
+                    let local: Vec<f64> =
+                        globals[*patch].iter().map(|&v| size[v as usize]).collect();
+                    let held: Vec<bool> = points
+                        .iter()
+                        .zip(held)
+                        .zip(&local)
+                        .map(|((&q, &h), &s)| {
+                            h || centres
+                                .iter()
+                                .any(|&c| norm(sub(q, c)) <= LOCAL_PUT_BACK_SIZES * s)
+                        })
+                        .collect();
+                    let (points, mut tris, kept) =
+                        graded::remesh_patch(points, tris, &held, &local, iterations);
+                    super::caps::flip_caps(&points, &mut tris);
+                    (*patch, (points, tris, kept, globals[*patch].clone()))
+                })
+                .collect();
+            for (patch, result) in again {
+                placed[patch] = result;
             }
         }
         let failed = Remeshed {
@@ -443,6 +495,11 @@ impl Pass<'_> {
                 junction_vertices_removed,
                 junction_resampling_retries: 0,
                 patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+                patches_put_back_locally: put_back_locally
+                    .iter()
+                    .zip(&reverted)
+                    .filter(|(&l, &r)| l && !r)
+                    .count(),
                 kept_smoothed_tags: Vec::new(),
                 triangles_before,
                 triangles_after: triangles_before,
@@ -465,6 +522,9 @@ impl Pass<'_> {
 }
 
 const MAX_REVERT_ROUNDS: usize = 6;
+/// Smoothed vertices within this many sizes of an intersecting triangle's are
+/// held when a graded patch is put back locally.
+const LOCAL_PUT_BACK_SIZES: f64 = 2.0;
 /// Largest relative particle volume change remeshing may leave.
 const VOLUME_TOLERANCE: f64 = 0.005;
 
