@@ -442,6 +442,27 @@ fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     assert!(on_curves(&c) < on_curves(&plain));
 }
 
+/// On this phantom in a container tube graded patches' remeshed triangles
+/// intersect a neighbour: they go back to their smoothed triangles only around
+/// the intersection, not wholly, and the complex stays valid.
+#[test]
+fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
+    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+        size: 96,
+        seed: 5,
+        container_wall_vox: 3.0,
+        ..tomomesh::phantom::PhantomOptions::default()
+    })
+    .expect("phantom");
+    let l = label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling");
+    let (c, report) = surface(&l, &SurfaceOptions::default());
+    let remesh = report.remesh.as_ref().expect("remeshing report");
+    assert!(remesh.failed.is_none(), "{remesh:?}");
+    assert!(remesh.patches_put_back_locally > 0, "{remesh:?}");
+    assert_eq!(remesh.patches_kept_smoothed, 0, "{remesh:?}");
+    assert_valid_complex(&l, &c, &report, 0.01);
+}
+
 /// On this phantom in a container tube, remeshing with every junction curve
 /// resampled leaves triangles intersecting that putting patches back cannot
 /// mend (those patches have the collapsed curves); the retry keeps the curves
@@ -456,7 +477,11 @@ fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
     })
     .expect("phantom");
     let l = label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling");
-    let (c, report) = surface(&l, &SurfaceOptions::default());
+    let options = SurfaceOptions {
+        resample_junctions: true,
+        ..SurfaceOptions::default()
+    };
+    let (c, report) = surface(&l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
     assert_eq!(remesh.junction_resampling_retries, 1, "{remesh:?}");

@@ -61,10 +61,11 @@ pub struct SurfaceOptions {
     /// instead of graded sizes; None (default): graded.
     pub edge_length_mm: Option<f64>,
     /// Resample the junction curves to the sizes (or the target edge length)
-    /// before remeshing (default true): without it they keep one vertex per voxel
-    /// and the surface is finer along them. Where the resampled curves leave a
-    /// particle's volume off or triangles intersecting, the curves around the
-    /// patches concerned keep their vertices (see `RemeshReport`).
+    /// before remeshing (default false). It takes 20-40 % of the tets off, but on
+    /// some phantoms TetGen then leaves a few tets out behind interface faces (a
+    /// hole in the mesh), so it is not the default yet. Where the resampled curves
+    /// leave a particle's volume off or triangles intersecting, the curves around
+    /// the patches concerned keep their vertices (see `RemeshReport`).
     pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
@@ -84,7 +85,7 @@ impl Default for SurfaceOptions {
             preserve_volume: true,
             remesh: true,
             edge_length_mm: None,
-            resample_junctions: true,
+            resample_junctions: false,
             remesh_iterations: 3,
             sizing: super::sizing::SizingOptions::default(),
         }
