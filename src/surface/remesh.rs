@@ -336,11 +336,30 @@ impl Pass<'_> {
         // Patches put back that still intersect: the volume correction pushed their
         // smoothed vertices into a neighbour, so it leaves them alone from then on.
         let mut frozen = vec![false; patch_list.len()];
+        let report_of = |reverted: &[bool], put_back_locally: &[bool]| RemeshReport {
+            target_edge_length_mm: target,
+            used_edge_length_mm: used,
+            sizing: self.graded_sizes.map(|(_, report)| report.clone()),
+            patches: patch_list.len(),
+            junction_vertices_removed,
+            junction_resampling_retries: 0,
+            patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
+            patches_put_back_locally: put_back_locally
+                .iter()
+                .zip(reverted)
+                .filter(|(&l, &r)| l && !r)
+                .count(),
+            kept_smoothed_tags: Vec::new(),
+            triangles_before,
+            triangles_after: triangles_before,
+            max_particle_volume_error: f64::NAN,
+            failed: None,
+        };
         for round in 0..=MAX_REVERT_ROUNDS {
             let assembled = assemble(
                 net,
                 positions,
-                &constrained,
+                constrained,
                 &triangles,
                 &patch_list,
                 &placed,
@@ -393,28 +412,15 @@ impl Pass<'_> {
                     .map(volume_error)
                     .fold(0.0, f64::max);
                 let report = RemeshReport {
-                    target_edge_length_mm: target,
-                    used_edge_length_mm: used,
-                    sizing: self.graded_sizes.map(|(_, report)| report.clone()),
-                    patches: patch_list.len(),
-                    junction_vertices_removed,
-                    junction_resampling_retries: 0,
-                    patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
-                    patches_put_back_locally: put_back_locally
-                        .iter()
-                        .zip(&reverted)
-                        .filter(|(&l, &r)| l && !r)
-                        .count(),
                     kept_smoothed_tags: patch_list
                         .iter()
                         .zip(&reverted)
                         .filter(|(_, &r)| r)
                         .map(|((key, _), _)| key.0)
                         .collect(),
-                    triangles_before,
                     triangles_after: out_triangles.len(),
                     max_particle_volume_error,
-                    failed: None,
+                    ..report_of(&reverted, &put_back_locally)
                 };
                 return Ok(Outcome {
                     remeshed: Remeshed {
@@ -488,25 +494,10 @@ impl Pass<'_> {
             triangles: Vec::new(),
             new_ids: Vec::new(),
             report: RemeshReport {
-                target_edge_length_mm: target,
-                used_edge_length_mm: used,
-                sizing: self.graded_sizes.map(|(_, report)| report.clone()),
-                patches: patch_list.len(),
-                junction_vertices_removed,
-                junction_resampling_retries: 0,
-                patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
-                patches_put_back_locally: put_back_locally
-                    .iter()
-                    .zip(&reverted)
-                    .filter(|(&l, &r)| l && !r)
-                    .count(),
-                kept_smoothed_tags: Vec::new(),
-                triangles_before,
-                triangles_after: triangles_before,
-                max_particle_volume_error: f64::NAN,
                 failed: Some(format!(
                     "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"
                 )),
+                ..report_of(&reverted, &put_back_locally)
             },
         };
         Ok(Outcome {
