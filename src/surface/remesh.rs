@@ -21,7 +21,7 @@ use super::sizing::{self, SizingOptions, SizingReport};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{
-    FaceTag, PatchInput, RemeshedPatch, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL,
+    FaceTag, PatchInput, RemeshedPatch, SampleShape, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL,
 };
 
 /// What remeshing did.
@@ -373,7 +373,13 @@ impl Pass<'_> {
             } = assembled;
             new_ids.truncate(positions.len());
             let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles, &frozen);
-            correct_volumes(&mut out_positions, &out_triangles, &movable, voxel_volume);
+            correct_volumes(
+                &mut out_positions,
+                &out_triangles,
+                &movable,
+                voxel_volume,
+                net.shape.as_ref(),
+            );
             let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
             let mut bad = self.repair.offending_triangles(&out_positions, &flat)?;
             bad.extend(
@@ -660,12 +666,15 @@ fn region_volumes(positions: &[[f64; 3]], triangles: &[PatchTriangle], labels: u
 }
 
 /// Moves the movable vertices of each particle along their normals so that its
-/// volume returns to its voxel volume (a few passes).
+/// volume returns to its voxel volume (a few passes). A vertex inside the sample
+/// is not moved out of it: an interface pushed across the sample surface would
+/// enclose a sliver of matrix outside the sample.
 fn correct_volumes(
     positions: &mut [[f64; 3]],
     triangles: &[PatchTriangle],
     movable: &[Option<u32>],
     target: &[f64],
+    sample: Option<&SampleShape>,
 ) {
     for _ in 0..4 {
         let volumes = region_volumes(positions, triangles, target.len());
@@ -695,7 +704,68 @@ fn correct_volumes(
                 continue;
             }
             let d = (target[l] - volumes[l]) / area[l] / len;
-            positions[v] = [0, 1, 2].map(|k| positions[v][k] + d * g[k]);
+            let moved = [0, 1, 2].map(|k| positions[v][k] + d * g[k]);
+            if sample.is_some_and(|s| s.contains(positions[v]) && !s.contains(moved)) {
+                continue;
+            }
+            positions[v] = moved;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Cylinder;
+
+    /// A particle tet with two corners on the sample's cylinder, asked to double
+    /// its volume: the corners on the cylinder stay inside it, the others move.
+    #[test]
+    fn volume_correction_moves_no_vertex_out_of_the_sample() {
+        let mut positions = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let triangle = |vertices: [u32; 3]| PatchTriangle {
+            vertices,
+            inside: 2,
+            outside: MATRIX_LABEL,
+            tag: FaceTag::Interface(2),
+            parts: 0,
+            patch: 0,
+        };
+        let triangles = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]].map(triangle);
+        let before = region_volumes(&positions, &triangles, 3)[2];
+        assert!((before - 1.0 / 6.0).abs() < 1e-12, "outward faces");
+        let sample = SampleShape::Cylinder(Cylinder {
+            centre: [0.0, 0.0],
+            radius: 1.0,
+            z_min: -1.0,
+            z_max: 2.0,
+        });
+        let original = positions.clone();
+        let target = [0.0, 0.0, 2.0 * before];
+        correct_volumes(
+            &mut positions,
+            &triangles,
+            &[Some(2); 4],
+            &target,
+            Some(&sample),
+        );
+        assert!(
+            positions.iter().all(|&p| sample.contains(p)),
+            "{positions:?}"
+        );
+        assert_eq!(positions[1], original[1]);
+        assert_eq!(positions[2], original[2]);
+        assert_ne!(positions[0], original[0]);
+        assert_ne!(positions[3], original[3]);
+        assert!(region_volumes(&positions, &triangles, 3)[2] > 1.5 * before);
+        // Without the sample, the corners on the cylinder move out of it too.
+        let mut free = original.clone();
+        correct_volumes(&mut free, &triangles, &[Some(2); 4], &target, None);
+        assert!(!sample.contains(free[1]) && !sample.contains(free[2]));
     }
 }
