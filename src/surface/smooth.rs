@@ -61,9 +61,9 @@ pub struct SurfaceOptions {
     /// instead of graded sizes; None (default): graded.
     pub edge_length_mm: Option<f64>,
     /// Resample the junction curves to the sizes (or the target edge length)
-    /// before remeshing (default false). It takes 20-40 % of the tets off, but on
-    /// some phantoms TetGen then leaves a few tets out behind interface faces (a
-    /// hole in the mesh), so it is not the default yet. Where the resampled curves
+    /// before remeshing (default false). It takes 20-45 % of the tets off, but on
+    /// some phantoms misses the quality bound in wedges where a particle grazes
+    /// the sample surface, so it is not the default yet. Where the resampled curves
     /// leave a particle's volume off or triangles intersecting, the curves around
     /// the patches concerned keep their vertices (see `RemeshReport`).
     pub resample_junctions: bool,
