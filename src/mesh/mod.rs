@@ -304,6 +304,88 @@ pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
     Ok(relabelled)
 }
 
+/// Checks that the mesh is closed where its tags say so: every face with a tet on
+/// one side only is an outer face (top, bottom, lateral, a particle's cut, a pore's
+/// hole), and every interface or contact face has a tet on each side. A face that
+/// breaks this is a hole in the mesh or matrix outside the sample, which a solver
+/// would not notice; the mesh is not written then.
+pub fn check_closed(mesh: &TetMesh) -> Result<()> {
+    use rayon::prelude::*;
+    let key = |mut f: [u32; 3]| {
+        f.sort_unstable();
+        f
+    };
+    let mut faces: Vec<[u32; 3]> = mesh
+        .tets
+        .par_iter()
+        .flat_map_iter(|&[a, b, c, d]| [[b, c, d], [a, c, d], [a, b, d], [a, b, c]].map(key))
+        .collect();
+    faces.par_sort_unstable();
+    let tets_on = |f: &[u32; 3]| {
+        let first = faces.partition_point(|x| x < f);
+        faces[first..].iter().take_while(|x| *x == f).count()
+    };
+    let mut tagged_once: Vec<[u32; 3]> = Vec::new();
+    let mut wrong: Vec<(FaceTag, usize, [u32; 3])> = Vec::new();
+    for (&f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let Some(tag) = mesh.tags.face_tag(id) else {
+            continue;
+        };
+        let f = key(f);
+        let outer = matches!(
+            tag,
+            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_) | FaceTag::Pore(_)
+        );
+        let n = tets_on(&f);
+        if n == 1 {
+            tagged_once.push(f);
+        }
+        let inner = matches!(tag, FaceTag::Interface(_) | FaceTag::Contact(..));
+        if n == 0 || (n == 1 && !outer) || (n == 2 && !inner && !matches!(tag, FaceTag::Pore(_))) {
+            wrong.push((tag, n, f));
+        }
+    }
+    tagged_once.sort_unstable();
+    // Faces on one tet that carry no tag: a hole with nothing to say so.
+    let mut untagged = 0;
+    let mut first_untagged = None;
+    let mut i = 0;
+    while i < faces.len() {
+        let mut j = i + 1;
+        while j < faces.len() && faces[j] == faces[i] {
+            j += 1;
+        }
+        if j - i == 1 && tagged_once.binary_search(&faces[i]).is_err() {
+            untagged += 1;
+            first_untagged.get_or_insert(faces[i]);
+        }
+        i = j;
+    }
+    if wrong.is_empty() && untagged == 0 {
+        return Ok(());
+    }
+    let at = |f: [u32; 3]| {
+        let c = f
+            .iter()
+            .map(|&v| mesh.points[v as usize])
+            .fold([0.0; 3], |a, p| [a[0] + p[0], a[1] + p[1], a[2] + p[2]])
+            .map(|x| x / 3.0);
+        format!("({:.3}, {:.3}, {:.3}) mm", c[0], c[1], c[2])
+    };
+    let mut problem = format!(
+        "the mesh is not closed where its tags say: {} tagged faces with the wrong number of tets, {} faces on one tet without a tag",
+        wrong.len(),
+        untagged
+    );
+    if let Some(&(tag, n, f)) = wrong.first() {
+        problem += &format!("; first: {tag:?} face on {n} tets at {}", at(f));
+    }
+    if let Some(f) = first_untagged {
+        problem += &format!("; first untagged at {}", at(f));
+    }
+    Err(Error::internal(problem))
+}
+
 /// Reorders tets so that every signed volume is non-negative.
 pub(crate) fn orient_positive(mesh: &mut TetMesh) {
     for t in 0..mesh.tets.len() {
@@ -317,6 +399,62 @@ pub(crate) fn orient_positive(mesh: &mut TetMesh) {
 mod tests {
     use super::*;
     use crate::model::TagTable;
+
+    /// Matrix above an interface, a cut particle below: closed. Without the
+    /// particle's tet, or without one outer face's tag, it is not.
+    #[test]
+    fn a_mesh_is_closed_only_where_its_tags_say() {
+        let tags = TagTable::new(
+            &[1, 2],
+            &[FaceTag::Interface(2), FaceTag::Lateral, FaceTag::Cut(2)],
+        );
+        let id = |t| tags.face_id(t).unwrap();
+        let (interface, lateral, cut) = (
+            id(FaceTag::Interface(2)),
+            id(FaceTag::Lateral),
+            id(FaceTag::Cut(2)),
+        );
+        let mut mesh = TetMesh {
+            points: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
+            ],
+            tets: vec![[0, 1, 2, 3], [0, 2, 1, 4]],
+            tet_region: vec![1, 2],
+            faces: vec![
+                [0, 1, 2],
+                [1, 2, 3],
+                [0, 2, 3],
+                [0, 1, 3],
+                [1, 2, 4],
+                [0, 2, 4],
+                [0, 1, 4],
+            ],
+            face_tag: vec![interface, lateral, lateral, lateral, cut, cut, cut],
+            tags: tags.clone(),
+            sample: None,
+        };
+        check_closed(&mesh).expect("closed");
+        let mut holed = mesh.clone();
+        holed.tets.pop();
+        holed.tet_region.pop();
+        let Err(Error::Internal { problem }) = check_closed(&holed) else {
+            panic!("an interface face on one tet passed");
+        };
+        assert!(problem.contains("Interface(2) face on 1 tets"), "{problem}");
+        mesh.faces.remove(1);
+        mesh.face_tag.remove(1);
+        let Err(Error::Internal { problem }) = check_closed(&mesh) else {
+            panic!("an untagged face on one tet passed");
+        };
+        assert!(
+            problem.contains("1 faces on one tet without a tag"),
+            "{problem}"
+        );
+    }
 
     #[test]
     fn a_sealed_pocket_takes_the_label_its_faces_give_it() {

@@ -413,6 +413,7 @@ impl Job {
         let improvement = crate::mesh::improve(&mut mesh, &config.mesh.improve);
         let pore_holes = (config.labelling.pores == PoreMode::Void)
             .then(|| crate::mesh::remove_pores(&mut mesh));
+        crate::mesh::check_closed(&mesh)?;
         timer.lap(STAGE_SLIVERS)?;
         let summary = summary::summarize(
             &labelled,
