@@ -400,6 +400,25 @@ mod tests {
     use super::*;
     use crate::model::TagTable;
 
+    /// A matrix tet above the face (0, 1, 2) and a tet of region `below` under it.
+    fn two_tets(tags: TagTable, below: u32, faces: Vec<[u32; 3]>, face_tag: Vec<u32>) -> TetMesh {
+        TetMesh {
+            points: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
+            ],
+            tets: vec![[0, 1, 2, 3], [0, 2, 1, 4]],
+            tet_region: vec![1, below],
+            faces,
+            face_tag,
+            tags,
+            sample: None,
+        }
+    }
+
     /// Matrix above an interface, a cut particle below: closed. Without the
     /// particle's tet, or without one outer face's tag, it is not.
     #[test]
@@ -414,29 +433,17 @@ mod tests {
             id(FaceTag::Lateral),
             id(FaceTag::Cut(2)),
         );
-        let mut mesh = TetMesh {
-            points: vec![
-                [0.0, 0.0, 0.0],
-                [1.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [0.0, 0.0, 1.0],
-                [0.0, 0.0, -1.0],
-            ],
-            tets: vec![[0, 1, 2, 3], [0, 2, 1, 4]],
-            tet_region: vec![1, 2],
-            faces: vec![
-                [0, 1, 2],
-                [1, 2, 3],
-                [0, 2, 3],
-                [0, 1, 3],
-                [1, 2, 4],
-                [0, 2, 4],
-                [0, 1, 4],
-            ],
-            face_tag: vec![interface, lateral, lateral, lateral, cut, cut, cut],
-            tags: tags.clone(),
-            sample: None,
-        };
+        let faces = vec![
+            [0, 1, 2],
+            [1, 2, 3],
+            [0, 2, 3],
+            [0, 1, 3],
+            [1, 2, 4],
+            [0, 2, 4],
+            [0, 1, 4],
+        ];
+        let face_tag = vec![interface, lateral, lateral, lateral, cut, cut, cut];
+        let mut mesh = two_tets(tags.clone(), 2, faces, face_tag);
         check_closed(&mesh).expect("closed");
         let mut holed = mesh.clone();
         holed.tets.pop();
@@ -460,22 +467,8 @@ mod tests {
     fn a_sealed_pocket_takes_the_label_its_faces_give_it() {
         let tags = TagTable::new(&[1, 2], &[FaceTag::Interface(2)]);
         let interface = tags.face_id(FaceTag::Interface(2)).unwrap();
-        let mut mesh = TetMesh {
-            points: vec![
-                [0.0, 0.0, 0.0],
-                [1.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [0.0, 0.0, 1.0],
-                [0.0, 0.0, -1.0],
-            ],
-            // Matrix above the face (0, 1, 2), an unseeded region 3 below it.
-            tets: vec![[0, 1, 2, 3], [0, 2, 1, 4]],
-            tet_region: vec![1, 3],
-            faces: vec![[0, 1, 2]],
-            face_tag: vec![interface],
-            tags,
-            sample: None,
-        };
+        // An unseeded region 3 below the interface.
+        let mut mesh = two_tets(tags, 3, vec![[0, 1, 2]], vec![interface]);
         assert_eq!(relabel_unseeded_pockets(&mut mesh).unwrap(), 1);
         assert_eq!(mesh.tet_region, vec![1, 2]);
         assert_eq!(relabel_unseeded_pockets(&mut mesh).unwrap(), 0);

@@ -355,6 +355,7 @@ impl Pass<'_> {
             max_particle_volume_error: f64::NAN,
             failed: None,
         };
+        let mut accepted = None;
         for round in 0..=MAX_REVERT_ROUNDS {
             let assembled = assemble(
                 net,
@@ -428,20 +429,13 @@ impl Pass<'_> {
                     max_particle_volume_error,
                     ..report_of(&reverted, &put_back_locally)
                 };
-                return Ok(Outcome {
-                    remeshed: Remeshed {
-                        positions: out_positions,
-                        triangles: out_triangles,
-                        new_ids,
-                        report,
-                    },
-                    keys,
-                    reverted,
-                    used,
-                    inputs,
-                    globals,
-                    results,
+                accepted = Some(Remeshed {
+                    positions: out_positions,
+                    triangles: out_triangles,
+                    new_ids,
+                    report,
                 });
+                break;
             }
             if round == MAX_REVERT_ROUNDS {
                 break;
@@ -495,7 +489,7 @@ impl Pass<'_> {
                 placed[patch] = result;
             }
         }
-        let failed = Remeshed {
+        let remeshed = accepted.unwrap_or_else(|| Remeshed {
             positions: Vec::new(),
             triangles: Vec::new(),
             new_ids: Vec::new(),
@@ -505,9 +499,9 @@ impl Pass<'_> {
                 )),
                 ..report_of(&reverted, &put_back_locally)
             },
-        };
+        });
         Ok(Outcome {
-            remeshed: failed,
+            remeshed,
             keys,
             reverted,
             used,
