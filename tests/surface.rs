@@ -442,19 +442,24 @@ fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     assert!(on_curves(&c) < on_curves(&plain));
 }
 
+/// Labels of a 96^3 neutron phantom in a three-voxel container tube.
+fn container_labels(seed: u64) -> Labelling {
+    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+        size: 96,
+        seed,
+        container_wall_vox: 3.0,
+        ..tomomesh::phantom::PhantomOptions::default()
+    })
+    .expect("phantom");
+    label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling")
+}
+
 /// On this phantom in a container tube graded patches' remeshed triangles
 /// intersect a neighbour: they go back to their smoothed triangles only around
 /// the intersection, not wholly, and the complex stays valid.
 #[test]
 fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
-    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
-        size: 96,
-        seed: 5,
-        container_wall_vox: 3.0,
-        ..tomomesh::phantom::PhantomOptions::default()
-    })
-    .expect("phantom");
-    let l = label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling");
+    let l = container_labels(5);
     let (c, report) = surface(&l, &SurfaceOptions::default());
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
@@ -469,14 +474,7 @@ fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
 /// around them, so the remeshing is not lost and the complex stays valid.
 #[test]
 fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
-    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
-        size: 96,
-        seed: 8,
-        container_wall_vox: 3.0,
-        ..tomomesh::phantom::PhantomOptions::default()
-    })
-    .expect("phantom");
-    let l = label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling");
+    let l = container_labels(8);
     let options = SurfaceOptions {
         resample_junctions: true,
         ..SurfaceOptions::default()
