@@ -87,6 +87,43 @@ impl SampleShape {
         (p[2] - lo).min(hi - p[2])
     }
 
+    /// Distance in mm from `p` inward to the nearest face of the sample (negative
+    /// outside).
+    pub fn depth(&self, p: [f64; 3]) -> f64 {
+        self.lateral_depth(p).min(self.axial_depth(p))
+    }
+
+    /// `p` moved inward, as little as it takes, to `margin` mm or more from every
+    /// face of the sample (radially on the cylinder, along the normal of a plane).
+    pub fn moved_inside(&self, mut p: [f64; 3], margin: f64) -> [f64; 3] {
+        let clamp = |x: f64, lo: f64, hi: f64| {
+            if lo <= hi {
+                x.clamp(lo, hi)
+            } else {
+                x
+            }
+        };
+        let (lo, hi) = self.z_range();
+        p[2] = clamp(p[2], lo + margin, hi - margin);
+        match self {
+            SampleShape::Cylinder(c) => {
+                let r = self.axis_distance(p);
+                let limit = c.radius - margin;
+                if r > limit && limit > 0.0 {
+                    let scale = limit / r;
+                    p[0] = c.centre[0] + (p[0] - c.centre[0]) * scale;
+                    p[1] = c.centre[1] + (p[1] - c.centre[1]) * scale;
+                }
+            }
+            SampleShape::Box(b) => {
+                for (k, x) in p.iter_mut().enumerate().take(2) {
+                    *x = clamp(*x, b.min[k] + margin, b.max[k] - margin);
+                }
+            }
+        }
+        p
+    }
+
     /// Distance in mm from the sample's axis (its centre in x, y).
     pub fn axis_distance(&self, p: [f64; 3]) -> f64 {
         let c = self.axis();

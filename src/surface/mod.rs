@@ -298,10 +298,8 @@ pub fn build(
             options.remesh_iterations,
             &voxel_volume,
             options.resample_junctions,
-            options
-                .edge_length_mm
-                .is_none()
-                .then_some((&options.sizing, voxel)),
+            voxel,
+            options.edge_length_mm.is_none().then_some(&options.sizing),
             repair,
         )?;
         lap("remeshing, with its CGAL checks");

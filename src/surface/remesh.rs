@@ -50,6 +50,9 @@ pub struct RemeshReport {
     pub kept_smoothed_tags: Vec<FaceTag>,
     pub triangles_before: usize,
     pub triangles_after: usize,
+    /// Interface vertices moved inward to keep clear of the sample surface (see
+    /// [`SAMPLE_CLEARANCE_EDGES`]).
+    pub vertices_kept_clear_of_sample: usize,
     /// Largest |volume - voxel volume| / voxel volume over particles, after the
     /// volume correction of the remeshed surface.
     pub max_particle_volume_error: f64,
@@ -93,7 +96,8 @@ pub(crate) fn remesh(
     iterations: u32,
     voxel_volume: &[f64],
     resample_junctions: bool,
-    sizing: Option<(&SizingOptions, f64)>,
+    voxel: f64,
+    sizing: Option<&SizingOptions>,
     repair: &dyn SurfaceRepair,
 ) -> Result<Remeshed> {
     let input_triangles = triangles;
@@ -119,7 +123,7 @@ pub(crate) fn remesh(
         .collect();
     // The graded sizes, on the smoothed complex, before the curves are resampled
     // to them.
-    let graded_sizes = sizing.map(|(options, voxel)| {
+    let graded_sizes = sizing.map(|options| {
         let mut patch_ids: BTreeMap<(FaceTag, Parts), u32> = BTreeMap::new();
         for t in &triangles {
             let next = patch_ids.len() as u32;
@@ -150,6 +154,7 @@ pub(crate) fn remesh(
         target,
         iterations,
         voxel_volume,
+        voxel,
         graded_sizes: graded_sizes.as_ref(),
         repair,
         triangles_before,
@@ -203,6 +208,7 @@ pub(crate) fn remesh(
         iterations,
         voxel_volume,
         false,
+        voxel,
         sizing,
         repair,
     )?;
@@ -218,6 +224,7 @@ struct Pass<'a> {
     target: f64,
     iterations: u32,
     voxel_volume: &'a [f64],
+    voxel: f64,
     graded_sizes: Option<&'a (Vec<f64>, SizingReport)>,
     repair: &'a dyn SurfaceRepair,
     triangles_before: usize,
@@ -352,6 +359,7 @@ impl Pass<'_> {
             kept_smoothed_tags: Vec::new(),
             triangles_before,
             triangles_after: triangles_before,
+            vertices_kept_clear_of_sample: 0,
             max_particle_volume_error: f64::NAN,
             failed: None,
         };
@@ -374,10 +382,18 @@ impl Pass<'_> {
             } = assembled;
             new_ids.truncate(positions.len());
             let movable = movable_vertices(out_positions.len(), &fixed, &out_triangles, &frozen);
+            let (clearance, kept_clear) = keep_clear_of_sample(
+                &mut out_positions,
+                &out_triangles,
+                &movable,
+                net.shape.as_ref(),
+                self.voxel,
+            );
             correct_volumes(
                 &mut out_positions,
                 &out_triangles,
                 &movable,
+                &clearance,
                 voxel_volume,
                 net.shape.as_ref(),
             );
@@ -426,6 +442,7 @@ impl Pass<'_> {
                         .map(|((key, _), _)| key.0)
                         .collect(),
                     triangles_after: out_triangles.len(),
+                    vertices_kept_clear_of_sample: kept_clear,
                     max_particle_volume_error,
                     ..report_of(&reverted, &put_back_locally)
                 };
@@ -659,14 +676,72 @@ fn region_volumes(positions: &[[f64; 3]], triangles: &[PatchTriangle], labels: u
     volumes
 }
 
+/// A movable vertex closer to the sample surface than this many of its mean edge
+/// lengths (but not on it) is moved inward to that depth. Where a particle grazes
+/// the sample surface its interface runs within a fraction of a voxel of it, over
+/// cut and lateral triangles that alternate; the tets squeezed between would be
+/// flat whatever the mesher does. At this depth an interface triangle rises from
+/// the sample surface at about 20 degrees or more.
+const SAMPLE_CLEARANCE_EDGES: f64 = 0.35;
+/// The farthest such a move goes, in voxels: the interface stays near its voxels.
+const MAX_CLEARANCE_MOVE_VOX: f64 = 0.5;
+
+/// Moves every movable vertex inside the sample to [`SAMPLE_CLEARANCE_EDGES`] of its
+/// mean edge length from the sample surface, if it is nearer (by at most
+/// [`MAX_CLEARANCE_MOVE_VOX`]); returns each vertex's clearance (0 for the others)
+/// and how many moved.
+fn keep_clear_of_sample(
+    positions: &mut [[f64; 3]],
+    triangles: &[PatchTriangle],
+    movable: &[Option<u32>],
+    sample: Option<&SampleShape>,
+    voxel: f64,
+) -> (Vec<f64>, usize) {
+    let mut clearance = vec![0.0; positions.len()];
+    let Some(sample) = sample else {
+        return (clearance, 0);
+    };
+    let mut edge_sum = vec![0.0f64; positions.len()];
+    let mut edges = vec![0u32; positions.len()];
+    for t in triangles {
+        for k in 0..3 {
+            let (a, b) = (t.vertices[k] as usize, t.vertices[(k + 1) % 3] as usize);
+            let length = norm(sub(positions[a], positions[b]));
+            for v in [a, b] {
+                edge_sum[v] += length;
+                edges[v] += 1;
+            }
+        }
+    }
+    let mut moved = 0;
+    for v in 0..positions.len() {
+        if movable[v].is_none() || edges[v] == 0 {
+            continue;
+        }
+        let depth = sample.depth(positions[v]);
+        if depth < 0.0 {
+            continue;
+        }
+        let wanted = SAMPLE_CLEARANCE_EDGES * edge_sum[v] / f64::from(edges[v]);
+        clearance[v] = wanted.min(depth + MAX_CLEARANCE_MOVE_VOX * voxel);
+        if depth < clearance[v] {
+            positions[v] = sample.moved_inside(positions[v], clearance[v]);
+            moved += 1;
+        }
+    }
+    (clearance, moved)
+}
+
 /// Moves the movable vertices of each particle along their normals so that its
-/// volume returns to its voxel volume (a few passes). A vertex inside the sample
-/// is not moved out of it: an interface pushed across the sample surface would
-/// enclose a sliver of matrix outside the sample.
+/// volume returns to its voxel volume (a few passes). A move may not bring a vertex
+/// nearer the sample surface than its `clearance` (or than it is, if nearer): an
+/// interface pushed across the sample surface would enclose a sliver of matrix
+/// outside the sample, and one near it would squeeze flat tets.
 fn correct_volumes(
     positions: &mut [[f64; 3]],
     triangles: &[PatchTriangle],
     movable: &[Option<u32>],
+    clearance: &[f64],
     target: &[f64],
     sample: Option<&SampleShape>,
 ) {
@@ -699,8 +774,11 @@ fn correct_volumes(
             }
             let d = (target[l] - volumes[l]) / area[l] / len;
             let moved = [0, 1, 2].map(|k| positions[v][k] + d * g[k]);
-            if sample.is_some_and(|s| s.contains(positions[v]) && !s.contains(moved)) {
-                continue;
+            if let Some(s) = sample {
+                let depth = s.depth(moved);
+                if depth < s.depth(positions[v]) && depth < clearance[v] {
+                    continue;
+                }
             }
             positions[v] = moved;
         }
@@ -745,6 +823,7 @@ mod tests {
             &mut positions,
             &triangles,
             &[Some(2); 4],
+            &[0.0; 4],
             &target,
             Some(&sample),
         );
@@ -759,7 +838,86 @@ mod tests {
         assert!(region_volumes(&positions, &triangles, 3)[2] > 1.5 * before);
         // Without the sample, the corners on the cylinder move out of it too.
         let mut free = original.clone();
-        correct_volumes(&mut free, &triangles, &[Some(2); 4], &target, None);
+        correct_volumes(
+            &mut free,
+            &triangles,
+            &[Some(2); 4],
+            &[0.0; 4],
+            &target,
+            None,
+        );
         assert!(!sample.contains(free[1]) && !sample.contains(free[2]));
+    }
+
+    /// An interface vertex hovering 0.01 mm inside the cylinder over four corners
+    /// on it (a particle grazing the sample surface) is moved inward to 0.35 of its
+    /// mean edge, or by half a voxel where that is less, and the volume correction
+    /// does not bring it back, whichever way it pulls.
+    #[test]
+    fn an_interface_vertex_near_the_sample_surface_is_kept_clear_of_it() {
+        let sample = SampleShape::Cylinder(Cylinder {
+            centre: [0.0, 0.0],
+            radius: 10.0,
+            z_min: -5.0,
+            z_max: 5.0,
+        });
+        let on_cylinder = |angle: f64, z: f64| [10.0 * angle.cos(), 10.0 * angle.sin(), z];
+        let positions = vec![
+            [9.99, 0.0, 0.0],
+            on_cylinder(0.1, 0.0),
+            on_cylinder(0.0, 1.0),
+            on_cylinder(-0.1, 0.0),
+            on_cylinder(0.0, -1.0),
+        ];
+        let triangles =
+            [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]].map(|vertices| PatchTriangle {
+                vertices,
+                inside: 2,
+                outside: MATRIX_LABEL,
+                tag: FaceTag::Interface(2),
+                parts: 0,
+                patch: 0,
+            });
+        let movable = [Some(2), None, None, None, None];
+        let edges: Vec<f64> = (1..5)
+            .map(|v| norm(sub(positions[0], positions[v])))
+            .collect();
+        let mean_edge = edges.iter().sum::<f64>() / 4.0;
+        let mut wide = positions.clone();
+        let (clearance, moved) =
+            keep_clear_of_sample(&mut wide, &triangles, &movable, Some(&sample), 1.0);
+        assert_eq!(moved, 1);
+        assert!(
+            (clearance[0] - 0.35 * mean_edge).abs() < 1e-12,
+            "{clearance:?}"
+        );
+        assert!((sample.depth(wide[0]) - clearance[0]).abs() < 1e-12);
+        assert_eq!(wide[1..], positions[1..]);
+        assert_eq!(clearance[1..], [0.0; 4]);
+        // Fine voxels: at most half a voxel.
+        let mut fine = positions.clone();
+        keep_clear_of_sample(&mut fine, &triangles, &movable, Some(&sample), 0.1);
+        assert!((sample.depth(fine[0]) - 0.06).abs() < 1e-12);
+        // The correction moves it inward but never back towards the surface.
+        let volume = region_volumes(&wide, &triangles, 3)[2];
+        let mut moved_any = false;
+        for factor in [0.5, 2.0] {
+            let mut p = wide.clone();
+            correct_volumes(
+                &mut p,
+                &triangles,
+                &movable,
+                &clearance,
+                &[0.0, 0.0, factor * volume],
+                Some(&sample),
+            );
+            assert!(
+                sample.depth(p[0]) >= clearance[0] - 1e-12,
+                "{factor}: {:?}",
+                p[0]
+            );
+            moved_any |= p[0] != wide[0];
+        }
+        assert!(moved_any);
     }
 }
