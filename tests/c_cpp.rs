@@ -269,11 +269,13 @@ fn the_conduction_solver_is_exact_for_one_phase_and_within_bounds_for_two() {
     let relative = |k: f64, exact: f64| ((k - exact) / exact).abs();
 
     // One phase: the linear temperature is in the P1 space, so the flow is the
-    // analytic one of the meshed solid, k A / H with A = V / H.
+    // analytic one of the meshed solid, k A / H with A = V / H, up to the tilt of
+    // the lateral facets (corners on the cylinder, not one above the other), which
+    // breaks the insulated side's zero flux at second order: about 1e-6 here.
     let homogeneous = solve(&["--k-matrix", "2", "--k-aggregate", "2"]);
     let k = value_after(&homogeneous, "effective conductivity: ")[0];
     assert!(
-        relative(k, 2.0) < 1e-6,
+        relative(k, 2.0) < 1e-5,
         "cylinder, one phase: k_eff {k}\n{homogeneous}"
     );
     // In a box every side is a vertical plane: exact to the solver's tolerance.

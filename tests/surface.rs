@@ -454,13 +454,17 @@ fn container_labels(seed: u64) -> Labelling {
     label_scan(&common::grey(&p), &common::job_for(&p)).expect("labelling")
 }
 
-/// On this phantom in a container tube graded patches' remeshed triangles
-/// intersect a neighbour: they go back to their smoothed triangles only around
+/// On this phantom in a container tube, with the junction curves kept, graded
+/// patches' remeshed triangles intersect a neighbour: they go back to their smoothed triangles only around
 /// the intersection, not wholly, and the complex stays valid.
 #[test]
 fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
     let l = container_labels(5);
-    let (c, report) = surface(&l, &SurfaceOptions::default());
+    let options = SurfaceOptions {
+        resample_junctions: false,
+        ..SurfaceOptions::default()
+    };
+    let (c, report) = surface(&l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
     assert!(remesh.patches_put_back_locally > 0, "{remesh:?}");

@@ -51,7 +51,8 @@ pub struct ImproveOptions {
     /// sample surface (default true; see the module documentation).
     pub slide_surface_vertices: bool,
     /// Largest volume a region may gain or lose by reassigned slivers and slid
-    /// surface vertices, relative to its own (default 0.005).
+    /// surface vertices, relative to its own (default 0.005); twice that for
+    /// reassigning a sliver below 10 degrees, which nothing else removes.
     pub max_region_volume_change: f64,
 }
 
@@ -99,6 +100,10 @@ pub struct ImproveReport {
 /// that shares only one of its faces.
 /// It is also the end of the quality bound that the last rounds work towards.
 const HARD_SLIVER_DEG: f64 = 10.0;
+
+/// How much more of a region's volume a sliver below [`HARD_SLIVER_DEG`] may move
+/// by reassignment: in a small particle one such sliver can be more than its budget.
+const HARD_SLIVER_VOLUME_FACTOR: f64 = 2.0;
 
 /// How far a surface vertex may slide from where the mesher put it, in mean
 /// lengths of its surface edges: far enough to open a sliver's flat angle, near
@@ -556,6 +561,11 @@ impl Work<'_> {
         // A tet below the bound may also go to a region that shares one face with
         // it (never to the outside: its other vertices may be off the sample surface).
         let hard = self.q(t as usize) < HARD_SLIVER_DEG;
+        let max_change = if hard {
+            HARD_SLIVER_VOLUME_FACTOR * max_change
+        } else {
+            max_change
+        };
         let mut best: Option<(usize, u32)> = None;
         for &r in &across {
             let shared = across.iter().filter(|&&x| x == r).count();

@@ -61,11 +61,10 @@ pub struct SurfaceOptions {
     /// instead of graded sizes; None (default): graded.
     pub edge_length_mm: Option<f64>,
     /// Resample the junction curves to the sizes (or the target edge length)
-    /// before remeshing (default false). It takes 20-45 % of the tets off, but on
-    /// some phantoms misses the quality bound in wedges where a particle grazes
-    /// the sample surface, so it is not the default yet. Where the resampled curves
-    /// leave a particle's volume off or triangles intersecting, the curves around
-    /// the patches concerned keep their vertices (see `RemeshReport`).
+    /// before remeshing (default true; false keeps one curve vertex per voxel,
+    /// with 25-45 % more tets). Where the resampled curves leave a particle's
+    /// volume off or triangles intersecting, the curves around the patches
+    /// concerned keep their vertices (see `RemeshReport`).
     pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
@@ -85,7 +84,7 @@ impl Default for SurfaceOptions {
             preserve_volume: true,
             remesh: true,
             edge_length_mm: None,
-            resample_junctions: false,
+            resample_junctions: true,
             remesh_iterations: 3,
             sizing: super::sizing::SizingOptions::default(),
         }
