@@ -1009,23 +1009,32 @@ mod tests {
         assert!(!w.smooth(0));
     }
 
-    #[test]
-    fn a_sliver_between_two_faces_of_a_particle_joins_it_and_the_tags_follow() {
-        // Sliver 0 in the matrix; across its faces opposite corners 0 and 1 lies
-        // particle 2, across the other two more matrix. Only topology matters here.
-        let mut points = bipyramid(0.1);
+    const SLIVER: [u32; 4] = [0, 1, 2, 3];
+
+    /// Sliver 0 of height `h` over a unit triangle, and one tet on each of its faces
+    /// (their apexes far off: only topology matters for those).
+    fn sliver_with_neighbours(h: f64) -> (Vec<[f64; 3]>, Vec<[u32; 4]>) {
+        let mut points = bipyramid(h);
         points.extend([
             [5.0, 5.0, 5.0],
             [6.0, 5.0, 5.0],
             [5.0, 6.0, 5.0],
             [5.0, 5.0, 6.0],
         ]);
-        let sliver = [0u32, 1, 2, 3];
-        let mut tets = vec![sliver];
+        let mut tets = vec![SLIVER];
         for k in 0..4 {
-            let [a, b, c] = face_opposite(sliver, k);
+            let [a, b, c] = face_opposite(SLIVER, k);
             tets.push([a, c, b, 5 + k as u32]);
         }
+        (points, tets)
+    }
+
+    #[test]
+    fn a_sliver_between_two_faces_of_a_particle_joins_it_and_the_tags_follow() {
+        // Sliver 0 in the matrix; across its faces opposite corners 0 and 1 lies
+        // particle 2, across the other two more matrix.
+        let sliver = SLIVER;
+        let (mut points, tets) = sliver_with_neighbours(0.1);
         let tags = TagTable::new(&[1, 2], &[FaceTag::Interface(2)]);
         let interface = tags.face_id(FaceTag::Interface(2)).unwrap();
         let mut faces = FaceMap::new();
@@ -1052,18 +1061,7 @@ mod tests {
         assert!(w.faces.values().all(|&(_, id)| id == interface));
         // A tag the mesh does not have (a new contact) stops it.
         let tags = TagTable::new(&[1, 2, 3], &[FaceTag::Interface(2)]);
-        let mut points = bipyramid(0.1);
-        points.extend([
-            [5.0, 5.0, 5.0],
-            [6.0, 5.0, 5.0],
-            [5.0, 6.0, 5.0],
-            [5.0, 5.0, 6.0],
-        ]);
-        let mut tets = vec![sliver];
-        for k in 0..4 {
-            let [a, b, c] = face_opposite(sliver, k);
-            tets.push([a, c, b, 5 + k as u32]);
-        }
+        let (mut points, tets) = sliver_with_neighbours(0.1);
         let mut w = work(&mut points, tets, &tags);
         w.region = vec![1, 2, 2, 3, 1];
         w.region_volume = vec![0.0, 100.0, 100.0, 100.0];
@@ -1071,5 +1069,30 @@ mod tests {
         w.region_tets = vec![0, 2, 2, 1];
         assert_eq!(w.reassign(0, 0.002), None);
         assert_eq!(w.region[0], 1);
+    }
+
+    /// A sliver worth 1.5 budgets of the particle it would join: refused at 19
+    /// degrees, given to the particle below the 10 degree bound (twice the budget).
+    #[test]
+    fn a_sliver_below_the_bound_may_move_twice_the_volume_budget() {
+        let tags = TagTable::new(&[1, 2], &[FaceTag::Interface(2)]);
+        let interface = tags.face_id(FaceTag::Interface(2)).unwrap();
+        for (h, joins) in [(0.1, false), (0.03, true)] {
+            let (mut points, tets) = sliver_with_neighbours(h);
+            let mut w = work(&mut points, tets, &tags);
+            let quality = w.q(0);
+            assert_eq!(quality < HARD_SLIVER_DEG, joins, "{h}: {quality}");
+            let volume = w.tet_volume(0);
+            w.region = vec![1, 2, 2, 1, 1];
+            for k in 0..2 {
+                let f = face_opposite(SLIVER, k);
+                w.faces.insert(face_key(f), (f, interface));
+            }
+            w.region_volume = vec![0.0, 100.0, volume / (1.5 * 0.002)];
+            w.region_change = vec![0.0; 3];
+            w.region_tets = vec![0, 3, 2];
+            assert_eq!(w.reassign(0, 0.002).is_some(), joins, "{h}: {quality}");
+            assert_eq!(w.region[0], if joins { 2 } else { 1 });
+        }
     }
 }
