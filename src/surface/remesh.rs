@@ -790,6 +790,18 @@ mod tests {
     use super::*;
     use crate::model::Cylinder;
 
+    /// A triangle of particle 2's interface with the matrix.
+    fn interface_of_2(vertices: [u32; 3]) -> PatchTriangle {
+        PatchTriangle {
+            vertices,
+            inside: 2,
+            outside: MATRIX_LABEL,
+            tag: FaceTag::Interface(2),
+            parts: 0,
+            patch: 0,
+        }
+    }
+
     /// A particle tet with two corners on the sample's cylinder, asked to double
     /// its volume: the corners on the cylinder stay inside it, the others move.
     #[test]
@@ -800,15 +812,7 @@ mod tests {
             [0.0, 1.0, 0.0],
             [0.0, 0.0, 1.0],
         ];
-        let triangle = |vertices: [u32; 3]| PatchTriangle {
-            vertices,
-            inside: 2,
-            outside: MATRIX_LABEL,
-            tag: FaceTag::Interface(2),
-            parts: 0,
-            patch: 0,
-        };
-        let triangles = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]].map(triangle);
+        let triangles = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]].map(interface_of_2);
         let before = region_volumes(&positions, &triangles, 3)[2];
         assert!((before - 1.0 / 6.0).abs() < 1e-12, "outward faces");
         let sample = SampleShape::Cylinder(Cylinder {
@@ -869,15 +873,7 @@ mod tests {
             on_cylinder(-0.1, 0.0),
             on_cylinder(0.0, -1.0),
         ];
-        let triangles =
-            [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]].map(|vertices| PatchTriangle {
-                vertices,
-                inside: 2,
-                outside: MATRIX_LABEL,
-                tag: FaceTag::Interface(2),
-                parts: 0,
-                patch: 0,
-            });
+        let triangles = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]].map(interface_of_2);
         let movable = [Some(2), None, None, None, None];
         let edges: Vec<f64> = (1..5)
             .map(|v| norm(sub(positions[0], positions[v])))
