@@ -50,8 +50,8 @@ pub struct RemeshReport {
     pub kept_smoothed_tags: Vec<FaceTag>,
     pub triangles_before: usize,
     pub triangles_after: usize,
-    /// Interface vertices moved inward to keep clear of the sample surface (see
-    /// [`SAMPLE_CLEARANCE_EDGES`]).
+    /// Interface vertices moved inward to keep clear of the sample surface: those
+    /// nearer it than 0.35 of their mean edge (by at most half a voxel).
     pub vertices_kept_clear_of_sample: usize,
     /// Largest |volume - voxel volume| / voxel volume over particles, after the
     /// volume correction of the remeshed surface.
