@@ -62,7 +62,7 @@ pub struct SurfaceOptions {
     pub edge_length_mm: Option<f64>,
     /// Resample the junction curves to the sizes (or the target edge length)
     /// before remeshing (default true; false keeps one curve vertex per voxel,
-    /// with 25-45 % more tets). Where the resampled curves leave a particle's
+    /// with 25-52 % more tets on the sweep phantoms). Where the resampled curves leave a particle's
     /// volume off or triangles intersecting, the curves around the patches
     /// concerned keep their vertices (see `RemeshReport`).
     pub resample_junctions: bool,
