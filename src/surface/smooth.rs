@@ -62,9 +62,9 @@ pub struct SurfaceOptions {
     pub edge_length_mm: Option<f64>,
     /// Resample the junction curves to the sizes (or the target edge length)
     /// before remeshing (default true; false keeps one curve vertex per voxel,
-    /// with 25-52 % more tets on the sweep phantoms). Where the resampled curves leave a particle's
-    /// volume off or triangles intersecting, the curves around the patches
-    /// concerned keep their vertices (see `RemeshReport`).
+    /// with 25-52 % more tets on the sweep phantoms). Where the resampled curves
+    /// leave a particle's volume off or triangles intersecting, the curves around
+    /// the patches concerned keep their vertices (see `RemeshReport`).
     pub resample_junctions: bool,
     /// Iterations of the remeshing (default 3).
     pub remesh_iterations: u32,
