@@ -102,10 +102,11 @@ impl PhaseClasses {
 
 /// Fits pores, mortar and aggregates to a histogram of the values inside the sample
 /// by expectation-maximisation. The pore component's mean is held at `air_level`
-/// (pores are air), so it cannot wander off to model part of a solid phase; the
-/// aggregates are tried both above and below the mortar and the likelier fit kept.
-/// Returns None for a histogram with too few voxels or a single value.
-pub fn fit_phases(h: &Histogram, air_level: f64) -> Option<PhaseClasses> {
+/// (pores are air), so it cannot wander off to model part of a solid phase. The
+/// aggregates are sought on the side of the mortar `brighter` says (true: above
+/// it), or on both and the likelier fit kept. Returns None for a histogram with too
+/// few voxels or a single value, or no second solid phase on the side asked for.
+pub fn fit_phases(h: &Histogram, air_level: f64, brighter: Option<bool>) -> Option<PhaseClasses> {
     let n = h.counts.len();
     let total: f64 = h.counts.iter().map(|&c| c as f64).sum();
     let width = (h.hi - h.lo) / n as f64;
@@ -139,7 +140,12 @@ pub fn fit_phases(h: &Histogram, air_level: f64) -> Option<PhaseClasses> {
     };
     let mut best: Option<(f64, [GreyClass; 3])> = None;
     let pore_side = air_level < mode_value;
-    for brighter in [true, false] {
+    let sides: &[bool] = match brighter {
+        Some(true) => &[true],
+        Some(false) => &[false],
+        None => &[true, false],
+    };
+    for &brighter in sides {
         // The aggregate starts at the highest bin more than three deviations of the
         // mode away on its side (a second peak, or the shoulder of the first), and
         // when darker, above the midpoint to the pores.
@@ -171,7 +177,15 @@ pub fn fit_phases(h: &Histogram, air_level: f64) -> Option<PhaseClasses> {
         }
     }
     let (_, [pores, a, b]) = best?;
-    let (mortar, aggregate) = if a.weight >= b.weight { (a, b) } else { (b, a) };
+    // With the side given, the component started there is the aggregate, whatever
+    // its share (a granular packing's grains are the majority); else the less
+    // populous solid phase.
+    let (mortar, aggregate) = match brighter {
+        Some(side) if (b.mean > a.mean) != side => return None,
+        Some(_) => (a, b),
+        None if a.weight >= b.weight => (a, b),
+        None => (b, a),
+    };
     Some(PhaseClasses {
         pores,
         mortar,
@@ -275,7 +289,7 @@ mod tests {
             class(0.545, 0.012, 0.37),
         ];
         let h = mixture(&truth, 0.0, 0.7, 1024, 1e7);
-        let fit = fit_phases(&h, 0.05).unwrap();
+        let fit = fit_phases(&h, 0.05, None).unwrap();
         assert!(fit.aggregate_brighter(), "{fit:?}");
         assert!((fit.mortar.mean - 0.50).abs() < 0.002, "{fit:?}");
         assert!((fit.aggregate.mean - 0.545).abs() < 0.002, "{fit:?}");
@@ -294,7 +308,7 @@ mod tests {
             class(0.40, 0.02, 0.36),
         ];
         let h = mixture(&truth, 0.0, 0.9, 512, 1e6);
-        let fit = fit_phases(&h, 0.05).unwrap();
+        let fit = fit_phases(&h, 0.05, None).unwrap();
         assert!(!fit.aggregate_brighter(), "{fit:?}");
         assert!((fit.aggregate.mean - 0.40).abs() < 0.005, "{fit:?}");
         assert!((fit.mortar.mean - 0.75).abs() < 0.005, "{fit:?}");
@@ -308,6 +322,6 @@ mod tests {
             hi: 1.0,
             counts: vec![1; 10],
         };
-        assert!(fit_phases(&h, 0.0).is_none());
+        assert!(fit_phases(&h, 0.0, None).is_none());
     }
 }

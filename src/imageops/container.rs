@@ -289,37 +289,119 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
     }
     let (direct_mean, direct_deviation, [air, concrete, _]) = direct?;
     let step = (concrete - air).abs();
-    // (score, depth of the concrete's surface)
-    let mut best: Option<(f64, f64)> = None;
+    // (score, where the wall starts, where the concrete starts, the concrete's level
+    // and trend)
+    let mut best: Option<(f64, f64, f64, [f64; 2])> = None;
     for s0 in quarter(-2.0, 2.0) {
         for t in quarter(MIN_WALL_VOX, max_wall_vox) {
             for g in std::iter::once(0.0).chain(quarter(0.5, 3.0)) {
                 for &sigma in &blurs {
-                    let basis = |d: f64| {
+                    let edges = |d: f64| {
                         let cdf = |at: f64| normal_cdf((d - at) / sigma);
-                        let (p0, pt, pg) = (cdf(s0), cdf(s0 + t), cdf(s0 + t + g));
-                        // Levels: air (outside and in the gap), wall, concrete.
+                        (cdf(s0), cdf(s0 + t), cdf(s0 + t + g))
+                    };
+                    // Levels: air (outside and in the gap), wall, concrete (and its
+                    // trend inward).
+                    let flat = |d: f64| {
+                        let (p0, pt, pg) = edges(d);
                         [1.0 - p0 + pt - pg, p0 - pt, pg, pg * d]
                     };
-                    let (Some((rm, [_, wall, level, _])), Some((rs, [_, wall_sd, level_sd, _]))) =
-                        (fit_levels(&means, basis), fit_levels(&deviations, basis))
-                    else {
-                        continue;
+                    let fits = fit_levels(&means, flat).zip(fit_levels(&deviations, flat));
+                    let flat_fit = fits.map(|((rm, m), (rs, sd))| {
+                        // A wall differs from the concrete by its level or by its
+                        // homogeneity.
+                        let distinct = (m[1] - m[2]).abs() >= 0.25 * step || sd[1] <= 0.5 * sd[2];
+                        (rm, rs, [m[2], m[3]], distinct)
+                    });
+                    // The wall's level may also run across it (a mould's skin and
+                    // its inner layer differ). Such a wall touches the concrete and
+                    // lies beyond it from the air, at both of its faces and on
+                    // average by a tenth of the step; else it would model the
+                    // blurred edge.
+                    let sloped = |d: f64| {
+                        let (p0, pt, pg) = edges(d);
+                        let wall = p0 - pt;
+                        [
+                            1.0 - p0 + pt - pg,
+                            wall,
+                            wall * (d - s0 - 0.5 * t),
+                            pg,
+                            pg * d,
+                        ]
                     };
-                    let distinct = (wall - level).abs() >= 0.25 * step || wall_sd <= 0.5 * level_sd;
-                    if !distinct {
-                        continue;
-                    }
-                    let score = rm / direct_mean.max(1e-300) + rs / direct_deviation.max(1e-300);
-                    if best.is_none_or(|b| score < b.0) {
-                        best = Some((score, s0 + t + g));
+                    let fits = (g == 0.0)
+                        .then(|| fit_levels(&means, sloped).zip(fit_levels(&deviations, sloped)))
+                        .flatten();
+                    let sloped_fit = fits.map(|((rm, m), (rs, _))| {
+                        let concrete = m[3] + m[4] * (s0 + t);
+                        let outward = (concrete - air).signum();
+                        let beyond = |level: f64, by: f64| (level - concrete) * outward >= by;
+                        let faces = [m[1] - 0.5 * t * m[2], m[1] + 0.5 * t * m[2]];
+                        let distinct =
+                            beyond(m[1], 0.1 * step) && faces.iter().all(|&f| beyond(f, 0.0));
+                        (rm, rs, [m[3], m[4]], distinct)
+                    });
+                    for (rm, rs, concrete, distinct) in flat_fit.into_iter().chain(sloped_fit) {
+                        if !distinct {
+                            continue;
+                        }
+                        let score =
+                            rm / direct_mean.max(1e-300) + rs / direct_deviation.max(1e-300);
+                        if best.is_none_or(|b| score < b.0) {
+                            best = Some((score, s0, s0 + t + g, concrete));
+                        }
                     }
                 }
             }
         }
     }
-    let (score, depth_vox) = best?;
-    (score < 1.0 && depth_vox > 0.0).then_some(depth_vox * h)
+    let (score, wall_start, concrete_start, [level, trend]) = best?;
+    if score >= 1.0 || concrete_start <= 0.0 {
+        return None;
+    }
+    let depth_vox = inner_edge(&bins, wall_start, concrete_start, |d| level + trend * d);
+    (depth_vox > 0.0).then_some(depth_vox * h)
+}
+
+/// The concrete's surface behind a wall found between depths `wall_start` and
+/// `concrete_start` (voxels): where the mean profile, going inward from the wall's
+/// extreme (the bin farthest from the concrete's level), has come back three
+/// quarters of the way to the concrete. The fitted model has one blur for all its
+/// edges, but a mould's inner face is rough and mixes with the concrete's skin over
+/// several voxels (on a real neutron scan the bright wall fades into the concrete
+/// over four voxels where its outer edge takes one): its half level still lies in
+/// the wall. At a sharp step the three-quarter point is 0.7 blur deep, a third of a
+/// voxel of concrete left out rather than wall kept.
+/// The share of the wall's contrast to the concrete left where the concrete starts.
+const WALL_FADE: f64 = 0.25;
+
+fn inner_edge(
+    bins: &[(f64, f64, f64)],
+    wall_start: f64,
+    concrete_start: f64,
+    concrete: impl Fn(f64) -> f64,
+) -> f64 {
+    let off = |&(d, m, _): &(f64, f64, f64)| (d, m - concrete(d));
+    let Some(extreme) = bins
+        .iter()
+        .map(off)
+        // A voxel clear of the air outside, up to a voxel into the concrete.
+        .filter(|&(d, _)| d >= wall_start + 1.0 && d <= concrete_start + 1.0)
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+    else {
+        return concrete_start;
+    };
+    let half = WALL_FADE * extreme.1;
+    let mut previous = extreme;
+    for (d, e) in bins.iter().map(off).filter(|&(d, _)| d > extreme.0) {
+        if e * half.signum() <= half.abs() {
+            // previous.1 and e lie on either side of half: the step is not zero.
+            let t = (previous.1 - half) / (previous.1 - e);
+            return previous.0 + t.clamp(0.0, 1.0) * (d - previous.0);
+        }
+        previous = (d, e);
+    }
+    concrete_start
 }
 
 /// Walls found by their homogeneity: lateral, bottom, top, in mm.

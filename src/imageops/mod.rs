@@ -22,7 +22,7 @@ pub use pores::{pore_mask, PORE_GROWTH_VOX};
 pub use resample::downscale_mean;
 pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
 pub use segment::{
-    segment, Denoise, ImagingOptions, ImagingReport, NoiseReport, PhaseModel, Polarity, SampleSpec,
-    Segmented, Threshold,
+    segment, Denoise, ImagingOptions, ImagingReport, Modality, NoiseReport, PhaseModel, Polarity,
+    PolarityEvidence, SampleSpec, Segmented, Threshold,
 };
 pub use threshold::{class_stats, multi_otsu3, otsu};

@@ -29,6 +29,27 @@ use crate::shared::components::{connected_components, Connectivity};
 use crate::shared::gaussian::blur_in_place;
 use crate::shared::histogram::{histogram, Histogram};
 
+/// How the scan was made, which sets the polarity from physics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Modality {
+    /// Neutrons: the hydrogen-rich cement paste attenuates more than the
+    /// aggregates, which are darker.
+    Neutron,
+    /// X-rays: the denser aggregates (or grains) are brighter than the paste (or the
+    /// pore space around them).
+    Xray,
+}
+
+impl Modality {
+    pub fn polarity(self) -> Polarity {
+        match self {
+            Modality::Neutron => Polarity::Dark,
+            Modality::Xray => Polarity::Bright,
+        }
+    }
+}
+
 /// Which phase the aggregates are, relative to the mortar.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -139,7 +160,11 @@ pub enum SampleSpec {
 #[serde(default, deny_unknown_fields)]
 pub struct ImagingOptions {
     pub threshold: Threshold,
-    /// None: inferred (aggregates are the minority phase of the sample).
+    /// How the scan was made: sets the polarity (neutron: aggregates dark; x-ray:
+    /// bright). None: `polarity`, else inferred.
+    pub modality: Option<Modality>,
+    /// None: from `modality`, else inferred (the aggregates are the phase that forms
+    /// separate bodies, the mortar the one that holds together).
     pub polarity: Option<Polarity>,
     /// How the scan is denoised before the phases are separated (default:
     /// edge-preserving diffusion).
@@ -191,6 +216,7 @@ impl Default for ImagingOptions {
     fn default() -> Self {
         ImagingOptions {
             threshold: Threshold::Auto,
+            modality: None,
             polarity: None,
             denoise: Denoise::Diffusion,
             denoise_sigma_vox: 1.0,
@@ -215,6 +241,8 @@ pub struct ImagingReport {
     pub aggregate_threshold: f64,
     pub polarity: Polarity,
     pub polarity_inferred: bool,
+    /// What the inferred polarity rests on (None when given).
+    pub polarity_evidence: Option<PolarityEvidence>,
     /// The sample the labels fill.
     pub sample: SampleShape,
     /// How the sample was fitted (None: given).
@@ -230,6 +258,21 @@ pub struct ImagingReport {
     /// Particle boundaries were placed on the denoised image (the raw scan being
     /// too noisy), not on the raw scan.
     pub boundaries_on_denoised: bool,
+}
+
+/// Why the polarity was inferred as it was: each reading of the histogram's second
+/// solid phase (aggregates darker, or brighter, than the mortar) as a mask at its
+/// half level, and how much of that mask its largest 6-connected piece holds.
+/// Aggregates are separate bodies; a reading whose "aggregates" hold together is the
+/// mortar (or the sample's rim) read the wrong way round.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolarityEvidence {
+    /// Share of the darker reading's mask in its largest piece (None: no darker
+    /// second phase was fitted).
+    pub dark_largest_share: Option<f64>,
+    pub bright_largest_share: Option<f64>,
+    /// Set when the evidence is weak: the two readings' shares are close.
+    pub warning: Option<String>,
 }
 
 /// The imaging stage's result.
@@ -251,11 +294,26 @@ const RIM_GAIN: f64 = 0.3;
 /// the phase masks; with `find_pores`, the pores' mask too (see [`pore_mask`]). Give
 /// the scan owned (`Cow::Owned`) to free it as soon as the masks are made, before
 /// the labelling's peak.
+/// `smallest_particle_vox`, the radius in voxels of the smallest particle the job
+/// keeps (its sieve radius), caps the smoothing: a Gaussian guide of sigma s moves
+/// the half level of a particle of radius R inward by about s^2 / R, so the guide
+/// is at most R / 5 (a tenth of a voxel at R = 2.5) and the diffusion at most R / 3.
 pub fn segment(
     scan: Cow<'_, Volume<f32>>,
     options: &ImagingOptions,
     find_pores: bool,
+    smallest_particle_vox: Option<f64>,
 ) -> Result<Segmented> {
+    let cap = |sigma: f64, share: f64| {
+        smallest_particle_vox
+            .filter(|r| r.is_finite() && *r > 0.0)
+            .map_or(sigma, |r| sigma.min(share * r))
+    };
+    let guide_sigma = cap(options.denoise_sigma_vox, 0.2);
+    let diffusion_sigma = cap(options.diffusion_sigma_vox, 1.0 / 3.0);
+    let given_polarity = options
+        .polarity
+        .or(options.modality.map(Modality::polarity));
     let grid = scan.grid;
     // Intermediate volumes are dropped as soon as they are used: peak memory matters
     // at 512^3 and beyond.
@@ -336,7 +394,7 @@ pub fn segment(
     }
     // The Gaussian: the denoised image itself, or the diffusion's guide. When
     // flattening it averages sample voxels only.
-    let sigma = options.denoise_sigma_vox;
+    let sigma = guide_sigma;
     let smooth = match (sigma > 0.0, options.flatten) {
         (false, _) => flat.clone(),
         (true, true) => {
@@ -378,18 +436,27 @@ pub fn segment(
     // where no boundary blurs two phases together.
     let flat_inner =
         (options.phases == PhaseModel::Mixture).then(|| flattest(&smooth, &inner, FLAT_FRACTION));
-    let phase_fit = |values: &Array3<f32>| {
-        flat_inner
-            .as_ref()
-            .and_then(|m| fit_phases(&histogram(values, Some(m), MIXTURE_BINS), air_level))
+    let phase_fit = |values: &Array3<f32>, brighter: Option<bool>| {
+        flat_inner.as_ref().and_then(|m| {
+            fit_phases(
+                &histogram(values, Some(m), MIXTURE_BINS),
+                air_level,
+                brighter,
+            )
+        })
     };
     // The noise is measured in the flattest mortar, away from boundaries.
     let mortar_where =
         |c: &PhaseClasses, values| surely_mortar(*c, values, flat_inner.as_ref().unwrap_or(&inner));
-    let guide_classes = phase_fit(&smooth);
-    let raw_sigma = guide_classes
-        .as_ref()
-        .and_then(|c| robust_sigma(&flat, mortar_where(c, &smooth)));
+    // The polarity: given, or the reading of the guide's phases whose aggregates are
+    // separate bodies.
+    let (guide_classes, polarity_evidence) = match given_polarity {
+        Some(p) => (phase_fit(&smooth, Some(p == Polarity::Bright)), None),
+        None => {
+            let readings = [false, true].map(|bright| phase_fit(&smooth, Some(bright)));
+            infer_polarity(readings, &smooth, &inner)
+        }
+    };
     let denoised = match options.denoise {
         Denoise::Gaussian => None,
         Denoise::Diffusion => {
@@ -406,17 +473,21 @@ pub fn segment(
                     &smooth,
                     &zones,
                     (3.0 * s) as f32,
-                    diffusion_steps(options.diffusion_sigma_vox),
+                    diffusion_steps(diffusion_sigma),
                 )
             })
         }
     };
     let values = denoised.as_ref().unwrap_or(&smooth);
     let classes = match (&denoised, guide_classes) {
-        (Some(d), _) => phase_fit(d),
-        (None, c) => c,
+        (Some(d), Some(g)) => phase_fit(d, Some(g.aggregate_brighter())).or(Some(g)),
+        (_, c) => c,
     };
-    let noise = classes.as_ref().zip(raw_sigma).and_then(|(c, raw)| {
+    // Noise before and after denoising, over the same voxels (the surest mortar by
+    // the final phases): so the two are comparable and denoising cannot seem to add
+    // noise by measuring it elsewhere.
+    let noise = classes.as_ref().and_then(|c| {
+        let raw = robust_sigma(&flat, mortar_where(c, values))?;
         let denoised_sigma = robust_sigma(values, mortar_where(c, values))?;
         let step = (c.aggregate.mean - c.mortar.mean).abs();
         let (cnr_raw, cnr_denoised) = (step / raw.max(1e-12), step / denoised_sigma.max(1e-12));
@@ -424,9 +495,8 @@ pub fn segment(
             format!(
                 "the aggregate/mortar contrast-to-noise ratio is {cnr_denoised:.1} after \
                  denoising ({cnr_raw:.1} before): particle boundaries are uncertain; raise \
-                 imaging.diffusion_sigma_vox (now {}), add imaging.median_radius_vox = 1, \
-                 or scan with more exposure",
-                options.diffusion_sigma_vox
+                 imaging.diffusion_sigma_vox (now {diffusion_sigma:.2}), add \
+                 imaging.median_radius_vox = 1, or scan with more exposure"
             )
         });
         Some(NoiseReport {
@@ -443,14 +513,8 @@ pub fn segment(
         .par_map_collect(|&v, &i| i && f64::from(v) > air_threshold);
     drop(inner);
     let hist = histogram(values, Some(&solid), 256);
-    // The mixture decides unless told otherwise, or when its aggregates are on the
-    // other side of the mortar from a given polarity.
-    let mixture = classes.filter(|c| {
-        options.threshold == Threshold::Auto
-            && options
-                .polarity
-                .is_none_or(|p| (p == Polarity::Bright) == c.aggregate_brighter())
-    });
+    // The mixture decides unless the threshold is given.
+    let mixture = classes.filter(|_| options.threshold == Threshold::Auto);
     let (aggregate_threshold, polarity, polarity_inferred) = match mixture {
         Some(c) => {
             let p = if c.aggregate_brighter() {
@@ -458,7 +522,7 @@ pub fn segment(
             } else {
                 Polarity::Dark
             };
-            (c.half_level(), p, options.polarity.is_none())
+            (c.half_level(), p, given_polarity.is_none())
         }
         None => {
             let t = match options.threshold {
@@ -469,7 +533,7 @@ pub fn segment(
                 .and(&solid)
                 .fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
             let total = solid.iter().filter(|&&s| s).count() as u64;
-            match options.polarity {
+            match given_polarity {
                 Some(p) => (t, p, false),
                 None => (
                     t,
@@ -573,6 +637,7 @@ pub fn segment(
             aggregate_threshold,
             polarity,
             polarity_inferred,
+            polarity_evidence: polarity_evidence.filter(|_| polarity_inferred),
             sample,
             sample_fit,
             flattening,
@@ -583,6 +648,64 @@ pub fn segment(
         },
         sample_histogram: hist,
     })
+}
+
+/// Below this ratio of the two readings' largest-piece shares the polarity is
+/// called weakly supported.
+const POLARITY_CLEAR_RATIO: f64 = 1.5;
+
+/// Of the two readings of the phases (aggregates darker, brighter), the one whose
+/// aggregate mask at its half level on `values` within `inside` falls apart into
+/// separate bodies: the smaller share in its largest 6-connected piece. Mortar holds
+/// together, and so does a rim darkened by the reconstruction; aggregates do not.
+fn infer_polarity(
+    [dark, bright]: [Option<PhaseClasses>; 2],
+    values: &Array3<f32>,
+    inside: &Array3<bool>,
+) -> (Option<PhaseClasses>, Option<PolarityEvidence>) {
+    let largest_share = |c: &PhaseClasses| {
+        let polarity = if c.aggregate_brighter() {
+            Polarity::Bright
+        } else {
+            Polarity::Dark
+        };
+        let mask = aggregate_mask(values, inside, polarity, c.half_level());
+        let pieces = connected_components(&mask, Connectivity::Six);
+        let mut sizes = vec![0u64; pieces.count as usize + 1];
+        for &id in &pieces.ids {
+            sizes[id as usize] += 1;
+        }
+        let total: u64 = sizes[1..].iter().sum();
+        let largest = sizes[1..].iter().copied().max().unwrap_or(0);
+        largest as f64 / total.max(1) as f64
+    };
+    let dark_share = dark.as_ref().map(largest_share);
+    let bright_share = bright.as_ref().map(largest_share);
+    let (chosen, warning) = match (dark_share, bright_share) {
+        (Some(d), Some(b)) => {
+            let chosen = if d <= b { dark } else { bright };
+            let weak = d.max(b) < POLARITY_CLEAR_RATIO * d.min(b);
+            let warning = weak.then(|| {
+                format!(
+                    "the polarity is uncertain: read with darker aggregates, {:.0} % of them \
+                     are one piece; with brighter ones, {:.0} %; give --modality neutron|xray \
+                     (imaging.modality) or --polarity dark|bright",
+                    100.0 * d,
+                    100.0 * b
+                )
+            });
+            (chosen, warning)
+        }
+        (Some(_), None) => (dark, None),
+        (None, Some(_)) => (bright, None),
+        (None, None) => (None, None),
+    };
+    let evidence = chosen.map(|_| PolarityEvidence {
+        dark_largest_share: dark_share,
+        bright_largest_share: bright_share,
+        warning,
+    });
+    (chosen, evidence)
 }
 
 /// Where `within` holds and the sample is surely mortar, by the classes fitted to

@@ -307,6 +307,18 @@ impl Job {
             Cow::Borrowed(scan),
             &self.config.imaging,
             self.pores_apart(),
+            self.smallest_particle_vox(&scan.grid),
+        )
+    }
+
+    /// The sieve radius in voxels of `grid` (the labelling's default: 3 voxels): the
+    /// smallest particle the job keeps, which bounds the imaging's smoothing.
+    fn smallest_particle_vox(&self, grid: &crate::model::Grid) -> Option<f64> {
+        Some(
+            self.config
+                .labelling
+                .sieve_radius_mm
+                .map_or(3.0, |r| r / grid.spacing[0]),
         )
     }
 
@@ -316,7 +328,9 @@ impl Job {
     }
 
     fn label_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<Labelled> {
-        let segmented = crate::imageops::segment(scan, &self.config.imaging, self.pores_apart())?;
+        let smallest = self.smallest_particle_vox(&scan.grid);
+        let segmented =
+            crate::imageops::segment(scan, &self.config.imaging, self.pores_apart(), smallest)?;
         let labels = crate::labelling::label(segmented.masks, &self.config.labelling)?;
         Ok(Labelled {
             labels: labels.labels,
