@@ -255,8 +255,13 @@ pub struct ImagingArgs {
     /// --phases) or a grey value [default: auto].
     #[arg(long)]
     pub threshold: Option<String>,
+    /// How the scan was made: neutron (aggregates darker than the paste) or xray
+    /// (denser aggregates or grains brighter); sets the polarity [default: inferred].
+    #[arg(long, value_enum)]
+    pub modality: Option<ModalityArg>,
     /// Aggregates darker (neutrons) or brighter (x-rays) than mortar, or auto
-    /// (inferred as the minority phase, and reported) [default: auto].
+    /// (inferred: the phase that forms separate bodies, and reported) [default:
+    /// from --modality, else auto].
     #[arg(long, value_enum)]
     pub polarity: Option<PolarityArg>,
     /// Particles with a smaller equivalent-sphere radius (mm) become matrix [default: 3 voxels].
@@ -400,6 +405,12 @@ pub enum PolarityArg {
     Dark,
     Bright,
     Auto,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ModalityArg {
+    Neutron,
+    Xray,
 }
 
 /// Graded surface sizes (`[surface.sizing]`), instead of one edge length.

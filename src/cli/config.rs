@@ -3,7 +3,7 @@
 
 use tomomesh::error::{Error, Result};
 use tomomesh::export::MeshFormat;
-use tomomesh::imageops::{Denoise, PhaseModel, Polarity, SampleSpec, Threshold};
+use tomomesh::imageops::{Denoise, Modality, PhaseModel, Polarity, SampleSpec, Threshold};
 use tomomesh::io::{Endian, RawSpec, ReadOptions};
 use tomomesh::labelling::{PoreMode, Separation};
 use tomomesh::model::{Cylinder, SampleBox};
@@ -11,7 +11,8 @@ use tomomesh::pipeline::JobConfig;
 use tomomesh::surface::{SizingOptions, SurfaceOptions};
 
 use super::args::{
-    DenoiseArg, ImagingArgs, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg, SizeArgs,
+    DenoiseArg, ImagingArgs, ModalityArg, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg,
+    SizeArgs,
 };
 
 impl ImagingArgs {
@@ -24,6 +25,12 @@ impl ImagingArgs {
         };
         if let Some(t) = &self.threshold {
             config.imaging.threshold = parse_threshold(t)?;
+        }
+        if let Some(m) = self.modality {
+            config.imaging.modality = Some(match m {
+                ModalityArg::Neutron => Modality::Neutron,
+                ModalityArg::Xray => Modality::Xray,
+            });
         }
         if let Some(p) = self.polarity {
             config.imaging.polarity = match p {

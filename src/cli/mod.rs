@@ -148,7 +148,8 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Config { preset: None } => {
             print::print_out(&format!(
                 "# tomomesh job parameters with their defaults (lengths in mm), for --config.\n\
-                 # [imaging] threshold: \"auto\" or a grey value; polarity: \"dark\" or \"bright\" (omit to infer);\n\
+                 # [imaging] threshold: \"auto\" or a grey value; modality: \"neutron\" or \"xray\" (sets the polarity);\n\
+                 #   polarity: \"dark\" or \"bright\" (omit both to infer);\n\
                  #   denoise: \"diffusion\" or \"gaussian\"; phases: \"mixture\" or \"otsu\";\n\
                  #   sample: \"fit\" (cylinder or box), \"fit_cylinder\", \"fit_box\",\n\
                  #   {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }} or {{ box = {{ min = [x, y, z], max = [x, y, z] }} }};\n\

@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use tomomesh::imageops::PolarityReading;
 use tomomesh::labelling::PoreMode;
 use tomomesh::phantom::Truth;
 use tomomesh::pipeline::{
@@ -80,14 +81,30 @@ fn imaging_lines(r: &LabellingReport) -> String {
     if let Some(w) = i.noise.as_ref().and_then(|n| n.warning.as_deref()) {
         out += &format!("warning: {w}\n");
     }
+    if let Some(w) = i
+        .polarity_evidence
+        .as_ref()
+        .and_then(|e| e.warning.as_deref())
+    {
+        out += &format!("warning: {w}\n");
+    }
     out
 }
 
-fn inferred(r: &LabellingReport) -> &'static str {
-    if r.imaging.polarity_inferred {
-        " (inferred)"
-    } else {
-        ""
+fn inferred(r: &LabellingReport) -> String {
+    let bodies = |reading: Option<PolarityReading>| {
+        reading.map_or("none fitted".to_string(), |b| {
+            format!("{} bodies", b.bodies)
+        })
+    };
+    match (r.imaging.polarity_inferred, &r.imaging.polarity_evidence) {
+        (true, Some(e)) => format!(
+            " (inferred: aggregates read darker {}, read brighter {})",
+            bodies(e.dark),
+            bodies(e.bright)
+        ),
+        (true, None) => " (inferred: the minority phase)".to_string(),
+        (false, _) => String::new(),
     }
 }
 

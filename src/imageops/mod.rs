@@ -23,6 +23,6 @@ pub use resample::downscale_mean;
 pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
 pub use segment::{
     segment, Denoise, ImagingOptions, ImagingReport, Modality, NoiseReport, PhaseModel, Polarity,
-    PolarityEvidence, SampleSpec, Segmented, Threshold,
+    PolarityEvidence, PolarityReading, SampleSpec, Segmented, Threshold,
 };
 pub use threshold::{class_stats, multi_otsu3, otsu};

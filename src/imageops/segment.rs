@@ -262,17 +262,24 @@ pub struct ImagingReport {
 
 /// Why the polarity was inferred as it was: each reading of the histogram's second
 /// solid phase (aggregates darker, or brighter, than the mortar) as a mask at its
-/// half level, and how much of that mask its largest 6-connected piece holds.
-/// Aggregates are separate bodies; a reading whose "aggregates" hold together is the
-/// mortar (or the sample's rim) read the wrong way round.
+/// half level. Aggregates are many separate bodies; a reading whose "aggregates"
+/// are few and hold together is the mortar (or the sample's rim) read the wrong way.
 #[derive(Debug, Clone, Serialize)]
 pub struct PolarityEvidence {
-    /// Share of the darker reading's mask in its largest piece (None: no darker
-    /// second phase was fitted).
-    pub dark_largest_share: Option<f64>,
-    pub bright_largest_share: Option<f64>,
-    /// Set when the evidence is weak: the two readings' shares are close.
+    /// The darker reading (None: no darker second phase was fitted).
+    pub dark: Option<PolarityReading>,
+    pub bright: Option<PolarityReading>,
+    /// Set when the evidence is weak: the two readings' body counts are close.
     pub warning: Option<String>,
+}
+
+/// One reading's aggregate mask.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PolarityReading {
+    /// 6-connected pieces of at least 27 voxels.
+    pub bodies: usize,
+    /// Share of the mask in its largest piece.
+    pub largest_share: f64,
 }
 
 /// The imaging stage's result.
@@ -650,20 +657,25 @@ pub fn segment(
     })
 }
 
-/// Below this ratio of the two readings' largest-piece shares the polarity is
-/// called weakly supported.
+/// Below this ratio of the two readings' body counts the polarity is called weakly
+/// supported.
 const POLARITY_CLEAR_RATIO: f64 = 1.5;
 
+/// The smallest piece of a reading's aggregate mask that counts as a body: 3^3
+/// voxels, below which a piece is as likely noise.
+const BODY_VOXELS: u64 = 27;
+
 /// Of the two readings of the phases (aggregates darker, brighter), the one whose
-/// aggregate mask at its half level on `values` within `inside` falls apart into
-/// separate bodies: the smaller share in its largest 6-connected piece. Mortar holds
-/// together, and so does a rim darkened by the reconstruction; aggregates do not.
+/// aggregate mask at its half level on `values` within `inside` holds more separate
+/// bodies. Aggregates are many bodies; the same mask of the other reading is the
+/// brighter or darker part of the mortar, or a rim darkened by the reconstruction,
+/// which holds together in few large pieces and noise specks.
 fn infer_polarity(
     [dark, bright]: [Option<PhaseClasses>; 2],
     values: &Array3<f32>,
     inside: &Array3<bool>,
 ) -> (Option<PhaseClasses>, Option<PolarityEvidence>) {
-    let largest_share = |c: &PhaseClasses| {
+    let bodies = |c: &PhaseClasses| {
         let polarity = if c.aggregate_brighter() {
             Polarity::Bright
         } else {
@@ -677,21 +689,24 @@ fn infer_polarity(
         }
         let total: u64 = sizes[1..].iter().sum();
         let largest = sizes[1..].iter().copied().max().unwrap_or(0);
-        largest as f64 / total.max(1) as f64
+        PolarityReading {
+            bodies: sizes[1..].iter().filter(|&&n| n >= BODY_VOXELS).count(),
+            largest_share: largest as f64 / total.max(1) as f64,
+        }
     };
-    let dark_share = dark.as_ref().map(largest_share);
-    let bright_share = bright.as_ref().map(largest_share);
-    let (chosen, warning) = match (dark_share, bright_share) {
+    let dark_reading = dark.as_ref().map(bodies);
+    let bright_reading = bright.as_ref().map(bodies);
+    let (chosen, warning) = match (&dark_reading, &bright_reading) {
         (Some(d), Some(b)) => {
-            let chosen = if d <= b { dark } else { bright };
-            let weak = d.max(b) < POLARITY_CLEAR_RATIO * d.min(b);
+            let chosen = if d.bodies >= b.bodies { dark } else { bright };
+            let (more, fewer) = (d.bodies.max(b.bodies), d.bodies.min(b.bodies));
+            let weak = (more as f64) < POLARITY_CLEAR_RATIO * fewer as f64;
             let warning = weak.then(|| {
                 format!(
-                    "the polarity is uncertain: read with darker aggregates, {:.0} % of them \
-                     are one piece; with brighter ones, {:.0} %; give --modality neutron|xray \
+                    "the polarity is uncertain: read with darker aggregates the scan holds {} \
+                     bodies, with brighter ones {}; give --modality neutron|xray \
                      (imaging.modality) or --polarity dark|bright",
-                    100.0 * d,
-                    100.0 * b
+                    d.bodies, b.bodies
                 )
             });
             (chosen, warning)
@@ -701,8 +716,8 @@ fn infer_polarity(
         (None, None) => (None, None),
     };
     let evidence = chosen.map(|_| PolarityEvidence {
-        dark_largest_share: dark_share,
-        bright_largest_share: bright_share,
+        dark: dark_reading,
+        bright: bright_reading,
         warning,
     });
     (chosen, evidence)

@@ -149,6 +149,19 @@ impl JobConfig {
     }
 
     fn validate(&self) -> Result<()> {
+        let imaging = &self.imaging;
+        if let (Some(m), Some(p)) = (imaging.modality, imaging.polarity) {
+            if m.polarity() != p {
+                return Err(Error::parameter(
+                    format!(
+                        "modality {m:?} means {:?} aggregates, but the polarity is given as {p:?}",
+                        m.polarity()
+                    ),
+                    "give one of `imaging.modality` (--modality) and `imaging.polarity` \
+                     (--polarity), or two that agree",
+                ));
+            }
+        }
         if self.downscale == 0 || self.grey_downscale == 0 {
             return Err(Error::parameter(
                 "a downscaling factor of 0 is not a factor",
