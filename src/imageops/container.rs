@@ -111,6 +111,10 @@ pub(super) fn container_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleSh
 /// container.
 const MIN_WALL_VOX: f64 = 1.5;
 
+/// Thinnest wall whose level may run across it, in voxels: over fewer the trend is
+/// the blur's, and a sloped wall would model a brighter rim (cupping) as a wall.
+const MIN_SLOPED_WALL_VOX: f64 = 3.0;
+
 /// Bins of the radial mean profile, in voxels.
 const PROFILE_BIN_VOX: f64 = 0.25;
 /// The profile starts this far outside the fitted surface (voxels).
@@ -329,7 +333,7 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
                             pg * d,
                         ]
                     };
-                    let fits = (g == 0.0)
+                    let fits = (g == 0.0 && t >= MIN_SLOPED_WALL_VOX)
                         .then(|| fit_levels(&means, sloped).zip(fit_levels(&deviations, sloped)))
                         .flatten();
                     let sloped_fit = fits.map(|((rm, m), (rs, _))| {

@@ -1,0 +1,206 @@
+//! The seed's real concrete pair: one cylinder scanned by neutrons and x-rays at
+//! once (100^3 u16, 1 mm voxels after 16x binning), from the `spam` 0.9.1 wheel.
+//! `.ci/fetch-fixtures` puts them in TOMOMESH_FIXTURES (default
+//! ~/.cache/tomomesh/fixtures); in CI a missing fixture fails the test.
+
+mod common;
+
+use std::path::PathBuf;
+
+use ndarray::Axis;
+use tomomesh::imageops::{Modality, Polarity};
+use tomomesh::io::{read_volume, ReadOptions};
+use tomomesh::model::Volume;
+use tomomesh::pipeline::{JobConfig, Labelled};
+
+const NEUTRON: &str = "concrete_neutron-bin16.tif";
+const XRAY: &str = "concrete_x-ray-bin16.tif";
+
+/// The fixture's path; None (the test then passes as skipped, saying so) only
+/// outside CI.
+fn fixture(name: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("TOMOMESH_FIXTURES")
+        .map(PathBuf::from)
+        .or_else(|| {
+            std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/tomomesh/fixtures"))
+        })
+        .expect("TOMOMESH_FIXTURES or HOME is set");
+    let path = dir.join(name);
+    if path.is_file() {
+        return Some(path);
+    }
+    let message = format!(
+        "real-scan fixture {} is missing: run `bash .ci/fetch-fixtures`",
+        path.display()
+    );
+    if std::env::var_os("CI").is_some() {
+        panic!("{message}");
+    }
+    eprintln!("skipped: {message}");
+    None
+}
+
+fn scan(name: &str) -> Option<Volume<f32>> {
+    let path = fixture(name)?;
+    let scan = read_volume(&path, &ReadOptions::default()).expect("fixture reads");
+    let grid = scan.grid(Some(1.0)).expect("grid");
+    Some(Volume::new(grid, scan.data.into_f32()))
+}
+
+/// The acceptance's job: defaults, 1 mm voxels, sieve radius 2.5 mm.
+fn config(modality: Option<Modality>) -> JobConfig {
+    let mut config = JobConfig::default();
+    config.labelling.sieve_radius_mm = Some(2.5);
+    config.imaging.modality = modality;
+    config
+}
+
+fn label(scan: &Volume<f32>, modality: Option<Modality>) -> Labelled {
+    common::label_scan(scan, &config(modality)).expect("labelling")
+}
+
+/// Particle voxels over sample voxels, after sieving.
+fn aggregate_fraction(l: &Labelled) -> f64 {
+    let d = &l.labels.data;
+    let sample = d.iter().filter(|&&v| v != 0).count() as f64;
+    d.iter().filter(|&&v| v >= 2).count() as f64 / sample
+}
+
+fn summary(l: &Labelled) -> String {
+    let i = &l.report.imaging;
+    format!(
+        "{:?} (inferred {}), {}, {} particles, fraction {:.3}, classes {:?}, noise {:?}, evidence {:?}",
+        i.polarity,
+        i.polarity_inferred,
+        i.sample.describe(),
+        l.measures.len(),
+        aggregate_fraction(l),
+        i.classes,
+        i.noise,
+        i.polarity_evidence
+    )
+}
+
+/// Denoising never raises the noise it measures in the mortar.
+fn assert_denoising_lowers_noise(l: &Labelled) {
+    let noise = l.report.imaging.noise.as_ref().expect("noise measured");
+    assert!(
+        noise.mortar_sigma_denoised <= noise.mortar_sigma_raw,
+        "{}",
+        summary(l)
+    );
+}
+
+/// The neutron scan with defaults: aggregates inferred darker, the bright plastic
+/// mould found and left out (the concrete's radius is 44-46 mm), the two peaks
+/// found as mortar and aggregates, and a plausible aggregate content.
+#[test]
+fn the_real_neutron_scan_is_read_right() {
+    let Some(neutron) = scan(NEUTRON) else { return };
+    let l = label(&neutron, None);
+    let s = summary(&l);
+    println!("neutron: {s}");
+    let i = &l.report.imaging;
+    assert_eq!(i.polarity, Polarity::Dark, "{s}");
+    assert!(i.polarity_inferred, "{s}");
+    let evidence = i.polarity_evidence.as_ref().expect("evidence");
+    assert!(evidence.warning.is_none(), "{s}");
+    let c = i.sample.as_cylinder().expect("a cylinder");
+    assert!((44.0..=46.0).contains(&c.radius), "{s}");
+    let fit = i.sample_fit.as_ref().expect("fitted");
+    assert!((3.5..=6.0).contains(&fit.lateral_wall_mm), "{s}");
+    // The two raw peaks: aggregates about 37 800, mortar about 45 700.
+    let classes = i.classes.expect("phases fitted");
+    assert!(
+        (35_000.0..40_000.0).contains(&classes.aggregate.mean),
+        "{s}"
+    );
+    assert!((43_500.0..47_500.0).contains(&classes.mortar.mean), "{s}");
+    let fraction = aggregate_fraction(&l);
+    assert!((0.33..=0.42).contains(&fraction), "{s}");
+    assert!(l.measures.len() >= 600, "{s}");
+    assert_denoising_lowers_noise(&l);
+    // The modality gives the same labels as the inference.
+    let given = label(&neutron, Some(Modality::Neutron));
+    assert!(!given.report.imaging.polarity_inferred);
+    assert_eq!(given.labels.data, l.labels.data);
+}
+
+/// The x-ray scan: aggregates inferred brighter (the rim the reconstruction darkens
+/// holds together, the aggregates do not), the same with `--modality xray`, and
+/// denoising that lowers the noise.
+#[test]
+fn the_real_xray_scan_has_bright_aggregates() {
+    let Some(xray) = scan(XRAY) else { return };
+    let inferred = label(&xray, None);
+    let s = summary(&inferred);
+    println!("x-ray inferred: {s}");
+    let i = &inferred.report.imaging;
+    assert_eq!(i.polarity, Polarity::Bright, "{s}");
+    let evidence = i.polarity_evidence.as_ref().expect("evidence");
+    let (dark, bright) = (
+        evidence.dark.expect("dark"),
+        evidence.bright.expect("bright"),
+    );
+    assert!(bright.bodies > 2 * dark.bodies, "{s}");
+    assert_denoising_lowers_noise(&inferred);
+    // No container around the x-ray's concrete: the plastic mould barely attenuates.
+    let fit = i.sample_fit.as_ref().expect("fitted");
+    assert_eq!(fit.lateral_wall_mm, 0.0, "{s}");
+    let given = label(&xray, Some(Modality::Xray));
+    assert_eq!(given.report.imaging.polarity, Polarity::Bright);
+    assert_eq!(given.labels.data, inferred.labels.data);
+}
+
+/// The labels of the neutron scan do not depend on its grey scale's offset and
+/// gain, on 8-bit quantisation, or on a mirrored orientation.
+#[test]
+fn real_scan_labels_do_not_depend_on_grey_scale_or_orientation() {
+    let Some(neutron) = scan(NEUTRON) else { return };
+    let reference = label(&neutron, None);
+    let (count, fraction) = (
+        reference.measures.len() as f64,
+        aggregate_fraction(&reference),
+    );
+    let (lo, hi) = neutron
+        .data
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let variants: [(&str, Volume<f32>); 3] = [
+        (
+            "offset and gain",
+            Volume::new(neutron.grid, neutron.data.mapv(|v| 0.37 * v - 2500.0)),
+        ),
+        (
+            "8-bit",
+            Volume::new(
+                neutron.grid,
+                neutron
+                    .data
+                    .mapv(|v| ((v - lo) / (hi - lo) * 255.0).round()),
+            ),
+        ),
+        ("mirrored in x and y", {
+            let mut d = neutron.data.clone();
+            d.invert_axis(Axis(1));
+            d.invert_axis(Axis(2));
+            Volume::new(neutron.grid, d)
+        }),
+    ];
+    for (name, variant) in variants {
+        let l = label(&variant, None);
+        let s = summary(&l);
+        println!("{name}: {s}");
+        assert_eq!(l.report.imaging.polarity, Polarity::Dark, "{name}: {s}");
+        let n = l.measures.len() as f64;
+        assert!(
+            (n - count).abs() <= 0.03 * count,
+            "{name}: {n} vs {count} particles"
+        );
+        let f = aggregate_fraction(&l);
+        assert!(
+            (f - fraction).abs() <= 0.01,
+            "{name}: fraction {f:.4} vs {fraction:.4}"
+        );
+    }
+}
