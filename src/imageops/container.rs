@@ -294,8 +294,9 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
     let (direct_mean, direct_deviation, [air, concrete, _]) = direct?;
     let step = (concrete - air).abs();
     // (score, where the wall starts, where the concrete starts, the concrete's level
-    // and trend)
-    let mut best: Option<(f64, f64, f64, [f64; 2])> = None;
+    // and trend, whether the wall's level runs across it)
+    type WallFit = (f64, f64, f64, [f64; 2], bool);
+    let mut best: Option<WallFit> = None;
     for s0 in quarter(-2.0, 2.0) {
         for t in quarter(MIN_WALL_VOX, max_wall_vox) {
             for g in std::iter::once(0.0).chain(quarter(0.5, 3.0)) {
@@ -315,7 +316,7 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
                         // A wall differs from the concrete by its level or by its
                         // homogeneity.
                         let distinct = (m[1] - m[2]).abs() >= 0.25 * step || sd[1] <= 0.5 * sd[2];
-                        (rm, rs, [m[2], m[3]], distinct)
+                        (rm, rs, [m[2], m[3]], distinct, false)
                     });
                     // The wall's level may also run across it (a mould's skin and
                     // its inner layer differ). Such a wall touches the concrete and
@@ -343,27 +344,34 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
                         let faces = [m[1] - 0.5 * t * m[2], m[1] + 0.5 * t * m[2]];
                         let distinct =
                             beyond(m[1], 0.1 * step) && faces.iter().all(|&f| beyond(f, 0.0));
-                        (rm, rs, [m[3], m[4]], distinct)
+                        (rm, rs, [m[3], m[4]], distinct, true)
                     });
-                    for (rm, rs, concrete, distinct) in flat_fit.into_iter().chain(sloped_fit) {
+                    for (rm, rs, concrete, distinct, slope) in
+                        flat_fit.into_iter().chain(sloped_fit)
+                    {
                         if !distinct {
                             continue;
                         }
                         let score =
                             rm / direct_mean.max(1e-300) + rs / direct_deviation.max(1e-300);
                         if best.is_none_or(|b| score < b.0) {
-                            best = Some((score, s0, s0 + t + g, concrete));
+                            best = Some((score, s0, s0 + t + g, concrete, slope));
                         }
                     }
                 }
             }
         }
     }
-    let (score, wall_start, concrete_start, [level, trend]) = best?;
+    let (score, wall_start, concrete_start, [level, trend], sloped) = best?;
     if score >= 1.0 || concrete_start <= 0.0 {
         return None;
     }
-    let depth_vox = inner_edge(&bins, wall_start, concrete_start, |d| level + trend * d);
+    // A flat wall's inner edge is fitted with its blur; a sloped one's fades.
+    let depth_vox = if sloped {
+        inner_edge(&bins, wall_start, concrete_start, |d| level + trend * d)
+    } else {
+        concrete_start
+    };
     (depth_vox > 0.0).then_some(depth_vox * h)
 }
 

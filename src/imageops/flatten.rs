@@ -9,8 +9,11 @@ use serde::Serialize;
 
 use crate::model::{Grid, SampleShape};
 
-/// Depth below a surface, in voxels, beyond which the rim gain is taken as 1.
-const BAND_VOX: f64 = 4.0;
+/// Depth below a surface, in voxels, beyond which the rim gain is taken as 1, at
+/// most: a real x-ray scan's rim darkens over six voxels. At most a fifth of the
+/// sample's half width, which leaves the cupping fit the rest.
+const BAND_VOX: f64 = 8.0;
+const BAND_SHARE: f64 = 0.2;
 /// Rim gains above this are noise or composition, not blur: taken as 1.
 const FLAT_ENOUGH: f64 = 0.98;
 /// The smallest gain applied: a voxel centre barely inside the sample.
@@ -172,8 +175,11 @@ pub fn measure_flattening(
 ) -> Flattening {
     let h = grid.spacing[0];
     let hz = grid.spacing[2];
-    let band = BAND_VOX * h;
-    let band_z = BAND_VOX * hz;
+    let band_vox = BAND_VOX
+        .min(BAND_SHARE * shape.lateral_half_width() / h)
+        .max(1.0);
+    let band = band_vox * h;
+    let band_z = band_vox * hz;
     let deep = |p: [f64; 3]| shape.lateral_depth(p) > band && shape.axial_depth(p) > band_z;
     // Cupping: least squares of the level against r^2 over one-voxel radial bins of
     // the sample away from its surfaces.
@@ -226,8 +232,8 @@ pub fn measure_flattening(
         ..none
     };
     // Rim: levels after cupping per depth bin, relative to the deep level.
-    let lateral_bins = (LATERAL_BINS_PER_VOX * BAND_VOX) as usize;
-    let axial_bins = BAND_VOX as usize;
+    let lateral_bins = (LATERAL_BINS_PER_VOX * band_vox) as usize;
+    let axial_bins = band_vox as usize;
     let (lo, hi) = shape.z_range();
     let level = |v: f64, p: [f64; 3]| (v - air) / levelled.cupping_gain(p);
     // One pass: bin 0 the deep sample, then the lateral, bottom and top profiles.

@@ -276,7 +276,8 @@ pub struct PolarityEvidence {
 /// One reading's aggregate mask.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct PolarityReading {
-    /// 6-connected pieces of at least 27 voxels.
+    /// 6-connected pieces of at least the smallest kept particle's volume (27
+    /// voxels at least).
     pub bodies: usize,
     /// Share of the mask in its largest piece.
     pub largest_share: f64,
@@ -461,7 +462,7 @@ pub fn segment(
         Some(p) => (phase_fit(&smooth, Some(p == Polarity::Bright)), None),
         None => {
             let readings = [false, true].map(|bright| phase_fit(&smooth, Some(bright)));
-            infer_polarity(readings, &smooth, &inner)
+            infer_polarity(readings, &smooth, &inner, smallest_particle_vox)
         }
     };
     let denoised = match options.denoise {
@@ -661,9 +662,11 @@ pub fn segment(
 /// supported.
 const POLARITY_CLEAR_RATIO: f64 = 1.5;
 
-/// The smallest piece of a reading's aggregate mask that counts as a body: 3^3
-/// voxels, below which a piece is as likely noise.
-const BODY_VOXELS: u64 = 27;
+/// The smallest piece of a reading's aggregate mask that counts as a body, in
+/// voxels, when the job keeps every size: 3^3, below which a piece is as likely
+/// noise. Else a body holds the smallest kept particle's volume: pores and specks
+/// of the mortar are smaller.
+const BODY_VOXELS: f64 = 27.0;
 
 /// Of the two readings of the phases (aggregates darker, brighter), the one whose
 /// aggregate mask at its half level on `values` within `inside` holds more separate
@@ -674,7 +677,11 @@ fn infer_polarity(
     [dark, bright]: [Option<PhaseClasses>; 2],
     values: &Array3<f32>,
     inside: &Array3<bool>,
+    smallest_particle_vox: Option<f64>,
 ) -> (Option<PhaseClasses>, Option<PolarityEvidence>) {
+    let body_voxels = smallest_particle_vox.map_or(BODY_VOXELS, |r| {
+        BODY_VOXELS.max(4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+    }) as u64;
     let bodies = |c: &PhaseClasses| {
         let polarity = if c.aggregate_brighter() {
             Polarity::Bright
@@ -690,7 +697,7 @@ fn infer_polarity(
         let total: u64 = sizes[1..].iter().sum();
         let largest = sizes[1..].iter().copied().max().unwrap_or(0);
         PolarityReading {
-            bodies: sizes[1..].iter().filter(|&&n| n >= BODY_VOXELS).count(),
+            bodies: sizes[1..].iter().filter(|&&n| n >= body_voxels).count(),
             largest_share: largest as f64 / total.max(1) as f64,
         }
     };
