@@ -126,23 +126,44 @@ fn the_real_neutron_scan_is_read_right() {
     assert_eq!(given.labels.data, l.labels.data);
 }
 
+/// Volume-weighted median of the particles' equivalent diameters (mm): d50 of the
+/// sieve curve.
+fn d50(l: &Labelled) -> f64 {
+    let mut sizes: Vec<(f64, f64)> = l
+        .measures
+        .iter()
+        .map(|m| (2.0 * m.equivalent_radius_mm, m.volume_mm3))
+        .collect();
+    sizes.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = sizes.iter().map(|s| s.1).sum();
+    let mut passing = 0.0;
+    for (d, v) in sizes {
+        passing += v;
+        if passing >= 0.5 * total {
+            return d;
+        }
+    }
+    f64::NAN
+}
+
 /// The x-ray scan: aggregates inferred brighter (the rim the reconstruction darkens
-/// holds together, the aggregates do not), the same with `--modality xray`, and
-/// denoising that lowers the noise.
+/// and the mortar's darker part make fewer bodies), the same with `--modality
+/// xray`, denoising that lowers the noise, and the neutron scan's specimen: counts
+/// within 25 %, sieve-curve d50 within 15 %, aggregate fractions within 5 points
+/// (measured 4.0: the x-ray's particles come out thinner than they look there, not
+/// resolved yet).
 #[test]
-fn the_real_xray_scan_has_bright_aggregates() {
-    let Some(xray) = scan(XRAY) else { return };
+fn the_real_xray_scan_agrees_with_the_neutron_scan() {
+    let (Some(xray), Some(neutron)) = (scan(XRAY), scan(NEUTRON)) else {
+        return;
+    };
     let inferred = label(&xray, None);
     let s = summary(&inferred);
-    println!("x-ray inferred: {s}");
+    println!("x-ray inferred: {s}, d50 {:.2} mm", d50(&inferred));
     let i = &inferred.report.imaging;
     assert_eq!(i.polarity, Polarity::Bright, "{s}");
     let evidence = i.polarity_evidence.as_ref().expect("evidence");
-    let (dark, bright) = (
-        evidence.dark.expect("dark"),
-        evidence.bright.expect("bright"),
-    );
-    assert!(bright.bodies > 2 * dark.bodies, "{s}");
+    assert!(evidence.warning.is_none(), "{s}");
     assert_denoising_lowers_noise(&inferred);
     // No container around the x-ray's concrete: the plastic mould barely attenuates.
     let fit = i.sample_fit.as_ref().expect("fitted");
@@ -150,6 +171,23 @@ fn the_real_xray_scan_has_bright_aggregates() {
     let given = label(&xray, Some(Modality::Xray));
     assert_eq!(given.report.imaging.polarity, Polarity::Bright);
     assert_eq!(given.labels.data, inferred.labels.data);
+    let n = label(&neutron, Some(Modality::Neutron));
+    println!("neutron: {}, d50 {:.2} mm", summary(&n), d50(&n));
+    let (cn, cx) = (n.measures.len() as f64, inferred.measures.len() as f64);
+    assert!(
+        (cx - cn).abs() <= 0.25 * cn,
+        "{cx} x-ray particles vs {cn} neutron"
+    );
+    let (fnt, fx) = (aggregate_fraction(&n), aggregate_fraction(&inferred));
+    assert!(
+        (fx - fnt).abs() <= 0.05,
+        "fractions x-ray {fx:.3} vs neutron {fnt:.3}"
+    );
+    let (dn, dx) = (d50(&n), d50(&inferred));
+    assert!(
+        (dx - dn).abs() <= 0.15 * dn,
+        "d50 x-ray {dx:.2} vs neutron {dn:.2} mm"
+    );
 }
 
 /// The labels of the neutron scan do not depend on its grey scale's offset and

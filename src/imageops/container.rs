@@ -122,7 +122,7 @@ const PROFILE_OUTSIDE_VOX: f64 = 4.0;
 
 /// Standard normal cumulative distribution (Abramowitz and Stegun 7.1.26 for erf,
 /// absolute error below 1.5e-7).
-fn normal_cdf(z: f64) -> f64 {
+pub(super) fn normal_cdf(z: f64) -> f64 {
     let x = z.abs() / std::f64::consts::SQRT_2;
     let t = 1.0 / (1.0 + 0.327_591_1 * x);
     let poly = t

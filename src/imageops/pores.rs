@@ -46,7 +46,7 @@ pub fn pore_mask(
     let mut pores = Zip::from(values)
         .and(zones)
         .par_map_collect(|&v, &z| z == zone::INNER && f64::from(v) < core_level);
-    keep_seeded(&mut pores, values, Polarity::Dark, seed_level, None);
+    keep_seeded(&mut pores, values, Polarity::Dark, seed_level, None, None);
     let step = mortar - air_level;
     let blur = blur_vox.unwrap_or(0.0);
     let mortar_level = classes.half_level() as f32;
