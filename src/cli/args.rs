@@ -76,6 +76,23 @@ pub enum Command {
         /// most 5 % of the size].
         #[arg(long, value_delimiter = ',')]
         pore_diameter: Option<Vec<f64>>,
+        /// Sigma in voxels of the scan's point-spread function.
+        #[arg(long, default_value_t = 0.8)]
+        blur: f64,
+        /// Partial volume from K^3 sub-samples per boundary voxel (2..8) [default:
+        /// the signed distance's ramp].
+        #[arg(long)]
+        supersample: Option<usize>,
+        /// Grey texture inside the phases (correlated over two voxels), as a fraction
+        /// of the mortar-air step.
+        #[arg(long, default_value_t = 0.0)]
+        texture: f64,
+        /// Cupping: how much darker the sample's axis is than its surface.
+        #[arg(long, default_value_t = 0.06)]
+        cupping: f64,
+        /// Ring artefacts about the axis, as a fraction of the mortar-air step.
+        #[arg(long, default_value_t = 0.0)]
+        rings: f64,
     },
     /// Phantom plus the whole pipeline with defaults; prints the summary.
     Demo {

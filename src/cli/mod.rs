@@ -10,7 +10,7 @@ use std::time::Instant;
 use clap::Parser;
 
 use tomomesh::error::{Error, Result};
-use tomomesh::phantom::PhantomOptions;
+use tomomesh::phantom::{ImageFormation, PhantomOptions};
 use tomomesh::pipeline::{self, Job, JobConfig, ScanSource, SurfaceSample};
 use tomomesh::surface::Smoothing;
 
@@ -93,6 +93,11 @@ fn dispatch(command: Command) -> Result<()> {
             noise_correlation,
             pores,
             pore_diameter,
+            blur,
+            supersample,
+            texture,
+            cupping,
+            rings,
         } => {
             let start = Instant::now();
             let pore_diameter_vox = match pore_diameter.as_deref() {
@@ -119,6 +124,13 @@ fn dispatch(command: Command) -> Result<()> {
                 noise_correlation_vox: noise_correlation,
                 pore_count: pores,
                 pore_diameter_vox,
+                formation: ImageFormation {
+                    blur_vox: blur,
+                    supersample: supersample.unwrap_or(0),
+                    texture,
+                    cupping,
+                    rings,
+                },
             })?;
             pipeline::write_phantom(&p, &out)?;
             print::phantom(&p.truth, size, &out, start.elapsed().as_secs_f64());

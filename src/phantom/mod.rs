@@ -57,6 +57,42 @@ pub struct PhantomOptions {
     /// Range of the pores' diameters in voxels. None: the usual small pores, 2 to 5
     /// voxels and at most 5 % of the volume's edge.
     pub pore_diameter_vox: Option<[f64; 2]>,
+    /// How the scan is formed from the sample: blur, partial volume, texture,
+    /// cupping and rings (the defaults are the phantom's usual scan).
+    pub formation: ImageFormation,
+}
+
+/// The imaging model that turns the phantom's phases into grey values. Imaging
+/// methods are tested on scans formed otherwise than the ones they were tuned on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageFormation {
+    /// Sigma in voxels of the Gaussian point-spread function (default 0.8).
+    pub blur_vox: f64,
+    /// Partial volume from k^3 sub-samples per voxel at boundaries (2 or more); 0,
+    /// the default: the linear ramp of the signed distance across one voxel.
+    pub supersample: usize,
+    /// Grey texture inside every phase: a smooth random field (correlated over two
+    /// voxels) of this deviation, as a fraction of the mortar-air step (default 0).
+    pub texture: f64,
+    /// Cupping: the level at the sample's axis is this fraction below its level at
+    /// the surface (default 0.06).
+    pub cupping: f64,
+    /// Ring artefacts: concentric rings about the sample's axis, a random offset per
+    /// voxel of radius of this deviation, as a fraction of the mortar-air step
+    /// (default 0).
+    pub rings: f64,
+}
+
+impl Default for ImageFormation {
+    fn default() -> Self {
+        ImageFormation {
+            blur_vox: 0.8,
+            supersample: 0,
+            texture: 0.0,
+            cupping: 0.06,
+            rings: 0.0,
+        }
+    }
 }
 
 impl Default for PhantomOptions {
@@ -75,6 +111,7 @@ impl Default for PhantomOptions {
             noise_correlation_vox: 0.0,
             pore_count: 12,
             pore_diameter_vox: None,
+            formation: ImageFormation::default(),
         }
     }
 }
@@ -159,6 +196,19 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
              noise correlation is outside 0..8 voxels",
             "give `aggregate_contrast`, `noise` and `container_grey` above 0 (e.g. 0.1, \
              0.02, 1.25) and `noise_correlation_vox` between 0 and 8",
+        ));
+    }
+    let f = &options.formation;
+    let formation_valid = (0.0..=4.0).contains(&f.blur_vox)
+        && (f.supersample == 0 || (2..=8).contains(&f.supersample))
+        && (0.0..=1.0).contains(&f.texture)
+        && (-0.5..=0.5).contains(&f.cupping)
+        && (0.0..=1.0).contains(&f.rings);
+    if !formation_valid {
+        return Err(Error::parameter(
+            format!("the phantom's image formation is out of range: {f:?}"),
+            "give a blur of 0..4 voxels, supersampling 0 (none) or 2..8, texture and \
+             rings of 0..1 of the mortar-air step, and cupping within -0.5..0.5",
         ));
     }
     let vs = options.voxel_size.unwrap_or(48.0 / n as f64);

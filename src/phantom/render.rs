@@ -36,6 +36,32 @@ fn noise_field(n: usize, seed: u64, correlation: f64) -> Array3<f32> {
     noise
 }
 
+/// Seeds of the texture's and the rings' random fields, apart from the noise's.
+const TEXTURE_SEED: u64 = 0x7e87_0de5;
+const RINGS_SEED: u64 = 0x41a6_5e11;
+/// Correlation length of the phases' texture, in voxels.
+const TEXTURE_CORRELATION_VOX: f64 = 2.0;
+
+/// The share of the voxel at `p` inside a body of signed distance `signed` (positive
+/// inside, in voxels): `k`^3 sub-samples where the boundary crosses the voxel, else
+/// (k = 0) the ramp of the distance at its centre across one voxel.
+fn partial_volume(s: f64, p: [f64; 3], k: usize, signed: impl Fn([f64; 3]) -> f64) -> f64 {
+    if k < 2 || s.abs() >= 1.0 {
+        return (s + 0.5).clamp(0.0, 1.0);
+    }
+    let offset = |i: usize| (i as f64 + 0.5) / k as f64 - 0.5;
+    let mut inside = 0usize;
+    for a in 0..k {
+        for b in 0..k {
+            for c in 0..k {
+                let q = [p[0] + offset(a), p[1] + offset(b), p[2] + offset(c)];
+                inside += usize::from(signed(q) > 0.0);
+            }
+        }
+    }
+    inside as f64 / (k * k * k) as f64
+}
+
 pub(super) fn render(
     options: &PhantomOptions,
     vs: f64,
@@ -51,6 +77,8 @@ pub(super) fn render(
     let mut raw_labels = Array3::<u32>::zeros((n, n, n));
     // Per grain: cut flags (lateral, top, bottom).
     let mut cut = vec![[false; 3]; packer.grains.len() + 1];
+    let formation = options.formation;
+    let k = formation.supersample;
     for (i, g) in packer.grains.iter().enumerate() {
         let id = i as u32 + 1;
         let target = if g.kind == Kind::Pore {
@@ -64,7 +92,7 @@ pub(super) fn render(
                 for x in rx.clone() {
                     let p = [z as f64, y as f64, x as f64];
                     let s = g.signed(p);
-                    let f = (s + 0.5).clamp(0.0, 1.0) as f32;
+                    let f = partial_volume(s, p, k, |q| g.signed(q)) as f32;
                     if f > target[[z, y, x]] {
                         target[[z, y, x]] = f;
                     }
@@ -107,13 +135,39 @@ pub(super) fn render(
             let inside = fa * i_agg + fp * i_air + (1.0 - fa - fp).max(0.0) * i_mortar;
             let r2 =
                 ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
-            let cupping = 1.0 - 0.06 * (1.0 - r2.min(1.0));
+            let cupping = 1.0 - formation.cupping * (1.0 - r2.min(1.0));
             let fw = sample
                 .wall_fraction(p, options.container_wall_vox, options.container_gap_vox)
                 .min(1.0 - fs);
             *v = (fs * inside * cupping + fw * i_wall + (1.0 - fs - fw) * i_air) as f32;
         });
-    let mut grey = gaussian_blur(&grey, [0.8; 3]);
+    if formation.texture > 0.0 {
+        // Inside the sample only: the phases' own grain, not the air's.
+        let texture = noise_field(n, options.seed ^ TEXTURE_SEED, TEXTURE_CORRELATION_VOX);
+        let amplitude = (formation.texture * step) as f32;
+        Zip::indexed(&mut grey)
+            .and(&texture)
+            .par_for_each(|(z, y, x), v, &t| {
+                let fs = sample.fraction([z as f64, y as f64, x as f64]) as f32;
+                *v += fs * amplitude * t;
+            });
+    }
+    let mut grey = if formation.blur_vox > 0.0 {
+        gaussian_blur(&grey, [formation.blur_vox; 3])
+    } else {
+        grey
+    };
+    if formation.rings > 0.0 {
+        // A reconstruction artefact: an offset per radius about the rotation axis
+        // (the sample's), linear between whole voxels of radius.
+        let amplitude = formation.rings * step;
+        let ring = |i: u64| amplitude * normal_at(options.seed ^ RINGS_SEED, i);
+        Zip::indexed(&mut grey).par_for_each(|(_, y, x), v| {
+            let r = ((y as f64 - sample.cy).powi(2) + (x as f64 - sample.cx).powi(2)).sqrt();
+            let (i, t) = (r.floor() as u64, r.fract());
+            *v += ((1.0 - t) * ring(i) + t * ring(i + 1)) as f32;
+        });
+    }
     let sigma = options.noise.map_or(0.025, |f| f * step);
     let noise = noise_field(n, options.seed, options.noise_correlation_vox);
     let mut scan = Array3::<u16>::zeros((n, n, n));

@@ -21,6 +21,11 @@ pub struct LabelMatch {
     /// No label holds half of the particle.
     pub missed: usize,
     pub median_iou: f64,
+    /// Of the 1:1 matches, the median of (label volume - reference volume) /
+    /// reference volume (positive: particles come out too large), and the median of
+    /// its absolute value.
+    pub median_volume_error: f64,
+    pub median_abs_volume_error: f64,
 }
 
 /// The predicted particle label (>= 2) holding most of reference particle `label`.
@@ -75,6 +80,7 @@ pub fn match_labels(
     refs.sort_unstable();
     let (mut matched, mut merged, mut split, mut missed) = (0, 0, 0, 0);
     let mut ious = Vec::with_capacity(refs.len());
+    let mut volume_errors = Vec::new();
     for &r in &refs {
         let size = ref_size[&r];
         let Some((p, o)) = best(by_ref.get(&r)) else {
@@ -89,6 +95,7 @@ pub fn match_labels(
         }
         if iou >= 0.6 && best(by_pred.get(&p)).map(|b| b.0) == Some(r) {
             matched += 1;
+            volume_errors.push((pred_size[&p] as f64 - size as f64) / size as f64);
         }
         if 2 * o >= size
             && by_pred[&p]
@@ -107,6 +114,11 @@ pub fn match_labels(
     } else {
         ious[ious.len() / 2]
     };
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    };
+    let median_abs_volume_error = median(volume_errors.iter().map(|e| e.abs()).collect());
     LabelMatch {
         reference: refs.len(),
         matched,
@@ -114,6 +126,8 @@ pub fn match_labels(
         split,
         missed,
         median_iou,
+        median_volume_error: median(volume_errors),
+        median_abs_volume_error,
     }
 }
 

@@ -1,0 +1,68 @@
+//! Imaging on phantoms formed otherwise than the usual one: sharper and blurrier
+//! point-spread functions, partial volume by sub-sampling, grey texture inside the
+//! phases, correlated noise, stronger cupping and ring artefacts. The boundary rule
+//! must hold for images it was not tuned on.
+
+mod common;
+
+use std::collections::HashSet;
+
+use common::label_scan;
+use tomomesh::phantom::{generate, ImageFormation, Phantom, PhantomOptions};
+use tomomesh::report::{match_labels, LabelMatch};
+
+fn score(p: &Phantom) -> LabelMatch {
+    let l = label_scan(&common::grey(p), &common::job_for(p)).expect("labelling");
+    let above: HashSet<u32> = p
+        .truth
+        .aggregates
+        .iter()
+        .filter(|a| a.above_sieve)
+        .map(|a| a.label)
+        .collect();
+    match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r))
+}
+
+/// Blur 0.5-1 voxel with sub-sampled partial volume, texture, correlated noise, 10 %
+/// cupping and rings, in both contrasts: 98 % of the particles matched one to one,
+/// the median signed volume error within 2 %, the median absolute one within 4 %.
+/// (At a blur of 1.5 voxels the particles still come out 7-10 % small, and 86 %
+/// matched: not resolved yet.)
+#[test]
+fn boundaries_are_unbiased_on_scans_formed_otherwise() {
+    let mut failures = Vec::new();
+    for (blur, xray) in [
+        (0.5, false),
+        (1.0, true),
+        (1.5, false),
+        (0.5, true),
+        (1.5, true),
+    ] {
+        let p = generate(&PhantomOptions {
+            size: 96,
+            seed: 3,
+            xray,
+            noise_correlation_vox: 1.0,
+            formation: ImageFormation {
+                blur_vox: blur,
+                supersample: 2,
+                texture: 0.03,
+                cupping: 0.1,
+                rings: 0.005,
+            },
+            ..Default::default()
+        })
+        .expect("phantom");
+        let m = score(&p);
+        let matched = m.matched as f64 / m.reference as f64;
+        let case = format!("blur {blur}, x-ray {xray}: {m:?}");
+        println!("{case}");
+        if !(matched >= 0.98
+            && m.median_volume_error.abs() <= 0.02
+            && m.median_abs_volume_error <= 0.04)
+        {
+            failures.push(case);
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
