@@ -220,7 +220,14 @@ fn closing_only_fills_matrix_and_keeps_particles_apart() {
         "{:?}",
         closed.report.labels.closing
     );
-    assert_eq!(closed.measures.len(), plain.measures.len());
+    // The sieve comes after the cleaning: closing may lift a particle just below the
+    // sieve size above it (three on this phantom), and loses none.
+    assert!(
+        closed.measures.len() >= plain.measures.len(),
+        "{} particles closed, {} plain",
+        closed.measures.len(),
+        plain.measures.len()
+    );
     let (a, b) = (&plain.labels.data, &closed.labels.data);
     // Renumbering by volume may reorder the particles: each particle maps to the
     // label most of its voxels have. The only particle voxels that may differ are
@@ -252,11 +259,14 @@ fn closing_only_fills_matrix_and_keeps_particles_apart() {
     );
     let images: HashSet<u32> = best.values().map(|v| v.0).collect();
     assert_eq!(images.len(), best.len(), "two particles became one");
-    // No two particles touch across a face where one of the two voxels was matrix.
+    // No two particles touch across a face where one of the two voxels was matrix,
+    // but for a particle the sieve took out of the plain labelling (its voxels
+    // were matrix there).
     for ((z, y, x), &v) in b.indexed_iter() {
         for n in [[z + 1, y, x], [z, y + 1, x], [z, y, x + 1]] {
             if let Some(&w) = b.get(n) {
-                let new = a[[z, y, x]] == 1 || a[n] == 1;
+                let kept_before = images.contains(&v) && images.contains(&w);
+                let new = kept_before && (a[[z, y, x]] == 1 || a[n] == 1);
                 assert!(
                     !(v >= 2 && w >= 2 && v != w && new),
                     "new contact {v}/{w} at {z},{y},{x}"

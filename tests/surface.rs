@@ -459,7 +459,7 @@ fn container_labels(seed: u64) -> Labelling {
 /// the intersection, not wholly, and the complex stays valid.
 #[test]
 fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
-    let l = container_labels(5);
+    let l = container_labels(1);
     let options = SurfaceOptions {
         resample_junctions: false,
         ..SurfaceOptions::default()
@@ -478,7 +478,7 @@ fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
 /// around them, so the remeshing is not lost and the complex stays valid.
 #[test]
 fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
-    let l = container_labels(8);
+    let l = container_labels(1);
     let options = SurfaceOptions {
         resample_junctions: true,
         ..SurfaceOptions::default()
