@@ -145,7 +145,11 @@ fn bench(size: usize) {
     });
     drop(zones);
     time(&mut rows, "histogram + mixture fit", || {
-        fit_phases(&histogram(&diffused, None, 1024), 0.05 * 50_000.0 + 1000.0, None)
+        fit_phases(
+            &histogram(&diffused, None, 1024),
+            0.05 * 50_000.0 + 1000.0,
+            None,
+        )
     });
     drop(diffused);
     // The true aggregate mask: a realistic input for the distance map and labelling.
