@@ -5,22 +5,13 @@
 
 mod common;
 
-use std::collections::HashSet;
-
 use common::label_scan;
 use tomomesh::phantom::{generate, ImageFormation, Phantom, PhantomOptions};
-use tomomesh::report::{match_labels, LabelMatch};
+use tomomesh::report::LabelMatch;
 
 fn score(p: &Phantom) -> LabelMatch {
     let l = label_scan(&common::grey(p), &common::job_for(p)).expect("labelling");
-    let above: HashSet<u32> = p
-        .truth
-        .aggregates
-        .iter()
-        .filter(|a| a.above_sieve)
-        .map(|a| a.label)
-        .collect();
-    match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r))
+    common::score_against_truth(p, &l.labels.data)
 }
 
 /// Blur 0.5-1 voxel with sub-sampled partial volume, texture, correlated noise, 10 %

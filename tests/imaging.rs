@@ -4,12 +4,10 @@
 
 mod common;
 
-use std::collections::HashSet;
-
 use common::label_scan;
 use tomomesh::phantom::{generate, Phantom, PhantomOptions};
 use tomomesh::pipeline::Labelled;
-use tomomesh::report::{match_labels, LabelMatch};
+use tomomesh::report::LabelMatch;
 
 fn phantom(options: PhantomOptions) -> Phantom {
     generate(&options).expect("phantom")
@@ -20,14 +18,7 @@ fn label(p: &Phantom) -> Labelled {
 }
 
 fn score(p: &Phantom, l: &Labelled) -> LabelMatch {
-    let above: HashSet<u32> = p
-        .truth
-        .aggregates
-        .iter()
-        .filter(|a| a.above_sieve)
-        .map(|a| a.label)
-        .collect();
-    match_labels(&p.labels.data, &l.labels.data, |r| above.contains(&r))
+    common::score_against_truth(p, &l.labels.data)
 }
 
 fn aggregate_fraction(l: &Labelled) -> f64 {

@@ -16,23 +16,8 @@ fn score(
 ) -> (tomomesh::phantom::Phantom, Labelling, LabelMatch) {
     let p = common::phantom(size, seed, xray);
     let l = label_scan(&common::grey(&p), &common::job_for(&p)).unwrap();
-    let m = score_against_truth(&p, &l.labels.data);
+    let m = common::score_against_truth(&p, &l.labels.data);
     (p, l, m)
-}
-
-/// Labels scored against the phantom's truth aggregates above the sieve size.
-fn score_against_truth(
-    p: &tomomesh::phantom::Phantom,
-    labels: &ndarray::Array3<u32>,
-) -> LabelMatch {
-    let above: HashSet<u32> = p
-        .truth
-        .aggregates
-        .iter()
-        .filter(|a| a.above_sieve)
-        .map(|a| a.label)
-        .collect();
-    match_labels(&p.labels.data, labels, |r| above.contains(&r))
 }
 
 fn assert_accurate(size: usize, seed: u64, xray: bool) {
@@ -150,7 +135,7 @@ fn a_container_wall_is_left_out() {
         assert!((c.centre[0] - t.centre_mm[0]).abs() < vs, "{c:?} vs {t:?}");
         assert!((c.centre[1] - t.centre_mm[1]).abs() < vs, "{c:?} vs {t:?}");
         assert!((c.z_min - t.z_min_mm).abs() < vs && (c.z_max - t.z_max_mm).abs() < vs);
-        let m = score_against_truth(&p, &l.labels.data);
+        let m = common::score_against_truth(&p, &l.labels.data);
         assert!(
             m.matched as f64 >= 0.95 * m.reference as f64,
             "xray {xray}: {m:?}"
@@ -288,7 +273,7 @@ fn the_neck_rule_splits_grains_a_deep_watershed_merges() {
             neck_ratio,
         };
         let l = label_scan(&common::grey(&p), &job).unwrap();
-        score_against_truth(&p, &l.labels.data)
+        common::score_against_truth(&p, &l.labels.data)
     };
     let (plain, necked) = (merged(0.0), merged(0.7));
     assert!(plain.merged >= 4, "{plain:?}");

@@ -24,6 +24,21 @@ pub fn grey(p: &Phantom) -> Volume<f32> {
     Volume::new(p.scan.grid, p.scan.data.mapv(f32::from))
 }
 
+/// Labels scored against the phantom's truth aggregates above the sieve size.
+pub fn score_against_truth(
+    p: &Phantom,
+    labels: &ndarray::Array3<u32>,
+) -> tomomesh::report::LabelMatch {
+    let above: std::collections::HashSet<u32> = p
+        .truth
+        .aggregates
+        .iter()
+        .filter(|a| a.above_sieve)
+        .map(|a| a.label)
+        .collect();
+    tomomesh::report::match_labels(&p.labels.data, labels, |r| above.contains(&r))
+}
+
 /// The default job, sieved at the phantom's sieve radius.
 pub fn job_for(p: &Phantom) -> JobConfig {
     let mut config = JobConfig::default();
