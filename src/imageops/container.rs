@@ -375,6 +375,9 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
     (depth_vox > 0.0).then_some(depth_vox * h)
 }
 
+/// The share of the wall's contrast to the concrete left where the concrete starts.
+const WALL_FADE: f64 = 0.25;
+
 /// The concrete's surface behind a wall found between depths `wall_start` and
 /// `concrete_start` (voxels): where the mean profile, going inward from the wall's
 /// extreme (the bin farthest from the concrete's level), has come back three
@@ -384,9 +387,6 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
 /// over four voxels where its outer edge takes one): its half level still lies in
 /// the wall. At a sharp step the three-quarter point is 0.7 blur deep, a third of a
 /// voxel of concrete left out rather than wall kept.
-/// The share of the wall's contrast to the concrete left where the concrete starts.
-const WALL_FADE: f64 = 0.25;
-
 fn inner_edge(
     bins: &[(f64, f64, f64)],
     wall_start: f64,
@@ -403,12 +403,12 @@ fn inner_edge(
     else {
         return concrete_start;
     };
-    let half = WALL_FADE * extreme.1;
+    let left = WALL_FADE * extreme.1;
     let mut previous = extreme;
     for (d, e) in bins.iter().map(off).filter(|&(d, _)| d > extreme.0) {
-        if e * half.signum() <= half.abs() {
-            // previous.1 and e lie on either side of half: the step is not zero.
-            let t = (previous.1 - half) / (previous.1 - e);
+        if e * left.signum() <= left.abs() {
+            // previous.1 and e lie on either side of `left`: the step is not zero.
+            let t = (previous.1 - left) / (previous.1 - e);
             return previous.0 + t.clamp(0.0, 1.0) * (d - previous.0);
         }
         previous = (d, e);

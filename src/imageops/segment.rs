@@ -303,6 +303,7 @@ const RIM_GAIN: f64 = 0.3;
 /// the phase masks; with `find_pores`, the pores' mask too (see [`pore_mask`]). Give
 /// the scan owned (`Cow::Owned`) to free it as soon as the masks are made, before
 /// the labelling's peak.
+///
 /// `smallest_particle_vox`, the radius in voxels of the smallest particle the job
 /// keeps (its sieve radius), caps the smoothing: a Gaussian guide of sigma s moves
 /// the half level of a particle of radius R inward by about s^2 / R, so the guide
@@ -542,17 +543,23 @@ pub fn segment(
                 .and(&solid)
                 .fold(0u64, |n, &v, &s| n + u64::from(s && f64::from(v) < t));
             let total = solid.iter().filter(|&&s| s).count() as u64;
+            // With a given threshold the fitted phases still tell the polarity;
+            // without them, the aggregates are the minority.
+            let fitted = classes.map(|c| {
+                if c.aggregate_brighter() {
+                    Polarity::Bright
+                } else {
+                    Polarity::Dark
+                }
+            });
+            let minority = if 2 * below < total {
+                Polarity::Dark
+            } else {
+                Polarity::Bright
+            };
             match given_polarity {
                 Some(p) => (t, p, false),
-                None => (
-                    t,
-                    if 2 * below < total {
-                        Polarity::Dark
-                    } else {
-                        Polarity::Bright
-                    },
-                    true,
-                ),
+                None => (t, fitted.unwrap_or(minority), true),
             }
         }
     };
