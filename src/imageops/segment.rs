@@ -280,8 +280,6 @@ pub struct PolarityReading {
     /// 6-connected pieces of at least the smallest kept particle's volume (27
     /// voxels at least).
     pub bodies: usize,
-    /// Share of the mask in its largest piece.
-    pub largest_share: f64,
 }
 
 /// The imaging stage's result.
@@ -526,14 +524,7 @@ pub fn segment(
     // The mixture decides unless the threshold is given.
     let mixture = classes.filter(|_| options.threshold == Threshold::Auto);
     let (aggregate_threshold, polarity, polarity_inferred) = match mixture {
-        Some(c) => {
-            let p = if c.aggregate_brighter() {
-                Polarity::Bright
-            } else {
-                Polarity::Dark
-            };
-            (c.half_level(), p, given_polarity.is_none())
-        }
+        Some(c) => (c.half_level(), polarity_of(&c), given_polarity.is_none()),
         None => {
             let t = match options.threshold {
                 Threshold::Auto => otsu(&hist),
@@ -545,13 +536,7 @@ pub fn segment(
             let total = solid.iter().filter(|&&s| s).count() as u64;
             // With a given threshold the fitted phases still tell the polarity;
             // without them, the aggregates are the minority.
-            let fitted = classes.map(|c| {
-                if c.aggregate_brighter() {
-                    Polarity::Bright
-                } else {
-                    Polarity::Dark
-                }
-            });
+            let fitted = classes.as_ref().map(polarity_of);
             let minority = if 2 * below < total {
                 Polarity::Dark
             } else {
@@ -685,6 +670,15 @@ pub fn segment(
     })
 }
 
+/// The polarity the fitted phases say.
+fn polarity_of(c: &PhaseClasses) -> Polarity {
+    if c.aggregate_brighter() {
+        Polarity::Bright
+    } else {
+        Polarity::Dark
+    }
+}
+
 /// Below this ratio of the two readings' body counts the polarity is called weakly
 /// supported.
 const POLARITY_CLEAR_RATIO: f64 = 1.5;
@@ -710,22 +704,14 @@ fn infer_polarity(
         BODY_VOXELS.max(4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
     }) as u64;
     let bodies = |c: &PhaseClasses| {
-        let polarity = if c.aggregate_brighter() {
-            Polarity::Bright
-        } else {
-            Polarity::Dark
-        };
-        let mask = aggregate_mask(values, inside, polarity, c.half_level());
+        let mask = aggregate_mask(values, inside, polarity_of(c), c.half_level());
         let pieces = connected_components(&mask, Connectivity::Six);
         let mut sizes = vec![0u64; pieces.count as usize + 1];
         for &id in &pieces.ids {
             sizes[id as usize] += 1;
         }
-        let total: u64 = sizes[1..].iter().sum();
-        let largest = sizes[1..].iter().copied().max().unwrap_or(0);
         PolarityReading {
             bodies: sizes[1..].iter().filter(|&&n| n >= body_voxels).count(),
-            largest_share: largest as f64 / total.max(1) as f64,
         }
     };
     let dark_reading = dark.as_ref().map(bodies);

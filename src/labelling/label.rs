@@ -19,7 +19,7 @@ use super::pores::{label_pores, PoreMode, PoreReport};
 use super::sieve::{renumber_by_volume, sieve, SieveReport};
 use super::watershed::watershed;
 use crate::error::Result;
-use crate::model::{zone, LabelVolume, PhaseMasks, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{zone, Grid, LabelVolume, PhaseMasks, MATRIX_LABEL, OUTSIDE_LABEL};
 use crate::shared::components::{connected_components, Connectivity};
 use crate::shared::edt::distance_transform;
 use crate::shared::measures::{measure_labels, LabelMeasure};
@@ -71,6 +71,13 @@ pub struct LabelOptions {
     /// With pores as voids or regions: pores with a smaller equivalent-sphere radius
     /// stay matrix. Default: three voxel edges.
     pub pore_min_radius_mm: Option<f64>,
+}
+
+impl LabelOptions {
+    /// The sieve radius in mm on `grid`: the one given, else three voxels.
+    pub fn sieve_radius_on(&self, grid: &Grid) -> f64 {
+        self.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0])
+    }
 }
 
 impl Default for LabelOptions {
@@ -185,7 +192,7 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
     let mut labels = LabelVolume::new(grid, data);
     let enclosed_voxels_filled = fill_enclosed_matrix(&mut labels);
     let measures_before_sieve = measure_labels(&labels);
-    let sieve_radius = options.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0]);
+    let sieve_radius = options.sieve_radius_on(&grid);
     let (sieve, kept) = sieve(
         &mut labels,
         &measures_before_sieve,

@@ -327,12 +327,7 @@ impl Job {
     /// The sieve radius in voxels of `grid` (the labelling's default: 3 voxels): the
     /// smallest particle the job keeps, which bounds the imaging's smoothing.
     fn smallest_particle_vox(&self, grid: &crate::model::Grid) -> Option<f64> {
-        Some(
-            self.config
-                .labelling
-                .sieve_radius_mm
-                .map_or(3.0, |r| r / grid.spacing[0]),
-        )
+        Some(self.config.labelling.sieve_radius_on(grid) / grid.spacing[0])
     }
 
     /// Pores are a phase of their own, not matrix.
