@@ -11,7 +11,7 @@ use ndarray::Axis;
 use tomomesh::imageops::{Modality, Polarity};
 use tomomesh::io::{read_volume, ReadOptions};
 use tomomesh::model::Volume;
-use tomomesh::pipeline::{JobConfig, Labelled};
+use tomomesh::pipeline::{Job, JobConfig, Labelled};
 
 const NEUTRON: &str = "concrete_neutron-bin16.tif";
 const XRAY: &str = "concrete_x-ray-bin16.tif";
@@ -240,5 +240,36 @@ fn real_scan_labels_do_not_depend_on_grey_scale_or_orientation() {
             (f - fraction).abs() <= 0.01,
             "{name}: fraction {f:.4} vs {fraction:.4}"
         );
+    }
+}
+
+/// `tomomesh mesh` on each real scan with the acceptance's settings: every
+/// particle meshed, the quality bound met, the mesh's volume that of the fitted
+/// sample and each particle's that of its voxels.
+#[test]
+fn both_real_scans_mesh_within_the_quality_bound() {
+    for name in [NEUTRON, XRAY] {
+        let Some(grey) = scan(name) else { return };
+        let out = Job::new(config(None))
+            .expect("job")
+            .run_owned(grey)
+            .expect("meshing");
+        let s = &out.summary;
+        let q = &s.quality;
+        println!(
+            "{name}: {} particles meshed of {}, {} tets, dihedral {:.2}..{:.2}, {:.2} % >= 20, worst particle volume error {:.3} %",
+            s.particles_meshed,
+            s.particles_in,
+            s.tets,
+            q.min_dihedral_deg,
+            q.max_dihedral_deg,
+            100.0 * q.share_min_dihedral_at_least_20,
+            100.0 * s.particle_volume_errors.worst
+        );
+        assert_eq!(s.particles_meshed, s.particles_in, "{name}");
+        assert!(q.bound_met, "{name}: {:?}", q.bound_failures);
+        let volume_error = (s.mesh_volume_mm3 - s.sample_volume_mm3) / s.sample_volume_mm3;
+        assert!(volume_error.abs() < 0.005, "{name}: {volume_error}");
+        assert!(s.particle_volume_errors.p90 < 0.01, "{name}");
     }
 }

@@ -109,6 +109,7 @@ pub struct LabelReport {
     pub despeckle: DespeckleReport,
     /// Fragments of particles given to a neighbour or to the matrix.
     pub islands: IslandReport,
+    /// Matrix voxels enclosed by one particle given to it (before and after the sieve).
     pub enclosed_voxels_filled: u64,
     pub sieve: SieveReport,
     /// None: pores are matrix.
@@ -193,12 +194,19 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
     let enclosed_voxels_filled = fill_enclosed_matrix(&mut labels);
     let measures_before_sieve = measure_labels(&labels);
     let sieve_radius = options.sieve_radius_on(&grid);
-    let (sieve, kept) = sieve(
+    let (sieve, mut kept) = sieve(
         &mut labels,
         &measures_before_sieve,
         sieve_radius,
         options.sieve_volume_mm3,
     );
+    // A sieved fragment inside one particle leaves a matrix pocket there: a speck of
+    // mortar inside an aggregate that the surfaces would shrink to a sliver.
+    let filled_after_sieve = fill_enclosed_matrix(&mut labels);
+    if filled_after_sieve > 0 {
+        kept = measure_labels(&labels);
+    }
+    let enclosed_voxels_filled = enclosed_voxels_filled + filled_after_sieve;
     let measures = renumber_by_volume(&mut labels, kept);
     let (pores, pore_measures, pore_measures_before_cutoff) = match pores {
         Some(mask) => {
@@ -227,4 +235,42 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
         pore_measures,
         pore_measures_before_cutoff,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use ndarray::Array3;
+
+    use super::*;
+
+    /// A cube with a one-voxel grain in a cavity at its centre: the cavity touches
+    /// both, so it is not a pocket until the sieve removes the grain.
+    #[test]
+    fn a_sieved_grain_inside_a_particle_leaves_no_matrix_pocket() {
+        let n = 20;
+        let c = n as isize / 2;
+        let particles = Array3::from_shape_fn((n, n, n), |(z, y, x)| {
+            let inside = [z, y, x].iter().all(|&i| (4..16).contains(&i));
+            let d = [z, y, x].map(|i| (i as isize - c).abs());
+            let shell = d.iter().all(|&e| e <= 1) && d.iter().any(|&e| e > 0);
+            inside && !shell
+        });
+        let masks = PhaseMasks {
+            grid: Grid::new([n, n, n], [1.0; 3]),
+            zone: Array3::from_elem((n, n, n), zone::INNER),
+            particles,
+            extent: None,
+            pores: None,
+        };
+        let options = LabelOptions {
+            separation: Separation::Components,
+            ..LabelOptions::default()
+        };
+        let labelled = label(masks, &options).unwrap();
+        assert_eq!(labelled.measures.len(), 1);
+        assert_eq!(labelled.report.sieve.particles_removed, 1);
+        assert_eq!(labelled.labels.data[[10, 10, 10]], 2);
+        assert_eq!(labelled.measures[0].voxels, 12 * 12 * 12);
+        assert_eq!(labelled.report.enclosed_voxels_filled, 27);
+    }
 }
