@@ -167,9 +167,28 @@ fn a_phantom_meshed_through_the_c_api_gives_consistent_borrowed_arrays() {
     );
     assert!(tet_region.iter().all(|r| regions.iter().any(|e| e.0 == *r)));
     assert!(face_tag.iter().all(|t| tags.iter().any(|e| e.0 == *t)));
+    // Every face on the sample surface is in top, bottom or lateral; its patch names
+    // the particle there.
+    let patch = unsafe { std::slice::from_raw_parts(view.face_patch, view.n_faces) };
+    let name_of = |id: i32| &tags.iter().find(|e| e.0 == id).expect("in the table").1;
+    let mut cut_faces = 0;
+    for (&group, &own) in face_tag.iter().zip(patch) {
+        let own_name = name_of(own);
+        if let Some(part) = own_name.split("_cut_").nth(1) {
+            assert!(own_name.starts_with("particle_"), "{own_name}");
+            assert_eq!(name_of(group), part, "{own_name}");
+            cut_faces += 1;
+        } else {
+            assert_eq!(group, own, "{own_name}");
+        }
+    }
+    assert!(
+        cut_faces > 0,
+        "the phantom's particles are cut by its surface"
+    );
     for (id, name) in regions.iter().chain(&tags).take(5) {
         let found = unsafe {
-            if name.starts_with("particle_") && !name.ends_with("_cut") || name == "matrix" {
+            if name.starts_with("particle_") && !name.contains("_cut_") || name == "matrix" {
                 tomomesh_mesh_region_id(mesh.0, c(name).as_ptr())
             } else {
                 tomomesh_mesh_tag_id(mesh.0, c(name).as_ptr())

@@ -123,6 +123,8 @@ print(json.dumps({
     "triangles": len(m.cells_dict["triangle"]),
     "names": names,
     "tet_physical": sorted(set(int(x) for x in m.cell_data_dict["gmsh:physical"]["tetra"])),
+    "top_elementary": sorted(set(int(e) for p, e in zip(m.cell_data_dict["gmsh:physical"]["triangle"],
+                                                        m.cell_data_dict["gmsh:geometrical"]["triangle"]) if p == 1)),
     "vtu_tets": len(v.cells_dict["tetra"]),
     "vtu_regions": sorted(set(int(x) for x in v.cell_data["region"][0])),
 }))
@@ -169,9 +171,32 @@ print(json.dumps({
         assert_eq!(names[name][1], 2, "{name} is a surface group");
     }
     assert!(names.keys().any(|n| n.starts_with("interface_")));
+    // 2.2 gives a triangle one physical tag, its group: the top's triangles are the
+    // matrix's (elementary 1) and those of the particles the plane cuts (elementary
+    // the id of their `particle_<l>_cut_top`).
+    let tag_name = |id: &serde_json::Value| {
+        (summary["face_tags"].as_array().unwrap().iter())
+            .find(|t| t[0] == *id)
+            .map(|t| t[1].as_str().unwrap().to_string())
+            .unwrap()
+    };
+    let top: Vec<String> = read["top_elementary"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(tag_name)
+        .collect();
+    assert_eq!(top[0], "top");
+    assert!(top.len() > 1, "some particle is cut by the top: {top:?}");
     assert!(
-        names.keys().any(|n| n.ends_with("_cut")),
-        "some particle is cut by the sample surface"
+        top[1..]
+            .iter()
+            .all(|n| n.starts_with("particle_") && n.ends_with("_cut_top")),
+        "{top:?}"
+    );
+    assert!(
+        !names.keys().any(|n| n.contains("_cut")),
+        "no subset group in 2.2"
     );
 }
 

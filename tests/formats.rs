@@ -38,19 +38,75 @@ fn python(script: &str, args: &[&Path]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
-/// Per region id: tet count and volume; per face tag id: triangle count.
-fn expected(mesh: &TetMesh) -> (BTreeMap<u32, (usize, f64)>, BTreeMap<u32, usize>) {
+/// What a reader should find: per region id its tet count and volume.
+fn expected(mesh: &TetMesh) -> BTreeMap<u32, (usize, f64)> {
     let mut regions: BTreeMap<u32, (usize, f64)> = BTreeMap::new();
     for (t, &r) in mesh.tet_region.iter().enumerate() {
         let e = regions.entry(r).or_default();
         e.0 += 1;
         e.1 += mesh.tet_volume(t);
     }
-    let mut faces: BTreeMap<u32, usize> = BTreeMap::new();
-    for &tag in &mesh.face_tag {
-        *faces.entry(tag).or_default() += 1;
+    regions
+}
+
+/// Per face group id (`top` holding every face on the top plane) its triangle
+/// count and area; with `subsets`, the cut subsets (`particle_<l>_cut_top`) too.
+fn face_groups(mesh: &TetMesh, subsets: bool) -> BTreeMap<u32, (usize, f64)> {
+    let mut groups: BTreeMap<u32, (usize, f64)> = BTreeMap::new();
+    for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let area = common::triangle_area(f.map(|v| mesh.points[v as usize]));
+        let group = mesh.tags.group_of(tag);
+        let mut add = |id: u32| {
+            let e = groups.entry(id).or_default();
+            e.0 += 1;
+            e.1 += area;
+        };
+        add(group);
+        if subsets && group != tag {
+            add(tag);
+        }
     }
-    (regions, faces)
+    groups
+}
+
+/// The areas of the sample cylinder's top (= bottom) and lateral surface, and
+/// asserts that the plane cuts a particle there (else the test proves nothing).
+fn cylinder_areas(mesh: &TetMesh) -> (f64, f64) {
+    let Some(tomomesh::model::SampleShape::Cylinder(c)) = mesh.sample else {
+        panic!("the phantom is a cylinder");
+    };
+    let (lo, hi) = mesh.sample.unwrap().z_range();
+    let cut = |part: &str| {
+        (mesh.tags.faces.iter()).any(|(id, n)| n.ends_with(part) && mesh.face_tag.contains(id))
+    };
+    assert!(cut("_cut_top") && cut("_cut_lateral"), "particles are cut");
+    let pi = std::f64::consts::PI;
+    (pi * c.radius * c.radius, 2.0 * pi * c.radius * (hi - lo))
+}
+
+/// Per face tag id (a cut face's own, not its group) its triangle count.
+fn patch_counts(mesh: &TetMesh) -> BTreeMap<u32, u64> {
+    let mut patches: BTreeMap<u32, u64> = BTreeMap::new();
+    for &tag in &mesh.face_tag {
+        *patches.entry(tag).or_default() += 1;
+    }
+    patches
+}
+
+/// `top`, `bottom` and `lateral` as read by a consumer cover their part of the
+/// cylinder: within 0.5 % (the chords of the polygonal rim stay well inside that).
+fn assert_covers_the_cylinder(mesh: &TetMesh, areas: [f64; 3], reader: &str) {
+    let (cap, lateral) = cylinder_areas(mesh);
+    for (name, area, exact) in [
+        ("top", areas[0], cap),
+        ("bottom", areas[1], cap),
+        ("lateral", areas[2], lateral),
+    ] {
+        assert!(
+            ((area - exact) / exact).abs() < 0.005,
+            "{reader}: {name} {area:.3} mm^2 vs {exact:.3} of the cylinder"
+        );
+    }
 }
 
 const GMSH_READ: &str = r#"
@@ -65,6 +121,8 @@ xyz[tags.astype(int)] = coords.reshape(-1, 3)
 groups = {}
 for dim, tag in gmsh.model.getPhysicalGroups():
     count, volume = 0, 0.0
+    # msh 2.2 has no entities of its own: Gmsh makes one per (physical, elementary)
+    # pair, so the elements of a physical group are those of its entities.
     for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
         types, _, nodes = gmsh.model.mesh.getElements(dim, entity)
         for t, n in zip(types, nodes):
@@ -74,6 +132,9 @@ for dim, tag in gmsh.model.getPhysicalGroups():
             if t == 4:
                 a, b, c, d = (xyz[n[:, i]] for i in range(4))
                 volume += float(np.sum(np.einsum("ij,ij->i", b - a, np.cross(c - a, d - a))) / 6.0)
+            else:
+                a, b, c = (xyz[n[:, i]] for i in range(3))
+                volume += float(np.sum(np.linalg.norm(np.cross(b - a, c - a), axis=1)) / 2.0)
     bounds = []
     if dim == 3:
         for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
@@ -87,7 +148,7 @@ gmsh.finalize()
 #[test]
 fn gmsh_reads_msh41_ascii_and_binary_with_names_counts_volumes_and_boundaries() {
     let mesh = mesh();
-    let (regions, faces) = expected(mesh);
+    let regions = expected(mesh);
     let dir = tempfile::tempdir().unwrap();
     for format in [
         MeshFormat::Msh41,
@@ -103,6 +164,8 @@ fn gmsh_reads_msh41_ascii_and_binary_with_names_counts_volumes_and_boundaries() 
             "{format:?}"
         );
         let groups = read["groups"].as_object().unwrap();
+        // 2.2 gives an element one physical tag: the subsets are not groups there.
+        let faces = face_groups(mesh, format != MeshFormat::Msh22);
         assert_eq!(groups.len(), regions.len() + faces.len(), "{format:?}");
         for (&id, &(count, volume)) in &regions {
             let g = &groups[&format!("3:{id}")];
@@ -135,7 +198,7 @@ fn gmsh_reads_msh41_ascii_and_binary_with_names_counts_volumes_and_boundaries() 
                 }
             }
         }
-        for (&id, &count) in &faces {
+        for (&id, &(count, area)) in &faces {
             let g = &groups[&format!("2:{id}")];
             assert_eq!(g[0].as_str(), mesh.tags.face_name(id), "{format:?}");
             assert_eq!(
@@ -143,14 +206,18 @@ fn gmsh_reads_msh41_ascii_and_binary_with_names_counts_volumes_and_boundaries() 
                 Some(count as u64),
                 "{format:?} face tag {id}"
             );
+            let read_area = g[2].as_f64().unwrap();
+            assert!(((read_area - area) / area).abs() < 1e-9, "{format:?} {id}");
         }
+        let area = |id: u32| groups[&format!("2:{id}")][2].as_f64().unwrap();
+        assert_covers_the_cylinder(mesh, [area(1), area(2), area(3)], format.name());
     }
 }
 
 #[test]
 fn meshio_reads_medit_with_region_and_tag_references() {
     let mesh = mesh();
-    let (regions, faces) = expected(mesh);
+    let (regions, faces) = (expected(mesh), face_groups(mesh, false));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.mesh");
     write_format(mesh, MeshFormat::Medit, &path).unwrap();
@@ -171,7 +238,7 @@ print(json.dumps({"points": len(m.points), "cells": out}))
             Some(count as u64)
         );
     }
-    for (&id, &count) in &faces {
+    for (&id, &(count, _)) in &faces {
         assert_eq!(
             read["cells"]["triangle"][id.to_string()].as_u64(),
             Some(count as u64)
@@ -179,8 +246,6 @@ print(json.dumps({"points": len(m.points), "cells": out}))
     }
 }
 
-/// The electrode nodes of a face set name on a z plane: the faces of `tag` and the
-/// particle faces the plane cuts (tagged `particle_<l>_cut`).
 /// The nodes of an Abaqus file, 1-based ids in order, from its `*NODE` block.
 fn inp_nodes(inp: &str) -> Vec<[f64; 3]> {
     inp.lines()
@@ -285,6 +350,67 @@ fn calculix_compresses_the_abaqus_mesh_between_the_voigt_and_reuss_bounds() {
     }
 }
 
+/// CalculiX loads the `top` surface of the Abaqus file with a unit pressure, the
+/// `bottom` node set held in z: the reaction is the top's area, which must be the
+/// whole top of the cylinder, the cut particles' faces included.
+#[test]
+fn calculix_loads_the_whole_top_through_the_abaqus_surface() {
+    let mesh = mesh();
+    let dir = tempfile::tempdir().unwrap();
+    let inp = dir.path().join("mesh.inp");
+    write_format(mesh, MeshFormat::Abaqus, &inp).unwrap();
+    let nodes = inp_nodes(&std::fs::read_to_string(&inp).unwrap());
+    let z_bottom = nodes.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+    let bottom: Vec<usize> = (0..nodes.len())
+        .filter(|&n| (nodes[n][2] - z_bottom).abs() < 1e-9)
+        .collect();
+    // Two bottom nodes far apart pin the rigid motions the z supports leave free.
+    let pin = bottom[0];
+    let far = *bottom
+        .iter()
+        .max_by(|&&a, &&b| {
+            let d = |n: usize| (nodes[n][0] - nodes[pin][0]).hypot(nodes[n][1] - nodes[pin][1]);
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let deck = format!(
+        "*INCLUDE, INPUT=mesh.inp
+*MATERIAL, NAME=concrete
+*ELASTIC
+30000, 0.2
+*SOLID SECTION, ELSET=matrix, MATERIAL=concrete
+*SOLID SECTION, ELSET=aggregates, MATERIAL=concrete
+*STEP
+*STATIC
+*BOUNDARY
+bottom, 3, 3, 0.0
+{pin}, 1, 2, 0.0
+{far}, 2, 2, 0.0
+*DSLOAD
+top, P, 1.0
+*NODE PRINT, NSET=bottom, TOTALS=ONLY
+RF
+*END STEP
+",
+        pin = pin + 1,
+        far = far + 1,
+    );
+    std::fs::write(dir.path().join("load.inp"), deck).unwrap();
+    let force = common::ccx_total_force(dir.path(), "load");
+    let ours = face_groups(mesh, false)[&1].1;
+    assert!(
+        ((force[2] - ours) / ours).abs() < 1e-6,
+        "CalculiX's reaction {} vs the top's area {ours}",
+        force[2]
+    );
+    let (cap, _) = cylinder_areas(mesh);
+    assert!(
+        ((force[2] - cap) / cap).abs() < 0.005,
+        "{} vs {cap}",
+        force[2]
+    );
+}
+
 const DOLFINX_READ: &str = r#"
 import sys, json
 from mpi4py import MPI
@@ -317,7 +443,7 @@ print(json.dumps({"cells": int(mesh.topology.index_map(3).size_local), "cell_tag
 #[test]
 fn dolfinx_reads_the_xdmf_mesh_and_both_tag_sets_and_integrates_them() {
     let mesh = mesh();
-    let (regions, _) = expected(mesh);
+    let regions = expected(mesh);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.xdmf");
     let written = tomomesh::export::write(
@@ -335,23 +461,11 @@ fn dolfinx_reads_the_xdmf_mesh_and_both_tag_sets_and_integrates_them() {
         xml.contains("1 matrix") && xml.contains("1 top"),
         "names in the file"
     );
-    // Areas of the sample faces and of one tag of each kind.
-    let mut area: BTreeMap<u32, f64> = BTreeMap::new();
-    for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
-        let [a, b, c] = f.map(|v| mesh.points[v as usize]);
-        let (u, v) = (
-            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
-            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
-        );
-        let n = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
-        *area.entry(tag).or_default() += 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    }
+    // Areas of the sample faces (every face on them, the cut particles' too) and
+    // of one tag of each other kind; a facet has one tag, its group.
+    let area = face_groups(mesh, false);
     let mut checked: Vec<u32> = vec![1, 2, 3];
-    for prefix in ["interface_", "contact_", "particle_"] {
+    for prefix in ["interface_", "contact_"] {
         if let Some((id, _)) = mesh.tags.faces.iter().find(|(_, n)| n.starts_with(prefix)) {
             checked.push(*id);
         }
@@ -380,20 +494,21 @@ fn dolfinx_reads_the_xdmf_mesh_and_both_tag_sets_and_integrates_them() {
             "region {id}: dolfinx {v}, tomomesh {volume}"
         );
     }
+    let read_area = |id: u32| read["areas"][id.to_string()].as_f64().unwrap();
     for id in checked {
-        let a = read["areas"][id.to_string()].as_f64().unwrap();
-        let expected = area[&id];
+        let (a, expected) = (read_area(id), area[&id].1);
         assert!(
             ((a - expected) / expected).abs() < 1e-9,
             "face tag {id}: dolfinx {a}, tomomesh {expected}"
         );
     }
+    assert_covers_the_cylinder(mesh, [read_area(1), read_area(2), read_area(3)], "dolfinx");
 }
 
 #[test]
 fn meshio_reads_the_vtu_quality_arrays_and_the_tagged_faces_beside_it() {
     let mesh = mesh();
-    let (regions, faces) = expected(mesh);
+    let (regions, faces) = (expected(mesh), face_groups(mesh, false));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.vtu");
     let options = tomomesh::export::ExportOptions {
@@ -411,10 +526,12 @@ hi = m.cell_data["max_dihedral_deg"][0]
 rr = m.cell_data["radius_ratio"][0]
 region = m.cell_data["region"][0]
 tags, counts = np.unique(f.cell_data["tag"][0], return_counts=True)
+patches, patch_counts = np.unique(f.cell_data["patch"][0], return_counts=True)
 ids, tets = np.unique(region, return_counts=True)
 print(json.dumps({"min": float(lo.min()), "max": float(hi.max()), "rr_min": float(rr.min()),
                   "triangles": len(f.cells_dict["triangle"]),
                   "tags": {str(int(t)): int(c) for t, c in zip(tags, counts)},
+                  "patches": {str(int(t)): int(c) for t, c in zip(patches, patch_counts)},
                   "regions": {str(int(i)): int(c) for i, c in zip(ids, tets)}}))
 "#;
     let read: serde_json::Value =
@@ -433,11 +550,18 @@ print(json.dumps({"min": float(lo.min()), "max": float(hi.max()), "rr_min": floa
         "{read}"
     );
     assert_eq!(read["triangles"].as_u64(), Some(mesh.faces.len() as u64));
-    for (&id, &count) in &faces {
+    for (&id, &(count, _)) in &faces {
         assert_eq!(
             read["tags"][id.to_string()].as_u64(),
             Some(count as u64),
             "tag {id}"
+        );
+    }
+    for (&id, &count) in &patch_counts(mesh) {
+        assert_eq!(
+            read["patches"][id.to_string()].as_u64(),
+            Some(count),
+            "patch {id}"
         );
     }
     for (&id, &(count, _)) in &regions {
@@ -522,7 +646,7 @@ fn dem_spheres_parse_in_liggghts_and_stls_are_closed() {
         written.contains(&csv) && written.contains(&data),
         "{written:?}"
     );
-    let (regions, _) = expected(mesh);
+    let regions = expected(mesh);
     let particles: BTreeMap<u32, f64> = regions
         .iter()
         .filter(|(&r, _)| r != 1)
@@ -770,7 +894,7 @@ fn second_order_tets_curve_onto_the_cylinder_in_gmsh_and_dolfinx() {
 #[test]
 fn plyfile_reads_the_mesh_faces_with_both_regions_and_they_enclose_the_volumes() {
     let mesh = mesh();
-    let (regions, faces) = expected(mesh);
+    let (regions, faces) = (expected(mesh), face_groups(mesh, false));
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m.msh");
     let options = tomomesh::export::ExportOptions {
@@ -791,12 +915,14 @@ f = d["face"]
 tri = np.stack(f["vertex_indices"])
 a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
 contribution = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-volumes, tags = {}, {}
-for i, (inside, outside, tag) in enumerate(zip(f["inside"], f["outside"], f["tag"])):
+volumes, tags, patches = {}, {}, {}
+for i, (inside, outside, tag, patch) in enumerate(zip(f["inside"], f["outside"], f["tag"], f["patch"])):
     volumes[int(inside)] = volumes.get(int(inside), 0.0) + contribution[i]
     volumes[int(outside)] = volumes.get(int(outside), 0.0) - contribution[i]
     tags[int(tag)] = tags.get(int(tag), 0) + 1
-print(json.dumps({"volumes": {str(k): v for k, v in volumes.items()}, "tags": {str(k): n for k, n in tags.items()}}))
+    patches[int(patch)] = patches.get(int(patch), 0) + 1
+print(json.dumps({"volumes": {str(k): v for k, v in volumes.items()}, "tags": {str(k): n for k, n in tags.items()},
+                  "patches": {str(k): n for k, n in patches.items()}}))
 "#;
     let read: serde_json::Value = serde_json::from_str(&python(script, &[&ply])).unwrap();
     for (&id, &(_, volume)) in &regions {
@@ -806,11 +932,18 @@ print(json.dumps({"volumes": {str(k): v for k, v in volumes.items()}, "tags": {s
             "region {id}: {v} vs {volume}"
         );
     }
-    for (&id, &count) in &faces {
+    for (&id, &(count, _)) in &faces {
         assert_eq!(
             read["tags"][id.to_string()].as_u64(),
             Some(count as u64),
             "tag {id}"
+        );
+    }
+    for (&id, &count) in &patch_counts(mesh) {
+        assert_eq!(
+            read["patches"][id.to_string()].as_u64(),
+            Some(count),
+            "patch {id}"
         );
     }
 }
@@ -821,7 +954,7 @@ print(json.dumps({"volumes": {str(k): v for k, v in volumes.items()}, "tags": {s
 #[test]
 fn cgal_reads_the_medit_mesh_into_a_valid_triangulation() {
     let mesh = mesh();
-    let (regions, _) = expected(mesh);
+    let regions = expected(mesh);
     let dir = tempfile::tempdir().unwrap();
     let reader = dir.path().join("cgal_read_medit");
     let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/cgal_read_medit.cpp");
@@ -865,7 +998,7 @@ fn cgal_reads_the_medit_mesh_into_a_valid_triangulation() {
 #[test]
 fn dem_clumps_state_their_volume_error() {
     let mesh = mesh();
-    let (regions, _) = expected(mesh);
+    let regions = expected(mesh);
     let one = tomomesh::export::particle_clumps(mesh, 1, 0.9);
     let many = tomomesh::export::particle_clumps(mesh, 30, 0.9);
     assert_eq!(one.len(), regions.len() - 1);

@@ -142,7 +142,7 @@ fn assert_valid_complex(
                 cyl.z_max
             );
         }
-        if let FaceTag::Cut(_) = t.tag {
+        if let FaceTag::Cut(..) = t.tag {
             if p.iter().all(|&q| on_cap(q)) {
                 cut_on_caps += 1;
             } else if p.iter().all(|&q| on_lateral(q)) {
@@ -313,7 +313,7 @@ fn a_box_sample_keeps_planar_cut_faces() {
         .triangles
         .iter()
         .filter_map(|t| match t.tag {
-            FaceTag::Cut(l) => Some(l),
+            FaceTag::Cut(l, _) => Some(l),
             _ => None,
         })
         .collect();

@@ -2,7 +2,7 @@
 //! TetGen's reason while this process keeps running.
 
 use tomomesh::mesh::{mesh as mesh_complex, tetgen::Tetgen, MeshOptions, TetMesher};
-use tomomesh::model::{FaceTag, SurfaceComplex, SurfaceTriangle};
+use tomomesh::model::{FaceTag, SampleFace, SurfaceComplex, SurfaceTriangle};
 use tomomesh::repair::check_complex;
 
 /// Adds an axis-aligned cube [lo, hi]^3 with outward normals, labelled `inside`
@@ -119,14 +119,21 @@ fn cgal_finds_intersecting_cubes() {
 #[test]
 fn tetgen_error_on_intersecting_surfaces_keeps_caller_alive() {
     let mut complex = SurfaceComplex::default();
-    add_cube(&mut complex, [0.0; 3], [4.0; 3], 2, 0, FaceTag::Cut(2));
+    add_cube(
+        &mut complex,
+        [0.0; 3],
+        [4.0; 3],
+        2,
+        0,
+        FaceTag::Cut(2, SampleFace::Lateral),
+    );
     add_cube(
         &mut complex,
         [2.0, 2.0, 2.0],
         [6.0, 5.0, 7.0],
         3,
         0,
-        FaceTag::Cut(3),
+        FaceTag::Cut(3, SampleFace::Lateral),
     );
     complex.region_seeds.push((2, [0.5; 3]));
     complex.region_seeds.push((3, [5.5, 4.5, 6.5]));

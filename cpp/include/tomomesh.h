@@ -109,8 +109,14 @@ typedef struct TomomeshMeshView {
   size_t n_faces;
   // `3 * n_faces` node indices of the boundary and interface triangles.
   const int32_t *faces;
-  // `n_faces` face tag ids (see `tomomesh_mesh_tags`).
+  // `n_faces` face tag ids (see `tomomesh_mesh_tags`): a face on the sample
+  // surface has the id of `top`, `bottom` or `lateral`, whatever region is
+  // behind it.
   const int32_t *face_tag;
+  // `n_faces` ids of each face's own tag: the same as `face_tag`, but
+  // `particle_<l>_cut_top` (`_bottom`, `_lateral`) where the sample surface
+  // cuts particle `l`.
+  const int32_t *face_patch;
 } TomomeshMeshView;
 
 // An id and its name, as the region and tag tables hold them. `name` is valid until
@@ -261,7 +267,7 @@ const int64_t *tomomesh_mesh_tets_i64(const struct TomomeshMesh *mesh);
 size_t tomomesh_mesh_regions(const struct TomomeshMesh *mesh, const struct TomomeshName **names);
 
 // The face tag table (`top`, `bottom`, `lateral`, `interface_<label>`,
-// `particle_<label>_cut`, `contact_<a>_<b>`): returns its length and points
+// `particle_<label>_cut_top`, `contact_<a>_<b>`): returns its length and points
 // `*names` at it (borrowed). 0 when `mesh` is NULL.
 //
 // # Safety

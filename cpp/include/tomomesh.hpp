@@ -146,11 +146,16 @@ public:
     }
     /// Three node indices per boundary or interface triangle.
     span<const std::int32_t> faces() const noexcept { return {view_.faces, 3 * view_.n_faces}; }
+    /// Each face's tag: `top`, `bottom` or `lateral` for every face on that part of
+    /// the sample surface, whatever region is behind it.
     span<const std::int32_t> face_tags() const noexcept { return {view_.face_tag, view_.n_faces}; }
+    /// Each face's own tag: as `face_tags`, but `particle_<l>_cut_top` (`_bottom`,
+    /// `_lateral`) where the sample surface cuts particle `l`.
+    span<const std::int32_t> face_patches() const noexcept { return {view_.face_patch, view_.n_faces}; }
 
     /// `matrix`, `particle_<label>`, with their ids.
     std::vector<Name> regions() const { return table(tomomesh_mesh_regions); }
-    /// `top`, `bottom`, `lateral`, `interface_<l>`, `particle_<l>_cut`, `contact_<a>_<b>`.
+    /// `top`, `bottom`, `lateral`, `interface_<l>`, `particle_<l>_cut_<part>`, `contact_<a>_<b>`.
     std::vector<Name> tags() const { return table(tomomesh_mesh_tags); }
     /// The id of a region or face tag by name, or -1.
     std::int32_t region_id(const std::string &name) const {

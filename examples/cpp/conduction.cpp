@@ -155,8 +155,8 @@ int main(int argc, char **argv) {
         std::cout << "mesh: " << n << " nodes, " << mesh.num_tets() << " tets, " << mesh.regions().size()
                   << " regions\n";
 
-        // The electrodes: nodes of the faces tagged top and bottom, and of the faces
-        // where the top or bottom plane cuts a particle (tagged particle_<l>_cut).
+        // The electrodes: nodes of the faces tagged top and bottom (every face on
+        // those planes, the particles' as well as the matrix's).
         const std::int32_t top = mesh.tag_id("top"), bottom = mesh.tag_id("bottom");
         if (top < 0 || bottom < 0) throw std::runtime_error("the mesh has no top or bottom face");
         const auto faces = mesh.faces();
@@ -169,24 +169,13 @@ int main(int argc, char **argv) {
                 if (face_tags[f] == bottom) z_bottom = std::min(z_bottom, z);
             }
         const double height = z_top - z_bottom;
-        const double plane_tolerance = 1e-9 * height;
-        std::vector<char> cut_tag(mesh.tags().size() + 2, 0);
-        for (const auto &tag : mesh.tags())
-            if (tag.name.size() > 4 && tag.name.substr(tag.name.size() - 4) == "_cut")
-                cut_tag.at(static_cast<std::size_t>(tag.id)) = 1;
+
         // 0 free, 1 top (T = 1), 2 bottom (T = 0).
         std::vector<char> fixed(n, 0);
         for (std::size_t f = 0; f < mesh.num_faces(); ++f) {
-            std::int32_t tag = face_tags[f];
-            if (tag != top && tag != bottom && !cut_tag.at(static_cast<std::size_t>(tag))) continue;
-            for (char side : {1, 2}) {
-                double plane = side == 1 ? z_top : z_bottom;
-                bool on_plane = true;
-                for (int k = 0; k < 3; ++k)
-                    on_plane = on_plane && std::abs(nodes[3 * faces[3 * f + k] + 2] - plane) <= plane_tolerance;
-                if (on_plane)
-                    for (int k = 0; k < 3; ++k) fixed[faces[3 * f + k]] = side;
-            }
+            char side = face_tags[f] == top ? 1 : face_tags[f] == bottom ? 2 : 0;
+            if (side != 0)
+                for (int k = 0; k < 3; ++k) fixed[faces[3 * f + k]] = side;
         }
 
         // The sparsity pattern: each node with the nodes it shares a tet with.

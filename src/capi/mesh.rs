@@ -41,13 +41,21 @@ pub struct TomomeshMeshView {
     pub n_faces: usize,
     /// `3 * n_faces` node indices of the boundary and interface triangles.
     pub faces: *const i32,
-    /// `n_faces` face tag ids (see `tomomesh_mesh_tags`).
+    /// `n_faces` face tag ids (see `tomomesh_mesh_tags`): a face on the sample
+    /// surface has the id of `top`, `bottom` or `lateral`, whatever region is
+    /// behind it.
     pub face_tag: *const i32,
+    /// `n_faces` ids of each face's own tag: the same as `face_tag`, but
+    /// `particle_<l>_cut_top` (`_bottom`, `_lateral`) where the sample surface
+    /// cuts particle `l`.
+    pub face_patch: *const i32,
 }
 
 /// A tet mesh made by a job run. Immutable, so thread-safe.
 pub struct TomomeshMesh {
     mesh: TetMesh,
+    /// The group of each face (`face_tag` of the view).
+    face_group: Vec<u32>,
     tets_i64: OnceLock<Vec<i64>>,
     /// Owned names; `regions` and `tags` point into them.
     _names: Vec<CString>,
@@ -98,7 +106,13 @@ impl TomomeshMesh {
         };
         let regions = table(&mesh.tags.regions)?;
         let tags = table(&mesh.tags.faces)?;
+        let face_group = mesh
+            .face_tag
+            .iter()
+            .map(|&t| mesh.tags.group_of(t))
+            .collect();
         Ok(TomomeshMesh {
+            face_group,
             mesh,
             tets_i64: OnceLock::new(),
             _names: names,
@@ -122,7 +136,8 @@ impl TomomeshMesh {
             tet_region: m.tet_region.as_ptr().cast(),
             n_faces: m.faces.len(),
             faces: m.faces.as_ptr().cast(),
-            face_tag: m.face_tag.as_ptr().cast(),
+            face_tag: self.face_group.as_ptr().cast(),
+            face_patch: m.face_tag.as_ptr().cast(),
         }
     }
 }
@@ -238,7 +253,7 @@ pub unsafe extern "C" fn tomomesh_mesh_regions(
 }
 
 /// The face tag table (`top`, `bottom`, `lateral`, `interface_<label>`,
-/// `particle_<label>_cut`, `contact_<a>_<b>`): returns its length and points
+/// `particle_<label>_cut_top`, `contact_<a>_<b>`): returns its length and points
 /// `*names` at it (borrowed). 0 when `mesh` is NULL.
 ///
 /// # Safety

@@ -14,7 +14,10 @@ use super::sides::face_sides;
 /// Writes nodes, `C3D4` elements in one `*ELSET` per region (`matrix`,
 /// `particle_<l>`, `pore_<p>`), `*ELSET, ELSET=aggregates` over every particle (and
 /// `pores` over every pore region), and for each
-/// face tag a `*NSET` of its nodes and an element-based `*SURFACE` of the same name.
+/// face tag a `*NSET` of its nodes and an element-based `*SURFACE` of the same name;
+/// `top`, `bottom` and `lateral` hold every face on their part of the sample
+/// surface, the cut faces of each particle there too (`particle_<l>_cut_top` is a
+/// subset of `top`).
 /// A surface takes the faces of the tets on one side: the outer boundary's, a
 /// particle's for `interface_<l>` (normals point into the matrix), the lower label's
 /// for `contact_<a>_<b>`. Node and element numbers are 1-based mesh indices.
@@ -39,9 +42,15 @@ pub(super) fn write_abaqus(
             .region_name(id)
             .map_or_else(|| format!("region_{id}"), str::to_string)
     };
-    let mut tags: Vec<u32> = mesh.face_tag.clone();
-    tags.sort_unstable();
-    tags.dedup();
+    // The faces of every set: its own, and a cut face in its part's set too.
+    let mut sets: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    for (f, &tag) in mesh.face_tag.iter().enumerate() {
+        sets.entry(tag).or_default().push(f);
+        let group = mesh.tags.group_of(tag);
+        if group != tag {
+            sets.entry(group).or_default().push(f);
+        }
+    }
     write_atomic(path, |w| {
         writeln!(w, "*HEADING")?;
         writeln!(
@@ -50,7 +59,7 @@ pub(super) fn write_abaqus(
             element_nodes.points.len(),
             mesh.tets.len(),
             regions.len(),
-            tags.len()
+            sets.len()
         )?;
         writeln!(w, "*NODE, NSET=all_nodes")?;
         for (i, p) in element_nodes.points.iter().enumerate() {
@@ -87,17 +96,15 @@ pub(super) fn write_abaqus(
                 write_list(w, &members.into_iter().map(region_name).collect::<Vec<_>>())?;
             }
         }
-        for &tag in &tags {
+        for (&tag, members) in &sets {
             let name = mesh
                 .tags
                 .face_name(tag)
                 .map_or_else(|| format!("face_{tag}"), str::to_string);
             let mut nodes: Vec<u32> = Vec::new();
             let mut faces: Vec<(usize, u8)> = Vec::new();
-            for (f, side_list) in sides.iter().enumerate() {
-                if mesh.face_tag[f] != tag {
-                    continue;
-                }
+            for &f in members {
+                let side_list = &sides[f];
                 nodes.extend_from_slice(element_nodes.face(f));
                 // The side the surface's normals point away from.
                 let side = side_list

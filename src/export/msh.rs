@@ -18,13 +18,20 @@ pub(super) fn gmsh_types(nodes: &ElementNodes) -> (i32, i32, &'static [usize]) {
     }
 }
 
-/// Writes Gmsh 2.2 ASCII: `$PhysicalNames` with every region and face tag present,
+/// Writes Gmsh 2.2 ASCII: `$PhysicalNames` with every region and face group present,
 /// tets (type 4, or 11 with 10 nodes) tagged by region id, triangles (type 2, or 9)
-/// tagged by face tag id; the elementary tag equals the physical tag. Node ids are
-/// 1-based.
+/// by their group (`top` for every face on the top plane, see
+/// [`crate::model::TagTable::group_of`]). An element has one physical tag in this
+/// version, so the cut subsets are not physical groups here: a triangle's
+/// elementary tag is its own face id (`particle_<l>_cut_top`'s for a particle's
+/// face on the top), a tet's its region id. Node ids are 1-based.
 pub(super) fn write_msh22(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Result<()> {
     let (triangle_type, tet_type, tet_order) = gmsh_types(nodes);
-    let mut face_ids: Vec<u32> = mesh.face_tag.clone();
+    let mut face_ids: Vec<u32> = mesh
+        .face_tag
+        .iter()
+        .map(|&t| mesh.tags.group_of(t))
+        .collect();
     face_ids.sort_unstable();
     face_ids.dedup();
     let mut region_ids: Vec<u32> = mesh.tet_region.clone();
@@ -56,7 +63,8 @@ pub(super) fn write_msh22(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> 
         writeln!(w, "$Elements\n{}", mesh.faces.len() + mesh.tets.len())?;
         let mut id = 1usize;
         for (f, &tag) in mesh.face_tag.iter().enumerate() {
-            write!(w, "{id} {triangle_type} 2 {tag} {tag}")?;
+            let group = mesh.tags.group_of(tag);
+            write!(w, "{id} {triangle_type} 2 {group} {tag}")?;
             for &n in nodes.face(f) {
                 write!(w, " {}", n + 1)?;
             }

@@ -1,7 +1,8 @@
 //! Gmsh 4.1 output, ASCII or binary: one surface entity per face tag and one volume
 //! entity per region, each carrying the physical group of the same id and name, the
 //! volumes bounded by the surfaces that touch them; nodes classified on the first
-//! entity whose elements use them.
+//! entity whose elements use them. A cut face's entity (`particle_<l>_cut_top`) is
+//! also in its part's group (`top`), so `top` holds every face on the top plane.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
@@ -142,6 +143,16 @@ pub(super) fn write_msh41(
         let entity = entity.unwrap_or((3, volumes.keys().next().copied().unwrap_or(1)));
         node_blocks.entry(entity).or_default().push(n);
     }
+    // The physical groups of each surface entity: its own, and its part's for a cut.
+    let physicals = |id: u32| -> Vec<u32> {
+        let group = mesh.tags.group_of(id);
+        if group == id {
+            vec![id]
+        } else {
+            vec![group, id]
+        }
+    };
+    let surface_groups: BTreeSet<u32> = surfaces.keys().flat_map(|&id| physicals(id)).collect();
     let name = |dim: i32, id: u32| -> String {
         let known = if dim == 2 {
             mesh.tags.face_name(id)
@@ -162,8 +173,12 @@ pub(super) fn write_msh41(
         } else {
             w.write_all(b"$MeshFormat\n4.1 0 8\n$EndMeshFormat\n")?;
         }
-        writeln!(w, "$PhysicalNames\n{}", surfaces.len() + volumes.len())?;
-        for &id in surfaces.keys() {
+        writeln!(
+            w,
+            "$PhysicalNames\n{}",
+            surface_groups.len() + volumes.len()
+        )?;
+        for &id in &surface_groups {
             writeln!(w, "2 {id} \"{}\"", name(2, id))?;
         }
         for &id in volumes.keys() {
@@ -187,8 +202,11 @@ pub(super) fn write_msh41(
                 for v in e.min.iter().chain(&e.max) {
                     s.double(*v)?;
                 }
-                s.size(1)?;
-                s.int(id as i32)?;
+                let groups = if dim == 2 { physicals(id) } else { vec![id] };
+                s.size(groups.len())?;
+                for g in groups {
+                    s.int(g as i32)?;
+                }
                 let bounds: Vec<u32> = if dim == 3 {
                     bounding
                         .get(&id)

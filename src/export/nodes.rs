@@ -7,7 +7,7 @@ use std::collections::HashMap;
 
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, sub};
-use crate::model::{FaceTag, SampleShape, TetMesh};
+use crate::model::{FaceTag, SampleFace, SampleShape, TetMesh};
 
 /// A tet's edges in the order of its mid-side nodes 4..9 (VTK's and Abaqus C3D10's;
 /// Gmsh swaps the last two).
@@ -71,7 +71,7 @@ impl<'a> ElementNodes<'a> {
 fn on_cylinder_wall(mesh: &TetMesh, f: usize, radius: f64, centre: [f64; 2]) -> bool {
     let outer = matches!(
         mesh.tags.face_tag(mesh.face_tag[f]),
-        Some(FaceTag::Lateral | FaceTag::Cut(_))
+        Some(FaceTag::Lateral | FaceTag::Cut(_, SampleFace::Lateral))
     );
     if !outer {
         return false;

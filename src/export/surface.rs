@@ -24,8 +24,10 @@ pub fn complex_tags(complex: &SurfaceComplex) -> TagTable {
 }
 
 /// Binary little-endian PLY: `double x y z` per vertex; per face the vertex list,
-/// `int inside`, `int outside` (labels; the normal points from inside to outside)
-/// and `int tag` (the face tag id of [`TagTable`], names in the header comments).
+/// `int inside`, `int outside` (labels; the normal points from inside to outside),
+/// `int tag` (the face's group in [`TagTable`]: `top` for every face on the top
+/// plane) and `int patch` (its own tag: `particle_<l>_cut_top` for a particle's
+/// face there); names in the header comments.
 pub fn write_ply(path: &Path, complex: &SurfaceComplex) -> Result<()> {
     let tags = complex_tags(complex);
     write_atomic(path, |w| {
@@ -40,7 +42,7 @@ pub fn write_ply(path: &Path, complex: &SurfaceComplex) -> Result<()> {
         writeln!(w, "property list uchar int vertex_indices")?;
         writeln!(
             w,
-            "property int inside\nproperty int outside\nproperty int tag"
+            "property int inside\nproperty int outside\nproperty int tag\nproperty int patch"
         )?;
         writeln!(w, "end_header")?;
         for p in &complex.vertices {
@@ -54,7 +56,8 @@ pub fn write_ply(path: &Path, complex: &SurfaceComplex) -> Result<()> {
                 w.write_all(&(v as i32).to_le_bytes())?;
             }
             let id = tags.face_id(t.tag).expect("every tag is in the table");
-            for value in [t.inside as i32, t.outside as i32, id as i32] {
+            let group = tags.group_of(id);
+            for value in [t.inside as i32, t.outside as i32, group as i32, id as i32] {
                 w.write_all(&value.to_le_bytes())?;
             }
         }

@@ -26,8 +26,10 @@ pub fn faces_path(path: &Path) -> PathBuf {
 
 /// Writes the tets as VTK XML UnstructuredGrid with the cell arrays `region` (the
 /// region id: 1 matrix, l particle l), `min_dihedral_deg`, `max_dihedral_deg` and
-/// `radius_ratio`; and [`faces_path`] with the triangles and the cell array `tag`
-/// (the face tag id, names in the JSON summary). Second-order elements are VTK's
+/// `radius_ratio`; and [`faces_path`] with the triangles and the cell arrays `tag`
+/// (the face's group: `top` for every face on the top plane) and `patch` (its own
+/// tag: `particle_<l>_cut_top` for a particle's face there; names in the JSON
+/// summary). Second-order elements are VTK's
 /// quadratic tets and triangles; the quality arrays are of the corner tets.
 pub(super) fn write_vtu(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Result<()> {
     let (tet_type, triangle_type) = if nodes.quadratic() {
@@ -60,13 +62,19 @@ pub(super) fn write_vtu(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Re
                 .with_data(shapes.iter().map(|s| s.2).collect::<Vec<f64>>()),
         ],
     );
-    let tags: Vec<i32> = mesh.face_tag.iter().map(|&t| t as i32).collect();
+    let groups: Vec<i32> = (mesh.face_tag.iter())
+        .map(|&t| mesh.tags.group_of(t) as i32)
+        .collect();
+    let patches: Vec<i32> = mesh.face_tag.iter().map(|&t| t as i32).collect();
     let faces = grid(
         nodes,
         (0..nodes.face_count()).flat_map(|f| nodes.face(f)),
         nodes.per_face as u64,
         triangle_type,
-        vec![Attribute::scalars("tag", 1).with_data(tags)],
+        vec![
+            Attribute::scalars("tag", 1).with_data(groups),
+            Attribute::scalars("patch", 1).with_data(patches),
+        ],
     );
     let faces_file = faces_path(path);
     write_xml(&faces_file, faces)?;

@@ -1,6 +1,8 @@
 //! XDMF 3 + HDF5 output in the layout FEniCSx (dolfinx) reads and writes: the mesh
 //! grid `mesh`, cell tags `cell_tags` (region ids) and facet tags `facet_tags` (face
-//! tag ids), the heavy data in `OUT.h5` beside `OUT.xdmf`.
+//! tag ids), the heavy data in `OUT.h5` beside `OUT.xdmf`. A facet has one value:
+//! its group, so `top` is every facet on the top plane; the particle behind a cut
+//! facet is the region of its cell.
 
 use std::io::Write;
 use std::path::Path;
@@ -41,6 +43,10 @@ pub(super) fn write_xdmf(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> R
         write_heavy_data(tmp, mesh, nodes).map_err(|e| std::io::Error::other(format!("HDF5: {e}")))
     })?;
     let (n, t, f) = (nodes.points.len(), mesh.tets.len(), mesh.faces.len());
+    let groups: Vec<(u32, String)> = (mesh.tags.faces.iter())
+        .filter(|(id, _)| !mesh.tags.is_subset(*id))
+        .cloned()
+        .collect();
     write_atomic(path, |w| {
         write!(
             w,
@@ -61,7 +67,7 @@ pub(super) fn write_xdmf(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> R
 "#,
             h5 = xml_escape(&h5_name),
             cells = tag_grid(&h5_name, "cell_tags", tet_topology, t, per_tet, "regions", &mesh.tags.regions),
-            facets = tag_grid(&h5_name, "facet_tags", triangle_topology, f, per_face, "face_tags", &mesh.tags.faces),
+            facets = tag_grid(&h5_name, "facet_tags", triangle_topology, f, per_face, "face_tags", &groups),
         )
     })
     .inspect_err(|_| {
@@ -139,7 +145,12 @@ fn write_heavy_data(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> hdf5::
         .map_err(|e| hdf5::Error::from(e.to_string().as_str()))
     };
     let regions = column(&mesh.tet_region)?;
-    let tags = column(&mesh.face_tag)?;
+    let groups: Vec<u32> = mesh
+        .face_tag
+        .iter()
+        .map(|&t| mesh.tags.group_of(t))
+        .collect();
+    let tags = column(&groups)?;
     let grid = file.create_group("Mesh")?.create_group("mesh")?;
     grid.new_dataset_builder()
         .with_data(&geometry)

@@ -27,7 +27,9 @@ use serde::{Deserialize, Serialize};
 use super::quality::dihedral_range;
 use super::slide::{self, Freedom, OnSample};
 use crate::model::mesh_math::{norm, signed_volume, sub};
-use crate::model::{FaceTag, SampleShape, TagTable, TetMesh, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{
+    FaceTag, SampleFace, SampleShape, TagTable, TetMesh, MATRIX_LABEL, OUTSIDE_LABEL,
+};
 
 /// What the improvement aims for and may spend.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -539,12 +541,11 @@ impl Work<'_> {
     }
 
     /// The tag of a face between regions `a` and `b`, if the mesh has that tag;
-    /// `outer` is the tag a matrix face on the outside takes.
-    fn tag_between(&self, a: u32, b: u32, outer: Option<FaceTag>) -> Option<u32> {
+    /// `outer` is the part of the sample surface a face on the outside lies on.
+    fn tag_between(&self, a: u32, b: u32, outer: Option<SampleFace>) -> Option<u32> {
         let (lo, hi) = (a.min(b), a.max(b));
         let tag = match (lo, hi) {
-            (OUTSIDE_LABEL, MATRIX_LABEL) => outer?,
-            (OUTSIDE_LABEL, p) => FaceTag::Cut(p),
+            (OUTSIDE_LABEL, p) => outer?.tag_of(p),
             (MATRIX_LABEL, p) => FaceTag::Interface(p),
             (p, q) => FaceTag::Contact(p, q),
         };
@@ -594,17 +595,15 @@ impl Work<'_> {
                 outer = Some(tag);
             }
         }
-        // Cut faces replaced by matrix ones: the sample surface the tet lies on says
-        // which (a tet with two faces on the outside has all four vertices on it).
-        let outer = outer
-            .filter(|t| matches!(t, FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral))
-            .or_else(|| {
-                let sample = self.sample.as_ref()?;
-                tet.iter()
-                    .map(|&v| OnSample::of(sample, self.points[v as usize]))
-                    .reduce(OnSample::and)?
-                    .outer_tag()
-            });
+        // The part of the sample surface the outer faces lie on; else the one the
+        // tet lies on (a tet with two faces on the outside has all four vertices on it).
+        let outer = outer.and_then(|t| t.sample_face()).or_else(|| {
+            let sample = self.sample.as_ref()?;
+            tet.iter()
+                .map(|&v| OnSample::of(sample, self.points[v as usize]))
+                .reduce(OnSample::and)?
+                .sample_face()
+        });
         let mut new_faces = Vec::new();
         for (face, &r) in faces.iter().zip(&across) {
             if r != to {

@@ -269,7 +269,7 @@ pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
                                 (crate::model::MATRIX_LABEL, OUTSIDE_LABEL)
                             }
                             FaceTag::Interface(p) => (crate::model::MATRIX_LABEL, p),
-                            FaceTag::Cut(p) | FaceTag::Pore(p) => (p, OUTSIDE_LABEL),
+                            FaceTag::Cut(p, _) | FaceTag::Pore(p) => (p, OUTSIDE_LABEL),
                             FaceTag::Contact(p, q) => (p, q),
                         };
                         let side = if across == a { b } else { a };
@@ -332,10 +332,7 @@ pub fn check_closed(mesh: &TetMesh) -> Result<()> {
             continue;
         };
         let f = key(f);
-        let outer = matches!(
-            tag,
-            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_) | FaceTag::Pore(_)
-        );
+        let outer = tag.is_outer();
         let n = tets_on(&f);
         if n == 1 {
             tagged_once.push(f);
@@ -425,13 +422,17 @@ mod tests {
     fn a_mesh_is_closed_only_where_its_tags_say() {
         let tags = TagTable::new(
             &[1, 2],
-            &[FaceTag::Interface(2), FaceTag::Lateral, FaceTag::Cut(2)],
+            &[
+                FaceTag::Interface(2),
+                FaceTag::Lateral,
+                FaceTag::Cut(2, crate::model::SampleFace::Lateral),
+            ],
         );
         let id = |t| tags.face_id(t).unwrap();
         let (interface, lateral, cut) = (
             id(FaceTag::Interface(2)),
             id(FaceTag::Lateral),
-            id(FaceTag::Cut(2)),
+            id(FaceTag::Cut(2, crate::model::SampleFace::Lateral)),
         );
         let faces = vec![
             [0, 1, 2],

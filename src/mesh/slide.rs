@@ -5,7 +5,7 @@
 //! A vertex where curves meet, or whose faces do not make one fan, is held.
 
 use crate::model::mesh_math::{cross, dot, norm, sub};
-use crate::model::{FaceTag, SampleShape};
+use crate::model::{FaceTag, SampleFace, SampleShape};
 
 /// How a vertex may move.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,14 +102,14 @@ impl OnSample {
         OnSample(self.0 & other.0)
     }
 
-    /// The tag of a matrix face whose vertices all lie on these surfaces: top,
-    /// bottom or lateral if they are all on one of those (None on none, or where
-    /// they meet).
-    pub(super) fn outer_tag(self) -> Option<FaceTag> {
+    /// The part of the sample surface a face whose vertices all lie on these
+    /// surfaces is on: top, bottom or lateral if they are all on one of those
+    /// (None on none, or where they meet).
+    pub(super) fn sample_face(self) -> Option<SampleFace> {
         match self.0 {
-            Z_MIN => Some(FaceTag::Bottom),
-            Z_MAX => Some(FaceTag::Top),
-            b if b != 0 && b & (Z_MIN | Z_MAX) == 0 => Some(FaceTag::Lateral),
+            Z_MIN => Some(SampleFace::Bottom),
+            Z_MAX => Some(SampleFace::Top),
+            b if b != 0 && b & (Z_MIN | Z_MAX) == 0 => Some(SampleFace::Lateral),
             _ => None,
         }
     }
@@ -156,10 +156,7 @@ impl OnSample {
 }
 
 fn is_outer(tag: FaceTag) -> bool {
-    matches!(
-        tag,
-        FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_) | FaceTag::Pore(_)
-    )
+    tag.is_outer()
 }
 
 fn unit(v: [f64; 3]) -> Option<[f64; 3]> {

@@ -35,7 +35,7 @@ pub fn remove_pores(mesh: &mut TetMesh) -> BTreeMap<u32, f64> {
             .face_tag(id)
             .expect("every face tag is in the table");
         let tag = match tag {
-            FaceTag::Cut(p) if is_pore(p) => None,
+            FaceTag::Cut(p, _) if is_pore(p) => None,
             FaceTag::Contact(a, b) if is_pore(a) && is_pore(b) => None,
             FaceTag::Interface(p) if is_pore(p) => Some(FaceTag::Pore(p)),
             FaceTag::Contact(a, p) | FaceTag::Contact(p, a) if is_pore(p) && !is_pore(a) => {
@@ -89,7 +89,7 @@ mod tests {
             &[
                 FaceTag::Interface(3),
                 FaceTag::Contact(2, 3),
-                FaceTag::Cut(3),
+                FaceTag::Cut(3, crate::model::SampleFace::Lateral),
                 FaceTag::Lateral,
             ],
         )
@@ -103,7 +103,7 @@ mod tests {
             face_tag: vec![
                 id(FaceTag::Interface(3)),
                 id(FaceTag::Contact(2, 3)),
-                id(FaceTag::Cut(3)),
+                id(FaceTag::Cut(3, crate::model::SampleFace::Lateral)),
                 id(FaceTag::Lateral),
             ],
             tags,

@@ -21,5 +21,5 @@ pub use masks::{zone, PhaseMasks};
 pub use mesh::TetMesh;
 pub use sample::{Cylinder, SampleBox, SampleShape};
 pub use surface::{PatchInput, RemeshedPatch, SurfaceComplex, SurfaceRepair, SurfaceTriangle};
-pub use tags::{FaceTag, TagTable, MATRIX_LABEL, OUTSIDE_LABEL};
+pub use tags::{FaceTag, SampleFace, TagTable, MATRIX_LABEL, OUTSIDE_LABEL};
 pub use volume::{AnyVolume, Grid, LabelVolume, Volume};

@@ -13,7 +13,7 @@
 use ndarray::ArrayView3;
 use rayon::prelude::*;
 
-use crate::model::{FaceTag, LabelVolume, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{FaceTag, LabelVolume, SampleFace, MATRIX_LABEL, OUTSIDE_LABEL};
 
 /// One voxel face between two labels. Corners are ordered so that the normal (right-
 /// hand rule, in world coordinates) points from `inside` to `outside`.
@@ -39,12 +39,12 @@ pub(crate) struct VoxelFaces {
 /// outward normal points along `axis` (0 z, 1 y, 2 x) with sign `positive`.
 fn face_tag(inside: u32, outside: u32, axis: usize, positive: bool) -> FaceTag {
     match (inside, outside) {
-        (MATRIX_LABEL, OUTSIDE_LABEL) => match (axis, positive) {
-            (0, true) => FaceTag::Top,
-            (0, false) => FaceTag::Bottom,
-            _ => FaceTag::Lateral,
-        },
-        (l, OUTSIDE_LABEL) => FaceTag::Cut(l),
+        (l, OUTSIDE_LABEL) => match (axis, positive) {
+            (0, true) => SampleFace::Top,
+            (0, false) => SampleFace::Bottom,
+            _ => SampleFace::Lateral,
+        }
+        .tag_of(l),
         (l, MATRIX_LABEL) => FaceTag::Interface(l),
         (b, a) => FaceTag::Contact(a, b),
     }

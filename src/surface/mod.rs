@@ -160,7 +160,7 @@ fn particle_surfaces(
     }
     for tag in kept_smoothed {
         let labels = match *tag {
-            FaceTag::Interface(l) | FaceTag::Cut(l) => vec![l],
+            FaceTag::Interface(l) | FaceTag::Cut(l, _) => vec![l],
             FaceTag::Contact(a, b) => vec![a, b],
             _ => vec![],
         };
@@ -497,7 +497,7 @@ mod tests {
             FaceTag::Interface(2),
             FaceTag::Contact(2, 4),
             FaceTag::Contact(3, 4),
-            FaceTag::Cut(5),
+            FaceTag::Cut(5, crate::model::SampleFace::Lateral),
         ] {
             assert!(tags.contains(&expected), "{expected:?} missing");
         }

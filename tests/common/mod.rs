@@ -4,7 +4,7 @@
 use std::collections::{BTreeSet, HashMap};
 use std::sync::OnceLock;
 
-use tomomesh::model::{FaceTag, TetMesh};
+use tomomesh::model::{FaceTag, SampleFace, TetMesh};
 
 use tomomesh::model::Volume;
 use tomomesh::phantom::{generate, Phantom, PhantomOptions};
@@ -157,7 +157,7 @@ pub fn check_mesh(out: &MeshOutput, sample_volume: f64) {
             let tag = tag.unwrap_or_else(|| panic!("boundary face {key:?} has no tag"));
             match *tag {
                 FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral => assert_eq!(regions[0], 1),
-                FaceTag::Cut(l) => assert_eq!(regions[0], l),
+                FaceTag::Cut(l, _) => assert_eq!(regions[0], l),
                 // A hole's surface, with the matrix or a particle on its one side.
                 FaceTag::Pore(p) if holes && is_pore(p) => {
                     assert!(
@@ -286,29 +286,28 @@ pub fn check_mesh(out: &MeshOutput, sample_volume: f64) {
     let sample = mesh.sample.expect("the mesh knows its sample surface");
     let (z_lo, z_hi) = sample.z_range();
     let lateral_radius = sample.lateral_half_width();
+    // Each on the part of it its tag names (a cut face's too).
     for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
         let tag = mesh.tags.face_tag(id).unwrap();
-        if !matches!(
-            tag,
-            FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral | FaceTag::Cut(_)
-        ) {
+        let Some(part) = tag.sample_face() else {
             continue;
-        }
+        };
         for &v in f {
             let p = mesh.points[v as usize];
-            let off = [
-                (p[2] - z_lo).abs(),
-                (p[2] - z_hi).abs(),
-                sample.lateral_depth(p).abs(),
-            ]
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
+            let off = match part {
+                SampleFace::Top => (p[2] - z_hi).abs(),
+                SampleFace::Bottom => (p[2] - z_lo).abs(),
+                SampleFace::Lateral => sample.lateral_depth(p).abs(),
+            };
             assert!(
                 off < 1e-6 * lateral_radius,
-                "vertex {v} of a {tag:?} face is {off} mm off the sample surface"
+                "vertex {v} of a {tag:?} face is {off} mm off the sample's {part:?}"
             );
         }
+        let group = mesh.tags.group_of(id);
+        assert_eq!(mesh.tags.face_name(group), Some(part.name()), "{tag:?}");
     }
+    assert_boundary_groups_cover_the_sample(mesh);
     assert_eq!(
         q.min_dihedral_histogram.iter().sum::<u64>() as usize,
         mesh.tets.len()
@@ -372,4 +371,53 @@ pub fn inp_set_lines(nodes: &[usize]) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+/// The area of a triangle.
+pub fn triangle_area([a, b, c]: [[f64; 3]; 3]) -> f64 {
+    let (u, v) = (
+        [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+        [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+    );
+    let n = [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ];
+    0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+}
+
+/// The faces of the groups `top`, `bottom` and `lateral` (ids 1, 2, 3, whatever
+/// region is behind them) sum to the areas of those parts of the sample shape,
+/// within 0.5 % (the chords of a cylinder's polygonal rim stay well inside that).
+pub fn assert_boundary_groups_cover_the_sample(mesh: &TetMesh) {
+    let sample = mesh.sample.expect("the mesh knows its sample surface");
+    let (lo, hi) = sample.z_range();
+    let (cap, lateral) = match sample {
+        tomomesh::model::SampleShape::Cylinder(c) => {
+            let pi = std::f64::consts::PI;
+            (pi * c.radius * c.radius, 2.0 * pi * c.radius * (hi - lo))
+        }
+        tomomesh::model::SampleShape::Box(b) => {
+            let (dx, dy) = (b.max[0] - b.min[0], b.max[1] - b.min[1]);
+            (dx * dy, 2.0 * (dx + dy) * (hi - lo))
+        }
+    };
+    let mut area = [0.0f64; 4];
+    for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
+        let group = mesh.tags.group_of(tag) as usize;
+        if (1..=3).contains(&group) {
+            area[group] += triangle_area(f.map(|v| mesh.points[v as usize]));
+        }
+    }
+    for (name, got, exact) in [
+        ("top", area[1], cap),
+        ("bottom", area[2], cap),
+        ("lateral", area[3], lateral),
+    ] {
+        assert!(
+            ((got - exact) / exact).abs() < 0.005,
+            "{name}: {got:.3} mm^2 tagged, the sample's is {exact:.3}"
+        );
+    }
 }
