@@ -48,6 +48,10 @@ pub enum Command {
         /// Let the sample fill the whole height (no air above and below).
         #[arg(long)]
         no_air_caps: bool,
+        /// A granular packing: touching grains in air filling the whole field of
+        /// view (implies --no-air-caps; no sand or pores).
+        #[arg(long, conflicts_with_all = ["container_wall", "pores"])]
+        granular: bool,
         /// A homogeneous container tube this many voxels thick around the sample.
         #[arg(long, default_value_t = 0.0)]
         container_wall: f64,

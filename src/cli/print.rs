@@ -298,7 +298,7 @@ fn summary(s: &MeshSummary, seconds: f64) {
     }
     outln!(
         out,
-        "volume: mesh {:.1} mm^3, fitted cylinder {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3} (labels {:.3})",
+        "volume: mesh {:.1} mm^3, fitted sample {:.1} mm^3 ({:+.2} %), aggregate fraction {:.3} (labels {:.3})",
         s.mesh_volume_mm3,
         s.sample_volume_mm3,
         100.0 * (s.mesh_volume_mm3 / s.sample_volume_mm3 - 1.0),

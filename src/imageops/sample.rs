@@ -39,6 +39,57 @@ pub struct SampleFit {
     /// Pieces of footprint apart from the sample (e.g. a container ring beyond an air
     /// gap, or a sample holder) that were ignored.
     pub ignored_footprint_pieces: usize,
+    /// The footprint's shape held under half of the material above the edge
+    /// threshold, as in a packing of grains with air between them (the columns are
+    /// air in most slices): the sample is then the box the material spans, filling
+    /// the view where it reaches the volume's faces.
+    pub spans_the_material: bool,
+}
+
+/// Below this share of the material inside it, the footprint's shape is not the sample.
+const MIN_MATERIAL_SHARE: f64 = 0.5;
+/// An index along an axis belongs to the material's box when its plane holds at least
+/// this share of the fullest plane's material (which ignores noise in the air).
+const MATERIAL_PLANE_SHARE: f64 = 0.1;
+
+/// The box spanned by the planes (along each axis) that hold material.
+fn material_box(values: &Array3<f32>, threshold: f32, grid: &Grid) -> Option<SampleBox> {
+    let dim = values.dim();
+    let mut counts = [vec![0u64; dim.0], vec![0u64; dim.1], vec![0u64; dim.2]];
+    for ((z, y, x), &v) in values.indexed_iter() {
+        if v > threshold {
+            counts[0][z] += 1;
+            counts[1][y] += 1;
+            counts[2][x] += 1;
+        }
+    }
+    let mut lo = [0usize; 3];
+    let mut hi = [0usize; 3];
+    for (k, c) in counts.iter().enumerate() {
+        let max = *c.iter().max()?;
+        if max == 0 {
+            return None;
+        }
+        let enough = |n: &u64| *n as f64 >= MATERIAL_PLANE_SHARE * max as f64;
+        lo[k] = c.iter().position(enough)?;
+        hi[k] = c.iter().rposition(enough)?;
+    }
+    Some(SampleBox {
+        min: grid.world_f(lo.map(|i| i as f64 - 0.5)),
+        max: grid.world_f(hi.map(|i| i as f64 + 0.5)),
+    })
+}
+
+/// The share of the material above `threshold` that lies in `shape`.
+fn material_share(values: &Array3<f32>, threshold: f32, grid: &Grid, shape: &SampleShape) -> f64 {
+    let (mut inside, mut all) = (0u64, 0u64);
+    for ((z, y, x), &v) in values.indexed_iter() {
+        if v > threshold {
+            all += 1;
+            inside += u64::from(shape.contains(grid.world([z, y, x])));
+        }
+    }
+    inside as f64 / all.max(1) as f64
 }
 
 /// Columns of a volume that belong to the sample, over the slices that hold it.
@@ -313,7 +364,14 @@ pub fn fit_sample(
         ShapeKind::Auto if box_iou > cylinder_iou => rect,
         ShapeKind::Auto => cylinder,
     };
-    let [lateral_wall_mm, bottom_wall_mm, top_wall_mm] = if find_wall {
+    let spans_the_material = kind != ShapeKind::Cylinder
+        && material_share(values, threshold, grid, &outer) < MIN_MATERIAL_SHARE;
+    let outer = if spans_the_material {
+        SampleShape::Box(material_box(values, threshold, grid)?)
+    } else {
+        outer
+    };
+    let [lateral_wall_mm, bottom_wall_mm, top_wall_mm] = if find_wall && !spans_the_material {
         container_wall(values, grid, &outer)
     } else {
         [0.0; 3]
@@ -333,6 +391,7 @@ pub fn fit_sample(
         bottom_wall_mm,
         top_wall_mm,
         ignored_footprint_pieces: ignored,
+        spans_the_material,
     })
 }
 
@@ -367,6 +426,33 @@ mod tests {
                 0.05
             }
         })
+    }
+
+    /// Balls of solid in air filling the whole volume (a packing): every column is
+    /// air in most slices, so the footprint finds next to nothing; the sample is the
+    /// box the material spans, the whole volume.
+    #[test]
+    fn a_packing_that_fills_the_view_is_the_whole_volume() {
+        let n = 48;
+        // Balls of 2.2 mm radius 6 mm apart, those at the faces cut by them.
+        let packing = scan(
+            n,
+            |p| {
+                let near = |c: f64| c - 6.0 * (c / 6.0).round();
+                let d = [near(p[0]), near(p[1]), near(p[2])];
+                d.iter().map(|e| e * e).sum::<f64>() < 2.2 * 2.2
+            },
+            |_| false,
+        );
+        let fit = fit_sample(&packing, 0.2, &grid(n), ShapeKind::Auto, true).unwrap();
+        assert!(fit.spans_the_material, "{fit:?}");
+        let SampleShape::Box(found) = fit.shape else {
+            panic!("a box was fitted as {:?}", fit.shape)
+        };
+        for k in 0..3 {
+            assert!(found.min[k] < 0.0 && found.max[k] > 23.5, "{found:?}");
+        }
+        assert_eq!(fit.lateral_wall_mm, 0.0);
     }
 
     #[test]
@@ -409,6 +495,7 @@ mod tests {
         let SampleShape::Cylinder(found) = fit.shape else {
             panic!("a cylinder was fitted as {:?}", fit.shape)
         };
+        assert!(!fit.spans_the_material);
         assert!((found.radius - c.radius).abs() < 0.1, "{found:?}");
         assert!(
             (found.centre[0] - c.centre[0]).abs() < 0.1

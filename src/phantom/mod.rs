@@ -60,6 +60,10 @@ pub struct PhantomOptions {
     /// How the scan is formed from the sample: blur, partial volume, texture,
     /// cupping and rings (the defaults are the phantom's usual scan).
     pub formation: ImageFormation,
+    /// A granular packing instead of concrete: touching grains in air, filling the
+    /// whole field of view (a box; no air caps, container, sand or pores), the
+    /// grains brighter than the air in either contrast.
+    pub granular: bool,
 }
 
 /// The imaging model that turns the phantom's phases into grey values. Imaging
@@ -112,6 +116,7 @@ impl Default for PhantomOptions {
             pore_count: 12,
             pore_diameter_vox: None,
             formation: ImageFormation::default(),
+            granular: false,
         }
     }
 }
@@ -129,7 +134,8 @@ pub struct Phantom {
     pub truth: Truth,
 }
 
-/// The sample cylinder in index space.
+/// The sample cylinder in index space; or, filling the view, the whole volume
+/// (the cylinder is then the inscribed one, for the truth's description).
 #[derive(Clone, Copy)]
 struct Sample {
     cy: f64,
@@ -137,12 +143,15 @@ struct Sample {
     r: f64,
     z0: f64,
     z1: f64,
+    fills_view: bool,
 }
 
 impl Sample {
     pub(super) fn contains(&self, p: [f64; 3]) -> bool {
         let (dy, dx) = (p[1] - self.cy, p[2] - self.cx);
-        dy * dy + dx * dx <= self.r * self.r && p[0] >= self.z0 && p[0] <= self.z1
+        (self.fills_view || dy * dy + dx * dx <= self.r * self.r)
+            && p[0] >= self.z0
+            && p[0] <= self.z1
     }
 
     /// Partial-volume fraction of a tube of `thickness` voxels around the sample,
@@ -161,7 +170,8 @@ impl Sample {
     pub(super) fn fraction(&self, p: [f64; 3]) -> f64 {
         let r = ((p[1] - self.cy).powi(2) + (p[2] - self.cx).powi(2)).sqrt();
         let f = |s: f64| (s + 0.5).clamp(0.0, 1.0);
-        f(self.r - r) * f(p[0] - self.z0) * f(self.z1 - p[0])
+        let lateral = if self.fills_view { 1.0 } else { f(self.r - r) };
+        lateral * f(p[0] - self.z0) * f(self.z1 - p[0])
     }
 }
 
@@ -176,6 +186,12 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     }
     let room = (0.07 * n as f64).floor();
     let (wall, gap) = (options.container_wall_vox, options.container_gap_vox);
+    if options.granular && (wall > 0.0 || options.air_caps) {
+        return Err(Error::parameter(
+            "a granular packing fills the field of view: it has no container or air caps",
+            "give `granular` with `air_caps = false` and no container wall",
+        ));
+    }
     if !(wall >= 0.0 && gap >= 0.0 && wall + gap <= room) {
         return Err(Error::parameter(
             format!(
@@ -223,7 +239,12 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
     let sample = Sample {
         cy: mid + 0.37,
         cx: mid - 0.21,
-        r: 0.42 * nf,
+        r: if options.granular {
+            0.5 * nf
+        } else {
+            0.42 * nf
+        },
+        fills_view: options.granular,
         z0: if options.air_caps {
             (0.06 * nf).round() + 0.3
         } else {
@@ -241,6 +262,10 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
         owner: Array3::zeros((n, n, n)),
         grains: Vec::new(),
     };
+    if options.granular {
+        pack_grains(&mut packer, &mut rng, &sample, vs);
+        return render::render(options, vs, sample, packer, Vec::new(), 0);
+    }
     let sample_volume = std::f64::consts::PI * sample.r * sample.r * (sample.z1 - sample.z0);
     let mm = |d_mm: f64| d_mm / vs;
     let sample_diameter_mm = 2.0 * sample.r * vs;
@@ -330,4 +355,24 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
         }
     }
     render::render(options, vs, sample, packer, pairs_grains, pores)
+}
+
+/// A granular packing: grains of 2..5 mm radius (at least four voxels) by random
+/// sequential addition over the whole volume, largest first, each allowed to touch
+/// the others (so the labelling must separate them), to about 45 % of the volume.
+fn pack_grains(packer: &mut Packer, rng: &mut Rng, sample: &Sample, vs: f64) {
+    let n = packer.n as f64;
+    let d_lo = (4.0 / vs).max(8.0);
+    let d_hi = (10.0 / vs).max(1.6 * d_lo).min(0.25 * n);
+    let volume = n * n * n;
+    for d in fuller_diameters(rng, d_lo, d_hi, d_hi, 0.55 * volume) {
+        let mut g = make_grain(rng, Kind::Aggregate, d);
+        for _ in 0..200 {
+            g.centre = [0, 1, 2].map(|_| rng.range(-0.3 * g.axes[0], n - 1.0 + 0.3 * g.axes[0]));
+            if packer.inside_fraction(&g, sample) >= 0.4 && packer.fits(&g, 0.0) {
+                packer.place(g.clone());
+                break;
+            }
+        }
+    }
 }

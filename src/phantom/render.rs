@@ -111,14 +111,23 @@ pub(super) fn render(
         }
     }
     let i_air = 0.05;
-    let i_mortar = if options.xray { 0.50 } else { 0.75 };
-    let step = i_mortar - i_air;
+    // A granular packing's matrix is the air; its grains take the x-ray step.
+    let i_mortar = match (options.granular, options.xray) {
+        (true, _) => i_air,
+        (false, true) => 0.50,
+        (false, false) => 0.75,
+    };
+    let step = if options.granular {
+        0.45
+    } else {
+        i_mortar - i_air
+    };
     let contrast = options.aggregate_contrast.unwrap_or(if options.xray {
         0.30 / 0.45
     } else {
         0.35 / 0.70
     });
-    let i_agg = if options.xray {
+    let i_agg = if options.xray || options.granular {
         i_mortar + contrast * step
     } else {
         i_mortar - contrast * step

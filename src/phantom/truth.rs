@@ -15,7 +15,11 @@ pub struct Truth {
     pub shape: [usize; 3],
     pub voxel_size_mm: f64,
     pub contrast: &'static str,
+    /// The sample cylinder; for a granular packing, which fills the view (a box,
+    /// the whole volume), the inscribed one.
     pub cylinder: TruthCylinder,
+    /// A granular packing filling the view: grains in air, the air the matrix.
+    pub granular: bool,
     pub sieve_radius_mm: f64,
     pub volume_fractions: VolumeFractions,
     pub aggregates: Vec<TruthGrain>,
@@ -164,6 +168,7 @@ pub(super) fn make_truth(
             z_min_mm: sample.z0.max(-0.5) * vs,
             z_max_mm: sample.z1 * vs,
         },
+        granular: options.granular,
         sieve_radius_mm: SIEVE_RADIUS_MM,
         volume_fractions: VolumeFractions {
             aggregates: f(agg as f64),
