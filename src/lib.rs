@@ -1,7 +1,7 @@
 //! tomomesh: from a tomography scan to a conformal multi-region tetrahedral mesh.
 //!
 //! Stages (each a module with one entry function) pass plain `model` types; only
-//! `pipeline` knows their order. See DESIGN.md in the repository for conventions.
+//! `pipeline` knows their order. See docs/ARCHITECTURE.md for the map and the conventions.
 #![deny(unsafe_code)]
 
 pub mod capi;

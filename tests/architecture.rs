@@ -1,4 +1,4 @@
-//! The crate keeps the shape DESIGN.md gives it: stages import only `model`, `error`
+//! The crate keeps the shape docs/ARCHITECTURE.md gives it: stages import only `model`, `error`
 //! and the shared helpers (never another stage), helpers import no stage, only
 //! `pipeline` knows every stage, and `unsafe` lives in the FFI bridges and the
 //! isolation module alone.

@@ -1,4 +1,4 @@
-//! Label and tag numbering (DESIGN.md): what a face separates, and the table of
+//! Label and tag numbering (docs/ARCHITECTURE.md): what a face separates, and the table of
 //! region and face tag ids with their names.
 
 use serde::Serialize;

@@ -77,7 +77,7 @@ impl<T> Volume<T> {
     }
 }
 
-/// Labels: 0 outside the sample, 1 matrix, 2.. particles (see DESIGN.md).
+/// Labels: 0 outside the sample, 1 matrix, 2.. particles (see docs/ARCHITECTURE.md).
 pub type LabelVolume = Volume<u32>;
 
 /// A grey volume of any supported sample type, as read from a file.
