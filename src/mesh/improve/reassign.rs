@@ -1,0 +1,115 @@
+//! Slivers squeezed between surface triangles given to the region across them
+//! (or dropped at the outside), the tags of their faces following.
+
+use super::*;
+
+impl Work<'_> {
+    /// The region across face `k` of tet `t` (0 for the outside).
+    fn region_across(&self, t: u32, k: usize) -> u32 {
+        self.across(t, k)
+            .map_or(OUTSIDE_LABEL, |o| self.region[o as usize])
+    }
+
+    /// The tag of a face between regions `a` and `b`, if the mesh has that tag;
+    /// `outer` is the part of the sample surface a face on the outside lies on.
+    fn tag_between(&self, a: u32, b: u32, outer: Option<SampleFace>) -> Option<u32> {
+        let (lo, hi) = (a.min(b), a.max(b));
+        let tag = match (lo, hi) {
+            (OUTSIDE_LABEL, p) => outer?.tag_of(p),
+            (MATRIX_LABEL, p) => FaceTag::Interface(p),
+            (p, q) => FaceTag::Contact(p, q),
+        };
+        self.tags.face_id(tag)
+    }
+
+    /// Gives sliver `t` to the region that shares two or more of its faces, if
+    /// every face it then has towards another region has a tag in the mesh and no
+    /// region's volume moves by more than `max_change` of its own. Returns whether
+    /// the tet was dropped (given to the outside) or reassigned.
+    pub(super) fn reassign(&mut self, t: u32, max_change: f64) -> Option<bool> {
+        let own = self.region[t as usize];
+        let across: [u32; 4] = [0, 1, 2, 3].map(|k| self.region_across(t, k));
+        // A tet below the bound may also go to a region that shares one face with
+        // it (never to the outside: its other vertices may be off the sample surface).
+        let hard = self.q(t as usize) < HARD_SLIVER_DEG;
+        let max_change = if hard {
+            HARD_SLIVER_VOLUME_FACTOR * max_change
+        } else {
+            max_change
+        };
+        let mut best: Option<(usize, u32)> = None;
+        for &r in &across {
+            let shared = across.iter().filter(|&&x| x == r).count();
+            let enough = shared >= 2 || (hard && shared == 1 && r != OUTSIDE_LABEL);
+            if r != own && enough && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
+            {
+                best = Some((shared, r));
+            }
+        }
+        let (_, to) = best?;
+        if self.region_tets[own as usize] <= 1 {
+            return None;
+        }
+        let tet = self.tets[t as usize];
+        let faces: [[u32; 3]; 4] = [0, 1, 2, 3].map(|k| face_opposite(tet, k));
+        // A matrix face that becomes outer takes the tag of the outer faces it
+        // replaces; they must agree.
+        let mut outer = None;
+        for (face, &r) in faces.iter().zip(&across) {
+            if r == OUTSIDE_LABEL {
+                let (_, id) = self.faces.get(&face_key(*face))?;
+                let tag = self.tags.face_tag(*id)?;
+                if outer.is_some_and(|o| o != tag) {
+                    return None;
+                }
+                outer = Some(tag);
+            }
+        }
+        // The part of the sample surface the outer faces lie on; else the one the
+        // tet lies on (a tet with two faces on the outside has all four vertices on it).
+        let outer = outer.and_then(|t| t.sample_face()).or_else(|| {
+            let sample = self.sample.as_ref()?;
+            tet.iter()
+                .map(|&v| OnSample::of(sample, self.points[v as usize]))
+                .reduce(OnSample::and)?
+                .sample_face()
+        });
+        let mut new_faces = Vec::new();
+        for (face, &r) in faces.iter().zip(&across) {
+            if r != to {
+                new_faces.push((*face, self.tag_between(to, r, outer)?));
+            }
+        }
+        let volume = signed_volume(
+            self.points[tet[0] as usize],
+            self.points[tet[1] as usize],
+            self.points[tet[2] as usize],
+            self.points[tet[3] as usize],
+        );
+        let within = |r: u32, change: f64| {
+            r == OUTSIDE_LABEL || (change.abs() <= max_change * self.region_volume[r as usize])
+        };
+        if !within(own, self.region_change[own as usize] - volume)
+            || !within(to, self.region_change[to as usize] + volume)
+        {
+            return None;
+        }
+        for face in faces {
+            self.faces.remove(&face_key(face));
+        }
+        for (face, id) in new_faces {
+            self.faces.insert(face_key(face), (face, id));
+        }
+        self.region_change[own as usize] -= volume;
+        self.region_tets[own as usize] -= 1;
+        if to == OUTSIDE_LABEL {
+            self.kill(t);
+            Some(true)
+        } else {
+            self.region_change[to as usize] += volume;
+            self.region_tets[to as usize] += 1;
+            self.region[t as usize] = to;
+            Some(false)
+        }
+    }
+}
