@@ -16,7 +16,7 @@ use std::collections::{BTreeSet, HashMap};
 
 use super::min_angle_deg;
 use super::net::{Net, Parts, VertexKind};
-use super::remesh::PatchTriangle;
+use super::patch::PatchTriangle;
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::FaceTag;
 

@@ -17,6 +17,7 @@ mod graded;
 mod grid;
 mod junctions;
 mod net;
+mod patch;
 mod remesh;
 mod seeds;
 mod sizing;
