@@ -9,15 +9,20 @@ use common::label_scan;
 use tomomesh::phantom::{generate, ImageFormation, Phantom, PhantomOptions};
 use tomomesh::report::LabelMatch;
 
-fn score(p: &Phantom) -> LabelMatch {
+/// The labels' match to the truth, and the boundary blur the imaging measured.
+fn score(p: &Phantom) -> (LabelMatch, Option<f64>) {
     let l = label_scan(&common::grey(p), &common::job_for(p)).expect("labelling");
-    common::score_against_truth(p, &l.labels.data)
+    (
+        common::score_against_truth(p, &l.labels.data),
+        l.report.imaging.boundary_blur_vox,
+    )
 }
 
 /// Sub-sampled partial volume, texture, correlated noise, 10 % cupping and rings, at
 /// a blur of half a voxel in both contrasts and of one voxel in x-ray contrast: 98 %
 /// of the particles matched one to one, the median signed volume error within 2 %,
-/// the median absolute one within 4 %. (Not resolved yet: in neutron contrast at a
+/// the median absolute one within 4 %; the boundary blur measured within a fifth of
+/// a voxel of the one formed. (Not resolved yet: in neutron contrast at a
 /// blur of one voxel 94 % match and come out 3.5 % small, and at 1.5 voxels, either
 /// contrast, 86 % and 7-10 % small.)
 #[test]
@@ -39,11 +44,16 @@ fn boundaries_are_unbiased_on_scans_formed_otherwise() {
             ..Default::default()
         })
         .expect("phantom");
-        let m = score(&p);
+        let (m, measured_blur) = score(&p);
         let matched = m.matched as f64 / m.reference as f64;
-        let case = format!("blur {blur}, x-ray {xray}: {m:?}");
+        let case = format!("blur {blur}, x-ray {xray}: {m:?}, measured blur {measured_blur:?}");
         println!("{case}");
-        if !(matched >= 0.98
+        // The point-spread function and the partial volume of a voxel (a box of
+        // variance 1/12) together; the central differences read a sharp edge a
+        // little wider.
+        let formed_blur = (blur * blur + 1.0 / 12.0_f64).sqrt();
+        if !(measured_blur.is_some_and(|b| (b - formed_blur).abs() <= 0.2)
+            && matched >= 0.98
             && m.median_volume_error.abs() <= 0.02
             && m.median_abs_volume_error <= 0.04)
         {

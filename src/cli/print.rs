@@ -73,6 +73,9 @@ fn imaging_lines(r: &LabellingReport) -> String {
                 n.mortar_sigma_raw, n.mortar_sigma_denoised, n.cnr_raw, n.cnr_denoised
             );
         }
+        if let Some(blur) = i.boundary_blur_vox {
+            out += &format!("; boundary blur {blur:.2} vox");
+        }
         if i.boundaries_on_denoised {
             out += "; boundaries on the denoised image";
         }

@@ -259,6 +259,10 @@ pub struct ImagingReport {
     /// Particle boundaries were placed on the denoised image (the raw scan being
     /// too noisy), not on the raw scan.
     pub boundaries_on_denoised: bool,
+    /// The blur of the aggregate/mortar boundaries, in voxels (the sigma of a
+    /// Gaussian point-spread function), measured where the particles' extent was
+    /// placed; None when it was not measured.
+    pub boundary_blur_vox: Option<f64>,
 }
 
 /// Why the polarity was inferred as it was: each reading of the histogram's second
@@ -606,6 +610,7 @@ pub fn segment(
         && noise
             .as_ref()
             .is_some_and(|n| n.cnr_raw < RAW_BOUNDARY_MIN_CNR);
+    let mut boundary_blur_vox = None;
     let fine = options.refine_sigma_vox.map(|sigma| {
         // With the mixture, boundaries are placed on the raw scan when its noise
         // allows, else on the edge-preserving denoised image (which loses some volume
@@ -618,11 +623,13 @@ pub fn segment(
                 &flat
             };
             let blur = edge_blur_vox(source, &solid, &c)?;
-            Some(curvature_corrected_extent(
-                source, &smooth, &solid, &c, blur,
+            Some((
+                curvature_corrected_extent(source, &smooth, &solid, &c, blur),
+                blur,
             ))
         });
-        if let Some(extent) = mixture_extent {
+        if let Some((extent, blur)) = mixture_extent {
+            boundary_blur_vox = Some(blur);
             extent
         } else if sigma > 0.0 {
             let smoothed = if options.flatten {
@@ -665,6 +672,7 @@ pub fn segment(
             noise,
             unseeded_regions,
             boundaries_on_denoised: on_denoised,
+            boundary_blur_vox,
         },
         sample_histogram: hist,
     })
