@@ -2,11 +2,16 @@
 //! operations it is made of (filters, thresholds, sample fitting, flattening,
 //! resampling).
 
+mod boundary;
 mod classes;
 mod container;
 mod diffusion;
 mod filter;
 mod flatten;
+mod hysteresis;
+mod options;
+mod phases;
+mod polarity;
 mod pores;
 mod resample;
 mod sample;
@@ -18,11 +23,11 @@ pub use classes::{fit_phases, GreyClass, PhaseClasses};
 pub use diffusion::{anisotropic_diffusion, diffusion_steps, robust_sigma};
 pub use filter::{gaussian_blur_within, median_filter};
 pub use flatten::{apply_flattening, measure_flattening, Flattening};
+pub use options::{Denoise, ImagingOptions, Modality, PhaseModel, Polarity, SampleSpec, Threshold};
+pub use phases::NoiseReport;
+pub use polarity::{PolarityEvidence, PolarityReading};
 pub use pores::{pore_mask, PORE_GROWTH_VOX};
 pub use resample::downscale_mean;
 pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
-pub use segment::{
-    segment, Denoise, ImagingOptions, ImagingReport, Modality, NoiseReport, PhaseModel, Polarity,
-    PolarityEvidence, PolarityReading, SampleSpec, Segmented, Threshold,
-};
+pub use segment::{segment, ImagingReport, Segmented};
 pub use threshold::{class_stats, multi_otsu3, otsu};

@@ -15,8 +15,10 @@
 
 use ndarray::{Array3, Zip};
 
+use super::boundary::isophote_curvature;
 use super::classes::PhaseClasses;
-use super::segment::{isophote_curvature, keep_seeded, Polarity};
+use super::hysteresis::keep_seeded;
+use super::options::Polarity;
 use crate::model::zone;
 
 /// Layers a pore's core grows by to reach its boundary: the levels are about one
