@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{Job, JobConfig};
+use tomomesh::surface::{RemeshOptions, SizingOptions};
 
 fn main() {
     let sizes: Vec<usize> = std::env::args()
@@ -45,16 +46,16 @@ fn main() {
         variants.push(("sliver removal with surface vertices held".into(), c));
         for vox in [1.0, 2.0, 4.0] {
             let mut c = base();
-            c.surface.edge_length_mm = Some(vox * voxel);
+            c.surface.remesh = RemeshOptions::uniform(vox * voxel);
             variants.push((format!("uniform surface edges {vox} voxels"), c));
         }
         for vox in [1.0, 2.0, 4.0, 8.0] {
             let mut c = base();
-            c.surface.sizing = tomomesh::surface::SizingOptions::from_size(vox * voxel);
+            c.surface.remesh = RemeshOptions::graded(SizingOptions::from_size(vox * voxel));
             variants.push((format!("graded, --size {vox} voxels"), c));
         }
         let mut c = base();
-        c.surface.remesh = false;
+        c.surface.remesh = RemeshOptions::off();
         c.mesh.max_tet_volume = Some(regular_tet(3.0 * voxel));
         c.mesh.improve.passes = 0;
         variants.push((
@@ -62,7 +63,7 @@ fn main() {
             c,
         ));
         let mut c = base();
-        c.surface.remesh = false;
+        c.surface.remesh = RemeshOptions::off();
         c.mesh.max_radius_edge_ratio = 1.2;
         c.mesh.min_dihedral_deg = 0.0;
         c.mesh.max_tet_volume = Some(regular_tet(3.0 * voxel));

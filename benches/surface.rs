@@ -10,7 +10,7 @@ use std::time::Instant;
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{Job, JobConfig};
 use tomomesh::repair::cgal::Cgal;
-use tomomesh::surface::SurfaceOptions;
+use tomomesh::surface::{RemeshOptions, SurfaceOptions};
 
 fn main() {
     let sizes: Vec<usize> = std::env::args()
@@ -34,14 +34,16 @@ fn main() {
         config.labelling.sieve_radius_mm = Some(p.truth.sieve_radius_mm);
         let labelling = Job::new(config).unwrap().label(&scan).expect("labelling");
         let voxel = labelling.labels.grid.spacing[0];
-        for (name, remesh, edge) in [
-            ("smoothed, not remeshed", false, None),
-            ("uniform remeshing to 2 voxels", true, Some(2.0 * voxel)),
-            ("defaults: graded sizes", true, None),
+        for (name, remesh) in [
+            ("smoothed, not remeshed", RemeshOptions::off()),
+            (
+                "uniform remeshing to 2 voxels",
+                RemeshOptions::uniform(2.0 * voxel),
+            ),
+            ("defaults: graded sizes", RemeshOptions::default()),
         ] {
             let options = SurfaceOptions {
                 remesh,
-                edge_length_mm: edge,
                 ..SurfaceOptions::default()
             };
             let start = Instant::now();

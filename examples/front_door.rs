@@ -8,7 +8,7 @@ use tomomesh::pipeline::{Job, JobConfig, ScanSource};
 fn main() -> tomomesh::Result<()> {
     let mut config = JobConfig::default();
     config.labelling.sieve_radius_mm = Some(1.5);
-    config.surface.edge_length_mm = Some(0.75);
+    config.surface.remesh = tomomesh::surface::RemeshOptions::uniform(0.75);
     let job = Job::new(config)?;
     // In memory: a Volume<f32> with its grid (spacing in mm) to labels, surface and tets.
     let scan = tomomesh::io::read_volume("scan.tif".as_ref(), &Default::default())?;

@@ -307,6 +307,54 @@ fn bad_input_returns_a_status_and_a_message_and_the_job_stays_usable() {
     );
     assert!(job.error().contains("not a TOML value"), "{}", job.error());
     assert_eq!(job.set("downscale", "0"), TomomeshStatus::Parameter);
+    // The remeshing is one table: a mode with what it needs; an earlier version's
+    // keys are refused with the key that replaced them.
+    assert_eq!(
+        job.set("surface.remesh.mode", "\"uniform\""),
+        TomomeshStatus::Parameter
+    );
+    assert!(job.error().contains("edge_length_mm"), "{}", job.error());
+    assert_eq!(
+        job.set("surface.edge_length_mm", "0.75"),
+        TomomeshStatus::Parameter
+    );
+    assert!(
+        job.error()
+            .contains("surface.remesh = { mode = \"uniform\""),
+        "{}",
+        job.error()
+    );
+    assert_eq!(
+        job.set("surface.remesh", "false"),
+        TomomeshStatus::Parameter
+    );
+    assert!(
+        job.error().contains("surface.remesh.mode"),
+        "{}",
+        job.error()
+    );
+    assert_eq!(
+        job.set(
+            "surface.remesh",
+            "{ mode = \"uniform\", edge_length_mm = 0.75 }"
+        ),
+        TomomeshStatus::Ok,
+        "{}",
+        job.error()
+    );
+    assert_eq!(
+        job.set("surface.remesh.mode", "\"off\""),
+        TomomeshStatus::Parameter,
+        "off takes no edge length"
+    );
+    assert_eq!(
+        job.set("surface.remesh", "{ mode = \"graded\" }"),
+        TomomeshStatus::Ok
+    );
+    assert_eq!(
+        job.set("surface.remesh.iterations", "0"),
+        TomomeshStatus::Parameter
+    );
     assert_eq!(
         job.set("labelling.sieve_radius_mm", "2.25"),
         TomomeshStatus::Ok

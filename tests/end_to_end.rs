@@ -365,7 +365,8 @@ fn container_phantoms_mesh_conformally_at_both_contrasts() {
 fn graded_default_has_fewer_tets_than_uniform_remeshing() {
     for (p, graded) in [common::neutron_case(), common::xray_case()] {
         let mut config = common::job_for(p);
-        config.surface.edge_length_mm = Some(2.0 * p.truth.voxel_size_mm);
+        config.surface.remesh =
+            tomomesh::surface::RemeshOptions::uniform(2.0 * p.truth.voxel_size_mm);
         let uniform = common::run_mesh_job(&common::grey(p), &config).unwrap();
         common::check_mesh(&uniform, common::truth_sample_volume(p));
         let sizing = graded.summary.surface_stage.remesh.as_ref().unwrap();

@@ -14,14 +14,14 @@ use tomomesh::model::{
 use tomomesh::pipeline::Labelled as Labelling;
 use tomomesh::repair::{cgal::Cgal, check_complex};
 use tomomesh::surface::{
-    build as build_surface, SizingOptions, Smoothing, SurfaceOptions, SurfaceReport,
+    build as build_surface, RemeshOptions, SizingOptions, Smoothing, SurfaceOptions, SurfaceReport,
 };
 
 /// The smoothed complex without remeshing: one vertex per voxel corner, which the
 /// smoothing tests reason about.
 fn smoothed() -> SurfaceOptions {
     SurfaceOptions {
-        remesh: false,
+        remesh: RemeshOptions::off(),
         ..SurfaceOptions::default()
     }
 }
@@ -250,11 +250,11 @@ fn unsmoothed_faces_carry_the_labels_on_either_side() {
 fn same_surface_whatever_the_thread_count() {
     let l = labelled(false);
     let remeshed = SurfaceOptions {
-        edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
+        remesh: RemeshOptions::uniform(2.0 * l.labels.grid.spacing[0]),
         ..SurfaceOptions::default()
     };
     let graded = SurfaceOptions {
-        sizing: SizingOptions::from_size(4.0 * l.labels.grid.spacing[0]),
+        remesh: RemeshOptions::graded(SizingOptions::from_size(4.0 * l.labels.grid.spacing[0])),
         ..SurfaceOptions::default()
     };
     for options in [smoothed(), remeshed, graded] {
@@ -397,7 +397,7 @@ fn remeshed_complex_stays_closed_exact_and_keeps_volumes() {
     for xray in [false, true] {
         let l = labelled(xray);
         let options = SurfaceOptions {
-            edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
+            remesh: RemeshOptions::uniform(2.0 * l.labels.grid.spacing[0]),
             ..SurfaceOptions::default()
         };
         let (c, report) = surface(l, &options);
@@ -418,16 +418,14 @@ fn remeshed_complex_stays_closed_exact_and_keeps_volumes() {
 #[test]
 fn resampled_junctions_keep_the_complex_closed_and_every_tag() {
     let l = labelled(false);
-    let uniform = SurfaceOptions {
-        edge_length_mm: Some(2.0 * l.labels.grid.spacing[0]),
-        resample_junctions: false,
+    let mut uniform = SurfaceOptions {
+        remesh: RemeshOptions::uniform(2.0 * l.labels.grid.spacing[0]),
         ..SurfaceOptions::default()
     };
+    uniform.remesh.resample_junctions = false;
     let plain = surface(l, &uniform).0;
-    let options = SurfaceOptions {
-        resample_junctions: true,
-        ..uniform
-    };
+    let mut options = uniform;
+    options.remesh.resample_junctions = true;
     let (c, report) = surface(l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
@@ -460,10 +458,8 @@ fn container_labels(seed: u64) -> Labelling {
 #[test]
 fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
     let l = container_labels(1);
-    let options = SurfaceOptions {
-        resample_junctions: false,
-        ..SurfaceOptions::default()
-    };
+    let mut options = SurfaceOptions::default();
+    options.remesh.resample_junctions = false;
     let (c, report) = surface(&l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
@@ -479,10 +475,8 @@ fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
 #[test]
 fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
     let l = container_labels(1);
-    let options = SurfaceOptions {
-        resample_junctions: true,
-        ..SurfaceOptions::default()
-    };
+    let mut options = SurfaceOptions::default();
+    options.remesh.resample_junctions = true;
     let (c, report) = surface(&l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
@@ -507,12 +501,12 @@ fn graded_complex_stays_closed_exact_keeps_every_tag_and_is_coarser() {
         let uniform = surface(
             l,
             &SurfaceOptions {
-                edge_length_mm: Some(2.0 * voxel),
+                remesh: RemeshOptions::uniform(2.0 * voxel),
                 ..SurfaceOptions::default()
             },
         );
         let options = SurfaceOptions {
-            sizing: SizingOptions::from_size(4.0 * voxel),
+            remesh: RemeshOptions::graded(SizingOptions::from_size(4.0 * voxel)),
             ..SurfaceOptions::default()
         };
         let (c, report) = surface(l, &options);

@@ -80,7 +80,7 @@ impl TomomeshMesh {
                     mesh.points.len(),
                     mesh.tets.len()
                 ),
-                "coarsen it (`surface.edge_length_mm`, `downscale`) or write it to a file",
+                "coarsen it (`surface.remesh.edge_length_mm`, `downscale`) or write it to a file",
             ));
         }
         let json = serde_json::to_string_pretty(&summary)

@@ -8,7 +8,7 @@ use tomomesh::io::{Endian, RawSpec, ReadOptions};
 use tomomesh::labelling::{PoreMode, Separation};
 use tomomesh::model::{Cylinder, SampleBox};
 use tomomesh::pipeline::JobConfig;
-use tomomesh::surface::{SizingOptions, SurfaceOptions};
+use tomomesh::surface::{RemeshMode, RemeshOptions, SizingOptions};
 
 use super::args::{
     DenoiseArg, ImagingArgs, ModalityArg, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg,
@@ -207,31 +207,57 @@ fn parse_threshold(text: &str) -> Result<Threshold> {
 }
 
 impl SizeArgs {
-    /// Sets graded sizes in `options` if any size flag is given.
-    pub fn apply(&self, options: &mut SurfaceOptions) {
-        if self.size.is_none()
-            && self.min_size.is_none()
-            && self.max_size.is_none()
-            && self.grading.is_none()
-        {
-            return;
+    fn any(&self) -> bool {
+        self.size.is_some()
+            || self.min_size.is_some()
+            || self.max_size.is_some()
+            || self.grading.is_some()
+    }
+
+    /// The remeshing the flags ask for, from `options` as the job gives it:
+    /// `--no-remesh`, `--edge-length` or the size flags, one at most.
+    pub fn remesh(
+        &self,
+        options: &RemeshOptions,
+        no_remesh: bool,
+        edge_length: Option<f64>,
+    ) -> Result<RemeshOptions> {
+        let asked = [no_remesh, edge_length.is_some(), self.any()];
+        if asked.iter().filter(|&&a| a).count() > 1 {
+            return Err(Error::parameter(
+                "more than one of --no-remesh, --edge-length and the size flags \
+                 (--size, --min-size, --max-size, --grading) is given",
+                "give one: --no-remesh for voxel-scale surfaces, --edge-length for uniform \
+                 remeshing, the size flags for graded",
+            ));
         }
-        let mut sizing = match self.size {
-            Some(s) => SizingOptions::from_size(s),
-            None => options.sizing.clone(),
+        let mode = if no_remesh {
+            RemeshMode::Off
+        } else if let Some(edge_length_mm) = edge_length {
+            RemeshMode::Uniform { edge_length_mm }
+        } else if self.any() {
+            let mut sizing = match (self.size, &options.mode) {
+                (Some(s), _) => SizingOptions::from_size(s),
+                (None, RemeshMode::Graded(current)) => current.clone(),
+                (None, _) => SizingOptions::default(),
+            };
+            if self.min_size.is_some() {
+                sizing.min_size_mm = self.min_size;
+            }
+            if self.max_size.is_some() {
+                sizing.max_size_mm = self.max_size;
+            }
+            if let Some(g) = self.grading {
+                sizing.grading = g;
+            }
+            RemeshMode::Graded(sizing)
+        } else {
+            options.mode.clone()
         };
-        if self.min_size.is_some() {
-            sizing.min_size_mm = self.min_size;
-        }
-        if self.max_size.is_some() {
-            sizing.max_size_mm = self.max_size;
-        }
-        if let Some(g) = self.grading {
-            sizing.grading = g;
-        }
-        options.remesh = true;
-        options.edge_length_mm = None;
-        options.sizing = sizing;
+        Ok(RemeshOptions {
+            mode,
+            ..options.clone()
+        })
     }
 }
 

@@ -35,7 +35,7 @@ const FLAGS: &[(&str, &str)] = &[
     ("`surface.smoothing`", "--smooth"),
     ("`surface.iterations`", "--iterations"),
     ("`surface.strength`", "--strength"),
-    ("`surface.edge_length_mm`", "--edge-length"),
+    ("`surface.remesh.edge_length_mm`", "--edge-length"),
     ("`mesh.max_tet_volume`", "--max-tet-volume"),
     ("`export.order`", "--order"),
     ("`imaging.sample_margin_mm`", "--sample-margin"),
@@ -168,8 +168,9 @@ fn dispatch(command: Command) -> Result<()> {
                  #   sample: \"fit\" (cylinder or box), \"fit_cylinder\", \"fit_box\",\n\
                  #   {{ cylinder = {{ centre = [x, y], radius = r, z_min = a, z_max = b }} }} or {{ box = {{ min = [x, y, z], max = [x, y, z] }} }};\n\
                  # [labelling] sieve_radius_mm: omit for 3 voxels; separation: \"components\" or {{ watershed = {{ h_mm = 0.1 }} }};\n\
-                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\"; remesh: false keeps voxel-scale surfaces; edge_length_mm: omit for graded sizes, give for uniform remeshing;\n\
-                 #   [surface.sizing] (the graded sizes): min_size_mm, max_size_mm (omit: 1 and 4 voxels), grading, chord_error_vox;\n\
+                 # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\";\n\
+                 #   [surface.remesh] mode: \"graded\" (default), \"uniform\" (with edge_length_mm) or \"off\" (voxel-scale surfaces);\n\
+                 #   [surface.remesh.sizing] (graded only): min_size_mm, max_size_mm (omit: 1 and 4 voxels), grading, chord_error_vox;\n\
                  # [mesh] max_tet_volume: omit for no bound (tets grow away from the surfaces);\n\
                  # [export] formats: any of \"msh22\", \"msh41\", \"msh41b\", \"vtu\", \"inp\", \"mesh\", \"xdmf\", \"dem\", \"stl\", \"ply\".\n{}",
                 JobConfig::default().to_toml()
@@ -212,17 +213,10 @@ fn dispatch(command: Command) -> Result<()> {
                         .push(tomomesh::export::MeshFormat::Dem);
                 }
             }
-            if no_remesh {
-                config.surface.remesh = false;
-            }
+            config.surface.remesh = sizes.remesh(&config.surface.remesh, no_remesh, edge_length)?;
             if let Some(g) = grey_downscale {
                 config.grey_downscale = g;
             }
-            if edge_length.is_some() {
-                config.surface.remesh = true;
-                config.surface.edge_length_mm = edge_length;
-            }
-            sizes.apply(&mut config.surface);
             if let Some(d) = downscale {
                 config.downscale = d;
             }
@@ -272,14 +266,7 @@ fn dispatch(command: Command) -> Result<()> {
             if let Some(v) = strength {
                 options.strength = v;
             }
-            if no_remesh {
-                options.remesh = false;
-            }
-            if edge_length.is_some() {
-                options.remesh = true;
-                options.edge_length_mm = edge_length;
-            }
-            sizes.apply(options);
+            options.remesh = sizes.remesh(&options.remesh, no_remesh, edge_length)?;
             let cylinder = cylinder
                 .as_deref()
                 .map(config::parse_cylinder)

@@ -77,6 +77,12 @@ impl JobConfig {
                 "check the path",
             )
         })?;
+        if let Some(old) = toml::from_str::<toml::Table>(&text)
+            .ok()
+            .and_then(|t| renamed_key(&t))
+        {
+            return Err(Error::input(path, old.problem(), old.fix()));
+        }
         toml::from_str(&text).map_err(|e| {
             Error::input(
                 path,
@@ -88,6 +94,12 @@ impl JobConfig {
 
     /// Reads a job configuration from TOML text (the job file's layout).
     pub fn from_toml(text: &str) -> Result<JobConfig> {
+        if let Some(old) = toml::from_str::<toml::Table>(text)
+            .ok()
+            .and_then(|t| renamed_key(&t))
+        {
+            return Err(Error::parameter(old.problem(), old.fix()));
+        }
         toml::from_str(text).map_err(|e| {
             Error::parameter(
                 format!("invalid job configuration: {}", e.to_string().trim()),
@@ -108,6 +120,13 @@ impl JobConfig {
                     "give a number (1.5), a boolean (true), a quoted string (\"msh22\") or an array",
                 )
             })?;
+        // The key alone, as a table, to tell an earlier version's key.
+        let probe = key.rsplit('.').fold(value.clone(), |inner, part| {
+            toml::Value::Table(toml::Table::from_iter([(part.to_string(), inner)]))
+        });
+        if let Some(old) = probe.as_table().and_then(renamed_key) {
+            return Err(Error::parameter(old.problem(), old.fix()));
+        }
         let mut root = toml::Table::try_from(&*self).map_err(|e| {
             Error::internal(format!("the job configuration does not serialise: {e}"))
         })?;
@@ -170,6 +189,62 @@ impl JobConfig {
         }
         crate::surface::validate(&self.surface)
     }
+}
+
+/// A key of an earlier version's job files, and the key that replaced it.
+struct RenamedKey {
+    old: &'static str,
+    new: &'static str,
+}
+
+impl RenamedKey {
+    fn problem(&self) -> String {
+        format!(
+            "`{}` is no longer a key: {} replaced it",
+            self.old, self.new
+        )
+    }
+
+    fn fix(&self) -> String {
+        format!(
+            "write {} instead (see docs/CHANGELOG.md; `tomomesh config` prints every key)",
+            self.new
+        )
+    }
+}
+
+/// The first key of an earlier version in a job's table. `surface.remesh` was a
+/// boolean; it is now the remeshing's table.
+fn renamed_key(job: &toml::Table) -> Option<RenamedKey> {
+    let surface = job.get("surface")?.as_table()?;
+    let renamed = [
+        (
+            "remesh",
+            "`surface.remesh.mode` (\"off\", \"uniform\" or \"graded\")",
+        ),
+        (
+            "edge_length_mm",
+            "`surface.remesh = { mode = \"uniform\", edge_length_mm = ... }`",
+        ),
+        (
+            "sizing",
+            "`[surface.remesh.sizing]` (with `surface.remesh.mode = \"graded\"`)",
+        ),
+        ("remesh_iterations", "`surface.remesh.iterations`"),
+        ("resample_junctions", "`surface.remesh.resample_junctions`"),
+    ];
+    renamed.into_iter().find_map(|(key, new)| {
+        let value = surface.get(key)?;
+        let old = match key {
+            "remesh" if value.is_bool() => "surface.remesh = true/false",
+            "remesh" => return None,
+            "edge_length_mm" => "surface.edge_length_mm",
+            "sizing" => "surface.sizing",
+            "remesh_iterations" => "surface.remesh_iterations",
+            _ => "surface.resample_junctions",
+        };
+        Some(RenamedKey { old, new })
+    })
 }
 
 /// What imaging and labelling decided and changed, for the JSON reports.

@@ -31,7 +31,7 @@ use crate::model::{
     SurfaceTriangle,
 };
 use net::{Net, VertexKind};
-pub use remesh::RemeshReport;
+pub use remesh::{RemeshMode, RemeshOptions, RemeshReport};
 pub use sizing::{SizingOptions, SizingReport};
 pub use smooth::{Smoothing, SmoothingReport, SurfaceOptions};
 
@@ -289,20 +289,14 @@ pub fn build(
         })
         .collect();
     let mut remesh_report = None;
-    if options.remesh {
-        let edge = options.edge_length_mm.unwrap_or(2.0 * voxel);
-        let remeshed = remesh::remesh(
-            &net,
-            &pos,
-            &triangles,
-            edge,
-            options.remesh_iterations,
-            &voxel_volume,
-            options.resample_junctions,
-            voxel,
-            options.edge_length_mm.is_none().then_some(&options.sizing),
-            repair,
-        )?;
+    let complex = remesh::SmoothedComplex {
+        net: &net,
+        positions: &pos,
+        triangles: &triangles,
+        voxel_volume: &voxel_volume,
+        voxel,
+    };
+    if let Some(remeshed) = remesh::remesh(&complex, &options.remesh, repair)? {
         lap("remeshing, with its CGAL checks");
         if remeshed.report.failed.is_none() {
             pos = remeshed.positions;
@@ -372,7 +366,7 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
     let options = SurfaceOptions {
         smoothing: Smoothing::None,
         preserve_volume: false,
-        remesh: false,
+        remesh: RemeshOptions::off(),
         ..SurfaceOptions::default()
     };
     build(labels, None, &options, &Unchecked).map(|(c, _)| c)
@@ -401,28 +395,21 @@ pub fn validate(options: &SurfaceOptions) -> Result<()> {
             "use a strength between 0.1 and 1 (default 0.5)",
         ));
     }
-    if let Some(e) = options.edge_length_mm {
-        if !(e.is_finite() && e > 0.0) {
+    match &options.remesh.mode {
+        RemeshMode::Uniform { edge_length_mm: e } if !(e.is_finite() && *e > 0.0) => {
             return Err(Error::parameter(
                 format!("edge length {e} mm is not positive"),
-                "give a target edge length in mm, e.g. two voxel edges",
+                "give `surface.remesh.edge_length_mm` (`--edge-length`) in mm, e.g. two voxel edges",
             ));
         }
+        RemeshMode::Graded(sizing) => sizing.validate()?,
+        _ => {}
     }
-    options.sizing.validate()?;
-    if options.sizing != SizingOptions::default() {
-        if options.edge_length_mm.is_some() {
-            return Err(Error::parameter(
-                "both an edge length (`edge_length_mm`, `--edge-length`) and graded sizes (`[surface.sizing]`, `--size`) are given",
-                "give one: the edge length for uniform remeshing, the sizes for graded",
-            ));
-        }
-        if !options.remesh {
-            return Err(Error::parameter(
-                "graded sizes (`[surface.sizing]`, `--size`) are given with remeshing off",
-                "drop `remesh = false` (`--no-remesh`) or the sizes",
-            ));
-        }
+    if options.remesh.iterations == 0 && options.remesh.mode != RemeshMode::Off {
+        return Err(Error::parameter(
+            "0 remeshing iterations (`surface.remesh.iterations`) remesh nothing",
+            "give 1 or more (default 3), or `surface.remesh.mode = \"off\"` (`--no-remesh`)",
+        ));
     }
     if !(options.constraint_vox >= 0.0 && options.constraint_vox <= 0.5) {
         return Err(Error::parameter(

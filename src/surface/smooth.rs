@@ -53,25 +53,8 @@ pub struct SurfaceOptions {
     /// Move particle surfaces along their normals so that every particle keeps
     /// its voxel volume (default true).
     pub preserve_volume: bool,
-    /// Remesh every patch, junction curves kept (default true): to the graded
-    /// sizes of `sizing`, or to one `edge_length_mm` when that is given; false
-    /// keeps one vertex per voxel corner, which makes meshes several times larger.
-    pub remesh: bool,
-    /// Uniform remeshing (CGAL isotropic remeshing) to this edge length in mm
-    /// instead of graded sizes; None (default): graded.
-    pub edge_length_mm: Option<f64>,
-    /// Resample the junction curves to the sizes (or the target edge length)
-    /// before remeshing (default true; false keeps one curve vertex per voxel,
-    /// with 25-52 % more tets on the sweep phantoms). Where the resampled curves
-    /// leave a particle's volume off or triangles intersecting, the curves around
-    /// the patches concerned keep their vertices (see `RemeshReport`).
-    pub resample_junctions: bool,
-    /// Iterations of the remeshing (default 3).
-    pub remesh_iterations: u32,
-    /// The graded remeshing's sizes (`[surface.sizing]`): they follow the thin
-    /// layers between sheets, the junction curves and the curvature, between a
-    /// minimum and a maximum.
-    pub sizing: super::sizing::SizingOptions,
+    /// How the smoothed surfaces are remeshed (`[surface.remesh]`; default graded).
+    pub remesh: super::remesh::RemeshOptions,
 }
 
 impl Default for SurfaceOptions {
@@ -82,11 +65,7 @@ impl Default for SurfaceOptions {
             strength: 0.5,
             constraint_vox: 0.35,
             preserve_volume: true,
-            remesh: true,
-            edge_length_mm: None,
-            resample_junctions: true,
-            remesh_iterations: 3,
-            sizing: super::sizing::SizingOptions::default(),
+            remesh: super::remesh::RemeshOptions::default(),
         }
     }
 }

@@ -68,7 +68,7 @@ impl TetMesher for Tetgen {
 
 /// What to do when TetGen fails on a surface that passed tomomesh's own checks.
 const TETGEN_FIX: &str = "report it with the input and parameters; meanwhile another \
-    `mesh.max_radius_edge_ratio`, `mesh.max_tet_volume` or `surface.edge_length_mm` may avoid it";
+    `mesh.max_radius_edge_ratio`, `mesh.max_tet_volume` or `surface.remesh.edge_length_mm` may avoid it";
 
 /// TetGen switches: PLC, quality bound, volume bound, region attributes,
 /// zero-based indices. Not quiet: TetGen explains its failures only in its output.

@@ -15,7 +15,7 @@ fn backend_error(reason: String, log: &str) -> Error {
         details: log.trim().to_string(),
         fix:
             "this is most likely a CGAL bug on this input: report it with the input and \
-              parameters; another `surface.smoothing` or `surface.edge_length_mm` usually avoids it"
+              parameters; another `surface.smoothing` or `surface.remesh.edge_length_mm` usually avoids it"
                 .into(),
     }
 }

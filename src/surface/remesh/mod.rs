@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::graded;
 use super::net::{Net, Parts, VertexKind};
 use super::patch::PatchTriangle;
-use super::sizing::{self, SizingOptions, SizingReport};
+use super::sizing::{self, SizingReport};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{
@@ -26,11 +26,13 @@ use crate::model::{
 };
 
 mod assemble;
+mod options;
 #[cfg(test)]
 mod tests;
 mod volume;
 
 use assemble::{assemble, Assembled, PlacedPatch};
+pub use options::{RemeshMode, RemeshOptions};
 use volume::{correct_volumes, keep_clear_of_sample, movable_vertices, region_volumes};
 
 /// What remeshing did.
@@ -77,20 +79,34 @@ pub(crate) struct Remeshed {
     pub report: RemeshReport,
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The smoothed complex the remeshing starts from.
+pub(crate) struct SmoothedComplex<'a> {
+    pub net: &'a Net,
+    pub positions: &'a [[f64; 3]],
+    pub triangles: &'a [[u32; 3]],
+    /// Every region's voxel volume, which the remeshed particles keep.
+    pub voxel_volume: &'a [f64],
+    /// Voxel edge, mm.
+    pub voxel: f64,
+}
+
+/// Remeshes `complex` as `options` ask; None when they ask for no remeshing.
 pub(crate) fn remesh(
-    net: &Net,
-    positions: &[[f64; 3]],
-    triangles: &[[u32; 3]],
-    target: f64,
-    iterations: u32,
-    voxel_volume: &[f64],
-    resample_junctions: bool,
-    voxel: f64,
-    sizing: Option<&SizingOptions>,
+    complex: &SmoothedComplex,
+    options: &RemeshOptions,
     repair: &dyn SurfaceRepair,
-) -> Result<Remeshed> {
-    let input_triangles = triangles;
+) -> Result<Option<Remeshed>> {
+    let SmoothedComplex {
+        net,
+        positions,
+        triangles,
+        voxel_volume,
+        voxel,
+    } = *complex;
+    let Some((target, sizing)) = options.mode.target(voxel) else {
+        return Ok(None);
+    };
+    let (iterations, resample_junctions) = (options.iterations, options.resample_junctions);
     let triangles: Vec<PatchTriangle> = triangles
         .iter()
         .enumerate()
@@ -150,7 +166,7 @@ pub(crate) fn remesh(
         triangles_before,
     };
     if !resample_junctions {
-        return Ok(pass.run(triangles, 0, None)?.remeshed);
+        return Ok(Some(pass.run(triangles, 0, None)?.remeshed));
     }
     // Every curve resampled first. Where that leaves a particle's volume off or
     // triangles intersecting (a patch put back then has the collapsed curves, not
@@ -170,7 +186,7 @@ pub(crate) fn remesh(
         let report = &mut outcome.remeshed.report;
         report.junction_resampling_retries = retries;
         if report.failed.is_none() && report.max_particle_volume_error <= VOLUME_TOLERANCE {
-            return Ok(outcome.remeshed);
+            return Ok(Some(outcome.remeshed));
         }
         let put_back: BTreeSet<(FaceTag, Parts)> = outcome
             .keys
@@ -190,20 +206,15 @@ pub(crate) fn remesh(
         previous = Some(outcome);
     }
     // The sizes at curve vertices are then their curve edges' lengths again.
-    let mut remeshed = remesh(
-        net,
-        positions,
-        input_triangles,
-        target,
-        iterations,
-        voxel_volume,
-        false,
-        voxel,
-        sizing,
-        repair,
-    )?;
+    let keep_curves = RemeshOptions {
+        resample_junctions: false,
+        ..options.clone()
+    };
+    let Some(mut remeshed) = remesh(complex, &keep_curves, repair)? else {
+        unreachable!("the mode is the same");
+    };
     remeshed.report.junction_resampling_retries = 2;
-    Ok(remeshed)
+    Ok(Some(remeshed))
 }
 
 /// What every remeshing pass shares.
