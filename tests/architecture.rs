@@ -1,9 +1,10 @@
 //! The crate keeps the shape docs/ARCHITECTURE.md gives it: stages import only `model`, `error`
 //! and the shared helpers (never another stage), helpers import no stage, only
 //! `pipeline` knows every stage, and `unsafe` lives in the FFI bridges and the
-//! isolation module alone.
+//! isolation module alone; no two files of a module import each other, however
+//! indirectly, and no source file is longer than a reader takes in.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 const STAGES: &[&str] = &[
@@ -202,4 +203,152 @@ fn the_checks_see_what_they_look_for() {
     assert!(from_mod.contains("report"));
     let inside = referenced_modules("use super::net::Net;", &module);
     assert!(inside.is_empty(), "{inside:?}");
+}
+
+/// Longest source file, in lines: past it, a file holds more than one concept.
+const MAX_FILE_LINES: usize = 600;
+
+#[test]
+fn no_source_file_is_longer_than_the_bound() {
+    let (src, files) = sources();
+    let long: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let lines = std::fs::read_to_string(f).unwrap().lines().count();
+            (lines > MAX_FILE_LINES).then(|| {
+                format!(
+                    "{} ({lines} lines)",
+                    f.strip_prefix(&src).unwrap().display()
+                )
+            })
+        })
+        .collect();
+    assert!(
+        long.is_empty(),
+        "split these by concept (at most {MAX_FILE_LINES} lines): {long:?}"
+    );
+}
+
+/// The module paths a file's code names, as far as they are modules of the
+/// crate: `super::` chains climbed from the file's module, and `crate::` paths.
+fn module_references(
+    code: &str,
+    module: &[String],
+    modules: &BTreeSet<Vec<String>>,
+) -> BTreeSet<Vec<String>> {
+    let path_after = |rest: &str| -> Vec<String> {
+        let mut parts = Vec::new();
+        let mut rest = rest;
+        loop {
+            let ident = ident_at(rest);
+            if ident.is_empty() {
+                break;
+            }
+            rest = &rest[ident.len()..];
+            parts.push(ident);
+            match rest.strip_prefix("::") {
+                Some(r) => rest = r,
+                None => break,
+            }
+        }
+        parts
+    };
+    let mut found = BTreeSet::new();
+    let mut resolve = |mut path: Vec<String>| {
+        while !path.is_empty() && !modules.contains(&path) {
+            path.pop();
+        }
+        if !path.is_empty() {
+            found.insert(path);
+        }
+    };
+    for (i, _) in code.match_indices("super::") {
+        if code[..i].ends_with("super::") {
+            continue;
+        }
+        let mut rest = &code[i..];
+        let mut climbs = 0;
+        while let Some(r) = rest.strip_prefix("super::") {
+            climbs += 1;
+            rest = r;
+        }
+        if climbs <= module.len() {
+            let mut path = module[..module.len() - climbs].to_vec();
+            path.extend(path_after(rest));
+            resolve(path);
+        }
+    }
+    for (i, _) in code.match_indices("crate::") {
+        resolve(path_after(&code[i + "crate::".len()..]));
+    }
+    found
+}
+
+#[test]
+fn no_two_files_of_a_module_import_each_other() {
+    let (src, files) = sources();
+    let paths: Vec<Vec<String>> = files.iter().map(|f| module_path(&src, f)).collect();
+    let modules: BTreeSet<Vec<String>> = paths.iter().cloned().collect();
+    // An edge between the two children of the closest common module that hold the
+    // importing file and the imported module (a parent and its own children are
+    // one concept: mod.rs declares them).
+    let mut edges: BTreeMap<Vec<String>, BTreeSet<Vec<String>>> = BTreeMap::new();
+    for (file, module) in files.iter().zip(&paths) {
+        let text = code(&std::fs::read_to_string(file).unwrap());
+        for target in module_references(&text, module, &modules) {
+            let common = module
+                .iter()
+                .zip(&target)
+                .take_while(|(a, b)| a == b)
+                .count();
+            if common < module.len() && common < target.len() {
+                let from = module[..=common].to_vec();
+                let to = target[..=common].to_vec();
+                edges.entry(from).or_default().insert(to);
+            }
+        }
+    }
+    // A circle: a module that reaches itself.
+    let mut circles = Vec::new();
+    for start in edges.keys() {
+        let mut seen = BTreeSet::new();
+        let mut stack: Vec<Vec<String>> = edges[start].iter().cloned().collect();
+        while let Some(m) = stack.pop() {
+            if &m == start {
+                circles.push(start.join("::"));
+                break;
+            }
+            if seen.insert(m.clone()) {
+                stack.extend(edges.get(&m).into_iter().flatten().cloned());
+            }
+        }
+    }
+    assert!(
+        circles.is_empty(),
+        "modules in an import circle (move what both need into a file of its own): {circles:?}"
+    );
+}
+
+#[test]
+fn the_circle_check_resolves_paths_to_modules() {
+    let modules: BTreeSet<Vec<String>> = [
+        vec!["surface"],
+        vec!["surface", "patch"],
+        vec!["surface", "remesh"],
+        vec!["surface", "remesh", "volume"],
+    ]
+    .into_iter()
+    .map(|p| p.into_iter().map(String::from).collect())
+    .collect();
+    let module: Vec<String> = ["surface", "remesh", "volume"].map(String::from).to_vec();
+    let found = module_references(
+        "use super::super::patch::PatchTriangle;\nuse super::Pass;\nuse crate::surface::remesh::x;",
+        &module,
+        &modules,
+    );
+    let expected: BTreeSet<Vec<String>> = [vec!["surface", "patch"], vec!["surface", "remesh"]]
+        .into_iter()
+        .map(|p| p.into_iter().map(String::from).collect())
+        .collect();
+    assert_eq!(found, expected);
 }

@@ -1,0 +1,252 @@
+//! A job's configuration: every stage's parameters in one TOML table per stage,
+//! read from job files, set key by key (the C API), checked before any work, with
+//! the presets that remake published workflows.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::export::ExportOptions;
+use crate::imageops::ImagingOptions;
+use crate::labelling::LabelOptions;
+use crate::mesh::MeshOptions;
+use crate::surface::SurfaceOptions;
+
+/// Every parameter of a job, one table per stage, with documented defaults. Read
+/// from TOML (unknown keys are refused); `tomomesh config` prints it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct JobConfig {
+    /// Integer downscaling of the grey scan (block mean) before imaging, when
+    /// meshing a scan finer than the mesh needs; lengths in voxels then count
+    /// coarse voxels (default 1).
+    pub grey_downscale: usize,
+    /// Integer downscaling of the labels (majority vote, no particle lost) before
+    /// surface extraction, when meshing (default 1).
+    pub downscale: usize,
+    pub imaging: ImagingOptions,
+    pub labelling: LabelOptions,
+    pub surface: SurfaceOptions,
+    pub mesh: MeshOptions,
+    pub export: ExportOptions,
+}
+
+impl Default for JobConfig {
+    fn default() -> Self {
+        JobConfig {
+            grey_downscale: 1,
+            downscale: 1,
+            imaging: ImagingOptions::default(),
+            labelling: LabelOptions::default(),
+            surface: SurfaceOptions::default(),
+            mesh: MeshOptions::default(),
+            export: ExportOptions::default(),
+        }
+    }
+}
+
+impl JobConfig {
+    /// Reads a TOML job file.
+    pub fn from_file(path: &std::path::Path) -> Result<JobConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            Error::input(
+                path,
+                format!("cannot read the job file: {e}"),
+                "check the path",
+            )
+        })?;
+        if let Some(old) = toml::from_str::<toml::Table>(&text)
+            .ok()
+            .and_then(|t| renamed_key(&t))
+        {
+            return Err(Error::input(path, old.problem(), old.fix()));
+        }
+        toml::from_str(&text).map_err(|e| {
+            Error::input(
+                path,
+                format!("invalid job file: {}", e.to_string().trim()),
+                "run `tomomesh config` for every key with its default",
+            )
+        })
+    }
+
+    /// Reads a job configuration from TOML text (the job file's layout).
+    pub fn from_toml(text: &str) -> Result<JobConfig> {
+        if let Some(old) = toml::from_str::<toml::Table>(text)
+            .ok()
+            .and_then(|t| renamed_key(&t))
+        {
+            return Err(Error::parameter(old.problem(), old.fix()));
+        }
+        toml::from_str(text).map_err(|e| {
+            Error::parameter(
+                format!("invalid job configuration: {}", e.to_string().trim()),
+                "run `tomomesh config` for every key with its default",
+            )
+        })
+    }
+
+    /// Sets one key, dotted as in `tomomesh config` (`labelling.sieve_radius_mm`),
+    /// to a TOML value (`1.5`, `true`, `"otsu"`, `["msh22"]`, `{ cylinder = ... }`).
+    pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
+        let value: toml::Value = toml::from_str::<toml::Table>(&format!("value = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("value"))
+            .ok_or_else(|| {
+                Error::parameter(
+                    format!("`{key}`: '{value}' is not a TOML value"),
+                    "give a number (1.5), a boolean (true), a quoted string (\"msh22\") or an array",
+                )
+            })?;
+        // The key alone, as a table, to tell an earlier version's key.
+        let probe = key.rsplit('.').fold(value.clone(), |inner, part| {
+            toml::Value::Table(toml::Table::from_iter([(part.to_string(), inner)]))
+        });
+        if let Some(old) = probe.as_table().and_then(renamed_key) {
+            return Err(Error::parameter(old.problem(), old.fix()));
+        }
+        let mut root = toml::Table::try_from(&*self).map_err(|e| {
+            Error::internal(format!("the job configuration does not serialise: {e}"))
+        })?;
+        let mut table = &mut root;
+        let mut parts = key.split('.').peekable();
+        while let Some(part) = parts.next() {
+            if part.is_empty() {
+                break;
+            }
+            if parts.peek().is_none() {
+                table.insert(part.to_string(), value);
+                let config: JobConfig = root.try_into().map_err(|e: toml::de::Error| {
+                    Error::parameter(
+                        format!("cannot set `{key}`: {}", e.to_string().trim()),
+                        "run `tomomesh config` for every key with its default and type",
+                    )
+                })?;
+                config.validate()?;
+                *self = config;
+                return Ok(());
+            }
+            table = match table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            {
+                toml::Value::Table(t) => t,
+                _ => break,
+            };
+        }
+        Err(Error::parameter(
+            format!("`{key}` is not a key of the job configuration"),
+            "name a key as `tomomesh config` prints it, with its table: `labelling.sieve_radius_mm`",
+        ))
+    }
+
+    /// The configuration as TOML, every key with its value.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("the job configuration serialises")
+    }
+
+    pub(super) fn validate(&self) -> Result<()> {
+        let imaging = &self.imaging;
+        if let (Some(m), Some(p)) = (imaging.modality, imaging.polarity) {
+            if m.polarity() != p {
+                return Err(Error::parameter(
+                    format!(
+                        "modality {m:?} means {:?} aggregates, but the polarity is given as {p:?}",
+                        m.polarity()
+                    ),
+                    "give one of `imaging.modality` (--modality) and `imaging.polarity` \
+                     (--polarity), or two that agree",
+                ));
+            }
+        }
+        if self.downscale == 0 || self.grey_downscale == 0 {
+            return Err(Error::parameter(
+                "a downscaling factor of 0 is not a factor",
+                "give `downscale` / `grey_downscale` 1 (none), 2, 3...",
+            ));
+        }
+        crate::surface::validate(&self.surface)
+    }
+}
+
+/// A key of an earlier version's job files, and the key that replaced it.
+struct RenamedKey {
+    old: &'static str,
+    new: &'static str,
+}
+
+impl RenamedKey {
+    fn problem(&self) -> String {
+        format!(
+            "`{}` is no longer a key: {} replaced it",
+            self.old, self.new
+        )
+    }
+
+    fn fix(&self) -> String {
+        format!(
+            "write {} instead (see docs/CHANGELOG.md; `tomomesh config` prints every key)",
+            self.new
+        )
+    }
+}
+
+/// The first key of an earlier version in a job's table. `surface.remesh` was a
+/// boolean; it is now the remeshing's table.
+fn renamed_key(job: &toml::Table) -> Option<RenamedKey> {
+    let surface = job.get("surface")?.as_table()?;
+    let renamed = [
+        (
+            "remesh",
+            "`surface.remesh.mode` (\"off\", \"uniform\" or \"graded\")",
+        ),
+        (
+            "edge_length_mm",
+            "`surface.remesh = { mode = \"uniform\", edge_length_mm = ... }`",
+        ),
+        (
+            "sizing",
+            "`[surface.remesh.sizing]` (with `surface.remesh.mode = \"graded\"`)",
+        ),
+        ("remesh_iterations", "`surface.remesh.iterations`"),
+        ("resample_junctions", "`surface.remesh.resample_junctions`"),
+    ];
+    renamed.into_iter().find_map(|(key, new)| {
+        let value = surface.get(key)?;
+        let old = match key {
+            "remesh" if value.is_bool() => "surface.remesh = true/false",
+            "remesh" => return None,
+            "edge_length_mm" => "surface.edge_length_mm",
+            "sizing" => "surface.sizing",
+            "remesh_iterations" => "surface.remesh_iterations",
+            _ => "surface.resample_junctions",
+        };
+        Some(RenamedKey { old, new })
+    })
+}
+
+/// The published workflows' parameters as job files (`--preset`), so that a mesh
+/// can be remade the old way and `compare`d with the default.
+pub const PRESETS: [(&str, &str); 2] = [
+    (
+        "seed-workflow1",
+        include_str!("presets/seed-workflow1.toml"),
+    ),
+    (
+        "seed-workflow2",
+        include_str!("presets/seed-workflow2.toml"),
+    ),
+];
+
+impl JobConfig {
+    /// The job of a preset of [`PRESETS`] (keys it does not set keep their defaults).
+    pub fn preset(name: &str) -> Result<JobConfig> {
+        let (_, text) = PRESETS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+            let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+            Error::parameter(
+                format!("no preset named '{name}'"),
+                format!("use one of {}", names.join(", ")),
+            )
+        })?;
+        JobConfig::from_toml(text)
+    }
+}
