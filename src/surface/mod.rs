@@ -22,6 +22,7 @@ mod remesh;
 mod seeds;
 mod sizing;
 mod smooth;
+mod volume_moves;
 
 use serde::Serialize;
 

@@ -11,9 +11,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::net::{Net, VertexKind};
+use super::volume_moves::{volume_moves, Mover};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, sub};
-use crate::model::{FaceTag, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL};
+use crate::model::{FaceTag, SurfaceRepair, OUTSIDE_LABEL};
 
 /// The smoothing filter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -249,11 +250,6 @@ pub(crate) fn correct_volumes(
     // and on one particle's interface with the matrix (owned by that particle) or
     // on a contact between two particles (shared: its move is half the difference
     // of what the two need, along the normal from the inside one to the outside).
-    #[derive(Clone, Copy)]
-    enum Mover {
-        Own(u32),
-        Shared { inside: u32, outside: u32 },
-    }
     let movers: Vec<Option<Mover>> = (0..net.len())
         .map(|v| match (net.kinds[v], net.parts[v], net.single_tag[v]) {
             (VertexKind::Free, 0, Some(FaceTag::Interface(l))) if !frozen[v] => Some(Mover::Own(l)),
@@ -269,57 +265,10 @@ pub(crate) fn correct_volumes(
     for _ in 0..passes {
         let triangles = triangulate(net, pos);
         let volumes = region_volumes(net, pos, &triangles, target.len() - 1, centre);
-        // Volume gradient of every vertex (of the inside region): a third of its
-        // triangles' area vectors.
-        let mut gradient = vec![[0.0f64; 3]; net.len()];
-        for (t, tri) in triangles.iter().enumerate() {
-            let quad = &net.quads[t / 2];
-            if !matches!(quad.tag, FaceTag::Interface(_) | FaceTag::Contact(..)) {
-                continue;
-            }
-            let [a, b, c] = tri.map(|v| pos[v as usize]);
-            let n = cross(sub(b, a), sub(c, a));
-            for &v in tri {
-                if movers[v as usize].is_some() {
-                    let g = &mut gradient[v as usize];
-                    *g = [0, 1, 2].map(|k| g[k] + n[k] / 6.0);
-                }
-            }
-        }
-        let mut area = vec![0.0f64; target.len()];
-        for v in 0..net.len() {
-            let g = dot(gradient[v], gradient[v]).sqrt();
-            match movers[v] {
-                Some(Mover::Own(l)) => area[l as usize] += g,
-                Some(Mover::Shared { inside, outside }) => {
-                    area[inside as usize] += 0.5 * g;
-                    area[outside as usize] += 0.5 * g;
-                }
-                None => {}
-            }
-        }
-        let offset: Vec<f64> = (0..target.len())
-            .map(|l| {
-                if l as u32 <= MATRIX_LABEL || area[l] == 0.0 || target[l] == 0.0 {
-                    0.0
-                } else {
-                    (target[l] - volumes[l]) / area[l]
-                }
-            })
-            .collect();
+        let moves = volume_moves(pos, triangles.iter().copied(), &movers, &volumes, target);
         pos.par_iter_mut().enumerate().for_each(|(v, p)| {
-            let step = match movers[v] {
-                Some(Mover::Own(l)) => offset[l as usize],
-                Some(Mover::Shared { inside, outside }) => {
-                    0.5 * (offset[inside as usize] - offset[outside as usize])
-                }
-                None => return,
-            };
-            let g = gradient[v];
-            let norm = dot(g, g).sqrt();
-            if norm > 0.0 {
-                let d = step / norm;
-                *p = net.constrain(v, [0, 1, 2].map(|k| p[k] + d * g[k]));
+            if let Some(m) = moves[v] {
+                *p = net.constrain(v, [0, 1, 2].map(|k| p[k] + m[k]));
             }
         });
     }

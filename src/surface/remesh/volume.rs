@@ -2,6 +2,7 @@
 //! interfaces from the sample surface, and the correction along the normals.
 
 use super::*;
+use crate::surface::volume_moves::{volume_moves, Mover};
 
 /// The particle whose interface with the matrix alone a free vertex lies on.
 pub(super) fn movable_vertices(
@@ -123,35 +124,14 @@ pub(super) fn correct_volumes(
     target: &[f64],
     sample: Option<&SampleShape>,
 ) {
+    let movers: Vec<Option<Mover>> = movable.iter().map(|m| m.map(Mover::Own)).collect();
     for _ in 0..4 {
         let volumes = region_volumes(positions, triangles, target.len());
-        let mut gradient = vec![[0.0f64; 3]; positions.len()];
-        for t in triangles {
-            let [a, b, c] = t.vertices.map(|v| positions[v as usize]);
-            let n = cross(sub(b, a), sub(c, a));
-            for v in t.vertices {
-                if movable[v as usize].is_some() {
-                    let g = &mut gradient[v as usize];
-                    *g = [0, 1, 2].map(|k| g[k] + n[k] / 6.0);
-                }
-            }
-        }
-        let mut area = vec![0.0f64; target.len()];
-        for (v, m) in movable.iter().enumerate() {
-            if let Some(l) = m {
-                area[*l as usize] += norm(gradient[v]);
-            }
-        }
-        for (v, m) in movable.iter().enumerate() {
-            let Some(l) = *m else { continue };
-            let l = l as usize;
-            let g = gradient[v];
-            let len = norm(g);
-            if l as u32 <= MATRIX_LABEL || area[l] == 0.0 || len == 0.0 {
-                continue;
-            }
-            let d = (target[l] - volumes[l]) / area[l] / len;
-            let moved = [0, 1, 2].map(|k| positions[v][k] + d * g[k]);
+        let vertices = triangles.iter().map(|t| t.vertices);
+        let moves = volume_moves(positions, vertices, &movers, &volumes, target);
+        for (v, m) in moves.iter().enumerate() {
+            let Some(m) = m else { continue };
+            let moved = [0, 1, 2].map(|k| positions[v][k] + m[k]);
             if let Some(s) = sample {
                 let depth = s.depth(moved);
                 if depth < s.depth(positions[v]) && depth < clearance[v] {
