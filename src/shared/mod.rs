@@ -1,9 +1,10 @@
 //! Helpers that several stages use and that are not stages themselves: atomic file
 //! output, connected components, Gaussian convolution, histograms, per-particle
-//! measures, and the child-process isolation every TetGen and CGAL call runs in.
+//! measures, bucket grids and the closest-triangle search, and the child-process isolation every TetGen and CGAL call runs in.
 //! Stages may import these (and `model`, `error`); a helper imports no stage.
 
 pub mod atomic;
+pub mod buckets;
 pub mod components;
 pub mod edt;
 pub mod gaussian;
@@ -12,5 +13,6 @@ pub(crate) mod isolate;
 pub mod measures;
 pub mod raster;
 pub mod tet_shape;
+pub mod triangle_search;
 
 pub use atomic::write_atomic;

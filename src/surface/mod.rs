@@ -14,7 +14,6 @@
 mod caps;
 mod extract;
 mod graded;
-mod grid;
 mod junctions;
 mod net;
 mod patch;

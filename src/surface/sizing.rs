@@ -22,9 +22,9 @@ use std::collections::BinaryHeap;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::grid::CellGrid;
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, norm, sub};
+use crate::shared::buckets::BucketGrid;
 
 /// Size per mm of gap between facing sheets.
 const GAP_FACTOR: f64 = 2.0;
@@ -334,7 +334,7 @@ fn grade(
 struct PointGrid<'a> {
     points: &'a [[f64; 3]],
     radius: f64,
-    grid: CellGrid,
+    grid: BucketGrid,
     /// Points of cell c: `members[starts[c]..starts[c + 1]]`.
     starts: Vec<u32>,
     members: Vec<u32>,
@@ -343,7 +343,7 @@ struct PointGrid<'a> {
 impl<'a> PointGrid<'a> {
     fn new(points: &'a [[f64; 3]], radius: f64) -> Self {
         // Cells of at least the search radius, and no more than 256 along an axis.
-        let grid = CellGrid::over(points, radius, 256);
+        let grid = BucketGrid::over(points, radius, 256);
         let cells: Vec<usize> = points.iter().map(|&p| grid.index(grid.coords(p))).collect();
         let mut starts = vec![0u32; grid.len() + 1];
         for &c in &cells {

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::model::mesh_math::{bounding_box, closest_on_triangle, cross, dot, norm, sub};
+use crate::model::mesh_math::{bounding_box, cross, dot, sub};
 use crate::model::TetMesh;
 use crate::shared::raster::CellGrid;
 use crate::shared::tet_shape::dihedral_range;
@@ -18,7 +18,7 @@ mod interface_distance;
 mod matching;
 mod particles;
 
-use interface_distance::{directed, interfaces, samples, TriangleGrid};
+use interface_distance::{directed, interfaces, samples, triangle_search};
 use matching::{classify, Overlaps};
 use particles::{face_map, find_particles, rasterise, side, Particles};
 
@@ -335,8 +335,8 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
         let spacing = step;
         let (samples_a, samples_b) = (samples(&tri_a, spacing), samples(&tri_b, spacing));
         let (grid_tri_a, grid_tri_b) = (
-            TriangleGrid::new(&tri_a, step * 2.0),
-            TriangleGrid::new(&tri_b, step * 2.0),
+            triangle_search(&tri_a, step * 2.0),
+            triangle_search(&tri_b, step * 2.0),
         );
         let (ab_max, ab_mean) = directed(&samples_a, &grid_tri_b);
         let (ba_max, ba_mean) = directed(&samples_b, &grid_tri_a);

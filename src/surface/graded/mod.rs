@@ -11,10 +11,11 @@
 
 use std::collections::BTreeSet;
 
-use super::grid::CellGrid;
 use super::min_angle_deg;
-use crate::model::mesh_math::{bounding_box, closest_on_triangle, cross, dot, norm, sub};
+use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::RemeshedPatch;
+use crate::shared::buckets::BucketGrid;
+use crate::shared::triangle_search::TriangleSearch;
 
 mod ops;
 mod project;
