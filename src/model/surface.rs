@@ -28,12 +28,24 @@ pub struct SurfaceComplex {
     pub first_pore_label: Option<u32>,
 }
 
-/// One patch to remesh: points, triangles, and which points must stay.
-pub type PatchInput = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<bool>);
+/// One patch to remesh.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PatchInput {
+    pub points: Vec<[f64; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    /// Per point: it must stay where it is (the patch's border, junction curves).
+    pub fixed: Vec<bool>,
+}
 
-/// A remeshed patch: points, triangles, and per point the input vertex it still is
-/// (same position), `None` for a new or moved one.
-pub type RemeshedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>);
+/// A remeshed patch.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RemeshedPatch {
+    pub points: Vec<[f64; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    /// Per point: the input point it still is (same position), None for a new or
+    /// moved one.
+    pub source: Vec<Option<u32>>,
+}
 
 /// What the surface stage needs from a repair backend (CGAL's, in `repair`): exact
 /// intersection checks of triangle soups and remeshing of patches with fixed borders.

@@ -83,11 +83,12 @@ pub(super) struct RemeshedPatches(pub Vec<RemeshedPatch>);
 impl Message for RemeshedPatches {
     fn encode(&self, out: &mut Encoder) {
         out.len(self.0.len());
-        for (points, triangles, kept) in &self.0 {
-            out.f64s(&points.concat());
-            out.u32s(&triangles.concat());
+        for patch in &self.0 {
+            out.f64s(&patch.points.concat());
+            out.u32s(&patch.triangles.concat());
             out.i64s(
-                &kept
+                &patch
+                    .source
                     .iter()
                     .map(|k| k.map_or(-1, i64::from))
                     .collect::<Vec<_>>(),
@@ -105,14 +106,14 @@ impl Message for RemeshedPatches {
             if points.len() % 3 != 0 || triangles.len() % 3 != 0 || kept.len() * 3 != points.len() {
                 return None;
             }
-            patches.push((
-                points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
-                triangles
+            patches.push(RemeshedPatch {
+                points: points.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
+                triangles: triangles
                     .chunks_exact(3)
                     .map(|t| [t[0], t[1], t[2]])
                     .collect(),
-                kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
-            ));
+                source: kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
+            });
         }
         Some(RemeshedPatches(patches))
     }
@@ -145,17 +146,19 @@ pub(super) fn remesh_patches(
                 iterations,
             )
             .map_err(|e| e.what().to_string())?;
-            out.push((
-                r.points
+            out.push(RemeshedPatch {
+                points: r
+                    .points
                     .chunks_exact(3)
                     .map(|p| [p[0], p[1], p[2]])
                     .collect(),
-                r.triangles
+                triangles: r
+                    .triangles
                     .chunks_exact(3)
                     .map(|t| [t[0], t[1], t[2]])
                     .collect(),
-                r.kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
-            ));
+                source: r.kept.iter().map(|&k| u32::try_from(k).ok()).collect(),
+            });
         }
         Ok(RemeshedPatches(out))
     })

@@ -146,7 +146,7 @@ pub fn remesh_patches(
 ) -> Result<Vec<RemeshedPatch>> {
     let workers = rayon::current_num_threads().clamp(1, patches.len().max(1));
     let mut order: Vec<usize> = (0..patches.len()).collect();
-    order.sort_by_key(|&i| (std::cmp::Reverse(patches[i].1.len()), i));
+    order.sort_by_key(|&i| (std::cmp::Reverse(patches[i].triangles.len()), i));
     let groups: Vec<Vec<usize>> = (0..workers)
         .map(|w| order.iter().copied().skip(w).step_by(workers).collect())
         .collect();
@@ -158,9 +158,9 @@ pub fn remesh_patches(
                     let refs: Vec<ffi::PatchRef<'_>> = group
                         .iter()
                         .map(|&i| ffi::PatchRef {
-                            points: &patches[i].0,
-                            triangles: &patches[i].1,
-                            constrained: &patches[i].2,
+                            points: &patches[i].points,
+                            triangles: &patches[i].triangles,
+                            constrained: &patches[i].fixed,
                         })
                         .collect();
                     ffi::remesh_patches(&refs, target_edge_length, iterations).map_err(|f| {

@@ -259,6 +259,10 @@ impl Work {
                 index[v]
             }));
         }
-        (points, triangles, kept)
+        RemeshedPatch {
+            points,
+            triangles,
+            source: kept,
+        }
     }
 }

@@ -69,7 +69,11 @@ fn closed_sphere_follows_a_graded_size_and_stays_closed_on_the_sphere() {
     // Fine (0.1) at the north pole, coarse (0.4) at the south.
     let size: Vec<f64> = points.iter().map(|p| 0.25 - 0.15 * p[2]).collect();
     let held = vec![false; points.len()];
-    let (out, out_tris, kept) = remesh_patch(&points, &tris, &held, &size, 5);
+    let RemeshedPatch {
+        points: out,
+        triangles: out_tris,
+        source: kept,
+    } = remesh_patch(&points, &tris, &held, &size, 5);
     assert!(closed_and_oriented(&out_tris));
     assert!(kept.iter().all(Option::is_none));
     for p in &out {
@@ -106,7 +110,11 @@ fn a_patch_keeps_its_held_border_and_coarsens_inside() {
         .collect();
     let held = vec![false; points.len()];
     let size = vec![0.3; points.len()];
-    let (out, out_tris, kept) = remesh_patch(&points, &keep, &held, &size, 5);
+    let RemeshedPatch {
+        points: out,
+        triangles: out_tris,
+        source: kept,
+    } = remesh_patch(&points, &keep, &held, &size, 5);
     let border = |tris: &[[u32; 3]]| -> BTreeSet<(u32, u32)> {
         let mut count = std::collections::HashMap::new();
         for t in tris {

@@ -3,7 +3,13 @@
 
 use super::*;
 
-pub(super) type PlacedPatch = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<Option<u32>>, Vec<u32>);
+/// A remeshed patch and where its input points are in the complex.
+#[derive(Clone)]
+pub(super) struct PlacedPatch {
+    pub(super) remeshed: RemeshedPatch,
+    /// Per input point of the patch, its vertex id in the complex.
+    pub(super) globals: Vec<u32>,
+}
 
 pub(super) struct Assembled {
     pub(super) positions: Vec<[f64; 3]>,
@@ -27,9 +33,13 @@ pub(super) fn assemble(
     let mut out_positions = positions.to_vec();
     let mut fixed = constrained.to_vec();
     let mut out_triangles = Vec::new();
-    for (patch, ((&(tag, parts), members), (p, t, kept, global))) in
-        patch_list.iter().zip(results).enumerate()
-    {
+    for (patch, ((&(tag, parts), members), placed)) in patch_list.iter().zip(results).enumerate() {
+        let (p, t, kept, global) = (
+            &placed.remeshed.points,
+            &placed.remeshed.triangles,
+            &placed.remeshed.source,
+            &placed.globals,
+        );
         if reverted[patch] {
             out_triangles.extend(members.iter().map(|&m| PatchTriangle {
                 patch: patch as u32,

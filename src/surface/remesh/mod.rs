@@ -291,7 +291,12 @@ impl Pass<'_> {
                 }
                 let pts: Vec<[f64; 3]> = global.iter().map(|&v| positions[v as usize]).collect();
                 let fixed: Vec<bool> = global.iter().map(|&v| constrained[v as usize]).collect();
-                ((pts, tris, fixed), global)
+                let input = PatchInput {
+                    points: pts,
+                    triangles: tris,
+                    fixed,
+                };
+                (input, global)
             })
             .unzip();
         let reusable = |p: usize| {
@@ -313,19 +318,25 @@ impl Pass<'_> {
             Some((size, _)) => fresh
                 .par_iter()
                 .map(|&p| {
-                    let (points, tris, held) = &inputs[p];
+                    let input = &inputs[p];
                     let local: Vec<f64> = globals[p].iter().map(|&v| size[v as usize]).collect();
-                    graded::remesh_patch(points, tris, held, &local, iterations)
+                    graded::remesh_patch(
+                        &input.points,
+                        &input.triangles,
+                        &input.fixed,
+                        &local,
+                        iterations,
+                    )
                 })
                 .collect(),
         };
-        let mut fresh_results = fresh
-            .iter()
-            .zip(remeshed)
-            .map(|(&p, (points, mut tris, kept))| {
-                super::caps::flip_caps(&points, &mut tris);
-                (points, tris, kept, globals[p].clone())
-            });
+        let mut fresh_results = fresh.iter().zip(remeshed).map(|(&p, mut remeshed)| {
+            super::caps::flip_caps(&remeshed.points, &mut remeshed.triangles);
+            PlacedPatch {
+                remeshed,
+                globals: globals[p].clone(),
+            }
+        });
         let results: Vec<PlacedPatch> = (0..inputs.len())
             .map(|p| match previous {
                 Some(o) if reusable(p) => o.results[p].clone(),
@@ -484,7 +495,11 @@ impl Pass<'_> {
             let again: Vec<(usize, PlacedPatch)> = local
                 .par_iter()
                 .map(|(patch, size, centres)| {
-                    let (points, tris, held) = &inputs[*patch];
+                    let PatchInput {
+                        points,
+                        triangles: tris,
+                        fixed: held,
+                    } = &inputs[*patch];
                     let local: Vec<f64> =
                         globals[*patch].iter().map(|&v| size[v as usize]).collect();
                     let held: Vec<bool> = points
@@ -497,10 +512,14 @@ impl Pass<'_> {
                                 .any(|&c| norm(sub(q, c)) <= LOCAL_PUT_BACK_SIZES * s)
                         })
                         .collect();
-                    let (points, mut tris, kept) =
+                    let mut remeshed =
                         graded::remesh_patch(points, tris, &held, &local, iterations);
-                    super::caps::flip_caps(&points, &mut tris);
-                    (*patch, (points, tris, kept, globals[*patch].clone()))
+                    super::caps::flip_caps(&remeshed.points, &mut remeshed.triangles);
+                    let placed = PlacedPatch {
+                        remeshed,
+                        globals: globals[*patch].clone(),
+                    };
+                    (*patch, placed)
                 })
                 .collect();
             for (patch, result) in again {
