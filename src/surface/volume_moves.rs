@@ -17,10 +17,10 @@ pub(super) enum Mover {
 }
 
 /// The move of every vertex (None where `movers` has none, or its gradient
-/// vanishes) that brings each
-/// particle from `volumes` to `target`: the volume gradient of a vertex is a third
-/// of the sum of its triangles' area vectors; a particle's volume error over the
-/// sum of its vertices' gradient lengths gives the normal distance they all move.
+/// vanishes) that brings each particle from `volumes` to `target`: the volume
+/// gradient of a vertex is a third of the sum of its triangles' area vectors; a
+/// particle's volume error over the sum of its vertices' gradient lengths gives
+/// the normal distance they all move.
 pub(super) fn volume_moves(
     positions: &[[f64; 3]],
     triangles: impl Iterator<Item = [u32; 3]>,
