@@ -67,6 +67,23 @@ fn ident_at(text: &str) -> String {
         .collect()
 }
 
+/// Every `super::` chain in `code`: how many levels it climbs, and the code after it.
+fn super_chains(code: &str) -> impl Iterator<Item = (usize, &str)> {
+    code.match_indices("super::").filter_map(|(i, _)| {
+        // Only the start of a chain.
+        if code[..i].ends_with("super::") {
+            return None;
+        }
+        let mut rest = &code[i..];
+        let mut climbs = 0;
+        while let Some(r) = rest.strip_prefix("super::") {
+            climbs += 1;
+            rest = r;
+        }
+        Some((climbs, rest))
+    })
+}
+
 /// The crate's top-level modules a file refers to: `crate::x`, `crate::{x, y::z}`
 /// and `super::` chains that climb out of the file's own top-level module.
 fn referenced_modules(code: &str, module: &[String]) -> BTreeSet<String> {
@@ -96,17 +113,7 @@ fn referenced_modules(code: &str, module: &[String]) -> BTreeSet<String> {
             found.insert(ident_at(rest));
         }
     }
-    for (i, _) in code.match_indices("super::") {
-        // Only the start of a chain.
-        if code[..i].ends_with("super::") {
-            continue;
-        }
-        let mut rest = &code[i..];
-        let mut climbs = 0;
-        while let Some(r) = rest.strip_prefix("super::") {
-            climbs += 1;
-            rest = r;
-        }
+    for (climbs, rest) in super_chains(code) {
         // `super` from a file's module is its parent: climbing the whole module path
         // reaches the crate root, where the next name is a top-level module.
         if climbs >= module.len() {
@@ -262,16 +269,7 @@ fn module_references(
             found.insert(path);
         }
     };
-    for (i, _) in code.match_indices("super::") {
-        if code[..i].ends_with("super::") {
-            continue;
-        }
-        let mut rest = &code[i..];
-        let mut climbs = 0;
-        while let Some(r) = rest.strip_prefix("super::") {
-            climbs += 1;
-            rest = r;
-        }
+    for (climbs, rest) in super_chains(code) {
         if climbs <= module.len() {
             let mut path = module[..module.len() - climbs].to_vec();
             path.extend(path_after(rest));
