@@ -246,6 +246,17 @@ print(json.dumps({"points": len(m.points), "cells": out}))
     }
 }
 
+/// The first of `among` and the one farthest from it in x-y.
+fn far_apart(nodes: &[[f64; 3]], among: &[usize]) -> (usize, usize) {
+    let pin = among[0];
+    let d = |n: usize| (nodes[n][0] - nodes[pin][0]).hypot(nodes[n][1] - nodes[pin][1]);
+    let far = *among
+        .iter()
+        .max_by(|&&a, &&b| d(a).total_cmp(&d(b)))
+        .expect("nodes on the bottom");
+    (pin, far)
+}
+
 /// The nodes of an Abaqus file, 1-based ids in order, from its `*NODE` block.
 fn inp_nodes(inp: &str) -> Vec<[f64; 3]> {
     inp.lines()
@@ -281,14 +292,7 @@ fn calculix_compression(mesh: &TetMesh, order: u8) -> (f64, f64, f64) {
     let (top, bottom) = (on(z_top), on(z_bottom));
     let height = z_top - z_bottom;
     // Two bottom nodes far apart pin the rigid motions the z supports leave free.
-    let pin = bottom[0];
-    let far = *bottom
-        .iter()
-        .max_by(|&&a, &&b| {
-            let d = |n: usize| (nodes[n][0] - nodes[pin][0]).hypot(nodes[n][1] - nodes[pin][1]);
-            d(a).total_cmp(&d(b))
-        })
-        .unwrap();
+    let (pin, far) = far_apart(&nodes, &bottom);
     let (e_mortar, e_aggregate, strain) = (20_000.0, 60_000.0, 1e-4);
     let deck = format!(
         "*INCLUDE, INPUT=mesh.inp
@@ -365,14 +369,7 @@ fn calculix_loads_the_whole_top_through_the_abaqus_surface() {
         .filter(|&n| (nodes[n][2] - z_bottom).abs() < 1e-9)
         .collect();
     // Two bottom nodes far apart pin the rigid motions the z supports leave free.
-    let pin = bottom[0];
-    let far = *bottom
-        .iter()
-        .max_by(|&&a, &&b| {
-            let d = |n: usize| (nodes[n][0] - nodes[pin][0]).hypot(nodes[n][1] - nodes[pin][1]);
-            d(a).total_cmp(&d(b))
-        })
-        .unwrap();
+    let (pin, far) = far_apart(&nodes, &bottom);
     let deck = format!(
         "*INCLUDE, INPUT=mesh.inp
 *MATERIAL, NAME=concrete
