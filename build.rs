@@ -35,21 +35,21 @@ fn main() {
     require_header("hdf5/serial/hdf5.h", "libhdf5-dev");
 
     for path in [
-        "cpp/common/guard.h",
-        "cpp/tetgen/bridge.h",
-        "cpp/tetgen/bridge.cpp",
-        "cpp/cgal/bridge.h",
-        "cpp/cgal/bridge.cpp",
-        "cpp/cgal/remesh.cpp",
+        "cpp/bridge/common/guard.h",
+        "cpp/bridge/tetgen/bridge.h",
+        "cpp/bridge/tetgen/bridge.cpp",
+        "cpp/bridge/cgal/bridge.h",
+        "cpp/bridge/cgal/bridge.cpp",
+        "cpp/bridge/cgal/remesh.cpp",
         "src/mesh/tetgen/ffi.rs",
-        "src/repair/cgal/ffi.rs",
+        "src/surface/cgal/ffi.rs",
     ] {
         println!("cargo:rerun-if-changed={path}");
     }
 
     cxx_build::bridge("src/mesh/tetgen/ffi.rs")
-        .file("cpp/tetgen/bridge.cpp")
-        .include("cpp")
+        .file("cpp/bridge/tetgen/bridge.cpp")
+        .include("cpp/bridge")
         .std("c++17")
         .define("TETLIBRARY", None)
         .opt_level(2)
@@ -58,10 +58,10 @@ fn main() {
         .compile("tomomesh_tetgen");
     println!("cargo:rustc-link-lib=dylib=tet");
 
-    cxx_build::bridge("src/repair/cgal/ffi.rs")
-        .file("cpp/cgal/bridge.cpp")
-        .file("cpp/cgal/remesh.cpp")
-        .include("cpp")
+    cxx_build::bridge("src/surface/cgal/ffi.rs")
+        .file("cpp/bridge/cgal/bridge.cpp")
+        .file("cpp/bridge/cgal/remesh.cpp")
+        .include("cpp/bridge")
         .std("c++17")
         .define("CGAL_DISABLE_ROUNDING_MATH_CHECK", None)
         .define("NDEBUG", None)
@@ -73,7 +73,7 @@ fn main() {
     println!("cargo:rustc-link-lib=dylib=mpfr");
 
     // The shared library's soname changes with each breaking version (0.x: the minor),
-    // as cpp/CMakeLists.txt installs it.
+    // as cpp/capi/CMakeLists.txt installs it.
     let major = std::env::var("CARGO_PKG_VERSION_MAJOR").unwrap_or_default();
     let minor = std::env::var("CARGO_PKG_VERSION_MINOR").unwrap_or_default();
     let abi = if major == "0" {

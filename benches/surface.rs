@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{Job, JobConfig};
-use tomomesh::repair::cgal::Cgal;
+use tomomesh::surface::cgal::Cgal;
 use tomomesh::surface::{RemeshOptions, SurfaceOptions};
 
 fn main() {
@@ -58,7 +58,7 @@ fn main() {
             let mvox = (size * size * size) as f64 / 1e6;
             println!(
                 "\n{size}^3 ({mvox:.1} Mvox), {} particles, {name}: {} vertices, {} triangles",
-                labelling.measures.len(),
+                labelling.measures.particles.len(),
                 complex.vertices.len(),
                 complex.triangles.len()
             );

@@ -195,11 +195,11 @@ fn main() {
                 "         threshold {:.0}; sample: {} (truth: centre ({:.3}, {:.3}) r = {:.3}, z {:.3}..{:.3} mm)",
                 l.report.imaging.aggregate_threshold,
                 l.report.imaging.sample.describe(),
-                c.centre_mm[0],
-                c.centre_mm[1],
-                c.radius_mm,
-                c.z_min_mm,
-                c.z_max_mm
+                c.centre[0],
+                c.centre[1],
+                c.radius,
+                c.z_min,
+                c.z_max
             );
             if let Some(n) = &l.report.imaging.noise {
                 println!(

@@ -14,7 +14,7 @@ fn main() -> tomomesh::Result<()> {
     let scan = tomomesh::io::read_volume("scan.tif".as_ref(), &Default::default())?;
     let volume = tomomesh::model::Volume::new(scan.grid(None)?, scan.data.into_f32());
     let labelled = job.label(&volume)?; // imaging and labelling only
-    println!("{} particles", labelled.measures.len());
+    println!("{} particles", labelled.measures.particles.len());
     let out = job.run_owned(volume)?; // the whole chain; out.mesh is a TetMesh
     println!(
         "{} tets, {} regions",

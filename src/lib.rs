@@ -14,7 +14,6 @@ pub mod mesh;
 pub mod model;
 pub mod phantom;
 pub mod pipeline;
-pub mod repair;
 pub mod report;
 pub mod shared;
 pub mod surface;

@@ -12,7 +12,6 @@ const STAGES: &[&str] = &[
     "imageops",
     "labelling",
     "surface",
-    "repair",
     "mesh",
     "export",
     "report",

@@ -1,4 +1,4 @@
-//! The library as C and C++ users get it: installed by `cpp/CMakeLists.txt` into a
+//! The library as C and C++ users get it: installed by `cpp/capi/CMakeLists.txt` into a
 //! prefix (from the libraries this test build made), the C example compiled with
 //! `-Wall -Wextra -Werror` through pkg-config, the C++ conduction solver built with
 //! `find_package(tomomesh)` and linked statically, both run on phantoms; their
@@ -53,7 +53,7 @@ fn installed() -> &'static Installed {
         let root = dir.path().to_path_buf();
         let prefix = root.join("prefix");
         let build = root.join("build");
-        let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("cpp");
+        let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("cpp/capi");
         run(Command::new("cmake")
             .arg("-S")
             .arg(&source)

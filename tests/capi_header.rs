@@ -7,7 +7,7 @@ use std::path::Path;
 #[test]
 fn the_committed_c_header_is_current() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let config = cbindgen::Config::from_file(root.join("cpp/cbindgen.toml")).unwrap();
+    let config = cbindgen::Config::from_file(root.join("cpp/capi/cbindgen.toml")).unwrap();
     let mut generated = Vec::new();
     cbindgen::Builder::new()
         .with_src(root.join("src/capi/mod.rs"))
@@ -15,7 +15,7 @@ fn the_committed_c_header_is_current() {
         .generate()
         .expect("cbindgen parses src/capi")
         .write(&mut generated);
-    let path = root.join("cpp/include/tomomesh.h");
+    let path = root.join("cpp/capi/include/tomomesh.h");
     if std::env::var_os("TOMOMESH_BLESS").is_some() {
         std::fs::write(&path, &generated).unwrap();
         return;

@@ -357,7 +357,7 @@ fn given_cylinder_and_margin_set_the_sample() {
     let c = &truth["cylinder"];
     let arg = format!(
         "{},{},{},{},{}",
-        c["centre_mm"][0], c["centre_mm"][1], c["radius_mm"], c["z_min_mm"], c["z_max_mm"]
+        c["centre"][0], c["centre"][1], c["radius"], c["z_min"], c["z_max"]
     );
     let scan = d.join("scan.tif");
     let run = |name: &str, extra: &[&str]| {
@@ -380,7 +380,7 @@ fn given_cylinder_and_margin_set_the_sample() {
             .as_f64()
             .unwrap()
     };
-    let r = c["radius_mm"].as_f64().unwrap();
+    let r = c["radius"].as_f64().unwrap();
     assert!((run("a.tif", &[]) - r).abs() < 1e-9);
     assert!((run("b.tif", &["--sample-margin", "1.0"]) - (r - 1.0)).abs() < 1e-9);
     let o = tomomesh(&[

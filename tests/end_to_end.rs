@@ -39,13 +39,13 @@ fn fitted_cylinder_matches_the_phantom() {
         p.truth.voxel_size_mm,
     );
     assert!(
-        (t.radius_mm - c.radius).abs() < vs,
+        (t.radius - c.radius).abs() < vs,
         "radius {} vs {}",
         c.radius,
-        t.radius_mm
+        t.radius
     );
-    assert!((t.centre_mm[0] - c.centre[0]).hypot(t.centre_mm[1] - c.centre[1]) < vs);
-    assert!((t.z_min_mm - c.z_min).abs() < vs && (t.z_max_mm - c.z_max).abs() < vs);
+    assert!((t.centre[0] - c.centre[0]).hypot(t.centre[1] - c.centre[1]) < vs);
+    assert!((t.z_min - c.z_min).abs() < vs && (t.z_max - c.z_max).abs() < vs);
 }
 
 #[test]

@@ -192,18 +192,18 @@ fn thin_container_walls_of_any_grey_level_are_left_out() {
         let c = l.report.imaging.sample.as_cylinder().expect("a cylinder");
         let t = &p.truth.cylinder;
         assert!(
-            (c.radius - t.radius_mm).abs() < vs,
+            (c.radius - t.radius).abs() < vs,
             "{case}: radius {} vs {}",
             c.radius,
-            t.radius_mm
+            t.radius
         );
         // No sample voxel beyond the concrete's radius plus a voxel.
         let grid = l.labels.grid;
         for ((z, y, x), &v) in l.labels.data.indexed_iter() {
             let w = grid.world([z, y, x]);
-            let r = ((w[0] - t.centre_mm[0]).powi(2) + (w[1] - t.centre_mm[1]).powi(2)).sqrt();
+            let r = ((w[0] - t.centre[0]).powi(2) + (w[1] - t.centre[1]).powi(2)).sqrt();
             assert!(
-                v == 0 || r <= t.radius_mm + vs,
+                v == 0 || r <= t.radius + vs,
                 "{case}: label {v} at {r:.3} mm"
             );
         }
@@ -258,7 +258,10 @@ fn neutron_and_xray_scans_of_one_specimen_agree() {
     ] {
         let low = xray.aggregate_contrast.is_some();
         let x = label(&phantom(xray));
-        let (a, b) = (neutron.measures.len() as f64, x.measures.len() as f64);
+        let (a, b) = (
+            neutron.measures.particles.len() as f64,
+            x.measures.particles.len() as f64,
+        );
         assert!((a - b).abs() <= 0.05 * a, "low {low}: {a} vs {b} particles");
         let (fa, fb) = (aggregate_fraction(&neutron), aggregate_fraction(&x));
         assert!(
@@ -266,8 +269,9 @@ fn neutron_and_xray_scans_of_one_specimen_agree() {
             "low {low}: fractions {fa:.4} vs {fb:.4}"
         );
         let passing = |l: &Labelled, r: f64| {
-            let total: f64 = l.measures.iter().map(|m| m.volume_mm3).sum();
+            let total: f64 = l.measures.particles.iter().map(|m| m.volume_mm3).sum();
             l.measures
+                .particles
                 .iter()
                 .filter(|m| m.equivalent_radius_mm <= r)
                 .map(|m| m.volume_mm3)
@@ -276,8 +280,9 @@ fn neutron_and_xray_scans_of_one_specimen_agree() {
         };
         let worst = neutron
             .measures
+            .particles
             .iter()
-            .chain(&x.measures)
+            .chain(&x.measures.particles)
             .map(|m| {
                 let r = m.equivalent_radius_mm;
                 (passing(&neutron, r) - passing(&x, r)).abs()

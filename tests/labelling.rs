@@ -60,7 +60,12 @@ fn labels_are_numbered_by_decreasing_volume() {
     let (_, l, _) = score(64, 7, false);
     let measures = tomomesh::shared::measures::measure_labels(&l.labels);
     // The measures carried through sieving and renumbering equal fresh ones.
-    let carried: Vec<(u32, u64)> = l.measures.iter().map(|m| (m.label, m.voxels)).collect();
+    let carried: Vec<(u32, u64)> = l
+        .measures
+        .particles
+        .iter()
+        .map(|m| (m.label, m.voxels))
+        .collect();
     let fresh: Vec<(u32, u64)> = measures.iter().map(|m| (m.label, m.voxels)).collect();
     assert_eq!(carried, fresh);
     assert!(measures.windows(2).all(|w| w[0].voxels >= w[1].voxels));
@@ -131,10 +136,10 @@ fn a_container_wall_is_left_out() {
         assert!((fit.lateral_wall_mm - 3.0 * vs).abs() < vs, "{fit:?}");
         let c = l.report.imaging.sample.as_cylinder().expect("a cylinder");
         let t = &p.truth.cylinder;
-        assert!((c.radius - t.radius_mm).abs() < vs, "{c:?} vs {t:?}");
-        assert!((c.centre[0] - t.centre_mm[0]).abs() < vs, "{c:?} vs {t:?}");
-        assert!((c.centre[1] - t.centre_mm[1]).abs() < vs, "{c:?} vs {t:?}");
-        assert!((c.z_min - t.z_min_mm).abs() < vs && (c.z_max - t.z_max_mm).abs() < vs);
+        assert!((c.radius - t.radius).abs() < vs, "{c:?} vs {t:?}");
+        assert!((c.centre[0] - t.centre[0]).abs() < vs, "{c:?} vs {t:?}");
+        assert!((c.centre[1] - t.centre[1]).abs() < vs, "{c:?} vs {t:?}");
+        assert!((c.z_min - t.z_min).abs() < vs && (c.z_max - t.z_max).abs() < vs);
         let m = common::score_against_truth(&p, &l.labels.data);
         assert!(
             m.matched as f64 >= 0.95 * m.reference as f64,
@@ -174,8 +179,8 @@ fn a_box_sample_is_fitted_as_a_box() {
         assert!((b.min[k] - (lo[k] - half)).abs() < 1e-9, "{b:?}");
         assert!((b.max[k] - (hi[k] + half)).abs() < 1e-9, "{b:?}");
     }
-    assert!((b.min[2] - p.truth.cylinder.z_min_mm).abs() < vs, "{b:?}");
-    assert!((b.max[2] - p.truth.cylinder.z_max_mm).abs() < vs, "{b:?}");
+    assert!((b.min[2] - p.truth.cylinder.z_min).abs() < vs, "{b:?}");
+    assert!((b.max[2] - p.truth.cylinder.z_max).abs() < vs, "{b:?}");
     // Truth particles above the sieve by their part inside the prism.
     let mut voxels = std::collections::HashMap::new();
     for &t in truth.iter().filter(|&&t| t >= 2) {
@@ -208,10 +213,10 @@ fn closing_only_fills_matrix_and_keeps_particles_apart() {
     // The sieve comes after the cleaning: closing may lift a particle just below the
     // sieve size above it (three on this phantom), and loses none.
     assert!(
-        closed.measures.len() >= plain.measures.len(),
+        closed.measures.particles.len() >= plain.measures.particles.len(),
         "{} particles closed, {} plain",
-        closed.measures.len(),
-        plain.measures.len()
+        closed.measures.particles.len(),
+        plain.measures.particles.len()
     );
     let (a, b) = (&plain.labels.data, &closed.labels.data);
     // Renumbering by volume may reorder the particles: each particle maps to the
@@ -326,5 +331,5 @@ fn an_owned_scan_gives_the_same_labels() {
         .label_owned(common::grey(&p))
         .unwrap();
     assert_eq!(borrowed.labels.data, owned.labels.data);
-    assert!(owned.measures.len() > 10);
+    assert!(owned.measures.particles.len() > 10);
 }

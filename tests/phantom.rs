@@ -112,7 +112,7 @@ fn phantom_has_the_features_the_pipeline_must_handle() {
         .all(|a| a.semi_axes_mm[0] > 1.05 * a.semi_axes_mm[2]));
     // The cylinder is inside the volume, with air above and below.
     let top = (t.shape[0] as f64 - 0.5) * t.voxel_size_mm;
-    assert!(t.cylinder.z_min_mm > 0.0 && t.cylinder.z_max_mm < top);
+    assert!(t.cylinder.z_min > 0.0 && t.cylinder.z_max < top);
 }
 
 #[test]

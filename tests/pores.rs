@@ -68,7 +68,7 @@ fn pores_are_found_where_the_phantom_put_them_at_both_contrasts() {
         let scan = common::grey(&p);
         let l = common::label_scan(&scan, &pore_job(&p, PoreMode::Region)).expect("labels");
         let report = l.report.labels.pores.as_ref().expect("pores labelled");
-        let mut ratios = matched_pores(&p, &l.pore_measures);
+        let mut ratios = matched_pores(&p, &l.measures.pores);
         ratios.sort_by(f64::total_cmp);
         assert!(
             ratios.len() * 10 >= big * 9,
@@ -82,21 +82,27 @@ fn pores_are_found_where_the_phantom_put_them_at_both_contrasts() {
         );
         // Pores are labelled after the particles, by decreasing volume, and none is
         // a particle's voxel.
-        assert_eq!(report.first_label, l.measures.len() as u32 + 2);
-        assert_eq!(report.kept, l.pore_measures.len());
+        assert_eq!(report.first_label, l.measures.particles.len() as u32 + 2);
+        assert_eq!(report.kept, l.measures.pores.len());
         assert!(l
-            .pore_measures
+            .measures
+            .pores
             .windows(2)
             .all(|w| w[0].label + 1 == w[1].label && w[0].voxels >= w[1].voxels));
         // The particles stay as they are when pores are matrix: no more than a few
         // pore rims mistaken for particles there, or particles lost here.
         let matrix = common::label_scan(&scan, &pore_job(&p, PoreMode::Matrix)).expect("labels");
-        assert!(matrix.report.labels.pores.is_none() && matrix.pore_measures.is_empty());
+        assert!(matrix.report.labels.pores.is_none() && matrix.measures.pores.is_empty());
         assert!(
-            l.measures.len().abs_diff(matrix.measures.len()) * 20 <= matrix.measures.len(),
+            l.measures
+                .particles
+                .len()
+                .abs_diff(matrix.measures.particles.len())
+                * 20
+                <= matrix.measures.particles.len(),
             "seed {seed}: {} particles with pores apart, {} with pores as matrix",
-            l.measures.len(),
-            matrix.measures.len()
+            l.measures.particles.len(),
+            matrix.measures.particles.len()
         );
     }
 }

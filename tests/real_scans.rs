@@ -73,7 +73,7 @@ fn summary(l: &Labelled) -> String {
         i.polarity,
         i.polarity_inferred,
         i.sample.describe(),
-        l.measures.len(),
+        l.measures.particles.len(),
         aggregate_fraction(l),
         i.classes,
         i.noise,
@@ -118,7 +118,7 @@ fn the_real_neutron_scan_is_read_right() {
     assert!((43_500.0..47_500.0).contains(&classes.mortar.mean), "{s}");
     let fraction = aggregate_fraction(&l);
     assert!((0.33..=0.42).contains(&fraction), "{s}");
-    assert!(l.measures.len() >= 600, "{s}");
+    assert!(l.measures.particles.len() >= 600, "{s}");
     assert_denoising_lowers_noise(&l);
     // The modality gives the same labels as the inference.
     let given = label(&neutron, Some(Modality::Neutron));
@@ -131,6 +131,7 @@ fn the_real_neutron_scan_is_read_right() {
 fn d50(l: &Labelled) -> f64 {
     let mut sizes: Vec<(f64, f64)> = l
         .measures
+        .particles
         .iter()
         .map(|m| (2.0 * m.equivalent_radius_mm, m.volume_mm3))
         .collect();
@@ -173,7 +174,10 @@ fn the_real_xray_scan_agrees_with_the_neutron_scan() {
     assert_eq!(given.labels.data, inferred.labels.data);
     let n = label(&neutron, Some(Modality::Neutron));
     println!("neutron: {}, d50 {:.2} mm", summary(&n), d50(&n));
-    let (cn, cx) = (n.measures.len() as f64, inferred.measures.len() as f64);
+    let (cn, cx) = (
+        n.measures.particles.len() as f64,
+        inferred.measures.particles.len() as f64,
+    );
     assert!(
         (cx - cn).abs() <= 0.25 * cn,
         "{cx} x-ray particles vs {cn} neutron"
@@ -197,7 +201,7 @@ fn real_scan_labels_do_not_depend_on_grey_scale_or_orientation() {
     let Some(neutron) = scan(NEUTRON) else { return };
     let reference = label(&neutron, None);
     let (count, fraction) = (
-        reference.measures.len() as f64,
+        reference.measures.particles.len() as f64,
         aggregate_fraction(&reference),
     );
     let (lo, hi) = neutron
@@ -230,7 +234,7 @@ fn real_scan_labels_do_not_depend_on_grey_scale_or_orientation() {
         let s = summary(&l);
         println!("{name}: {s}");
         assert_eq!(l.report.imaging.polarity, Polarity::Dark, "{name}: {s}");
-        let n = l.measures.len() as f64;
+        let n = l.measures.particles.len() as f64;
         assert!(
             (n - count).abs() <= 0.03 * count,
             "{name}: {n} vs {count} particles"

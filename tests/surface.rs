@@ -12,10 +12,10 @@ use tomomesh::model::{
     Cylinder, FaceTag, LabelVolume, SampleShape, SurfaceComplex, MATRIX_LABEL, OUTSIDE_LABEL,
 };
 use tomomesh::pipeline::Labelled as Labelling;
-use tomomesh::repair::{cgal::Cgal, check_complex};
 use tomomesh::surface::{
     build as build_surface, RemeshOptions, SizingOptions, Smoothing, SurfaceOptions, SurfaceReport,
 };
+use tomomesh::surface::{cgal::Cgal, check_complex};
 
 /// The smoothed complex without remeshing: one vertex per voxel corner, which the
 /// smoothing tests reason about.
@@ -72,7 +72,7 @@ fn assert_valid_complex(
     let check = check_complex(c).unwrap();
     assert!(check.is_valid(), "{check:?}");
     // Every particle that went in is a closed region with a seed.
-    let particles = l.measures.len();
+    let particles = l.measures.particles.len();
     assert!(particles > 20, "{particles} particles");
     let max_label = particles + 1;
     let mut present = vec![false; max_label + 1];
@@ -352,7 +352,7 @@ fn tetgen_meshes_the_smoothed_complex_keeping_every_face_and_tag() {
     let regions: std::collections::BTreeSet<u32> = mesh.tet_region.iter().copied().collect();
     assert_eq!(
         regions.len(),
-        l.measures.len() + 1,
+        l.measures.particles.len() + 1,
         "one region per particle and the matrix"
     );
     // Every surface triangle is a mesh face with its tag, between tets of its two sides.

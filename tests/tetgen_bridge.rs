@@ -3,7 +3,7 @@
 
 use tomomesh::mesh::{mesh as mesh_complex, tetgen::Tetgen, MeshOptions, TetMesher};
 use tomomesh::model::{FaceTag, SampleFace, SurfaceComplex, SurfaceTriangle};
-use tomomesh::repair::check_complex;
+use tomomesh::surface::check_complex;
 
 /// Adds an axis-aligned cube [lo, hi]^3 with outward normals, labelled `inside`
 /// against `outside`.

@@ -1,4 +1,4 @@
-//! The C API (`cpp/include/tomomesh.h`, generated from this module by cbindgen; the
+//! The C API (`cpp/capi/include/tomomesh.h`, generated from this module by cbindgen; the
 //! C++ wrapper `tomomesh.hpp` sits on it). It wraps the same [`Job`] calls as the
 //! command line, so no caller re-implements the order of stages.
 //!

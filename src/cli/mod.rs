@@ -10,8 +10,9 @@ use std::time::Instant;
 use clap::Parser;
 
 use tomomesh::error::{Error, Result};
+use tomomesh::imageops::SampleSpec;
 use tomomesh::phantom::{ImageFormation, PhantomOptions};
-use tomomesh::pipeline::{self, Job, JobConfig, ScanSource, SurfaceSample};
+use tomomesh::pipeline::{self, Job, JobConfig, ScanSource};
 use tomomesh::surface::Smoothing;
 
 use args::{Cli, Command, ParticlesArg, SampleArg, SmoothArg};
@@ -272,16 +273,16 @@ fn dispatch(command: Command) -> Result<()> {
                 .map(config::parse_cylinder)
                 .transpose()?;
             let sample = match (sample, cylinder) {
-                (SampleArg::Cylinder, Some(c)) => SurfaceSample::Cylinder(c),
+                (SampleArg::Cylinder, Some(c)) => Some(SampleSpec::Cylinder(c)),
                 (_, Some(_)) => {
                     return Err(Error::parameter(
                         "--cylinder goes with --sample cylinder",
                         "drop --sample, or --cylinder",
                     ))
                 }
-                (SampleArg::Cylinder, None) => SurfaceSample::FitCylinder,
-                (SampleArg::Box, None) => SurfaceSample::FitBox,
-                (SampleArg::None, None) => SurfaceSample::None,
+                (SampleArg::Cylinder, None) => Some(SampleSpec::FitCylinder),
+                (SampleArg::Box, None) => Some(SampleSpec::FitBox),
+                (SampleArg::None, None) => None,
             };
             let source = ScanSource {
                 path: labels,

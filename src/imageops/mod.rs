@@ -23,11 +23,13 @@ pub use classes::{fit_phases, GreyClass, PhaseClasses};
 pub use diffusion::{anisotropic_diffusion, diffusion_steps, robust_sigma};
 pub use filter::{gaussian_blur_within, median_filter};
 pub use flatten::{apply_flattening, measure_flattening, Flattening};
-pub use options::{Denoise, ImagingOptions, Modality, PhaseModel, Polarity, SampleSpec, Threshold};
+pub use options::{
+    Denoise, ImagingOptions, Modality, PhaseModel, Polarity, SampleSpec, ShapeKind, Threshold,
+};
 pub use phases::NoiseReport;
 pub use polarity::{PolarityEvidence, PolarityReading};
 pub use pores::{pore_mask, PORE_GROWTH_VOX};
 pub use resample::downscale_mean;
-pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit, ShapeKind};
+pub use sample::{bounding_box, fit_cylinder, fit_sample, SampleFit};
 pub use segment::{segment, ImagingReport, Segmented};
 pub use threshold::{class_stats, multi_otsu3, otsu};

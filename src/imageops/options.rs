@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{Cylinder, SampleBox};
+use crate::model::{Cylinder, SampleBox, SampleShape};
 
 /// How the scan was made, which sets the polarity from physics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -103,6 +103,17 @@ pub enum PhaseModel {
     Mixture,
 }
 
+/// Which sample shape to fit to a scan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShapeKind {
+    /// The z-axis cylinder or the axis-aligned box, whichever covers the sample's
+    /// footprint better.
+    Auto,
+    Cylinder,
+    Box,
+}
+
 /// Where the sample is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -116,6 +127,27 @@ pub enum SampleSpec {
     Cylinder(Cylinder),
     /// A given box, in mm.
     Box(SampleBox),
+}
+
+impl SampleSpec {
+    /// Which shape to fit; None when the shape is given.
+    pub fn fit_kind(&self) -> Option<ShapeKind> {
+        match self {
+            SampleSpec::Fit => Some(ShapeKind::Auto),
+            SampleSpec::FitCylinder => Some(ShapeKind::Cylinder),
+            SampleSpec::FitBox => Some(ShapeKind::Box),
+            SampleSpec::Cylinder(_) | SampleSpec::Box(_) => None,
+        }
+    }
+
+    /// The shape given; None when it is to be fitted.
+    pub fn given(&self) -> Option<SampleShape> {
+        match *self {
+            SampleSpec::Cylinder(c) => Some(SampleShape::Cylinder(c)),
+            SampleSpec::Box(b) => Some(SampleShape::Box(b)),
+            _ => None,
+        }
+    }
 }
 
 /// Parameters of the imaging stage (the `[imaging]` table of a job file).

@@ -5,21 +5,11 @@ use std::collections::VecDeque;
 
 use ndarray::{Array2, Array3, Axis};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use super::container::container_wall;
+use super::options::ShapeKind;
 use crate::model::{Cylinder, Grid, SampleBox, SampleShape};
-
-/// Which sample shape to fit to a scan.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ShapeKind {
-    /// The z-axis cylinder or the axis-aligned box, whichever covers the sample's
-    /// footprint better.
-    Auto,
-    Cylinder,
-    Box,
-}
 
 /// A fitted sample and how it was found.
 #[derive(Debug, Clone, Serialize)]

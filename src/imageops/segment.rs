@@ -19,13 +19,13 @@ use super::classes::PhaseClasses;
 use super::filter::{gaussian_blur_within, median_filter};
 use super::flatten::{apply_flattening, measure_flattening, Flattening};
 use super::hysteresis::{aggregate_mask, remove_from, Seeding};
-use super::options::{ImagingOptions, Modality, PhaseModel, Polarity, SampleSpec, Threshold};
+use super::options::{ImagingOptions, Modality, PhaseModel, Polarity, Threshold};
 use super::phases::{
     fit_phases_and_denoise, flattest, noise_report, NoiseReport, PhaseInputs, Phases, FLAT_FRACTION,
 };
 use super::polarity::{polarity_of, PolarityEvidence};
 use super::pores::{near, pore_mask, PORE_GROWTH_VOX};
-use super::sample::{fit_sample, SampleFit, ShapeKind};
+use super::sample::{fit_sample, SampleFit};
 use super::threshold::{class_stats, multi_otsu3, otsu};
 use crate::error::{Error, Result};
 use crate::model::{zone, Grid, PhaseMasks, SampleShape, Volume};
@@ -281,13 +281,7 @@ fn locate_sample(filtered: &Array3<f32>, grid: &Grid, options: &ImagingOptions) 
     };
     let air_level = classes[0].0;
     let edge_threshold = 0.5 * (air_level + mortar_level);
-    let fit_kind = match options.sample {
-        SampleSpec::Fit => Some(ShapeKind::Auto),
-        SampleSpec::FitCylinder => Some(ShapeKind::Cylinder),
-        SampleSpec::FitBox => Some(ShapeKind::Box),
-        SampleSpec::Cylinder(_) | SampleSpec::Box(_) => None,
-    };
-    let (found, sample_fit) = match (fit_kind, options.sample) {
+    let (found, sample_fit) = match (options.sample.fit_kind(), options.sample.given()) {
         (Some(kind), _) => {
             let fit = fit_sample(
                 filtered,
@@ -305,9 +299,8 @@ fn locate_sample(filtered: &Array3<f32>, grid: &Grid, options: &ImagingOptions) 
             })?;
             (fit.shape, Some(fit))
         }
-        (None, SampleSpec::Cylinder(c)) => (SampleShape::Cylinder(c), None),
-        (None, SampleSpec::Box(b)) => (SampleShape::Box(b), None),
-        (None, _) => unreachable!("every fitted spec has a kind"),
+        (None, Some(given)) => (given, None),
+        (None, None) => unreachable!("a sample spec is fitted or given"),
     };
     let sample = (options.sample_margin_mm >= 0.0)
         .then(|| found.shrunk(options.sample_margin_mm, 0.0))

@@ -120,14 +120,20 @@ pub struct LabelReport {
 pub struct Labels {
     pub labels: LabelVolume,
     pub report: LabelReport,
+    pub measures: Measures,
+}
+
+/// What was measured of the regions of a label volume, in mm.
+#[derive(Debug, Clone, Default)]
+pub struct Measures {
+    /// The particles, in label order.
+    pub particles: Vec<LabelMeasure>,
     /// Particles as labelled, before sieving (for the sieve curve).
-    pub measures_before_sieve: Vec<LabelMeasure>,
-    /// The particles of `labels`, in label order.
-    pub measures: Vec<LabelMeasure>,
-    /// The pores of `labels`, in label order (after the particles).
-    pub pore_measures: Vec<LabelMeasure>,
+    pub before_sieve: Vec<LabelMeasure>,
+    /// The pores, in label order (after the particles); empty when pores are matrix.
+    pub pores: Vec<LabelMeasure>,
     /// Every pore before the pore cutoff (for the pores' size curve).
-    pub pore_measures_before_cutoff: Vec<LabelMeasure>,
+    pub pores_before_cutoff: Vec<LabelMeasure>,
 }
 
 /// The labelling stage. Takes the masks to free each as soon as it is used (the
@@ -230,10 +236,12 @@ pub fn label(masks: PhaseMasks, options: &LabelOptions) -> Result<Labels> {
             sieve,
             pores,
         },
-        measures_before_sieve,
-        measures,
-        pore_measures,
-        pore_measures_before_cutoff,
+        measures: Measures {
+            particles: measures,
+            before_sieve: measures_before_sieve,
+            pores: pore_measures,
+            pores_before_cutoff: pore_measures_before_cutoff,
+        },
     })
 }
 
@@ -267,10 +275,10 @@ mod tests {
             ..LabelOptions::default()
         };
         let labelled = label(masks, &options).unwrap();
-        assert_eq!(labelled.measures.len(), 1);
+        assert_eq!(labelled.measures.particles.len(), 1);
         assert_eq!(labelled.report.sieve.particles_removed, 1);
         assert_eq!(labelled.labels.data[[10, 10, 10]], 2);
-        assert_eq!(labelled.measures[0].voxels, 12 * 12 * 12);
+        assert_eq!(labelled.measures.particles[0].voxels, 12 * 12 * 12);
         assert_eq!(labelled.report.enclosed_voxels_filled, 27);
     }
 }

@@ -23,7 +23,7 @@ pub use downscale::{downscale_labels, downscale_labels_within};
 pub use fill::{fill_enclosed_matrix, fill_undecided, grow_particles, neighbour_majority};
 pub use gap::{enforce_gap, GapReport};
 pub use islands::{remove_islands, IslandReport};
-pub use label::{label, LabelOptions, LabelReport, Labels, Separation};
+pub use label::{label, LabelOptions, LabelReport, Labels, Measures, Separation};
 pub use opening::{open_particles, OpeningReport};
 pub use pores::{label_pores, PoreMode, PoreReport};
 pub use sieve::{renumber_by_volume, sieve, SieveReport};

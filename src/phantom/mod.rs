@@ -19,7 +19,7 @@ use crate::model::{LabelVolume, Volume};
 use grain::{make_grain, Kind};
 use packing::{fuller_diameters, place_touching, Packer};
 use rng::Rng;
-pub use truth::{TouchingPair, Truth, TruthCylinder, TruthGrain, TruthPore, VolumeFractions};
+pub use truth::{TouchingPair, Truth, TruthGrain, TruthPore, VolumeFractions};
 
 /// Phantom parameters.
 #[derive(Debug, Clone)]

@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::grain::Kind;
 use super::packing::Packer;
 use super::{PhantomOptions, Sample, SIEVE_RADIUS_MM};
-use crate::model::{LabelVolume, MATRIX_LABEL};
+use crate::model::{Cylinder, LabelVolume, MATRIX_LABEL};
 
 /// Ground truth written to `truth.json`.
 #[derive(Debug, Clone, Serialize)]
@@ -17,7 +17,7 @@ pub struct Truth {
     pub contrast: &'static str,
     /// The sample cylinder; for a granular packing, which fills the view (a box,
     /// the whole volume), the inscribed one.
-    pub cylinder: TruthCylinder,
+    pub cylinder: Cylinder,
     /// A granular packing filling the view: grains in air, the air the matrix.
     pub granular: bool,
     pub sieve_radius_mm: f64,
@@ -35,14 +35,6 @@ pub struct TruthPore {
     pub volume_mm3: f64,
     pub equivalent_radius_mm: f64,
     pub centroid_mm: [f64; 3],
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct TruthCylinder {
-    pub centre_mm: [f64; 2],
-    pub radius_mm: f64,
-    pub z_min_mm: f64,
-    pub z_max_mm: f64,
 }
 
 /// Fractions of the sample volume (voxels inside the cylinder).
@@ -162,11 +154,11 @@ pub(super) fn make_truth(
         shape: labels.grid.shape,
         voxel_size_mm: vs,
         contrast: if options.xray { "x-ray" } else { "neutron" },
-        cylinder: TruthCylinder {
-            centre_mm: [sample.cx * vs, sample.cy * vs],
-            radius_mm: sample.r * vs,
-            z_min_mm: sample.z0.max(-0.5) * vs,
-            z_max_mm: sample.z1 * vs,
+        cylinder: Cylinder {
+            centre: [sample.cx * vs, sample.cy * vs],
+            radius: sample.r * vs,
+            z_min: sample.z0.max(-0.5) * vs,
+            z_max: sample.z1 * vs,
         },
         granular: options.granular,
         sieve_radius_mm: SIEVE_RADIUS_MM,

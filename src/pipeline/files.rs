@@ -8,13 +8,13 @@ use serde::Serialize;
 
 use super::{Job, Labelled, LabellingReport, MeshSummary, StageTime};
 use crate::error::{Error, Result};
+use crate::imageops::{SampleSpec, ShapeKind};
 use crate::io::{read_volume, ReadOptions, Scan};
-use crate::model::{AnyVolume, Cylinder, Grid, SampleShape, Volume};
+use crate::model::{AnyVolume, Grid, SampleShape, Volume};
 use crate::phantom::Phantom;
-use crate::repair::ComplexCheck;
 use crate::shared::histogram::{histogram, Histogram};
 use crate::shared::write_atomic;
-use crate::surface::{SurfaceOptions, SurfaceReport};
+use crate::surface::{ComplexCheck, SurfaceOptions, SurfaceReport};
 
 /// A volume on disk and how to read it.
 #[derive(Debug, Clone, Default)]
@@ -74,19 +74,6 @@ pub struct SurfaceRun {
     pub written: Vec<PathBuf>,
     /// Per-particle STL files, when asked for.
     pub stls: Vec<PathBuf>,
-}
-
-/// The analytic sample surface the outer faces of a label volume go onto.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SurfaceSample {
-    /// A z-axis cylinder fitted to the labelled sample (labels other than 0).
-    FitCylinder,
-    /// The box spanned by the labelled sample's voxels.
-    FitBox,
-    /// This cylinder, in mm.
-    Cylinder(Cylinder),
-    /// None: outer faces stay where the voxels put them.
-    None,
 }
 
 /// `base` with its extension replaced by `suffix` (which may carry one).
@@ -159,14 +146,14 @@ impl Job {
         }
         let mut written = vec![output.to_path_buf()];
         let csv = sibling(output, ".csv");
-        crate::report::write_measures_csv(&csv, &l.measures)?;
+        crate::report::write_measures_csv(&csv, &l.measures.particles)?;
         written.push(csv);
         let (sieve_csv, sieve_svg) = (sibling(output, "_sieve.csv"), sibling(output, "_sieve.svg"));
         crate::report::write_sieve_curve(
             &sieve_csv,
             &sieve_svg,
-            &l.measures_before_sieve,
-            &l.measures,
+            &l.measures.before_sieve,
+            &l.measures.particles,
             l.report.labels.sieve.cutoff_radius_mm,
             "Particle size distribution",
         )?;
@@ -204,7 +191,7 @@ impl Job {
         written.extend([sieve_csv, sieve_svg, hist_csv, hist_svg]);
         if let Some(pores) = &l.report.labels.pores {
             let pores_csv = sibling(output, "_pores.csv");
-            crate::report::write_measures_csv(&pores_csv, &l.pore_measures)?;
+            crate::report::write_measures_csv(&pores_csv, &l.measures.pores)?;
             let (curve_csv, curve_svg) = (
                 sibling(output, "_pores_size.csv"),
                 sibling(output, "_pores_size.svg"),
@@ -212,8 +199,8 @@ impl Job {
             crate::report::write_sieve_curve(
                 &curve_csv,
                 &curve_svg,
-                &l.pore_measures_before_cutoff,
-                &l.pore_measures,
+                &l.measures.pores_before_cutoff,
+                &l.measures.pores,
                 pores.cutoff_radius_mm,
                 "Pore size distribution",
             )?;
@@ -234,9 +221,9 @@ impl Job {
             &serde_json::json!({
                 "grid": grid,
                 "labelling": &l.report,
-                "particles": l.measures.len(),
+                "particles": l.measures.particles.len(),
                 "aggregate_volume_fraction": fraction,
-                "pores": l.pore_measures.len(),
+                "pores": l.measures.pores.len(),
                 "first_pore_label": l.first_pore_label(),
                 "seconds": seconds,
             }),
@@ -244,21 +231,22 @@ impl Job {
         written.push(json);
         Ok(LabelRun {
             report: l.report,
-            particles: l.measures.len(),
+            particles: l.measures.particles.len(),
             aggregate_volume_fraction: fraction,
-            pores: l.pore_measures.len(),
+            pores: l.measures.pores.len(),
             seconds,
             written,
         })
     }
 
     /// The surface stage on a label volume file (0 outside, 1 matrix, particles
-    /// from 2): writes the complex as binary PLY at `output`, `output` with `.json`
+    /// from 2), its outer faces onto `sample` fitted to the labelled voxels (labels
+    /// other than 0) or given (None: where the voxels put them): writes the complex as binary PLY at `output`, `output` with `.json`
     /// (the report), and with `stl_dir` one closed STL per particle.
     pub fn surface_file(
         &self,
         labels: &ScanSource,
-        sample: SurfaceSample,
+        sample: Option<SampleSpec>,
         output: &Path,
         stl_dir: Option<&Path>,
     ) -> Result<SurfaceRun> {
@@ -273,21 +261,27 @@ impl Job {
             )
         };
         let in_sample = || labels.data.mapv(|l| l != 0);
-        let shape = match sample {
-            SurfaceSample::Cylinder(c) => Some(SampleShape::Cylinder(c)),
-            SurfaceSample::FitCylinder => Some(SampleShape::Cylinder(
+        let shape = match sample.map(|s| (s.fit_kind(), s.given())) {
+            None => None,
+            Some((_, Some(given))) => Some(given),
+            Some((Some(ShapeKind::Cylinder), _)) => Some(SampleShape::Cylinder(
                 crate::imageops::fit_cylinder(&in_sample(), &grid).ok_or_else(no_sample)?,
             )),
-            SurfaceSample::FitBox => Some(SampleShape::Box(
+            Some((Some(ShapeKind::Box), _)) => Some(SampleShape::Box(
                 crate::imageops::bounding_box(&in_sample(), &grid).ok_or_else(no_sample)?,
             )),
-            SurfaceSample::None => None,
+            Some((Some(ShapeKind::Auto), _)) => {
+                let inside = in_sample().mapv(f32::from);
+                let fit = crate::imageops::fit_sample(&inside, 0.5, &grid, ShapeKind::Auto, false);
+                Some(fit.ok_or_else(no_sample)?.shape)
+            }
+            Some((None, None)) => unreachable!("a sample spec is fitted or given"),
         };
         let start = Instant::now();
         let (complex, report) = self.surface(&labels, shape)?;
         // The stage's last step was a CGAL check that found no intersecting or
         // degenerate triangle; what is left to check is the topology.
-        let check = crate::repair::check_topology(&complex);
+        let check = crate::surface::check_topology(&complex);
         let seconds = start.elapsed().as_secs_f64();
         crate::export::write_ply(output, &complex)?;
         let stls = match stl_dir {

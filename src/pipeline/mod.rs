@@ -20,18 +20,17 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::imageops::{ImagingReport, Segmented};
-use crate::labelling::{LabelReport, PoreMode};
+use crate::labelling::{LabelReport, Measures, PoreMode};
 use crate::mesh::tetgen::Tetgen;
 use crate::model::{LabelVolume, SampleShape, SurfaceComplex, TetMesh, Volume};
-use crate::repair::cgal::Cgal;
 use crate::shared::histogram::Histogram;
-use crate::shared::measures::LabelMeasure;
+use crate::surface::cgal::Cgal;
 use crate::surface::SurfaceReport;
 
 pub use config::{JobConfig, PRESETS};
 pub use files::{
     compare_files, describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo,
-    ScanSource, SurfaceRun, SurfaceSample,
+    ScanSource, SurfaceRun,
 };
 pub use summary::{MeshSummary, PoreSummary, RegionVolume, StageTime, VolumeErrors};
 
@@ -48,15 +47,7 @@ pub struct LabellingReport {
 pub struct Labelled {
     pub labels: LabelVolume,
     pub report: LabellingReport,
-    /// Particles as labelled, before sieving (for the sieve curve).
-    pub measures_before_sieve: Vec<LabelMeasure>,
-    /// The particles of `labels`, in label order.
-    pub measures: Vec<LabelMeasure>,
-    /// The pores of `labels` (labels after the particles'), in label order; empty
-    /// when pores are matrix.
-    pub pore_measures: Vec<LabelMeasure>,
-    /// Every pore before the pore cutoff.
-    pub pore_measures_before_cutoff: Vec<LabelMeasure>,
+    pub measures: Measures,
     /// Denoised values inside the sample, where the aggregate threshold was chosen.
     pub sample_histogram: Histogram,
 }
@@ -64,7 +55,7 @@ pub struct Labelled {
 impl Labelled {
     /// The first pore label, when pores are labelled apart and there is one.
     pub fn first_pore_label(&self) -> Option<u32> {
-        self.pore_measures.first().map(|m| m.label)
+        self.measures.pores.first().map(|m| m.label)
     }
 }
 
@@ -209,10 +200,7 @@ impl Job {
                 imaging: segmented.report,
                 labels: labels.report,
             },
-            measures_before_sieve: labels.measures_before_sieve,
             measures: labels.measures,
-            pore_measures: labels.pore_measures,
-            pore_measures_before_cutoff: labels.pore_measures_before_cutoff,
             sample_histogram: segmented.sample_histogram,
         })
     }
@@ -263,7 +251,7 @@ impl Job {
             times: laps,
             start: Instant::now(),
         };
-        let particles_in = labelled.measures.len();
+        let particles_in = labelled.measures.particles.len();
         let sample = labelled.report.imaging.sample;
         let meshed_labels = crate::labelling::downscale_labels_within(
             &labelled.labels,
@@ -276,7 +264,7 @@ impl Job {
         timer.lap(STAGE_SURFACE)?;
         // The surface stage's last step was a CGAL check that found no intersecting or
         // degenerate triangle; what is left to check is the topology.
-        let surface = crate::repair::check_topology(&complex);
+        let surface = crate::surface::check_topology(&complex);
         if !surface.is_valid() {
             return Err(Error::internal(format!(
                 "the surface complex is invalid: open regions {:?}, {} degenerate, {} duplicated, {} intersecting pairs (first {:?})",

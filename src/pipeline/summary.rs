@@ -8,7 +8,7 @@ use super::{Labelled, LabellingReport};
 use crate::labelling::PoreMode;
 use crate::mesh::{mesh_quality, ImproveReport, MeshQuality};
 use crate::model::{Grid, LabelVolume, TetMesh, MATRIX_LABEL};
-use crate::repair::ComplexCheck;
+use crate::surface::ComplexCheck;
 use crate::surface::SurfaceReport;
 
 /// Seconds spent in one stage.
@@ -168,7 +168,8 @@ pub(super) fn summarize(
         .filter(|r| r.id > MATRIX_LABEL && !is_pore(r.id) && r.mesh_volume_mm3 > 0.0)
         .count();
     let pore_volumes: Vec<RegionVolume> = labelled
-        .pore_measures
+        .measures
+        .pores
         .iter()
         .map(|m| {
             let in_mesh = match &stages.pore_holes {
@@ -188,7 +189,8 @@ pub(super) fn summarize(
     let mesh_volume_total: f64 = mesh_volume.iter().sum();
     let sample_volume_meshed = mesh_volume_total + hole_volume;
     let label_pores: u64 = labelled
-        .pore_measures
+        .measures
+        .pores
         .iter()
         .map(|m| voxel_count.get(m.label as usize).copied().unwrap_or(0))
         .sum();
@@ -220,7 +222,7 @@ pub(super) fn summarize(
     MeshSummary {
         grid: labelled.labels.grid,
         labelling: labelled.report.clone(),
-        particles_in: labelled.measures.len(),
+        particles_in: labelled.measures.particles.len(),
         particles_meshed,
         downscale: downscale.max(1),
         surface_stage: stages.surface_stage,

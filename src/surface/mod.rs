@@ -11,7 +11,10 @@
 //! and is valid before any geometry is chosen: the smoother can only move vertices,
 //! and any move that flips or intersects a triangle is undone locally.
 
+mod backend;
 mod caps;
+pub mod cgal;
+mod check;
 mod extract;
 mod graded;
 mod junctions;
@@ -26,10 +29,10 @@ mod volume_moves;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::model::{
-    LabelVolume, PatchInput, RemeshedPatch, SampleShape, SurfaceComplex, SurfaceRepair,
-    SurfaceTriangle,
-};
+use crate::model::{LabelVolume, SampleShape, SurfaceComplex, SurfaceTriangle};
+use backend::Unchecked;
+pub use backend::{PatchInput, RemeshedPatch, SurfaceBackend};
+pub use check::{check_complex, check_topology, ComplexCheck};
 use net::{Net, VertexKind};
 pub use remesh::{RemeshMode, RemeshOptions, RemeshReport};
 pub use sizing::{SizingOptions, SizingReport};
@@ -185,7 +188,7 @@ pub fn build(
     labels: &LabelVolume,
     shape: Option<SampleShape>,
     options: &SurfaceOptions,
-    repair: &dyn SurfaceRepair,
+    repair: &dyn SurfaceBackend,
 ) -> Result<(SurfaceComplex, SurfaceReport)> {
     validate(options)?;
     let grid = labels.grid;
@@ -370,21 +373,6 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
         ..SurfaceOptions::default()
     };
     build(labels, None, &options, &Unchecked).map(|(c, _)| c)
-}
-
-/// The voxel faces need no check: they are valid by construction. Nothing remeshes.
-struct Unchecked;
-
-impl SurfaceRepair for Unchecked {
-    fn offending_triangles(&self, _: &[[f64; 3]], _: &[[u32; 3]]) -> Result<Vec<u32>> {
-        Ok(Vec::new())
-    }
-
-    fn remesh_patches(&self, _: &[PatchInput], _: f64, _: u32) -> Result<Vec<RemeshedPatch>> {
-        Err(Error::internal(
-            "remeshing asked of the voxel-face extraction",
-        ))
-    }
 }
 
 /// The surface options' own checks, before any work.

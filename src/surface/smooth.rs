@@ -10,11 +10,12 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::backend::SurfaceBackend;
 use super::net::{Net, VertexKind};
 use super::volume_moves::{volume_moves, Mover};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, sub};
-use crate::model::{FaceTag, SurfaceRepair, OUTSIDE_LABEL};
+use crate::model::{FaceTag, OUTSIDE_LABEL};
 
 /// The smoothing filter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -296,7 +297,7 @@ fn flipped_triangles(reference: &[[f64; 3]], pos: &[[f64; 3]], triangles: &[[u32
 pub(crate) fn back_off(
     net: &Net,
     pos: &mut [[f64; 3]],
-    repair: &dyn SurfaceRepair,
+    repair: &dyn SurfaceBackend,
 ) -> Result<(Vec<[u32; 3]>, Vec<u32>, usize)> {
     let smoothed = pos.to_vec();
     let reference: Vec<[f64; 3]> = (0..net.quads.len())

@@ -331,7 +331,7 @@ pub fn check_mesh(out: &MeshOutput, sample_volume: f64) {
 
 pub fn truth_sample_volume(p: &tomomesh::phantom::Phantom) -> f64 {
     let c = &p.truth.cylinder;
-    std::f64::consts::PI * c.radius_mm.powi(2) * (c.z_max_mm - c.z_min_mm)
+    std::f64::consts::PI * c.radius.powi(2) * (c.z_max - c.z_min)
 }
 
 /// Runs CalculiX on `dir/JOB.inp` (Debian's `calculix-ccx`), checks that it ran

@@ -11,9 +11,9 @@
 
 use std::collections::BTreeSet;
 
+use super::backend::RemeshedPatch;
 use super::min_angle_deg;
 use crate::model::mesh_math::{cross, dot, norm, sub};
-use crate::model::RemeshedPatch;
 use crate::shared::buckets::BucketGrid;
 use crate::shared::triangle_search::TriangleSearch;
 

@@ -3,7 +3,7 @@
 //!
 //! A patch is every triangle of one tag on one part of the sample boundary. Each
 //! patch is remeshed on its own (graded: our remesher; uniform: CGAL isotropic
-//! remeshing, through the stage's `SurfaceRepair`) with its border, the junction
+//! remeshing, through the stage's `SurfaceBackend`) with its border, the junction
 //! curves, kept exactly: patches that share a curve
 //! still share every vertex and edge of it, so the complex stays conforming. New
 //! vertices on the sample boundary are projected back onto the analytic surface,
@@ -15,15 +15,14 @@ use std::collections::{BTreeMap, BTreeSet};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::backend::{PatchInput, RemeshedPatch, SurfaceBackend};
 use super::graded;
 use super::net::{Net, Parts, VertexKind};
 use super::patch::PatchTriangle;
 use super::sizing::{self, SizingReport};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, norm, sub};
-use crate::model::{
-    FaceTag, PatchInput, RemeshedPatch, SampleShape, SurfaceRepair, MATRIX_LABEL, OUTSIDE_LABEL,
-};
+use crate::model::{FaceTag, SampleShape, MATRIX_LABEL, OUTSIDE_LABEL};
 
 mod assemble;
 mod options;
@@ -96,7 +95,7 @@ pub(crate) struct SmoothedComplex<'a> {
 pub(crate) fn remesh(
     complex: &SmoothedComplex,
     options: &RemeshOptions,
-    repair: &dyn SurfaceRepair,
+    repair: &dyn SurfaceBackend,
 ) -> Result<Option<Remeshed>> {
     let SmoothedComplex {
         net,

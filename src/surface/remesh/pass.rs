@@ -24,7 +24,7 @@ pub(super) struct Pass<'a> {
     pub(super) voxel_volume: &'a [f64],
     pub(super) voxel: f64,
     pub(super) graded_sizes: Option<&'a (Vec<f64>, SizingReport)>,
-    pub(super) repair: &'a dyn SurfaceRepair,
+    pub(super) repair: &'a dyn SurfaceBackend,
     pub(super) triangles_before: usize,
 }
 

@@ -2,13 +2,13 @@
 # projects find libraries: headers, shared and static library, pkg-config file and
 # CMake package.
 #
-#   cmake -S cpp -B build && cmake --build build && sudo cmake --install build
+#   cmake -S cpp/capi -B build && cmake --build build && sudo cmake --install build
 #
 # Then: pkg-config --cflags --libs tomomesh, or find_package(tomomesh) and link
 # tomomesh::tomomesh (shared) or tomomesh::tomomesh_static.
 cmake_minimum_required(VERSION 3.16)
 
-file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/../Cargo.toml" cargo_version REGEX "^version = \"[0-9]+\\.[0-9]+\\.[0-9]+\"" LIMIT_COUNT 1)
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/../../Cargo.toml" cargo_version REGEX "^version = \"[0-9]+\\.[0-9]+\\.[0-9]+\"" LIMIT_COUNT 1)
 string(REGEX MATCH "[0-9]+\\.[0-9]+\\.[0-9]+" cargo_version "${cargo_version}")
 project(tomomesh VERSION ${cargo_version} DESCRIPTION "Tomography scan to conformal multi-region tetrahedral finite-element mesh" LANGUAGES C)
 
@@ -25,7 +25,7 @@ else()
   set(cargo_target "${CMAKE_CURRENT_BINARY_DIR}/cargo")
   set(library_dir "${cargo_target}/release")
   add_custom_target(tomomesh_cargo ALL
-    COMMAND "${CARGO}" build --release --lib --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/../Cargo.toml" --target-dir "${cargo_target}"
+    COMMAND "${CARGO}" build --release --lib --manifest-path "${CMAKE_CURRENT_SOURCE_DIR}/../../Cargo.toml" --target-dir "${cargo_target}"
     COMMENT "Building libtomomesh with cargo (the first build takes a few minutes)"
     USES_TERMINAL VERBATIM)
 endif()

@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "common/guard.h"
-#include "tomomesh/src/repair/cgal/ffi.rs.h"
+#include "tomomesh/src/surface/cgal/ffi.rs.h"
 
 namespace tomomesh {
 namespace {

@@ -5,12 +5,12 @@
 namespace tomomesh {
 
 struct SoupCheck;
-struct RemeshedPatch;
+struct FlatPatch;
 
 SoupCheck cgal_check_triangle_soup(rust::Slice<const double> points,
                                    rust::Slice<const uint32_t> triangles, uint64_t max_reported);
 
-RemeshedPatch cgal_remesh_patch(rust::Slice<const double> points,
+FlatPatch cgal_remesh_patch(rust::Slice<const double> points,
                                 rust::Slice<const uint32_t> triangles,
                                 rust::Slice<const uint8_t> constrained, double target_edge_length,
                                 uint32_t iterations);

@@ -1,11 +1,11 @@
 //! CGAL's exact intersection checks and isotropic remeshing, each call in a child
 //! process (see [`crate::shared::isolate`]); the surface stage reaches them through
-//! [`Cgal`], its [`SurfaceRepair`].
+//! [`Cgal`], its [`SurfaceBackend`].
 
 mod ffi;
 
 use crate::error::{Error, Result};
-use crate::model::{PatchInput, RemeshedPatch, SurfaceRepair};
+use crate::surface::{PatchInput, RemeshedPatch, SurfaceBackend};
 
 /// A CGAL failure as the library's error; `log` is what CGAL printed.
 fn backend_error(reason: String, log: &str) -> Error {
@@ -199,7 +199,7 @@ pub fn remesh_patches(
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Cgal;
 
-impl SurfaceRepair for Cgal {
+impl SurfaceBackend for Cgal {
     fn offending_triangles(&self, points: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<Vec<u32>> {
         offending_triangles(points, triangles)
     }

@@ -4,7 +4,7 @@
 // share their borders: the complex stays conforming.
 #include "cgal/bridge.h"
 #include "common/guard.h"
-#include "tomomesh/src/repair/cgal/ffi.rs.h"
+#include "tomomesh/src/surface/cgal/ffi.rs.h"
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
@@ -25,7 +25,7 @@ using Vertex = Mesh::Vertex_index;
 namespace PMP = CGAL::Polygon_mesh_processing;
 }  // namespace
 
-RemeshedPatch cgal_remesh_patch(rust::Slice<const double> points,
+FlatPatch cgal_remesh_patch(rust::Slice<const double> points,
                                 rust::Slice<const uint32_t> triangles,
                                 rust::Slice<const uint8_t> constrained, double target_edge_length,
                                 uint32_t iterations) {
@@ -85,7 +85,7 @@ RemeshedPatch cgal_remesh_patch(rust::Slice<const double> points,
                                      .protect_constraints(true)
                                      .edge_is_constrained_map(held));
         mesh.collect_garbage();
-        RemeshedPatch out;
+        FlatPatch out;
         std::map<Vertex, uint32_t> index;
         for (Vertex v : mesh.vertices()) {
           index[v] = static_cast<uint32_t>(index.size());

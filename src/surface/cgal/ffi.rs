@@ -3,8 +3,8 @@
 //! segfault, and a CGAL failure must come back as an error.
 #![allow(unsafe_code)]
 
-use crate::model::RemeshedPatch;
 use crate::shared::isolate::{self, Decoder, Encoder, Failure, Message};
+use crate::surface::RemeshedPatch;
 
 #[cxx::bridge(namespace = "tomomesh")]
 mod bridge {
@@ -15,7 +15,8 @@ mod bridge {
         degenerate: Vec<u32>,
     }
 
-    struct RemeshedPatch {
+    /// A remeshed patch as CGAL hands it over, flattened.
+    struct FlatPatch {
         /// Flattened coordinates of the remeshed patch's vertices.
         points: Vec<f64>,
         triangles: Vec<u32>,
@@ -39,7 +40,7 @@ mod bridge {
             constrained: &[u8],
             target_edge_length: f64,
             iterations: u32,
-        ) -> Result<RemeshedPatch>;
+        ) -> Result<FlatPatch>;
     }
 }
 
