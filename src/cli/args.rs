@@ -30,74 +30,7 @@ pub enum Command {
         preset: Option<String>,
     },
     /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
-    Phantom {
-        /// Edge of the cubic volume in voxels.
-        #[arg(long, default_value_t = 128)]
-        size: usize,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output folder.
-        #[arg(long)]
-        out: PathBuf,
-        /// X-ray contrast (aggregates brighter than mortar); default neutron-like.
-        #[arg(long)]
-        xray: bool,
-        /// Voxel edge in mm (default 48 / size, a sample about 40 mm across).
-        #[arg(long)]
-        voxel_size: Option<f64>,
-        /// Let the sample fill the whole height (no air above and below).
-        #[arg(long)]
-        no_air_caps: bool,
-        /// A granular packing: touching grains in air filling the whole field of
-        /// view (implies --no-air-caps; no sand or pores).
-        #[arg(long, conflicts_with_all = ["container_wall", "pores"])]
-        granular: bool,
-        /// A homogeneous container tube this many voxels thick around the sample.
-        #[arg(long, default_value_t = 0.0)]
-        container_wall: f64,
-        /// Air between the sample and the container, in voxels (0: touching).
-        #[arg(long, default_value_t = 0.0)]
-        container_gap: f64,
-        /// Container grey level as a multiple of the mortar's (e.g. 1.25 for a bright
-        /// mould) [default: between air and the phases].
-        #[arg(long)]
-        container_grey: Option<f64>,
-        /// Aggregate/mortar contrast as a fraction of the mortar-air step (e.g. 0.1
-        /// for low-contrast x-ray) [default: 0.5 neutron, 0.67 x-ray].
-        #[arg(long)]
-        contrast: Option<f64>,
-        /// Noise deviation as a fraction of the mortar-air step [default: 0.025 of
-        /// full scale].
-        #[arg(long)]
-        noise: Option<f64>,
-        /// Correlation length of the noise in voxels (0: white).
-        #[arg(long, default_value_t = 0.0)]
-        noise_correlation: f64,
-        /// Dark pores in the mortar.
-        #[arg(long, default_value_t = 12)]
-        pores: usize,
-        /// Range of the pores' diameters in voxels, as MIN,MAX [default: 2,5, at
-        /// most 5 % of the size].
-        #[arg(long, value_delimiter = ',')]
-        pore_diameter: Option<Vec<f64>>,
-        /// Sigma in voxels of the scan's point-spread function.
-        #[arg(long, default_value_t = 0.8)]
-        blur: f64,
-        /// Partial volume from K^3 sub-samples per boundary voxel (2..8) [default:
-        /// the signed distance's ramp].
-        #[arg(long)]
-        supersample: Option<usize>,
-        /// Grey texture inside the phases (correlated over two voxels), as a fraction
-        /// of the mortar-air step.
-        #[arg(long, default_value_t = 0.0)]
-        texture: f64,
-        /// Cupping: how much darker the sample's axis is than its surface.
-        #[arg(long, default_value_t = 0.06)]
-        cupping: f64,
-        /// Ring artefacts about the axis, as a fraction of the mortar-air step.
-        #[arg(long, default_value_t = 0.0)]
-        rings: f64,
-    },
+    Phantom(PhantomArgs),
     /// Phantom plus the whole pipeline with defaults; prints the summary.
     Demo {
         /// Output folder.
@@ -111,103 +44,11 @@ pub enum Command {
     },
     /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu, OUT_faces.vtu
     /// and OUT.json (other formats with --format).
-    Mesh {
-        /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
-        scan: PathBuf,
-        /// Output mesh, e.g. sample.msh.
-        #[arg(short, long)]
-        output: PathBuf,
-        #[command(flatten)]
-        imaging: ImagingArgs,
-        /// Integer downscaling of the labels before meshing (majority vote) [default: 1].
-        #[arg(long)]
-        downscale: Option<usize>,
-        /// Largest tet volume in mm^3 [default: no bound; tets grow away from the
-        /// surfaces].
-        #[arg(long)]
-        max_tet_volume: Option<f64>,
-        /// Mesh formats, comma separated: msh (Gmsh 2.2), msh41, msh41b (binary),
-        /// vtu, inp (Abaqus/CalculiX), mesh (MEDIT), xdmf (FEniCSx, with .h5), dem
-        /// (OUT_spheres.csv + LIGGGHTS OUT_spheres.data), stl (OUT_stl/, one per
-        /// particle), ply (OUT_surface.ply, the faces with both regions and their tag)
-        /// [default: msh,vtu]. The first Gmsh one goes to --output, the
-        /// others beside it.
-        #[arg(long, value_delimiter = ',')]
-        format: Vec<String>,
-        /// Element order: 1 (4-node tets) or 2 (10-node tets, mid-side nodes on the
-        /// sample cylinder where an edge lies on it; Gmsh, VTU, Abaqus C3D10, XDMF)
-        /// [default: 1].
-        #[arg(long)]
-        order: Option<u8>,
-        /// With the DEM output: also fit every particle with at most N spheres
-        /// (OUT_clumps.csv, with each particle's volume error); adds `dem` to the
-        /// formats [default: 0, none].
-        #[arg(long)]
-        clumps: Option<usize>,
-        /// Downscale the grey scan by this integer factor (block mean) before
-        /// labelling, for scans finer than the mesh needs [default: 1].
-        #[arg(long)]
-        grey_downscale: Option<usize>,
-        /// Remesh the surface uniformly to this edge length in mm before TetGen
-        /// (CGAL isotropic remeshing, junction curves kept) instead of to graded
-        /// sizes.
-        #[arg(long, conflicts_with = "no_remesh")]
-        edge_length: Option<f64>,
-        /// Keep one surface vertex per voxel corner (no remeshing): meshes several
-        /// times larger.
-        #[arg(long)]
-        no_remesh: bool,
-        #[command(flatten)]
-        sizes: SizeArgs,
-        #[command(flatten)]
-        raw: RawArgs,
-    },
+    Mesh(MeshArgs),
     /// From a label volume (0 outside, 1 matrix, particles from 2, as `label` writes
     /// it) to the smoothed surface complex: writes SURF.ply (label pair and tag per
     /// face), SURF.json (the report) and, with --stl-dir, one closed STL per particle.
-    Surface {
-        /// The label volume: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
-        labels: PathBuf,
-        /// Output surface, e.g. surface.ply.
-        #[arg(short, long)]
-        output: PathBuf,
-        /// TOML file with the job's parameters; its [surface] table is used.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Voxel edge in mm; overrides the file's metadata.
-        #[arg(long)]
-        voxel_size: Option<f64>,
-        /// Smoothing filter [default: taubin].
-        #[arg(long, value_enum)]
-        smooth: Option<SmoothArg>,
-        /// Smoothing iterations [default: 10].
-        #[arg(long)]
-        iterations: Option<usize>,
-        /// Smoothing step lambda in (0, 1] [default: 0.5].
-        #[arg(long)]
-        strength: Option<f64>,
-        /// Remesh the surface uniformly to this edge length in mm (CGAL isotropic
-        /// remeshing, junction curves kept) instead of to graded sizes.
-        #[arg(long, conflicts_with = "no_remesh")]
-        edge_length: Option<f64>,
-        /// Keep one surface vertex per voxel corner (no remeshing).
-        #[arg(long)]
-        no_remesh: bool,
-        #[command(flatten)]
-        sizes: SizeArgs,
-        /// The analytic sample surface the outer faces are projected onto: a
-        /// cylinder fitted to the labelled sample, its bounding box, or none.
-        #[arg(long, value_enum, default_value = "cylinder")]
-        sample: SampleArg,
-        /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
-        #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',')]
-        cylinder: Option<Vec<f64>>,
-        /// Also write every particle as DIR/particle_<label>.stl.
-        #[arg(long)]
-        stl_dir: Option<PathBuf>,
-        #[command(flatten)]
-        raw: RawArgs,
-    },
+    Surface(SurfaceArgs),
     /// From a grey scan to labelled particles: writes LABELS.tif (u16 or u32, on the
     /// scan's grid), LABELS.csv (measures per particle), LABELS.json (the report),
     /// LABELS_sieve.csv/.svg (size distribution before and after sieving) and
@@ -228,33 +69,208 @@ pub enum Command {
     /// aggregate fractions and quality side by side. Reads .msh (Gmsh 2.2 ASCII,
     /// 4.1 ASCII/binary), .vtu, .inp, .mesh (MEDIT) and .xdmf. Exits 0 whatever the
     /// differences; non-zero only for unreadable input.
-    Compare {
-        /// The reference mesh.
-        a: PathBuf,
-        /// The mesh held against it.
-        b: PathBuf,
-        /// Also write the comparison as JSON (keys `matched_fraction`,
-        /// `aggregate_fraction_a`, `aggregate_fraction_b`, `interface_hausdorff_mm`, ...).
-        #[arg(short, long)]
-        output: Option<PathBuf>,
-        /// Edge of the common grid's cells in mm [default: longest side / 160].
-        #[arg(long)]
-        grid_step: Option<f64>,
-        /// Least IoU for a 1:1 match [default: 0.5].
-        #[arg(long, default_value_t = 0.5)]
-        min_iou: f64,
-        /// What a particle is: each non-matrix region, each connected piece of one,
-        /// or auto (pieces when a mesh has a single aggregate region).
-        #[arg(long, value_enum, default_value = "auto")]
-        particles: ParticlesArg,
-        /// Multiply B's coordinates by this: 1000 for a mesh in metres, the voxel
-        /// size in mm for one in voxel units (a GIBBON mesh) [default: 1].
-        #[arg(long, default_value_t = 1.0)]
-        scale_b: f64,
-        /// Then add this to B's coordinates, in mm: X,Y,Z [default: 0,0,0].
-        #[arg(long, value_delimiter = ',')]
-        offset_b: Option<Vec<f64>>,
-    },
+    Compare(CompareArgs),
+}
+
+// The arguments of `tomomesh phantom` (its help is the variant's).
+#[derive(clap::Args)]
+pub struct PhantomArgs {
+    /// Edge of the cubic volume in voxels.
+    #[arg(long, default_value_t = 128)]
+    pub size: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// X-ray contrast (aggregates brighter than mortar); default neutron-like.
+    #[arg(long)]
+    pub xray: bool,
+    /// Voxel edge in mm (default 48 / size, a sample about 40 mm across).
+    #[arg(long)]
+    pub voxel_size: Option<f64>,
+    /// Let the sample fill the whole height (no air above and below).
+    #[arg(long)]
+    pub no_air_caps: bool,
+    /// A granular packing: touching grains in air filling the whole field of
+    /// view (implies --no-air-caps; no sand or pores).
+    #[arg(long, conflicts_with_all = ["container_wall", "pores"])]
+    pub granular: bool,
+    /// A homogeneous container tube this many voxels thick around the sample.
+    #[arg(long, default_value_t = 0.0)]
+    pub container_wall: f64,
+    /// Air between the sample and the container, in voxels (0: touching).
+    #[arg(long, default_value_t = 0.0)]
+    pub container_gap: f64,
+    /// Container grey level as a multiple of the mortar's (e.g. 1.25 for a bright
+    /// mould) [default: between air and the phases].
+    #[arg(long)]
+    pub container_grey: Option<f64>,
+    /// Aggregate/mortar contrast as a fraction of the mortar-air step (e.g. 0.1
+    /// for low-contrast x-ray) [default: 0.5 neutron, 0.67 x-ray].
+    #[arg(long)]
+    pub contrast: Option<f64>,
+    /// Noise deviation as a fraction of the mortar-air step [default: 0.025 of
+    /// full scale].
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Correlation length of the noise in voxels (0: white).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_correlation: f64,
+    /// Dark pores in the mortar.
+    #[arg(long, default_value_t = 12)]
+    pub pores: usize,
+    /// Range of the pores' diameters in voxels, as MIN,MAX [default: 2,5, at
+    /// most 5 % of the size].
+    #[arg(long, value_delimiter = ',')]
+    pub pore_diameter: Option<Vec<f64>>,
+    /// Sigma in voxels of the scan's point-spread function.
+    #[arg(long, default_value_t = 0.8)]
+    pub blur: f64,
+    /// Partial volume from K^3 sub-samples per boundary voxel (2..8) [default:
+    /// the signed distance's ramp].
+    #[arg(long)]
+    pub supersample: Option<usize>,
+    /// Grey texture inside the phases (correlated over two voxels), as a fraction
+    /// of the mortar-air step.
+    #[arg(long, default_value_t = 0.0)]
+    pub texture: f64,
+    /// Cupping: how much darker the sample's axis is than its surface.
+    #[arg(long, default_value_t = 0.06)]
+    pub cupping: f64,
+    /// Ring artefacts about the axis, as a fraction of the mortar-air step.
+    #[arg(long, default_value_t = 0.0)]
+    pub rings: f64,
+}
+
+// The arguments of `tomomesh mesh` (its help is the variant's).
+#[derive(clap::Args)]
+pub struct MeshArgs {
+    /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+    pub scan: PathBuf,
+    /// Output mesh, e.g. sample.msh.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub imaging: ImagingArgs,
+    /// Integer downscaling of the labels before meshing (majority vote) [default: 1].
+    #[arg(long)]
+    pub downscale: Option<usize>,
+    /// Largest tet volume in mm^3 [default: no bound; tets grow away from the
+    /// surfaces].
+    #[arg(long)]
+    pub max_tet_volume: Option<f64>,
+    /// Mesh formats, comma separated: msh (Gmsh 2.2), msh41, msh41b (binary),
+    /// vtu, inp (Abaqus/CalculiX), mesh (MEDIT), xdmf (FEniCSx, with .h5), dem
+    /// (OUT_spheres.csv + LIGGGHTS OUT_spheres.data), stl (OUT_stl/, one per
+    /// particle), ply (OUT_surface.ply, the faces with both regions and their tag)
+    /// [default: msh,vtu]. The first Gmsh one goes to --output, the
+    /// others beside it.
+    #[arg(long, value_delimiter = ',')]
+    pub format: Vec<String>,
+    /// Element order: 1 (4-node tets) or 2 (10-node tets, mid-side nodes on the
+    /// sample cylinder where an edge lies on it; Gmsh, VTU, Abaqus C3D10, XDMF)
+    /// [default: 1].
+    #[arg(long)]
+    pub order: Option<u8>,
+    /// With the DEM output: also fit every particle with at most N spheres
+    /// (OUT_clumps.csv, with each particle's volume error); adds `dem` to the
+    /// formats [default: 0, none].
+    #[arg(long)]
+    pub clumps: Option<usize>,
+    /// Downscale the grey scan by this integer factor (block mean) before
+    /// labelling, for scans finer than the mesh needs [default: 1].
+    #[arg(long)]
+    pub grey_downscale: Option<usize>,
+    /// Remesh the surface uniformly to this edge length in mm before TetGen
+    /// (CGAL isotropic remeshing, junction curves kept) instead of to graded
+    /// sizes.
+    #[arg(long, conflicts_with = "no_remesh")]
+    pub edge_length: Option<f64>,
+    /// Keep one surface vertex per voxel corner (no remeshing): meshes several
+    /// times larger.
+    #[arg(long)]
+    pub no_remesh: bool,
+    #[command(flatten)]
+    pub sizes: SizeArgs,
+    #[command(flatten)]
+    pub raw: RawArgs,
+}
+
+// The arguments of `tomomesh surface` (its help is the variant's).
+#[derive(clap::Args)]
+pub struct SurfaceArgs {
+    /// The label volume: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
+    pub labels: PathBuf,
+    /// Output surface, e.g. surface.ply.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// TOML file with the job's parameters; its [surface] table is used.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Voxel edge in mm; overrides the file's metadata.
+    #[arg(long)]
+    pub voxel_size: Option<f64>,
+    /// Smoothing filter [default: taubin].
+    #[arg(long, value_enum)]
+    pub smooth: Option<SmoothArg>,
+    /// Smoothing iterations [default: 10].
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Smoothing step lambda in (0, 1] [default: 0.5].
+    #[arg(long)]
+    pub strength: Option<f64>,
+    /// Remesh the surface uniformly to this edge length in mm (CGAL isotropic
+    /// remeshing, junction curves kept) instead of to graded sizes.
+    #[arg(long, conflicts_with = "no_remesh")]
+    pub edge_length: Option<f64>,
+    /// Keep one surface vertex per voxel corner (no remeshing).
+    #[arg(long)]
+    pub no_remesh: bool,
+    #[command(flatten)]
+    pub sizes: SizeArgs,
+    /// The analytic sample surface the outer faces are projected onto: a
+    /// cylinder fitted to the labelled sample, its bounding box, or none.
+    #[arg(long, value_enum, default_value = "cylinder")]
+    pub sample: SampleArg,
+    /// The sample cylinder in mm instead of fitting it: X,Y,RADIUS,ZMIN,ZMAX.
+    #[arg(long, value_name = "X,Y,R,ZMIN,ZMAX", value_delimiter = ',')]
+    pub cylinder: Option<Vec<f64>>,
+    /// Also write every particle as DIR/particle_<label>.stl.
+    #[arg(long)]
+    pub stl_dir: Option<PathBuf>,
+    #[command(flatten)]
+    pub raw: RawArgs,
+}
+
+// The arguments of `tomomesh compare` (its help is the variant's).
+#[derive(clap::Args)]
+pub struct CompareArgs {
+    /// The reference mesh.
+    pub a: PathBuf,
+    /// The mesh held against it.
+    pub b: PathBuf,
+    /// Also write the comparison as JSON (keys `matched_fraction`,
+    /// `aggregate_fraction_a`, `aggregate_fraction_b`, `interface_hausdorff_mm`, ...).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Edge of the common grid's cells in mm [default: longest side / 160].
+    #[arg(long)]
+    pub grid_step: Option<f64>,
+    /// Least IoU for a 1:1 match [default: 0.5].
+    #[arg(long, default_value_t = 0.5)]
+    pub min_iou: f64,
+    /// What a particle is: each non-matrix region, each connected piece of one,
+    /// or auto (pieces when a mesh has a single aggregate region).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub particles: ParticlesArg,
+    /// Multiply B's coordinates by this: 1000 for a mesh in metres, the voxel
+    /// size in mm for one in voxel units (a GIBBON mesh) [default: 1].
+    #[arg(long, default_value_t = 1.0)]
+    pub scale_b: f64,
+    /// Then add this to B's coordinates, in mm: X,Y,Z [default: 0,0,0].
+    #[arg(long, value_delimiter = ',')]
+    pub offset_b: Option<Vec<f64>>,
 }
 
 /// Imaging and labelling parameters shared by `mesh` and `label`. A flag given here
