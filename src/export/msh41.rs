@@ -86,6 +86,84 @@ impl Entity {
     }
 }
 
+/// How the mesh goes into Gmsh 4.1's entities.
+struct Layout {
+    /// One surface entity per face tag, one volume entity per region.
+    surfaces: BTreeMap<u32, Entity>,
+    volumes: BTreeMap<u32, Entity>,
+    /// The surfaces that bound each volume: the tags of the faces its tets touch.
+    bounding: BTreeMap<u32, BTreeSet<u32>>,
+    /// The nodes classified on each entity `(dim, tag)`.
+    node_blocks: BTreeMap<(i32, u32), Vec<usize>>,
+}
+
+impl Layout {
+    fn new(mesh: &TetMesh, nodes: &ElementNodes) -> Layout {
+        let points: &[[f64; 3]] = &nodes.points;
+        let mut surfaces: BTreeMap<u32, Entity> = BTreeMap::new();
+        for (f, &tag) in mesh.face_tag.iter().enumerate() {
+            surfaces
+                .entry(tag)
+                .or_insert_with(Entity::new)
+                .add(f, nodes.face(f), points);
+        }
+        let mut volumes: BTreeMap<u32, Entity> = BTreeMap::new();
+        for (t, &region) in mesh.tet_region.iter().enumerate() {
+            volumes
+                .entry(region)
+                .or_insert_with(Entity::new)
+                .add(t, nodes.tet(t), points);
+        }
+        let mut bounding: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
+        for (sides, &tag) in super::sides::face_sides(mesh).iter().zip(&mesh.face_tag) {
+            for side in sides {
+                bounding
+                    .entry(mesh.tet_region[side.tet])
+                    .or_default()
+                    .insert(tag);
+            }
+        }
+        // Each node on the first entity that uses it: surfaces first, then volumes.
+        let mut node_entity: Vec<Option<(i32, u32)>> = vec![None; points.len()];
+        for (&tag, e) in &surfaces {
+            for &f in &e.elements {
+                for &n in nodes.face(f) {
+                    node_entity[n as usize].get_or_insert((2, tag));
+                }
+            }
+        }
+        for (&region, e) in &volumes {
+            for &t in &e.elements {
+                for &n in nodes.tet(t) {
+                    node_entity[n as usize].get_or_insert((3, region));
+                }
+            }
+        }
+        let mut node_blocks: BTreeMap<(i32, u32), Vec<usize>> = BTreeMap::new();
+        for (n, entity) in node_entity.iter().enumerate() {
+            // A node no element uses goes with the first volume (it has no entity of its own).
+            let entity = entity.unwrap_or((3, volumes.keys().next().copied().unwrap_or(1)));
+            node_blocks.entry(entity).or_default().push(n);
+        }
+        Layout {
+            surfaces,
+            volumes,
+            bounding,
+            node_blocks,
+        }
+    }
+}
+
+/// The physical groups of a surface entity: its own, and its part's for a cut.
+fn physicals(mesh: &TetMesh, id: u32) -> Vec<u32> {
+    let group = mesh.tags.group_of(id);
+    if group == id {
+        vec![id]
+    } else {
+        vec![group, id]
+    }
+}
+
 /// Writes Gmsh 4.1, ASCII or binary (`$PhysicalNames` stays text in both, as Gmsh
 /// writes it). Node and element tags are 1-based: node `i` of the mesh is tag `i + 1`;
 /// faces come first, then tets, as in the 2.2 file.
@@ -95,76 +173,7 @@ pub(super) fn write_msh41(
     nodes: &ElementNodes,
     binary: bool,
 ) -> Result<()> {
-    let points: &[[f64; 3]] = &nodes.points;
-    let (triangle_type, tet_type, tet_order) = gmsh_types(nodes);
-    let mut surfaces: BTreeMap<u32, Entity> = BTreeMap::new();
-    for (f, &tag) in mesh.face_tag.iter().enumerate() {
-        surfaces
-            .entry(tag)
-            .or_insert_with(Entity::new)
-            .add(f, nodes.face(f), points);
-    }
-    let mut volumes: BTreeMap<u32, Entity> = BTreeMap::new();
-    for (t, &region) in mesh.tet_region.iter().enumerate() {
-        volumes
-            .entry(region)
-            .or_insert_with(Entity::new)
-            .add(t, nodes.tet(t), points);
-    }
-    // The surfaces that bound each volume: the tags of the faces its tets touch.
-    let mut bounding: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
-    for (sides, &tag) in super::sides::face_sides(mesh).iter().zip(&mesh.face_tag) {
-        for side in sides {
-            bounding
-                .entry(mesh.tet_region[side.tet])
-                .or_default()
-                .insert(tag);
-        }
-    }
-    // Each node on the first entity that uses it: surfaces first, then volumes.
-    let mut node_entity: Vec<Option<(i32, u32)>> = vec![None; points.len()];
-    for (&tag, e) in &surfaces {
-        for &f in &e.elements {
-            for &n in nodes.face(f) {
-                node_entity[n as usize].get_or_insert((2, tag));
-            }
-        }
-    }
-    for (&region, e) in &volumes {
-        for &t in &e.elements {
-            for &n in nodes.tet(t) {
-                node_entity[n as usize].get_or_insert((3, region));
-            }
-        }
-    }
-    let mut node_blocks: BTreeMap<(i32, u32), Vec<usize>> = BTreeMap::new();
-    for (n, entity) in node_entity.iter().enumerate() {
-        // A node no element uses goes with the first volume (it has no entity of its own).
-        let entity = entity.unwrap_or((3, volumes.keys().next().copied().unwrap_or(1)));
-        node_blocks.entry(entity).or_default().push(n);
-    }
-    // The physical groups of each surface entity: its own, and its part's for a cut.
-    let physicals = |id: u32| -> Vec<u32> {
-        let group = mesh.tags.group_of(id);
-        if group == id {
-            vec![id]
-        } else {
-            vec![group, id]
-        }
-    };
-    let surface_groups: BTreeSet<u32> = surfaces.keys().flat_map(|&id| physicals(id)).collect();
-    let name = |dim: i32, id: u32| -> String {
-        let known = if dim == 2 {
-            mesh.tags.face_name(id)
-        } else {
-            mesh.tags.region_name(id)
-        };
-        known.map_or_else(
-            || format!("{}_{id}", if dim == 2 { "face" } else { "region" }),
-            str::to_string,
-        )
-    };
-
+    let layout = Layout::new(mesh, nodes);
     write_atomic(path, |w| {
         if binary {
             w.write_all(b"$MeshFormat\n4.1 1 8\n")?;
@@ -173,93 +182,146 @@ pub(super) fn write_msh41(
         } else {
             w.write_all(b"$MeshFormat\n4.1 0 8\n$EndMeshFormat\n")?;
         }
-        writeln!(
-            w,
-            "$PhysicalNames\n{}",
-            surface_groups.len() + volumes.len()
-        )?;
-        for &id in &surface_groups {
-            writeln!(w, "2 {id} \"{}\"", name(2, id))?;
-        }
-        for &id in volumes.keys() {
-            writeln!(w, "3 {id} \"{}\"", name(3, id))?;
-        }
-        writeln!(w, "$EndPhysicalNames")?;
-
+        write_physical_names(w, mesh, &layout)?;
         let mut s = Section {
             out: w,
             binary,
             line_start: true,
         };
-        s.out.write_all(b"$Entities\n")?;
-        for count in [0, 0, surfaces.len(), volumes.len()] {
-            s.size(count)?;
+        s.entities(mesh, &layout)?;
+        s.nodes(&layout, &nodes.points)?;
+        s.elements(mesh, nodes, &layout)
+    })
+}
+
+/// `$PhysicalNames`: the face groups (tags and the parts cut faces are on), then
+/// the regions.
+fn write_physical_names(w: &mut dyn Write, mesh: &TetMesh, layout: &Layout) -> std::io::Result<()> {
+    let surface_groups: BTreeSet<u32> = layout
+        .surfaces
+        .keys()
+        .flat_map(|&id| physicals(mesh, id))
+        .collect();
+    writeln!(
+        w,
+        "$PhysicalNames\n{}",
+        surface_groups.len() + layout.volumes.len()
+    )?;
+    for &id in &surface_groups {
+        let name = mesh
+            .tags
+            .face_name(id)
+            .map_or_else(|| format!("face_{id}"), str::to_string);
+        writeln!(w, "2 {id} \"{name}\"")?;
+    }
+    for &id in layout.volumes.keys() {
+        let name = mesh
+            .tags
+            .region_name(id)
+            .map_or_else(|| format!("region_{id}"), str::to_string);
+        writeln!(w, "3 {id} \"{name}\"")?;
+    }
+    writeln!(w, "$EndPhysicalNames")
+}
+
+impl Section<'_> {
+    /// Ends a section's data: a binary one with a newline before its end tag.
+    fn close(&mut self, end_and_next: &[u8]) -> std::io::Result<()> {
+        if self.binary {
+            self.out.write_all(b"\n")?;
         }
-        s.end_line()?;
-        for (dim, entities) in [(2, &surfaces), (3, &volumes)] {
+        self.out.write_all(end_and_next)?;
+        self.line_start = true;
+        Ok(())
+    }
+
+    /// `$Entities`: bounding boxes, physical groups and, for volumes, the bounding
+    /// surfaces.
+    fn entities(&mut self, mesh: &TetMesh, layout: &Layout) -> std::io::Result<()> {
+        self.out.write_all(b"$Entities\n")?;
+        for count in [0, 0, layout.surfaces.len(), layout.volumes.len()] {
+            self.size(count)?;
+        }
+        self.end_line()?;
+        for (dim, entities) in [(2, &layout.surfaces), (3, &layout.volumes)] {
             for (&id, e) in entities {
-                s.int(id as i32)?;
+                self.int(id as i32)?;
                 for v in e.min.iter().chain(&e.max) {
-                    s.double(*v)?;
+                    self.double(*v)?;
                 }
-                let groups = if dim == 2 { physicals(id) } else { vec![id] };
-                s.size(groups.len())?;
+                let groups = if dim == 2 {
+                    physicals(mesh, id)
+                } else {
+                    vec![id]
+                };
+                self.size(groups.len())?;
                 for g in groups {
-                    s.int(g as i32)?;
+                    self.int(g as i32)?;
                 }
                 let bounds: Vec<u32> = if dim == 3 {
-                    bounding
+                    layout
+                        .bounding
                         .get(&id)
                         .map(|b| b.iter().copied().collect())
                         .unwrap_or_default()
                 } else {
                     Vec::new()
                 };
-                s.size(bounds.len())?;
+                self.size(bounds.len())?;
                 for b in bounds {
-                    s.int(b as i32)?;
+                    self.int(b as i32)?;
                 }
-                s.end_line()?;
+                self.end_line()?;
             }
         }
-        if binary {
-            s.out.write_all(b"\n")?;
+        self.close(b"$EndEntities\n$Nodes\n")
+    }
+
+    /// `$Nodes`, one block per entity: the tags, then the coordinates.
+    fn nodes(&mut self, layout: &Layout, points: &[[f64; 3]]) -> std::io::Result<()> {
+        for v in [layout.node_blocks.len(), points.len(), 1, points.len()] {
+            self.size(v)?;
         }
-        s.out.write_all(b"$EndEntities\n$Nodes\n")?;
-        s.line_start = true;
-        for v in [node_blocks.len(), points.len(), 1, points.len()] {
-            s.size(v)?;
-        }
-        s.end_line()?;
-        for (&(dim, tag), nodes) in &node_blocks {
-            s.int(dim)?;
-            s.int(tag as i32)?;
-            s.int(0)?;
-            s.size(nodes.len())?;
-            s.end_line()?;
+        self.end_line()?;
+        for (&(dim, tag), nodes) in &layout.node_blocks {
+            self.int(dim)?;
+            self.int(tag as i32)?;
+            self.int(0)?;
+            self.size(nodes.len())?;
+            self.end_line()?;
             for &n in nodes {
-                s.size(n + 1)?;
-                s.end_line()?;
+                self.size(n + 1)?;
+                self.end_line()?;
             }
             for &n in nodes {
                 for c in points[n] {
-                    s.double(c)?;
+                    self.double(c)?;
                 }
-                s.end_line()?;
+                self.end_line()?;
             }
         }
-        if binary {
-            s.out.write_all(b"\n")?;
-        }
-        s.out.write_all(b"$EndNodes\n$Elements\n")?;
-        s.line_start = true;
+        self.close(b"$EndNodes\n$Elements\n")
+    }
+
+    /// `$Elements`: faces 1.., then tets, each numbered by its index; nodes in
+    /// Gmsh's order.
+    fn elements(
+        &mut self,
+        mesh: &TetMesh,
+        nodes: &ElementNodes,
+        layout: &Layout,
+    ) -> std::io::Result<()> {
+        let (triangle_type, tet_type, tet_order) = gmsh_types(nodes);
         let total = mesh.faces.len() + mesh.tets.len();
-        for v in [surfaces.len() + volumes.len(), total, 1, total] {
-            s.size(v)?;
+        for v in [
+            layout.surfaces.len() + layout.volumes.len(),
+            total,
+            1,
+            total,
+        ] {
+            self.size(v)?;
         }
-        s.end_line()?;
-        // Element tags: faces 1.., then tets, each numbered by its index; nodes in
-        // Gmsh's order.
+        self.end_line()?;
         let identity: Vec<usize> = (0..nodes.per_face).collect();
         let element_nodes = |dim: i32, i: usize| -> Vec<u32> {
             if dim == 2 {
@@ -269,27 +331,24 @@ pub(super) fn write_msh41(
             }
         };
         for (dim, element_type, entities, first_tag) in [
-            (2, triangle_type, &surfaces, 1),
-            (3, tet_type, &volumes, mesh.faces.len() + 1),
+            (2, triangle_type, &layout.surfaces, 1),
+            (3, tet_type, &layout.volumes, mesh.faces.len() + 1),
         ] {
             for (&tag, e) in entities {
-                s.int(dim)?;
-                s.int(tag as i32)?;
-                s.int(element_type)?;
-                s.size(e.elements.len())?;
-                s.end_line()?;
+                self.int(dim)?;
+                self.int(tag as i32)?;
+                self.int(element_type)?;
+                self.size(e.elements.len())?;
+                self.end_line()?;
                 for &i in &e.elements {
-                    s.size(first_tag + i)?;
+                    self.size(first_tag + i)?;
                     for n in element_nodes(dim, i) {
-                        s.size(n as usize + 1)?;
+                        self.size(n as usize + 1)?;
                     }
-                    s.end_line()?;
+                    self.end_line()?;
                 }
             }
         }
-        if binary {
-            s.out.write_all(b"\n")?;
-        }
-        s.out.write_all(b"$EndElements\n")
-    })
+        self.close(b"$EndElements\n")
+    }
 }
