@@ -230,6 +230,58 @@ impl Work<'_> {
     }
 }
 
+impl Work<'_> {
+    /// One try at tet `t`, below the target: the first of removing one of its
+    /// edges, a 2-3 flip, moving its vertices that works, then (if none did, or
+    /// the tet is still below the bound) giving it to the region across. Whether
+    /// anything changed.
+    fn fix(&mut self, t: u32, options: &ImproveOptions, report: &mut ImproveReport) -> bool {
+        let tet = self.tets[t as usize];
+        // Edges first: removing the worst edge is what unmakes a sliver.
+        let mut done = false;
+        for (i, j) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+            if self.remove_edge(t, tet[i], tet[j]) {
+                report.edges_removed += 1;
+                done = true;
+                break;
+            }
+        }
+        if !done {
+            for k in 0..4 {
+                if self.flip_2_3(t, k) {
+                    report.flips_2_3 += 1;
+                    done = true;
+                    break;
+                }
+            }
+        }
+        if !done {
+            for v in tet {
+                if self.smooth(v) {
+                    report.vertices_moved += 1;
+                    done = true;
+                }
+            }
+        }
+        // Smoothing may have helped a little without lifting the tet past the
+        // hard bound; reassignment is then still worth a try.
+        let still_hard = self.alive[t as usize] && self.q(t as usize) < HARD_SLIVER_DEG;
+        if (!done || still_hard) && options.reassign_slivers {
+            let volume = self.tet_volume(t);
+            if let Some(dropped) = self.reassign(t, options.max_region_volume_change) {
+                if dropped {
+                    report.slivers_dropped += 1;
+                } else {
+                    report.slivers_reassigned += 1;
+                }
+                report.volume_reassigned_mm3 += volume;
+                done = true;
+            }
+        }
+        done
+    }
+}
+
 /// The face of `tet` opposite corner `k`, ordered so that (face, tet[k]) has the
 /// orientation of `tet`.
 fn face_opposite(tet: [u32; 4], k: usize) -> [u32; 3] {
@@ -330,52 +382,9 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         }
         let mut changed = false;
         for t in bad {
-            if !w.alive[t as usize] || w.q(t as usize) >= below {
-                continue;
+            if w.alive[t as usize] && w.q(t as usize) < below {
+                changed |= w.fix(t, options, &mut report);
             }
-            let tet = w.tets[t as usize];
-            // Edges first: removing the worst edge is what unmakes a sliver.
-            let mut done = false;
-            for (i, j) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
-                if w.remove_edge(t, tet[i], tet[j]) {
-                    report.edges_removed += 1;
-                    done = true;
-                    break;
-                }
-            }
-            if !done {
-                for k in 0..4 {
-                    if w.flip_2_3(t, k) {
-                        report.flips_2_3 += 1;
-                        done = true;
-                        break;
-                    }
-                }
-            }
-            if !done {
-                for v in tet {
-                    if w.smooth(v) {
-                        report.vertices_moved += 1;
-                        done = true;
-                    }
-                }
-            }
-            // Smoothing may have helped a little without lifting the tet past the
-            // hard bound; reassignment is then still worth a try.
-            let still_hard = w.alive[t as usize] && w.q(t as usize) < HARD_SLIVER_DEG;
-            if (!done || still_hard) && options.reassign_slivers {
-                let volume = w.tet_volume(t);
-                if let Some(dropped) = w.reassign(t, options.max_region_volume_change) {
-                    if dropped {
-                        report.slivers_dropped += 1;
-                    } else {
-                        report.slivers_reassigned += 1;
-                    }
-                    report.volume_reassigned_mm3 += volume;
-                    done = true;
-                }
-            }
-            changed |= done;
         }
         if !changed {
             break;
