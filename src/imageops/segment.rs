@@ -92,13 +92,7 @@ pub fn segment(
     find_pores: bool,
     smallest_particle_vox: Option<f64>,
 ) -> Result<Segmented> {
-    let cap = |sigma: f64, share: f64| {
-        smallest_particle_vox
-            .filter(|r| r.is_finite() && *r > 0.0)
-            .map_or(sigma, |r| sigma.min(share * r))
-    };
-    let guide_sigma = cap(options.denoise_sigma_vox, 0.2);
-    let diffusion_sigma = cap(options.diffusion_sigma_vox, 1.0 / 3.0);
+    let (guide_sigma, diffusion_sigma) = capped_smoothing(options, smallest_particle_vox);
     let given_polarity = options
         .polarity
         .or(options.modality.map(Modality::polarity));
@@ -141,6 +135,12 @@ pub fn segment(
         smallest_particle_vox,
     );
     let values = denoised.as_ref().unwrap_or(&smooth);
+    // The values' correlation volume follows the smoothing they had.
+    let smoothing_of_values = if denoised.is_some() {
+        diffusion_sigma.max(guide_sigma)
+    } else {
+        guide_sigma
+    };
     // Noise before and after denoising, over the same voxels (the surest mortar by
     // the final phases): so the two are comparable and denoising cannot seem to add
     // noise by measuring it elsewhere.
@@ -165,20 +165,7 @@ pub fn segment(
         options.threshold,
         given_polarity,
     );
-    // The values' correlation volume follows the smoothing they had.
-    let smoothing = if denoised.is_some() {
-        diffusion_sigma.max(guide_sigma)
-    } else {
-        guide_sigma
-    };
-    let seeding = mixture
-        .filter(|_| options.seed_confidence > 0.5)
-        .map(|c| Seeding {
-            classes: c,
-            confidence: options.seed_confidence.min(0.999_999),
-            smoothing,
-            polarity,
-        });
+    let seeding = seeding_of(mixture, options, polarity, smoothing_of_values);
     let PhaseMaskParts {
         pores,
         particle,
@@ -195,14 +182,6 @@ pub fn segment(
         (aggregate_threshold, polarity),
         seeding,
     )?;
-    // The denoised image decides which particles exist and where they touch; a less
-    // smoothed one decides their extent (smoothing shrinks curved bodies).
-    let on_denoised = mixture.is_some()
-        && options.refine_sigma_vox == Some(0.0)
-        && denoised.is_some()
-        && noise
-            .as_ref()
-            .is_some_and(|n| n.cnr_raw < RAW_BOUNDARY_MIN_CNR);
     let source = ExtentSource {
         flat: &flat,
         denoised: denoised.as_ref(),
@@ -212,17 +191,15 @@ pub fn segment(
         air_level,
         flatten: options.flatten,
     };
-    let (fine, boundary_blur_vox) = match options.refine_sigma_vox {
-        Some(sigma) => {
-            let threshold = (aggregate_threshold, polarity);
-            let (mut f, blur) = source.extent(sigma, mixture, on_denoised, threshold, &grid);
-            if let Some(p) = &pores {
-                remove_from(&mut f, p);
-            }
-            (Some(f), blur)
-        }
-        None => (None, None),
-    };
+    let (fine, on_denoised, boundary_blur_vox) = particle_extent(
+        &source,
+        options,
+        mixture,
+        noise.as_ref(),
+        (aggregate_threshold, polarity),
+        pores.as_ref(),
+        &grid,
+    );
     Ok(Segmented {
         masks: PhaseMasks {
             grid,
@@ -248,6 +225,64 @@ pub fn segment(
         },
         sample_histogram: hist,
     })
+}
+
+/// The guide's and the diffusion's sigma in voxels, capped by the smallest
+/// particle's radius (see [`segment`]).
+fn capped_smoothing(options: &ImagingOptions, smallest_particle_vox: Option<f64>) -> (f64, f64) {
+    let cap = |sigma: f64, share: f64| {
+        smallest_particle_vox
+            .filter(|r| r.is_finite() && *r > 0.0)
+            .map_or(sigma, |r| sigma.min(share * r))
+    };
+    (
+        cap(options.denoise_sigma_vox, 0.2),
+        cap(options.diffusion_sigma_vox, 1.0 / 3.0),
+    )
+}
+
+/// How confident seeds are found, when the mixture decides and seeds are asked for.
+fn seeding_of(
+    mixture: Option<PhaseClasses>,
+    options: &ImagingOptions,
+    polarity: Polarity,
+    smoothing: f64,
+) -> Option<Seeding> {
+    mixture
+        .filter(|_| options.seed_confidence > 0.5)
+        .map(|c| Seeding {
+            classes: c,
+            confidence: options.seed_confidence.min(0.999_999),
+            smoothing,
+            polarity,
+        })
+}
+
+/// The particles' extent (see [`ImagingOptions::refine_sigma_vox`]) with the pores
+/// left out, whether it was placed on the denoised image, and the boundary blur
+/// measured there. The denoised image decides which particles exist and where they
+/// touch; a less smoothed one decides their extent (smoothing shrinks curved bodies).
+fn particle_extent(
+    source: &ExtentSource<'_>,
+    options: &ImagingOptions,
+    mixture: Option<PhaseClasses>,
+    noise: Option<&NoiseReport>,
+    threshold: (f64, Polarity),
+    pores: Option<&Array3<bool>>,
+    grid: &Grid,
+) -> (Option<Array3<bool>>, bool, Option<f64>) {
+    let on_denoised = mixture.is_some()
+        && options.refine_sigma_vox == Some(0.0)
+        && source.denoised.is_some()
+        && noise.is_some_and(|n| n.cnr_raw < RAW_BOUNDARY_MIN_CNR);
+    let Some(sigma) = options.refine_sigma_vox else {
+        return (None, on_denoised, None);
+    };
+    let (mut extent, blur) = source.extent(sigma, mixture, on_denoised, threshold, grid);
+    if let Some(p) = pores {
+        remove_from(&mut extent, p);
+    }
+    (Some(extent), on_denoised, blur)
 }
 
 /// Below this contrast-to-noise ratio of the raw scan, particle boundaries are
