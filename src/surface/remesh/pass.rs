@@ -14,6 +14,30 @@ struct LocalPutBack<'a> {
     centres: Vec<[f64; 3]>,
 }
 
+/// Which patches a pass has put back so far, and what is placed for each.
+struct PutBack {
+    /// The patch as placed: remeshed, or remeshed again around its intersections.
+    placed: Vec<PlacedPatch>,
+    /// Back to its smoothed triangles.
+    reverted: Vec<bool>,
+    /// Remeshed again with its smoothed vertices held around its intersections.
+    locally: Vec<bool>,
+    /// Put back and still intersecting: the volume correction leaves it alone.
+    frozen: Vec<bool>,
+}
+
+impl PutBack {
+    fn new(placed: Vec<PlacedPatch>) -> PutBack {
+        let n = placed.len();
+        PutBack {
+            placed,
+            reverted: vec![false; n],
+            locally: vec![false; n],
+            frozen: vec![false; n],
+        }
+    }
+}
+
 /// What every remeshing pass shares.
 pub(super) struct Pass<'a> {
     pub(super) net: &'a Net,
@@ -180,34 +204,33 @@ impl Pass<'_> {
         )
     }
 
-    pub(super) fn run(
-        &self,
-        triangles: Vec<PatchTriangle>,
-        junction_vertices_removed: usize,
-        previous: Option<&Outcome>,
-    ) -> Result<Outcome> {
+    /// The edge length the pass remeshes to: the target, but not below 3/4 of the
+    /// longest held edge (junctions, and every edge at a held vertex cannot be
+    /// split, or CGAL's refinement may not end); graded: the sizes' median.
+    fn used_edge_length(&self, triangles: &[PatchTriangle]) -> f64 {
+        if let Some((_, report)) = self.graded_sizes {
+            return report.median_mm;
+        }
         let (positions, constrained) = (self.positions, self.constrained);
-        let (target, voxel_volume) = (self.target, self.voxel_volume);
-        let triangles_before = self.triangles_before;
-        // Held edges (junctions, and every edge at a held vertex) cannot be split: the
-        // target may not be below 3/4 of the longest, or CGAL's refinement may not end.
         let longest_held = triangles
             .iter()
             .flat_map(|t| (0..3).map(move |k| (t.vertices[k], t.vertices[(k + 1) % 3])))
             .filter(|&(a, b)| constrained[a as usize] || constrained[b as usize])
             .map(|(a, b)| norm(sub(positions[a as usize], positions[b as usize])))
             .fold(0.0, f64::max);
-        let mut used = target.max(0.76 * longest_held);
-        if let Some((_, report)) = self.graded_sizes {
-            used = report.median_mm;
-        }
-        let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
-        for (t, tri) in triangles.iter().enumerate() {
-            patches.entry(tri.patch_key()).or_default().push(t);
-        }
-        let patch_list: Vec<(&(FaceTag, Parts), &Vec<usize>)> = patches.iter().collect();
-        let keys: Vec<(FaceTag, Parts)> = patches.keys().copied().collect();
-        let (inputs, globals) = local_patches(&patch_list, &triangles, positions, constrained);
+        self.target.max(0.76 * longest_held)
+    }
+
+    /// Every patch remeshed, or taken from the `previous` pass where its input is
+    /// the same.
+    fn remeshed_or_reused(
+        &self,
+        keys: &[(FaceTag, Parts)],
+        used: f64,
+        inputs: &[PatchInput],
+        globals: &[Vec<u32>],
+        previous: Option<&Outcome>,
+    ) -> Result<Vec<PlacedPatch>> {
         let reusable = |p: usize| {
             previous.is_some_and(|o| {
                 o.keys == keys
@@ -217,7 +240,7 @@ impl Pass<'_> {
             })
         };
         let fresh: Vec<usize> = (0..inputs.len()).filter(|&p| !reusable(p)).collect();
-        let remeshed = self.remesh_fresh(&fresh, &inputs, &globals, used)?;
+        let remeshed = self.remesh_fresh(&fresh, inputs, globals, used)?;
         let mut fresh_results = fresh.iter().zip(remeshed).map(|(&p, mut remeshed)| {
             super::super::caps::flip_caps(&remeshed.points, &mut remeshed.triangles);
             PlacedPatch {
@@ -225,45 +248,95 @@ impl Pass<'_> {
                 globals: globals[p].clone(),
             }
         });
-        let results: Vec<PlacedPatch> = (0..inputs.len())
+        Ok((0..inputs.len())
             .map(|p| match previous {
                 Some(o) if reusable(p) => o.results[p].clone(),
                 _ => fresh_results.next().expect("one result per fresh patch"),
             })
-            .collect();
-        // Patches whose remeshed triangles intersect another's go back to their
-        // smoothed triangles (their borders are the same, so the complex stays
-        // conforming), round by round, until the check passes.
-        let mut reverted = vec![false; patch_list.len()];
-        // Graded patches go back to their smoothed triangles only around the
-        // triangles that intersect at first (remeshed again with the smoothed
-        // vertices there held); all of a patch only if that still intersects.
-        let mut placed = results.clone();
-        let mut put_back_locally = vec![false; patch_list.len()];
-        // Patches put back that still intersect: the volume correction pushed their
-        // smoothed vertices into a neighbour, so it leaves them alone from then on.
-        let mut frozen = vec![false; patch_list.len()];
-        let report_of = |reverted: &[bool], put_back_locally: &[bool]| RemeshReport {
-            target_edge_length_mm: target,
+            .collect())
+    }
+
+    pub(super) fn run(
+        &self,
+        triangles: Vec<PatchTriangle>,
+        junction_vertices_removed: usize,
+        previous: Option<&Outcome>,
+    ) -> Result<Outcome> {
+        let used = self.used_edge_length(&triangles);
+        let mut patches: BTreeMap<(FaceTag, Parts), Vec<usize>> = BTreeMap::new();
+        for (t, tri) in triangles.iter().enumerate() {
+            patches.entry(tri.patch_key()).or_default().push(t);
+        }
+        let patch_list: Vec<(&(FaceTag, Parts), &Vec<usize>)> = patches.iter().collect();
+        let keys: Vec<(FaceTag, Parts)> = patches.keys().copied().collect();
+        let (inputs, globals) =
+            local_patches(&patch_list, &triangles, self.positions, self.constrained);
+        let results = self.remeshed_or_reused(&keys, used, &inputs, &globals, previous)?;
+        let mut state = PutBack::new(results.clone());
+        let base_report = |state: &PutBack| RemeshReport {
+            target_edge_length_mm: self.target,
             used_edge_length_mm: used,
             sizing: self.graded_sizes.map(|(_, report)| report.clone()),
             patches: patch_list.len(),
             junction_vertices_removed,
             junction_resampling_retries: 0,
-            patches_kept_smoothed: reverted.iter().filter(|&&r| r).count(),
-            patches_put_back_locally: put_back_locally
+            patches_kept_smoothed: state.reverted.iter().filter(|&&r| r).count(),
+            patches_put_back_locally: state
+                .locally
                 .iter()
-                .zip(reverted)
+                .zip(&state.reverted)
                 .filter(|(&l, &r)| l && !r)
                 .count(),
             kept_smoothed_tags: Vec::new(),
-            triangles_before,
-            triangles_after: triangles_before,
+            triangles_before: self.triangles_before,
+            triangles_after: self.triangles_before,
             vertices_kept_clear_of_sample: 0,
             max_particle_volume_error: f64::NAN,
             failed: None,
         };
-        let mut accepted = None;
+        let accepted = self.put_back_until_clean(
+            &triangles,
+            &patch_list,
+            (&inputs, &globals),
+            &mut state,
+            &base_report,
+        )?;
+        let remeshed = accepted.unwrap_or_else(|| Remeshed {
+            positions: Vec::new(),
+            triangles: Vec::new(),
+            new_ids: Vec::new(),
+            report: RemeshReport {
+                failed: Some(format!(
+                    "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"
+                )),
+                ..base_report(&state)
+            },
+        });
+        Ok(Outcome {
+            remeshed,
+            keys,
+            reverted: state.reverted,
+            used,
+            inputs,
+            globals,
+            results,
+        })
+    }
+
+    /// Assembles and checks the complex, round by round: patches whose remeshed
+    /// triangles intersect another's go back to their smoothed triangles (their
+    /// borders are the same, so the complex stays conforming), graded ones first
+    /// only around the intersecting triangles; a particle whose volume could not be
+    /// restored gets its smoothed patches back. None if it never passes.
+    fn put_back_until_clean(
+        &self,
+        triangles: &[PatchTriangle],
+        patch_list: &[(&(FaceTag, Parts), &Vec<usize>)],
+        (inputs, globals): (&[PatchInput], &[Vec<u32>]),
+        state: &mut PutBack,
+        base_report: &dyn Fn(&PutBack) -> RemeshReport,
+    ) -> Result<Option<Remeshed>> {
+        let voxel_volume = self.voxel_volume;
         for round in 0..=MAX_REVERT_ROUNDS {
             let (
                 Assembled {
@@ -273,7 +346,13 @@ impl Pass<'_> {
                     new_ids,
                 },
                 kept_clear,
-            ) = self.assemble_corrected(&triangles, &patch_list, &placed, &reverted, &frozen);
+            ) = self.assemble_corrected(
+                triangles,
+                patch_list,
+                &state.placed,
+                &state.reverted,
+                &state.frozen,
+            );
             let flat: Vec<[u32; 3]> = out_triangles.iter().map(|t| t.vertices).collect();
             let mut bad = self.repair.offending_triangles(&out_positions, &flat)?;
             bad.extend(
@@ -299,11 +378,11 @@ impl Pass<'_> {
                     .iter()
                     .filter(|t| off[t.inside as usize] || off[t.outside as usize])
                     .map(|t| t.patch as usize)
-                    .filter(|&p| !reverted[p])
+                    .filter(|&p| !state.reverted[p])
                     .collect();
                 if !to_revert.is_empty() && round < MAX_REVERT_ROUNDS {
                     for p in to_revert {
-                        reverted[p] = true;
+                        state.reverted[p] = true;
                     }
                     continue;
                 }
@@ -314,78 +393,81 @@ impl Pass<'_> {
                 let report = RemeshReport {
                     kept_smoothed_tags: patch_list
                         .iter()
-                        .zip(&reverted)
+                        .zip(&state.reverted)
                         .filter(|(_, &r)| r)
                         .map(|((key, _), _)| key.0)
                         .collect(),
                     triangles_after: out_triangles.len(),
                     vertices_kept_clear_of_sample: kept_clear,
                     max_particle_volume_error,
-                    ..report_of(&reverted, &put_back_locally)
+                    ..base_report(state)
                 };
-                accepted = Some(Remeshed {
+                return Ok(Some(Remeshed {
                     positions: out_positions,
                     triangles: out_triangles,
                     new_ids,
                     report,
-                });
-                break;
+                }));
             }
             if round == MAX_REVERT_ROUNDS {
                 break;
             }
-            let bad_patches: BTreeSet<usize> = bad
-                .iter()
-                .map(|&t| out_triangles[t as usize].patch as usize)
-                .collect();
-            let mut local = Vec::new();
-            for patch in bad_patches {
-                match self.graded_sizes {
-                    Some((size, _)) if !put_back_locally[patch] && !reverted[patch] => {
-                        let centres: Vec<[f64; 3]> = bad
-                            .iter()
-                            .map(|&t| out_triangles[t as usize])
-                            .filter(|t| t.patch as usize == patch)
-                            .flat_map(|t| t.vertices.map(|v| out_positions[v as usize]))
-                            .collect();
-                        local.push(LocalPutBack {
-                            patch,
-                            size,
-                            centres,
-                        });
-                        put_back_locally[patch] = true;
-                    }
-                    _ => {
-                        frozen[patch] = reverted[patch];
-                        reverted[patch] = true;
-                    }
+            self.put_back_intersecting(
+                &bad,
+                &out_triangles,
+                &out_positions,
+                state,
+                inputs,
+                globals,
+            );
+        }
+        Ok(None)
+    }
+
+    /// The patches of the `bad` triangles back: a graded one remeshed again with its
+    /// smoothed vertices held around them, the first time; else wholly to its
+    /// smoothed triangles (and, if it still intersects then, frozen for the volume
+    /// correction, which pushed its smoothed vertices into a neighbour).
+    fn put_back_intersecting(
+        &self,
+        bad: &[u32],
+        out_triangles: &[PatchTriangle],
+        out_positions: &[[f64; 3]],
+        state: &mut PutBack,
+        inputs: &[PatchInput],
+        globals: &[Vec<u32>],
+    ) {
+        let bad_patches: BTreeSet<usize> = bad
+            .iter()
+            .map(|&t| out_triangles[t as usize].patch as usize)
+            .collect();
+        let mut local = Vec::new();
+        for patch in bad_patches {
+            match self.graded_sizes {
+                Some((size, _)) if !state.locally[patch] && !state.reverted[patch] => {
+                    let centres: Vec<[f64; 3]> = bad
+                        .iter()
+                        .map(|&t| out_triangles[t as usize])
+                        .filter(|t| t.patch as usize == patch)
+                        .flat_map(|t| t.vertices.map(|v| out_positions[v as usize]))
+                        .collect();
+                    local.push(LocalPutBack {
+                        patch,
+                        size,
+                        centres,
+                    });
+                    state.locally[patch] = true;
+                }
+                _ => {
+                    state.frozen[patch] = state.reverted[patch];
+                    state.reverted[patch] = true;
                 }
             }
-            let again = self.remesh_around(&local, &inputs, &globals);
-            for (patch, result) in again {
-                placed[patch] = result;
-            }
         }
-        let remeshed = accepted.unwrap_or_else(|| Remeshed {
-            positions: Vec::new(),
-            triangles: Vec::new(),
-            new_ids: Vec::new(),
-            report: RemeshReport {
-                failed: Some(format!(
-                    "triangles still intersect after {MAX_REVERT_ROUNDS} rounds of putting patches back; the smoothed surface is kept"
-                )),
-                ..report_of(&reverted, &put_back_locally)
-            },
-        });
-        Ok(Outcome {
-            remeshed,
-            keys,
-            reverted,
-            used,
-            inputs,
-            globals,
-            results,
-        })
+        let again = self.remesh_around(&local, inputs, globals);
+        for (patch, result) in again {
+            state.placed[patch] = result;
+        }
     }
 }
 
