@@ -74,3 +74,32 @@ pub(super) fn directed(from: &[([f64; 3], f64)], to: &TriangleSearch) -> (f64, f
         d.iter().zip(from).map(|(d, s)| d * s.1).sum::<f64>() / weight.max(f64::MIN_POSITIVE);
     (max, mean)
 }
+
+/// The distances between the two meshes' interfaces, sampled at `step`.
+pub(super) fn interface_distance(
+    (a, pa, faces_a): (&TetMesh, &Particles, &HashMap<[u32; 3], (u32, u32)>),
+    (b, pb, faces_b): (&TetMesh, &Particles, &HashMap<[u32; 3], (u32, u32)>),
+    step: f64,
+) -> InterfaceDistance {
+    let tri_a = interfaces(a, pa, faces_a);
+    let tri_b = interfaces(b, pb, faces_b);
+    // Samples at the grid step: the Hausdorff distance is then exact to ~step / 2.
+    let spacing = step;
+    let (samples_a, samples_b) = (samples(&tri_a, spacing), samples(&tri_b, spacing));
+    let (grid_tri_a, grid_tri_b) = (
+        triangle_search(&tri_a, step * 2.0),
+        triangle_search(&tri_b, step * 2.0),
+    );
+    let (ab_max, ab_mean) = directed(&samples_a, &grid_tri_b);
+    let (ba_max, ba_mean) = directed(&samples_b, &grid_tri_a);
+    InterfaceDistance {
+        hausdorff_mm: ab_max.max(ba_max),
+        mean_mm: 0.5 * (ab_mean + ba_mean),
+        a_to_b_max_mm: ab_max,
+        b_to_a_max_mm: ba_max,
+        a_to_b_mean_mm: ab_mean,
+        b_to_a_mean_mm: ba_mean,
+        samples_a: samples_a.len(),
+        samples_b: samples_b.len(),
+    }
+}

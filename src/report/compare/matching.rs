@@ -109,3 +109,42 @@ pub(super) fn classify(
     }
     counts
 }
+
+/// The 1:1 matches: particles that are each other's best overlap with an IoU of
+/// at least `min_iou`, and which particles of each side are matched.
+pub(super) fn matched_pairs(
+    overlaps: &Overlaps,
+    (best_a, best_b): (&[Option<(u32, u64)>], &[Option<(u32, u64)>]),
+    (pa, pb): (&Particles, &Particles),
+    min_iou: f64,
+) -> (Vec<ParticlePair>, Vec<bool>, Vec<bool>) {
+    let mut matched_a = vec![false; pa.keys.len()];
+    let mut matched_b = vec![false; pb.keys.len()];
+    let mut pairs = Vec::new();
+    for (i, best) in best_a.iter().enumerate() {
+        let Some((j, _)) = *best else { continue };
+        if best_b[j as usize].map(|(k, _)| k) != Some(i as u32) {
+            continue;
+        }
+        let iou = overlaps.iou(i as u32, j);
+        if iou < min_iou {
+            continue;
+        }
+        matched_a[i] = true;
+        matched_b[j as usize] = true;
+        let (va, vb) = (pa.volume[i], pb.volume[j as usize]);
+        let d = sub(pb.centroid[j as usize], pa.centroid[i]);
+        pairs.push(ParticlePair {
+            region_a: pa.keys[i].0,
+            piece_a: pa.keys[i].1,
+            region_b: pb.keys[j as usize].0,
+            piece_b: pb.keys[j as usize].1,
+            volume_a_mm3: va,
+            volume_b_mm3: vb,
+            volume_difference: if va > 0.0 { (vb - va) / va } else { 0.0 },
+            centroid_distance_mm: dot(d, d).sqrt(),
+            iou,
+        });
+    }
+    (pairs, matched_a, matched_b)
+}

@@ -18,8 +18,8 @@ mod interface_distance;
 mod matching;
 mod particles;
 
-use interface_distance::{directed, interfaces, samples, triangle_search};
-use matching::{classify, Overlaps};
+use interface_distance::interface_distance;
+use matching::{classify, matched_pairs, Overlaps};
 use particles::{face_map, find_particles, rasterise, side, Particles};
 
 /// How particles are found in a mesh.
@@ -194,8 +194,8 @@ fn boxes_differ(a: ([f64; 3], [f64; 3]), b: ([f64; 3], [f64; 3])) -> bool {
     shared < 0.5 * volume(a.0, a.1).min(volume(b.0, b.1))
 }
 
-/// Holds mesh `b` against mesh `a` (see the module's description).
-pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Comparison> {
+/// The options' own checks, before any work.
+fn validate(options: &CompareOptions) -> Result<()> {
     if !(options.scale_b > 0.0 && options.scale_b.is_finite())
         || options.offset_b_mm.iter().any(|c| !c.is_finite())
     {
@@ -207,17 +207,6 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
             "give e.g. a scale of 1000 for a mesh in metres",
         ));
     }
-    let moved;
-    let b = if options.scale_b != 1.0 || options.offset_b_mm != [0.0; 3] {
-        let mut m = b.clone();
-        for p in &mut m.points {
-            *p = [0, 1, 2].map(|k| p[k] * options.scale_b + options.offset_b_mm[k]);
-        }
-        moved = m;
-        &moved
-    } else {
-        b
-    };
     if !(options.min_iou > 0.0 && options.min_iou <= 1.0) {
         return Err(Error::parameter(
             format!(
@@ -227,11 +216,12 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
             "give e.g. 0.5",
         ));
     }
-    let faces_a = face_map(a);
-    let faces_b = face_map(b);
-    let pa = find_particles(a, options.split, &faces_a);
-    let pb = find_particles(b, options.split, &faces_b);
+    Ok(())
+}
 
+/// The grid both meshes are rasterised on: their joint bounding box in cells of
+/// `step_mm` (default: a 160th of its longest side).
+fn common_grid(a: &TetMesh, b: &TetMesh, step_mm: Option<f64>) -> Result<CellGrid> {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for p in a.points.iter().chain(&b.points) {
@@ -241,7 +231,7 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
         }
     }
     let longest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-    let step = options.grid_step_mm.unwrap_or(longest / 160.0);
+    let step = step_mm.unwrap_or(longest / 160.0);
     if !(step > 0.0 && step.is_finite()) {
         return Err(Error::parameter(
             format!("grid step {step} mm is not positive"),
@@ -256,11 +246,34 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
             "give a coarser grid step",
         ));
     }
-    let grid = CellGrid {
+    Ok(CellGrid {
         min: lo,
         step,
         dims,
+    })
+}
+
+/// Holds mesh `b` against mesh `a` (see the module's description).
+pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Comparison> {
+    validate(options)?;
+    let moved;
+    let b = if options.scale_b != 1.0 || options.offset_b_mm != [0.0; 3] {
+        let mut m = b.clone();
+        for p in &mut m.points {
+            *p = [0, 1, 2].map(|k| p[k] * options.scale_b + options.offset_b_mm[k]);
+        }
+        moved = m;
+        &moved
+    } else {
+        b
     };
+    let faces_a = face_map(a);
+    let faces_b = face_map(b);
+    let pa = find_particles(a, options.split, &faces_a);
+    let pb = find_particles(b, options.split, &faces_b);
+
+    let grid = common_grid(a, b, options.grid_step_mm)?;
+    let step = grid.step;
     let grid_a = rasterise(&grid, a, &pa);
     let grid_b = rasterise(&grid, b, &pb);
     let overlaps = Overlaps::new(&grid_a, &grid_b, pa.keys.len(), pb.keys.len());
@@ -277,34 +290,8 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
 
     let best_a = overlaps.best(true);
     let best_b = overlaps.best(false);
-    let mut matched_a = vec![false; pa.keys.len()];
-    let mut matched_b = vec![false; pb.keys.len()];
-    let mut pairs = Vec::new();
-    for (i, best) in best_a.iter().enumerate() {
-        let Some((j, _)) = *best else { continue };
-        if best_b[j as usize].map(|(k, _)| k) != Some(i as u32) {
-            continue;
-        }
-        let iou = overlaps.iou(i as u32, j);
-        if iou < options.min_iou {
-            continue;
-        }
-        matched_a[i] = true;
-        matched_b[j as usize] = true;
-        let (va, vb) = (pa.volume[i], pb.volume[j as usize]);
-        let d = sub(pb.centroid[j as usize], pa.centroid[i]);
-        pairs.push(ParticlePair {
-            region_a: pa.keys[i].0,
-            piece_a: pa.keys[i].1,
-            region_b: pb.keys[j as usize].0,
-            piece_b: pb.keys[j as usize].1,
-            volume_a_mm3: va,
-            volume_b_mm3: vb,
-            volume_difference: if va > 0.0 { (vb - va) / va } else { 0.0 },
-            centroid_distance_mm: dot(d, d).sqrt(),
-            iou,
-        });
-    }
+    let (pairs, matched_a, matched_b) =
+        matched_pairs(&overlaps, (&best_a, &best_b), (&pa, &pb), options.min_iou);
     let matches_a = classify(
         &best_a,
         &best_b,
@@ -328,29 +315,8 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
     );
     // Distances between meshes in different frames measure the frames, not the
     // interfaces (and take long): left out.
-    let interface = (!frames_differ).then(|| {
-        let tri_a = interfaces(a, &pa, &faces_a);
-        let tri_b = interfaces(b, &pb, &faces_b);
-        // Samples at the grid step: the Hausdorff distance is then exact to ~step / 2.
-        let spacing = step;
-        let (samples_a, samples_b) = (samples(&tri_a, spacing), samples(&tri_b, spacing));
-        let (grid_tri_a, grid_tri_b) = (
-            triangle_search(&tri_a, step * 2.0),
-            triangle_search(&tri_b, step * 2.0),
-        );
-        let (ab_max, ab_mean) = directed(&samples_a, &grid_tri_b);
-        let (ba_max, ba_mean) = directed(&samples_b, &grid_tri_a);
-        InterfaceDistance {
-            hausdorff_mm: ab_max.max(ba_max),
-            mean_mm: 0.5 * (ab_mean + ba_mean),
-            a_to_b_max_mm: ab_max,
-            b_to_a_max_mm: ba_max,
-            a_to_b_mean_mm: ab_mean,
-            b_to_a_mean_mm: ba_mean,
-            samples_a: samples_a.len(),
-            samples_b: samples_b.len(),
-        }
-    });
+    let interface =
+        (!frames_differ).then(|| interface_distance((a, &pa, &faces_a), (b, &pb, &faces_b), step));
 
     let mut vol: Vec<f64> = pairs.iter().map(|p| p.volume_difference.abs()).collect();
     let mut dist: Vec<f64> = pairs.iter().map(|p| p.centroid_distance_mm).collect();
