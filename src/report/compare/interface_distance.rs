@@ -10,7 +10,7 @@ use crate::shared::triangle_search::TriangleSearch;
 pub(super) fn interfaces(
     mesh: &TetMesh,
     particles: &Particles,
-    faces: &HashMap<[u32; 3], (u32, u32)>,
+    faces: &FaceSides,
 ) -> Vec<[[f64; 3]; 3]> {
     let mut out: Vec<([u32; 3], [[f64; 3]; 3])> = faces
         .iter()
@@ -77,8 +77,8 @@ pub(super) fn directed(from: &[([f64; 3], f64)], to: &TriangleSearch) -> (f64, f
 
 /// The distances between the two meshes' interfaces, sampled at `step`.
 pub(super) fn interface_distance(
-    (a, pa, faces_a): (&TetMesh, &Particles, &HashMap<[u32; 3], (u32, u32)>),
-    (b, pb, faces_b): (&TetMesh, &Particles, &HashMap<[u32; 3], (u32, u32)>),
+    (a, pa, faces_a): (&TetMesh, &Particles, &FaceSides),
+    (b, pb, faces_b): (&TetMesh, &Particles, &FaceSides),
     step: f64,
 ) -> InterfaceDistance {
     let tri_a = interfaces(a, pa, faces_a);

@@ -114,7 +114,8 @@ pub(super) fn classify(
 /// at least `min_iou`, and which particles of each side are matched.
 pub(super) fn matched_pairs(
     overlaps: &Overlaps,
-    (best_a, best_b): (&[Option<(u32, u64)>], &[Option<(u32, u64)>]),
+    best_a: &[Option<(u32, u64)>],
+    best_b: &[Option<(u32, u64)>],
     (pa, pb): (&Particles, &Particles),
     min_iou: f64,
 ) -> (Vec<ParticlePair>, Vec<bool>, Vec<bool>) {

@@ -20,7 +20,7 @@ mod particles;
 
 use interface_distance::interface_distance;
 use matching::{classify, matched_pairs, Overlaps};
-use particles::{face_map, find_particles, rasterise, side, Particles};
+use particles::{face_map, find_particles, rasterise, side, FaceSides, Particles};
 
 /// How particles are found in a mesh.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -291,7 +291,7 @@ pub fn compare(a: &TetMesh, b: &TetMesh, options: &CompareOptions) -> Result<Com
     let best_a = overlaps.best(true);
     let best_b = overlaps.best(false);
     let (pairs, matched_a, matched_b) =
-        matched_pairs(&overlaps, (&best_a, &best_b), (&pa, &pb), options.min_iou);
+        matched_pairs(&overlaps, &best_a, &best_b, (&pa, &pb), options.min_iou);
     let matches_a = classify(
         &best_a,
         &best_b,

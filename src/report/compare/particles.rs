@@ -27,8 +27,11 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 }
 
 /// Tet faces as sorted vertex triples, with the tets that share them (one or two).
-pub(super) fn face_map(mesh: &TetMesh) -> HashMap<[u32; 3], (u32, u32)> {
-    let mut faces: HashMap<[u32; 3], (u32, u32)> = HashMap::with_capacity(mesh.tets.len() * 2);
+pub(super) type FaceSides = HashMap<[u32; 3], (u32, u32)>;
+
+/// The [`FaceSides`] of a mesh.
+pub(super) fn face_map(mesh: &TetMesh) -> FaceSides {
+    let mut faces: FaceSides = HashMap::with_capacity(mesh.tets.len() * 2);
     for (t, tet) in mesh.tets.iter().enumerate() {
         for skip in 0..4 {
             let mut f = [0u32; 3];
@@ -49,11 +52,7 @@ pub(super) fn face_map(mesh: &TetMesh) -> HashMap<[u32; 3], (u32, u32)> {
     faces
 }
 
-pub(super) fn find_particles(
-    mesh: &TetMesh,
-    split: ParticleSplit,
-    faces: &HashMap<[u32; 3], (u32, u32)>,
-) -> Particles {
+pub(super) fn find_particles(mesh: &TetMesh, split: ParticleSplit, faces: &FaceSides) -> Particles {
     let mut region_volume: HashMap<u32, f64> = HashMap::new();
     for (t, &r) in mesh.tet_region.iter().enumerate() {
         *region_volume.entry(r).or_default() += mesh.tet_volume(t);
