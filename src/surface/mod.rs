@@ -180,29 +180,9 @@ fn particle_surfaces(
 /// A projection farther than this means the sample shape does not fit the labels.
 const MAX_PROJECTION_VOX: f64 = 2.0;
 
-/// The surface stage: the smoothed, checked surface complex of `labels`. Outer
-/// faces are projected onto `shape` when given. `repair` finds intersecting
-/// triangles (steps that create any are backed off) and remeshes patches when
-/// `options.remesh` asks for it.
-pub fn build(
-    labels: &LabelVolume,
-    shape: Option<SampleShape>,
-    options: &SurfaceOptions,
-    repair: &dyn SurfaceBackend,
-) -> Result<(SurfaceComplex, SurfaceReport)> {
-    validate(options)?;
-    let grid = labels.grid;
-    let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
-    let mut clock = std::time::Instant::now();
-    let mut seconds = Vec::new();
-    let mut lap = |step: &'static str| {
-        seconds.push((step, clock.elapsed().as_secs_f64()));
-        clock = std::time::Instant::now();
-    };
-    let faces = extract::voxel_faces(labels);
-    lap("extraction");
-    let net = Net::new(faces, &grid, shape, options.constraint_vox);
-    lap("classification");
+/// How far (in voxels) the outer vertices were projected onto the sample shape; an
+/// error when the shape does not fit the labels.
+fn check_projection(net: &Net, voxel: f64) -> Result<f64> {
     let (worst, max_projection) = (0..net.len())
         .map(|v| (v, distance(net.anchors[v], net.voxel_positions[v]) / voxel))
         .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
@@ -227,6 +207,109 @@ pub fn build(
             "give the cylinder or box the labels were made with (the one in the labelling report)",
         ));
     }
+    Ok(max_projection)
+}
+
+/// Vertices a back-off froze, and how many rounds it took.
+struct BackOff {
+    frozen: Vec<bool>,
+    backed_off: usize,
+    rounds: usize,
+}
+
+/// The smoothed positions `pos` checked: volume correction (with `correct`, to the
+/// voxel volumes about `centre`) and back-off alternate.
+fn smooth_and_back_off(
+    net: &Net,
+    pos: &mut [[f64; 3]],
+    (voxel_volume, centre): (&[f64], [f64; 3]),
+    correct: bool,
+    repair: &dyn SurfaceBackend,
+) -> Result<(Vec<[u32; 3]>, BackOff)> {
+    // Volume correction and back-off alternate: vertices backed off are frozen, and
+    // the other vertices of their particle make up the volume. The last step is
+    // always a checked back-off.
+    let mut backoff = BackOff {
+        frozen: vec![false; net.len()],
+        backed_off: 0,
+        rounds: 0,
+    };
+    let mut triangles = Vec::new();
+    for _ in 0..VOLUME_BACKOFF_PASSES {
+        if correct {
+            smooth::correct_volumes(
+                net,
+                pos,
+                voxel_volume,
+                centre,
+                &backoff.frozen,
+                smooth::VOLUME_PASSES,
+            );
+        }
+        let (t, touched, r) = smooth::back_off(net, pos, repair)?;
+        triangles = t;
+        backoff.rounds += r;
+        for &v in &touched {
+            backoff.backed_off += usize::from(!backoff.frozen[v as usize]);
+            backoff.frozen[v as usize] = true;
+        }
+        if touched.is_empty() || !correct {
+            break;
+        }
+    }
+    Ok((triangles, backoff))
+}
+
+/// The remeshed complex's positions and triangles, and its junction curves in
+/// its numbering (resampled junction vertices are gone from them).
+fn take_remeshed(
+    remeshed: &mut remesh::Remeshed,
+    junctions: &mut Vec<Vec<u32>>,
+) -> (Vec<[f64; 3]>, Vec<SurfaceTriangle>) {
+    let triangles = remeshed
+        .triangles
+        .iter()
+        .map(|t| SurfaceTriangle {
+            vertices: t.vertices,
+            inside: t.inside,
+            outside: t.outside,
+            tag: t.tag,
+        })
+        .collect();
+    for curve in junctions.iter_mut() {
+        curve.retain(|&v| remeshed.new_ids[v as usize] != u32::MAX);
+        for v in curve.iter_mut() {
+            *v = remeshed.new_ids[*v as usize];
+        }
+    }
+    junctions.retain(|curve| curve.len() >= 2);
+    (std::mem::take(&mut remeshed.positions), triangles)
+}
+
+/// The surface stage: the smoothed, checked surface complex of `labels`. Outer
+/// faces are projected onto `shape` when given. `repair` finds intersecting
+/// triangles (steps that create any are backed off) and remeshes patches when
+/// `options.remesh` asks for it.
+pub fn build(
+    labels: &LabelVolume,
+    shape: Option<SampleShape>,
+    options: &SurfaceOptions,
+    repair: &dyn SurfaceBackend,
+) -> Result<(SurfaceComplex, SurfaceReport)> {
+    validate(options)?;
+    let grid = labels.grid;
+    let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut clock = std::time::Instant::now();
+    let mut seconds = Vec::new();
+    let mut lap = |step: &'static str| {
+        seconds.push((step, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
+    let faces = extract::voxel_faces(labels);
+    lap("extraction");
+    let net = Net::new(faces, &grid, shape, options.constraint_vox);
+    lap("classification");
+    let max_projection = check_projection(&net, voxel)?;
     let max_label = labels.data.iter().copied().max().unwrap_or(0) as usize;
     let mut voxel_volume = vec![0.0f64; max_label + 1];
     for &l in labels.data.iter() {
@@ -236,34 +319,9 @@ pub fn build(
     let correct = options.preserve_volume && options.smoothing != Smoothing::None;
     let mut pos = smooth::smooth_positions(&net, options);
     lap("smoothing");
-    // Volume correction and back-off alternate: vertices backed off are frozen, and
-    // the other vertices of their particle make up the volume. The last step is
-    // always a checked back-off.
-    let mut frozen = vec![false; net.len()];
-    let (mut backed_off, mut rounds) = (0, 0);
-    let mut triangles = Vec::new();
-    for _ in 0..VOLUME_BACKOFF_PASSES {
-        if correct {
-            smooth::correct_volumes(
-                &net,
-                &mut pos,
-                &voxel_volume,
-                centre,
-                &frozen,
-                smooth::VOLUME_PASSES,
-            );
-        }
-        let (t, touched, r) = smooth::back_off(&net, &mut pos, repair)?;
-        triangles = t;
-        rounds += r;
-        for &v in &touched {
-            backed_off += usize::from(!frozen[v as usize]);
-            frozen[v as usize] = true;
-        }
-        if touched.is_empty() || !correct {
-            break;
-        }
-    }
+    let (triangles, backoff) =
+        smooth_and_back_off(&net, &mut pos, (&voxel_volume, centre), correct, repair)?;
+    let frozen = backoff.frozen;
     lap("checks and back-off");
     let volumes = smooth::region_volumes(&net, &pos, &triangles, max_label, centre);
     let relative =
@@ -299,28 +357,10 @@ pub fn build(
         voxel_volume: &voxel_volume,
         voxel,
     };
-    if let Some(remeshed) = remesh::remesh(&complex, &options.remesh, repair)? {
+    if let Some(mut remeshed) = remesh::remesh(&complex, &options.remesh, repair)? {
         lap("remeshing, with its CGAL checks");
         if remeshed.report.failed.is_none() {
-            pos = remeshed.positions;
-            complex_triangles = remeshed
-                .triangles
-                .iter()
-                .map(|t| SurfaceTriangle {
-                    vertices: t.vertices,
-                    inside: t.inside,
-                    outside: t.outside,
-                    tag: t.tag,
-                })
-                .collect();
-            // Resampled junction vertices are gone from the curves.
-            for curve in &mut junctions {
-                curve.retain(|&v| remeshed.new_ids[v as usize] != u32::MAX);
-                for v in curve.iter_mut() {
-                    *v = remeshed.new_ids[*v as usize];
-                }
-            }
-            junctions.retain(|curve| curve.len() >= 2);
+            (pos, complex_triangles) = take_remeshed(&mut remeshed, &mut junctions);
         }
         remesh_report = Some(remeshed.report);
     }
@@ -354,8 +394,8 @@ pub fn build(
             max_displacement_vox,
             max_particle_volume_error,
             matrix_volume_error,
-            backed_off_vertices: backed_off,
-            backoff_rounds: rounds,
+            backed_off_vertices: backoff.backed_off,
+            backoff_rounds: backoff.rounds,
         },
         remesh: remesh_report,
         particles,
