@@ -175,8 +175,8 @@ impl Sample {
     }
 }
 
-/// Generates a phantom. Deterministic per options.
-pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
+/// The options' own checks, before any work; the voxel size in mm.
+fn validate(options: &PhantomOptions) -> Result<f64> {
     let n = options.size;
     if !(24..=1024).contains(&n) {
         return Err(Error::parameter(
@@ -234,28 +234,44 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
             "give `voxel_size` in mm, e.g. 0.2",
         ));
     }
-    let nf = n as f64;
-    let mid = (nf - 1.0) / 2.0;
-    let sample = Sample {
-        cy: mid + 0.37,
-        cx: mid - 0.21,
-        r: if options.granular {
-            0.5 * nf
-        } else {
-            0.42 * nf
-        },
-        fills_view: options.granular,
-        z0: if options.air_caps {
-            (0.06 * nf).round() + 0.3
-        } else {
-            -0.5
-        },
-        z1: if options.air_caps {
-            nf - 1.0 - (0.06 * nf).round() - 0.3
-        } else {
-            nf - 0.5
-        },
-    };
+    Ok(vs)
+}
+
+impl Sample {
+    /// The sample of a phantom of `options.size` voxels: a cylinder a little off
+    /// the volume's axis (or, for a granular packing, the whole view), with air
+    /// above and below it when `air_caps`.
+    fn for_phantom(options: &PhantomOptions) -> Sample {
+        let nf = options.size as f64;
+        let mid = (nf - 1.0) / 2.0;
+        Sample {
+            cy: mid + 0.37,
+            cx: mid - 0.21,
+            r: if options.granular {
+                0.5 * nf
+            } else {
+                0.42 * nf
+            },
+            fills_view: options.granular,
+            z0: if options.air_caps {
+                (0.06 * nf).round() + 0.3
+            } else {
+                -0.5
+            },
+            z1: if options.air_caps {
+                nf - 1.0 - (0.06 * nf).round() - 0.3
+            } else {
+                nf - 0.5
+            },
+        }
+    }
+}
+
+/// Generates a phantom. Deterministic per options.
+pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
+    let vs = validate(options)?;
+    let n = options.size;
+    let sample = Sample::for_phantom(options);
     let mut rng = Rng::new(options.seed);
     let mut packer = Packer {
         n,
@@ -322,14 +338,25 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
             }
         }
     }
-    // Small pores in the mortar.
+    let pores = place_pores(options, &mut packer, &mut rng, &sample);
+    render::render(options, vs, sample, packer, pairs_grains, pores)
+}
+
+/// Small pores in the mortar (`options.pore_count` tries); how many were placed.
+fn place_pores(
+    options: &PhantomOptions,
+    packer: &mut Packer,
+    rng: &mut Rng,
+    sample: &Sample,
+) -> usize {
+    let nf = options.size as f64;
     let mut pores = 0;
     for _ in 0..options.pore_count {
         let d = match options.pore_diameter_vox {
             Some([lo, hi]) => rng.range(lo, hi).max(1.5),
             None => rng.range(2.0, 5.0).min(0.05 * nf).max(1.5),
         };
-        let mut g = make_grain(&mut rng, Kind::Pore, d);
+        let mut g = make_grain(rng, Kind::Pore, d);
         // Larger pores than the usual need more tries to find room between grains,
         // and may touch them (real air voids sit against sand and aggregates), not
         // another pore.
@@ -354,7 +381,7 @@ pub fn generate(options: &PhantomOptions) -> Result<Phantom> {
             }
         }
     }
-    render::render(options, vs, sample, packer, pairs_grains, pores)
+    pores
 }
 
 /// A granular packing: grains of 2..5 mm radius (at least four voxels) by random
