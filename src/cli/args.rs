@@ -182,17 +182,8 @@ pub struct MeshArgs {
     /// labelling, for scans finer than the mesh needs [default: 1].
     #[arg(long)]
     pub grey_downscale: Option<usize>,
-    /// Remesh the surface uniformly to this edge length in mm before TetGen
-    /// (CGAL isotropic remeshing, junction curves kept) instead of to graded
-    /// sizes.
-    #[arg(long, conflicts_with = "no_remesh")]
-    pub edge_length: Option<f64>,
-    /// Keep one surface vertex per voxel corner (no remeshing): meshes several
-    /// times larger.
-    #[arg(long)]
-    pub no_remesh: bool,
     #[command(flatten)]
-    pub sizes: SizeArgs,
+    pub remesh: RemeshArgs,
     #[command(flatten)]
     pub raw: RawArgs,
 }
@@ -220,15 +211,8 @@ pub struct SurfaceArgs {
     /// Smoothing step lambda in (0, 1] [default: 0.5].
     #[arg(long)]
     pub strength: Option<f64>,
-    /// Remesh the surface uniformly to this edge length in mm (CGAL isotropic
-    /// remeshing, junction curves kept) instead of to graded sizes.
-    #[arg(long, conflicts_with = "no_remesh")]
-    pub edge_length: Option<f64>,
-    /// Keep one surface vertex per voxel corner (no remeshing).
-    #[arg(long)]
-    pub no_remesh: bool,
     #[command(flatten)]
-    pub sizes: SizeArgs,
+    pub remesh: RemeshArgs,
     /// The analytic sample surface the outer faces are projected onto: a
     /// cylinder fitted to the labelled sample, its bounding box, or none.
     #[arg(long, value_enum, default_value = "cylinder")]
@@ -450,9 +434,18 @@ pub enum ModalityArg {
     Xray,
 }
 
-/// Graded surface sizes (`[surface.sizing]`), instead of one edge length.
+/// How the surface is remeshed (`[surface.remesh]`): graded (the default) with
+/// these sizes, uniformly to one edge length, or not at all.
 #[derive(clap::Args)]
-pub struct SizeArgs {
+pub struct RemeshArgs {
+    /// Remesh the surface uniformly to this edge length in mm (CGAL isotropic
+    /// remeshing, junction curves kept) instead of to graded sizes.
+    #[arg(long, conflicts_with = "no_remesh")]
+    pub edge_length: Option<f64>,
+    /// Keep one surface vertex per voxel corner (no remeshing): meshes several
+    /// times larger.
+    #[arg(long)]
+    pub no_remesh: bool,
     /// Graded remeshing (the default) with sizes up to MM, down to MM / 4 near
     /// junction curves, thin gaps between particles and high curvature
     /// (`max_size_mm`, `min_size_mm`) [default: four voxels].

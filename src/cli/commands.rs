@@ -117,9 +117,7 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
         order,
         clumps,
         grey_downscale,
-        edge_length,
-        no_remesh,
-        sizes,
+        remesh,
         raw,
     } = args;
     let mut config = imaging.config()?;
@@ -143,7 +141,7 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
                 .push(tomomesh::export::MeshFormat::Dem);
         }
     }
-    config.surface.remesh = sizes.remesh(&config.surface.remesh, no_remesh, edge_length)?;
+    config.surface.remesh = remesh.remesh(&config.surface.remesh)?;
     if let Some(g) = grey_downscale {
         config.grey_downscale = g;
     }
@@ -172,9 +170,7 @@ pub(super) fn surface(args: SurfaceArgs) -> Result<()> {
         smooth,
         iterations,
         strength,
-        edge_length,
-        no_remesh,
-        sizes,
+        remesh,
         sample,
         cylinder,
         stl_dir,
@@ -199,7 +195,7 @@ pub(super) fn surface(args: SurfaceArgs) -> Result<()> {
     if let Some(v) = strength {
         options.strength = v;
     }
-    options.remesh = sizes.remesh(&options.remesh, no_remesh, edge_length)?;
+    options.remesh = remesh.remesh(&options.remesh)?;
     let cylinder = cylinder
         .as_deref()
         .map(config::parse_cylinder)

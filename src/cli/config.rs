@@ -11,8 +11,8 @@ use tomomesh::pipeline::JobConfig;
 use tomomesh::surface::{RemeshMode, RemeshOptions, SizingOptions};
 
 use super::args::{
-    DenoiseArg, ImagingArgs, ModalityArg, PhasesArg, PolarityArg, PoresArg, RawArgs, ShapeArg,
-    SizeArgs,
+    DenoiseArg, ImagingArgs, ModalityArg, PhasesArg, PolarityArg, PoresArg, RawArgs, RemeshArgs,
+    ShapeArg,
 };
 
 impl ImagingArgs {
@@ -206,7 +206,7 @@ fn parse_threshold(text: &str) -> Result<Threshold> {
         })
 }
 
-impl SizeArgs {
+impl RemeshArgs {
     fn any(&self) -> bool {
         self.size.is_some()
             || self.min_size.is_some()
@@ -216,12 +216,8 @@ impl SizeArgs {
 
     /// The remeshing the flags ask for, from `options` as the job gives it:
     /// `--no-remesh`, `--edge-length` or the size flags, one at most.
-    pub fn remesh(
-        &self,
-        options: &RemeshOptions,
-        no_remesh: bool,
-        edge_length: Option<f64>,
-    ) -> Result<RemeshOptions> {
+    pub fn remesh(&self, options: &RemeshOptions) -> Result<RemeshOptions> {
+        let (no_remesh, edge_length) = (self.no_remesh, self.edge_length);
         let asked = [no_remesh, edge_length.is_some(), self.any()];
         if asked.iter().filter(|&&a| a).count() > 1 {
             return Err(Error::parameter(
