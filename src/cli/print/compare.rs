@@ -10,6 +10,17 @@ use super::print_out;
 /// agree.
 pub fn compare(c: &Comparison, a: &Path, b: &Path, json: Option<&Path>) {
     let mut out = String::new();
+    side_by_side(&mut out, c, a, b);
+    outln!(out, "");
+    agreement(&mut out, c);
+    if let Some(path) = json {
+        outln!(out, "wrote {}", path.display());
+    }
+    print_out(&out);
+}
+
+/// The two meshes' counts, volumes and quality in two columns.
+fn side_by_side(out: &mut String, c: &Comparison, a: &Path, b: &Path) {
     let (sa, sb) = (&c.a, &c.b);
     outln!(out, "{:<34} {:>16} {:>16}", "", "A", "B");
     let file = |p: &Path| {
@@ -106,7 +117,12 @@ pub fn compare(c: &Comparison, a: &Path, b: &Path, json: Option<&Path>) {
         counts(&c.matches_a),
         counts(&c.matches_b)
     );
-    outln!(out, "");
+}
+
+/// How the particles and the interfaces of the two agree, and a warning when the
+/// meshes are in different frames.
+fn agreement(out: &mut String, c: &Comparison) {
+    let (sa, sb) = (&c.a, &c.b);
     outln!(
         out,
         "matched 1:1: {:.1} % of A's particles (IoU >= min, mutual best overlap)",
@@ -164,8 +180,4 @@ pub fn compare(c: &Comparison, a: &Path, b: &Path, json: Option<&Path>) {
             bbox(sb)
         );
     }
-    if let Some(path) = json {
-        outln!(out, "wrote {}", path.display());
-    }
-    print_out(&out);
 }
