@@ -110,19 +110,7 @@ pub(super) fn read(path: &Path, text: &str) -> Result<Soup> {
         match data {
             Data::None => {}
             Data::Nodes => {
-                let f: Vec<&str> = line.split(',').map(str::trim).collect();
-                let parsed: Option<(i64, [f64; 3])> = (|| {
-                    Some((
-                        f.first()?.parse().ok()?,
-                        [
-                            f.get(1)?.parse().ok()?,
-                            f.get(2)?.parse().ok()?,
-                            f.get(3)?.parse().ok()?,
-                        ],
-                    ))
-                })();
-                let (id, p) =
-                    parsed.ok_or_else(|| malformed(path, format!("node line `{line}`")))?;
+                let (id, p) = node_line(path, line)?;
                 nodes.insert(id, soup.points.len());
                 soup.points.push(p);
             }
@@ -144,37 +132,82 @@ pub(super) fn read(path: &Path, text: &str) -> Result<Soup> {
                 pending.clear();
             }
             Data::Set { generate } => {
-                // Members are element ids or names of sets defined before.
-                let mut values = Vec::new();
-                for token in line.split(',').map(str::trim).filter(|t| !t.is_empty()) {
-                    match token.parse::<i64>() {
-                        Ok(v) => values.push(v),
-                        Err(_) => {
-                            let (_, members) = sets
-                                .iter()
-                                .find(|(n, _)| n.eq_ignore_ascii_case(token))
-                                .ok_or_else(|| {
-                                    malformed(path, format!("`{token}` in `{line}` is neither an element nor a set defined before"))
-                                })?;
-                            values.extend(members.iter().copied());
-                        }
-                    }
-                }
-                let members = &mut sets.last_mut().expect("a set").1;
-                if generate {
-                    let (a, b, step) = match values[..] {
-                        [a, b] => (a, b, 1),
-                        [a, b, s] if s > 0 => (a, b, s),
-                        _ => return Err(malformed(path, format!("GENERATE line `{line}`"))),
-                    };
-                    members.extend((a..=b).step_by(step as usize));
-                } else {
-                    members.extend(values);
-                }
+                set_line(path, line, &mut sets, generate)?;
             }
         }
     }
 
+    assign_regions(
+        &mut soup,
+        &sets,
+        (&section_sets, &block_sets),
+        &element_index,
+    );
+    Ok(soup)
+}
+
+/// A `*NODE` data line: the node's id and coordinates.
+fn node_line(path: &Path, line: &str) -> Result<(i64, [f64; 3])> {
+    let f: Vec<&str> = line.split(',').map(str::trim).collect();
+    let parsed: Option<(i64, [f64; 3])> = (|| {
+        Some((
+            f.first()?.parse().ok()?,
+            [
+                f.get(1)?.parse().ok()?,
+                f.get(2)?.parse().ok()?,
+                f.get(3)?.parse().ok()?,
+            ],
+        ))
+    })();
+    parsed.ok_or_else(|| malformed(path, format!("node line `{line}`")))
+}
+
+/// An `*ELSET` data line, its members added to the last set of `sets`: element
+/// ids or names of sets defined before, or with `generate` a range.
+fn set_line(
+    path: &Path,
+    line: &str,
+    sets: &mut [(String, Vec<i64>)],
+    generate: bool,
+) -> Result<()> {
+    let mut values = Vec::new();
+    for token in line.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+        match token.parse::<i64>() {
+            Ok(v) => values.push(v),
+            Err(_) => {
+                let (_, members) = sets
+                    .iter()
+                    .find(|(n, _)| n.eq_ignore_ascii_case(token))
+                    .ok_or_else(|| {
+                        malformed(path, format!("`{token}` in `{line}` is neither an element nor a set defined before"))
+                    })?;
+                values.extend(members.iter().copied());
+            }
+        }
+    }
+    let members = &mut sets.last_mut().expect("a set").1;
+    if generate {
+        let (a, b, step) = match values[..] {
+            [a, b] => (a, b, 1),
+            [a, b, s] if s > 0 => (a, b, s),
+            _ => return Err(malformed(path, format!("GENERATE line `{line}`"))),
+        };
+        members.extend((a..=b).step_by(step as usize));
+    } else {
+        members.extend(values);
+    }
+    Ok(())
+}
+
+/// Each tet's region: from the sets named `matrix` and `particle_<l>` when there
+/// are any, else one region per section's (or else per element block's) set, in
+/// order; the first chosen set holding an element decides.
+fn assign_regions(
+    soup: &mut Soup,
+    sets: &[(String, Vec<i64>)],
+    (section_sets, block_sets): (&[String], &[String]),
+    element_index: &HashMap<i64, usize>,
+) {
     let region_of_name = |name: &str| -> Option<u32> {
         let lower = name.to_ascii_lowercase();
         if lower == "matrix" {
@@ -202,7 +235,7 @@ pub(super) fn read(path: &Path, text: &str) -> Result<Soup> {
     soup.regions = vec![if chosen.is_empty() { 1 } else { 0 }; soup.tets.len()];
     // The first chosen set holding an element decides its region.
     for (id, name) in chosen.iter().rev() {
-        for (set_name, members) in &sets {
+        for (set_name, members) in sets {
             if set_name.eq_ignore_ascii_case(name) {
                 for m in members {
                     if let Some(&i) = element_index.get(m) {
@@ -216,5 +249,4 @@ pub(super) fn read(path: &Path, text: &str) -> Result<Soup> {
     if soup.names.is_empty() {
         soup.names.push((1, "all".into()));
     }
-    Ok(soup)
 }
