@@ -76,6 +76,26 @@ pub struct SurfaceRun {
     pub stls: Vec<PathBuf>,
 }
 
+/// The sample `spec` gives, fitted to the labelled voxels (labels other than 0)
+/// when it is to be fitted; None when no voxel is labelled.
+fn sample_of_labels(spec: SampleSpec, labels: &Volume<u32>) -> Option<SampleShape> {
+    if let Some(given) = spec.given() {
+        return Some(given);
+    }
+    let in_sample = labels.data.mapv(|l| l != 0);
+    let grid = &labels.grid;
+    match spec.fit_kind()? {
+        ShapeKind::Cylinder => {
+            crate::imageops::fit_cylinder(&in_sample, grid).map(SampleShape::Cylinder)
+        }
+        ShapeKind::Box => crate::imageops::bounding_box(&in_sample, grid).map(SampleShape::Box),
+        ShapeKind::Auto => {
+            let inside = in_sample.mapv(f32::from);
+            crate::imageops::fit_sample(&inside, 0.5, grid, ShapeKind::Auto, false).map(|f| f.shape)
+        }
+    }
+}
+
 /// `base` with its extension replaced by `suffix` (which may carry one).
 fn sibling(base: &Path, suffix: &str) -> PathBuf {
     let stem = base
@@ -260,22 +280,9 @@ impl Job {
                 "label the scan first with `tomomesh label`",
             )
         };
-        let in_sample = || labels.data.mapv(|l| l != 0);
-        let shape = match sample.map(|s| (s.fit_kind(), s.given())) {
+        let shape = match sample {
+            Some(spec) => Some(sample_of_labels(spec, &labels).ok_or_else(no_sample)?),
             None => None,
-            Some((_, Some(given))) => Some(given),
-            Some((Some(ShapeKind::Cylinder), _)) => Some(SampleShape::Cylinder(
-                crate::imageops::fit_cylinder(&in_sample(), &grid).ok_or_else(no_sample)?,
-            )),
-            Some((Some(ShapeKind::Box), _)) => Some(SampleShape::Box(
-                crate::imageops::bounding_box(&in_sample(), &grid).ok_or_else(no_sample)?,
-            )),
-            Some((Some(ShapeKind::Auto), _)) => {
-                let inside = in_sample().mapv(f32::from);
-                let fit = crate::imageops::fit_sample(&inside, 0.5, &grid, ShapeKind::Auto, false);
-                Some(fit.ok_or_else(no_sample)?.shape)
-            }
-            Some((None, None)) => unreachable!("a sample spec is fitted or given"),
         };
         let start = Instant::now();
         let (complex, report) = self.surface(&labels, shape)?;
@@ -432,4 +439,49 @@ pub fn compare_files(
         write_json(path, &comparison)?;
     }
     Ok(comparison)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Labels filling a z-axis cylinder of radius 10 voxels in a 32^3 volume.
+    fn cylinder_labels() -> Volume<u32> {
+        let grid = Grid::new([32, 32, 32], [0.5; 3]);
+        let data = ndarray::Array3::from_shape_fn((32, 32, 32), |(_, y, x)| {
+            let (dy, dx) = (y as f64 - 15.5, x as f64 - 15.5);
+            u32::from(dy * dy + dx * dx <= 100.0)
+        });
+        Volume::new(grid, data)
+    }
+
+    #[test]
+    fn a_fitted_sample_follows_the_labels_and_a_given_one_is_kept() {
+        let labels = cylinder_labels();
+        // Auto picks the cylinder for a round footprint, as FitCylinder does.
+        for spec in [SampleSpec::Fit, SampleSpec::FitCylinder] {
+            match sample_of_labels(spec, &labels) {
+                Some(SampleShape::Cylinder(c)) => {
+                    assert!((c.radius - 5.0).abs() < 0.5, "{spec:?}: {c:?}")
+                }
+                other => panic!("{spec:?}: {other:?}"),
+            }
+        }
+        match sample_of_labels(SampleSpec::FitBox, &labels) {
+            Some(SampleShape::Box(b)) => assert!((b.max[0] - b.min[0] - 10.0).abs() < 1.0, "{b:?}"),
+            other => panic!("{other:?}"),
+        }
+        let given = crate::model::Cylinder {
+            centre: [1.0, 2.0],
+            radius: 3.0,
+            z_min: 0.0,
+            z_max: 4.0,
+        };
+        assert_eq!(
+            sample_of_labels(SampleSpec::Cylinder(given), &labels),
+            Some(SampleShape::Cylinder(given))
+        );
+        let empty = Volume::new(labels.grid, labels.data.mapv(|_| 0));
+        assert_eq!(sample_of_labels(SampleSpec::Fit, &empty), None);
+    }
 }
