@@ -1,5 +1,6 @@
 //! Where a blurred boundary between mortar and aggregate is: the blur measured from
-//! the edges' gradients, and the level corrected for the boundary's curvature.
+//! the edges' gradients, the half level at the gradient's ridges, and the level
+//! corrected for the boundary's curvature.
 
 use ndarray::{Array3, Zip};
 
@@ -50,6 +51,121 @@ pub(super) fn curvature_corrected_extent(
                 });
             f >= level
         })
+}
+
+/// Where the particles' boundaries were placed.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct BoundaryFit {
+    pub blur_vox: f64,
+    /// The grey level halfway across a boundary.
+    pub half_level: f64,
+}
+
+/// The median grey at the ridges of the gradient magnitude (Canny's edge points)
+/// between mortar and aggregate, within 0.2..0.8 of the way from one to the other.
+/// A blurred particle's steepest grey is at half contrast whatever its size (0.49 of
+/// the way at four blur widths' radius, 0.5 beyond; its half-contrast surface, by
+/// contrast, shrinks with the curvature), so this is the half level of the
+/// boundaries themselves, not of the phases' means. Ridges weaker than three
+/// quarters of a straight edge's are left out: noise, and grains under about two
+/// blur widths' radius (sand), whose steepest grey lies off the half (0.41 of the
+/// way at 0.8 of a straight edge's gradient). None with fewer than a hundred ridge
+/// voxels.
+pub(super) fn ridge_half_level(
+    values: &Array3<f32>,
+    solid: &Array3<bool>,
+    classes: &PhaseClasses,
+    blur_vox: f64,
+) -> Option<f64> {
+    let (mortar, contrast) = (
+        classes.mortar.mean,
+        classes.aggregate.mean - classes.mortar.mean,
+    );
+    let (nz, ny, nx) = values.dim();
+    let interior = |z: usize, y: usize, x: usize| {
+        z > 0 && y > 0 && x > 0 && z + 1 < nz && y + 1 < ny && x + 1 < nx
+    };
+    let gradient = |z: usize, y: usize, x: usize| {
+        let d = |a: f32, b: f32| 0.5 * f64::from(a - b);
+        [
+            d(values[[z, y, x + 1]], values[[z, y, x - 1]]),
+            d(values[[z, y + 1, x]], values[[z, y - 1, x]]),
+            d(values[[z + 1, y, x]], values[[z - 1, y, x]]),
+        ]
+    };
+    let mut magnitude = Array3::<f32>::zeros((nz, ny, nx));
+    Zip::indexed(&mut magnitude).par_for_each(|(z, y, x), m| {
+        if interior(z, y, x) {
+            let [gx, gy, gz] = gradient(z, y, x);
+            *m = (gx * gx + gy * gy + gz * gz).sqrt() as f32;
+        }
+    });
+    let straight_edge = contrast.abs() / ((2.0 * std::f64::consts::PI).sqrt() * blur_vox);
+    let mut levels: Vec<f64> = Zip::indexed(values)
+        .and(solid)
+        .and(&magnitude)
+        .par_map_collect(|(z, y, x), &v, &s, &m| {
+            let m = f64::from(m);
+            if !s || m < 0.75 * straight_edge {
+                return None;
+            }
+            // A ridge across the boundary: no steeper along the gradient one voxel
+            // either way; its sub-voxel peak from the parabola through the three.
+            let [gx, gy, gz] = gradient(z, y, x);
+            let along = |t: f64| {
+                let p = [
+                    x as f64 + t * gx / m,
+                    y as f64 + t * gy / m,
+                    z as f64 + t * gz / m,
+                ];
+                trilinear(&magnitude, p)
+            };
+            let (ahead, behind) = (along(1.0)?, along(-1.0)?);
+            if m < ahead || m <= behind {
+                return None;
+            }
+            let bend = ahead - 2.0 * m + behind;
+            let peak = if bend < 0.0 {
+                (0.5 * (behind - ahead) / bend).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            };
+            let level = f64::from(v) + peak * m;
+            (0.2..0.8)
+                .contains(&((level - mortar) / contrast))
+                .then_some(level)
+        })
+        .into_iter()
+        .flatten()
+        .collect();
+    if levels.len() < 100 {
+        return None;
+    }
+    let middle = levels.len() / 2;
+    let (_, median, _) = levels.select_nth_unstable_by(middle, f64::total_cmp);
+    Some(*median)
+}
+
+/// `values` at the point `(x, y, z)` (voxel units), trilinear; None outside.
+fn trilinear(values: &Array3<f32>, [x, y, z]: [f64; 3]) -> Option<f64> {
+    let (nz, ny, nx) = values.dim();
+    if x < 0.0 || y < 0.0 || z < 0.0 {
+        return None;
+    }
+    let (x0, y0, z0) = (x as usize, y as usize, z as usize);
+    if x0 + 1 >= nx || y0 + 1 >= ny || z0 + 1 >= nz {
+        return None;
+    }
+    let (fx, fy, fz) = (x - x0 as f64, y - y0 as f64, z - z0 as f64);
+    let mut sum = 0.0;
+    for (dz, wz) in [(0, 1.0 - fz), (1, fz)] {
+        for (dy, wy) in [(0, 1.0 - fy), (1, fy)] {
+            for (dx, wx) in [(0, 1.0 - fx), (1, fx)] {
+                sum += wz * wy * wx * f64::from(values[[z0 + dz, y0 + dy, x0 + dx]]);
+            }
+        }
+    }
+    Some(sum)
 }
 
 /// The blur in voxels of the boundaries between mortar and aggregate in `values`:
@@ -143,7 +259,7 @@ pub(super) struct ExtentSource<'a> {
 
 impl ExtentSource<'_> {
     /// The extent mask (see [`ImagingOptions::refine_sigma_vox`]) and the boundary
-    /// blur it was placed with, when measured.
+    /// it was placed at, when measured.
     pub fn extent(
         &self,
         sigma: f64,
@@ -151,7 +267,7 @@ impl ExtentSource<'_> {
         on_denoised: bool,
         (threshold, polarity): (f64, Polarity),
         grid: &Grid,
-    ) -> (Array3<bool>, Option<f64>) {
+    ) -> (Array3<bool>, Option<BoundaryFit>) {
         // With the mixture, boundaries are placed on the raw scan when its noise
         // allows, else on the edge-preserving denoised image (which loses some volume
         // of small particles: 7 % at four voxels' radius), at a level corrected for
@@ -162,14 +278,23 @@ impl ExtentSource<'_> {
             } else {
                 self.flat
             };
-            let blur = edge_blur_vox(source, self.solid, &c)?;
+            let blur_vox = edge_blur_vox(source, self.solid, &c)?;
+            // The mixture's means are those of whole phases, which the blur between
+            // close grains and the sub-sieve sand drags towards each other (unevenly);
+            // the boundaries' own half level is measured where they are.
+            let half_level = ridge_half_level(source, self.solid, &c, blur_vox)
+                .unwrap_or_else(|| c.half_level());
+            let c = c.centred_on(half_level);
             Some((
-                curvature_corrected_extent(source, self.guide, self.solid, &c, blur),
-                blur,
+                curvature_corrected_extent(source, self.guide, self.solid, &c, blur_vox),
+                BoundaryFit {
+                    blur_vox,
+                    half_level,
+                },
             ))
         });
-        if let Some((extent, blur)) = mixture_extent {
-            (extent, Some(blur))
+        if let Some((extent, fit)) = mixture_extent {
+            (extent, Some(fit))
         } else if sigma > 0.0 {
             let smoothed = if self.flatten {
                 let air = self.air_level as f32;
@@ -189,5 +314,56 @@ impl ExtentSource<'_> {
                 None,
             )
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::imageops::classes::GreyClass;
+
+    fn class(mean: f64) -> GreyClass {
+        GreyClass {
+            mean,
+            sigma: 0.05,
+            weight: 0.5,
+        }
+    }
+
+    /// Dark balls of radius 3, 5 and 8 voxels in a mortar of grey 1, blurred by
+    /// 1.5 voxels: the steepest grey is at half contrast, 0.5 within 0.03, although
+    /// the phases' means handed in (mortar dragged to 0.8) put the half at 0.4, and
+    /// the half-contrast surface of the smallest ball is a voxel inside it.
+    #[test]
+    fn the_half_level_is_found_at_the_boundaries_whatever_their_curvature() {
+        let n = 64;
+        let balls = [
+            ([16.0, 16.0, 16.0], 3.0),
+            ([40.0, 20.0, 30.0], 5.0),
+            ([30.0, 44.0, 40.0], 8.0),
+        ];
+        let mut values = Array3::from_shape_fn((n, n, n), |(z, y, x)| {
+            let inside = balls.iter().any(|&(c, r): &([f64; 3], f64)| {
+                let d2 = (z as f64 - c[0]).powi(2)
+                    + (y as f64 - c[1]).powi(2)
+                    + (x as f64 - c[2]).powi(2);
+                d2 <= r * r
+            });
+            if inside {
+                0.0_f32
+            } else {
+                1.0
+            }
+        });
+        blur_in_place(&mut values, [1.5; 3]);
+        let solid = Array3::from_elem((n, n, n), true);
+        let classes = PhaseClasses {
+            pores: class(-1.0),
+            mortar: class(0.8),
+            aggregate: class(0.0),
+        };
+        let level = ridge_half_level(&values, &solid, &classes, 1.5).expect("ridges");
+        assert!((level - 0.5).abs() < 0.03, "{level}");
+        assert!((classes.centred_on(level).half_level() - level).abs() < 1e-12);
     }
 }

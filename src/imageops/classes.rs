@@ -54,6 +54,16 @@ impl PhaseClasses {
         0.5 * (self.mortar.mean + self.aggregate.mean)
     }
 
+    /// The mortar and aggregate means moved together so that their half level is
+    /// `half_level`, their contrast kept.
+    pub fn centred_on(&self, half_level: f64) -> PhaseClasses {
+        let shift = half_level - self.half_level();
+        let mut moved = *self;
+        moved.mortar.mean += shift;
+        moved.aggregate.mean += shift;
+        moved
+    }
+
     /// Posterior probability that a voxel of value `x` is aggregate.
     pub fn aggregate_posterior(&self, x: f64) -> f64 {
         let (a, total) = self.densities(2, x);

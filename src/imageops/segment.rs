@@ -14,7 +14,7 @@ use std::borrow::Cow;
 use ndarray::{Array3, Zip};
 use serde::Serialize;
 
-use super::boundary::{edge_blur_vox, ExtentSource};
+use super::boundary::{edge_blur_vox, BoundaryFit, ExtentSource};
 use super::classes::PhaseClasses;
 use super::filter::{gaussian_blur_within, median_filter};
 use super::flatten::{apply_flattening, measure_flattening, Flattening};
@@ -60,6 +60,9 @@ pub struct ImagingReport {
     /// Gaussian point-spread function), measured where the particles' extent was
     /// placed; None when it was not measured.
     pub boundary_blur_vox: Option<f64>,
+    /// The grey level halfway across those boundaries, measured at their steepest
+    /// (see [`super::boundary::ridge_half_level`]); None when not measured.
+    pub boundary_level: Option<f64>,
 }
 
 /// The imaging stage's result.
@@ -191,7 +194,7 @@ pub fn segment(
         air_level,
         flatten: options.flatten,
     };
-    let (fine, on_denoised, boundary_blur_vox) = particle_extent(
+    let (fine, on_denoised, boundary) = particle_extent(
         &source,
         options,
         mixture,
@@ -221,7 +224,8 @@ pub fn segment(
             noise,
             unseeded_regions,
             boundaries_on_denoised: on_denoised,
-            boundary_blur_vox,
+            boundary_blur_vox: boundary.map(|b| b.blur_vox),
+            boundary_level: boundary.map(|b| b.half_level),
         },
         sample_histogram: hist,
     })
@@ -270,7 +274,7 @@ fn particle_extent(
     threshold: (f64, Polarity),
     pores: Option<&Array3<bool>>,
     grid: &Grid,
-) -> (Option<Array3<bool>>, bool, Option<f64>) {
+) -> (Option<Array3<bool>>, bool, Option<BoundaryFit>) {
     let on_denoised = mixture.is_some()
         && options.refine_sigma_vox == Some(0.0)
         && source.denoised.is_some()

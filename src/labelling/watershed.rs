@@ -20,8 +20,9 @@ use crate::shared::components::Components;
 /// it off; a noisy maximum on one grain has a saddle close to its peak (ratio near 1)
 /// and still merges.
 ///
-/// Deterministic: ties in distance are taken in raster order, and a voxel where
-/// basins meet joins the one with the higher peak (then the older one).
+/// Deterministic: a level floods breadth first from the basins above it (a voxel
+/// where basins meet joins the one with the higher peak, then the older one), and
+/// what none reaches starts a basin per plateau.
 ///
 /// The particle voxels are those with a positive distance (the distance map of
 /// the particle mask is 0 exactly off it), so the mask itself need not be kept.
@@ -36,6 +37,8 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
     let order = flooding_order(dist);
 
     const UNSEEN: u32 = u32::MAX;
+    // In the queue of its level's flooding, not yet in a basin.
+    const QUEUED: u32 = u32::MAX - 1;
     let mut basin_of = vec![UNSEEN; n];
     let mut parent: Vec<u32> = Vec::new();
     let mut peak: Vec<f32> = Vec::new();
@@ -47,64 +50,84 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
         }
         b
     }
-    let (sz, sy) = (ny * nx, nx);
+    let neighbours = Neighbours6 { nz, ny, nx };
+    let flooded = |b: u32| b != UNSEEN && b != QUEUED;
     let mut roots: Vec<u32> = Vec::with_capacity(6);
-    for i in order {
-        let i = i as usize;
-        let level = dist[i];
-        let (z, rest) = (i / sz, i % sz);
-        let (y, x) = (rest / sy, rest % sy);
-        roots.clear();
-        let mut neighbour = |j: usize| {
-            let b = basin_of[j];
-            if b != UNSEEN {
-                let r = find(&mut parent, b);
-                if !roots.contains(&r) {
-                    roots.push(r);
+    let mut queue = std::collections::VecDeque::new();
+    let mut start = 0;
+    while start < order.len() {
+        let level = dist[order[start] as usize];
+        let end = start
+            + order[start..]
+                .iter()
+                .take_while(|&&i| dist[i as usize].to_bits() == level.to_bits())
+                .count();
+        let same_level = |j: usize| dist[j].to_bits() == level.to_bits();
+        // A level floods breadth first from the basins above it, so that a plateau
+        // is shared by the fronts that reach it at the same pace, whatever the
+        // volume's orientation (in raster order the first basin would take it).
+        for &i in &order[start..end] {
+            let i = i as usize;
+            if neighbours.any(i, |j| flooded(basin_of[j])) {
+                basin_of[i] = QUEUED;
+                queue.push_back(i);
+            }
+        }
+        while let Some(i) = queue.pop_front() {
+            roots.clear();
+            neighbours.each(i, |j| {
+                let b = basin_of[j];
+                if flooded(b) {
+                    let r = find(&mut parent, b);
+                    if !roots.contains(&r) {
+                        roots.push(r);
+                    }
+                }
+            });
+            let dominant = *roots
+                .iter()
+                .max_by(|&&a, &&b| {
+                    peak[a as usize]
+                        .total_cmp(&peak[b as usize])
+                        .then(b.cmp(&a))
+                })
+                .expect("a queued voxel touches a basin");
+            for &r in &roots {
+                let shallow = peak[r as usize] - level < h_mm;
+                let wide_neck = level >= neck_ratio * peak[r as usize];
+                if r != dominant && shallow && wide_neck {
+                    parent[r as usize] = dominant;
                 }
             }
-        };
-        if z > 0 {
-            neighbour(i - sz);
+            basin_of[i] = dominant;
+            neighbours.each(i, |j| {
+                if basin_of[j] == UNSEEN && same_level(j) {
+                    basin_of[j] = QUEUED;
+                    queue.push_back(j);
+                }
+            });
         }
-        if z + 1 < nz {
-            neighbour(i + sz);
-        }
-        if y > 0 {
-            neighbour(i - sy);
-        }
-        if y + 1 < ny {
-            neighbour(i + sy);
-        }
-        if x > 0 {
-            neighbour(i - 1);
-        }
-        if x + 1 < nx {
-            neighbour(i + 1);
-        }
-        if roots.is_empty() {
+        // What no front reached is a new maximum: each plateau of it one basin.
+        for &i in &order[start..end] {
+            let i = i as usize;
+            if basin_of[i] != UNSEEN {
+                continue;
+            }
             let b = parent.len() as u32;
             parent.push(b);
             peak.push(level);
             basin_of[i] = b;
-            continue;
-        }
-        let dominant = *roots
-            .iter()
-            .max_by(|&&a, &&b| {
-                peak[a as usize]
-                    .total_cmp(&peak[b as usize])
-                    .then(b.cmp(&a))
-            })
-            .expect("non-empty");
-        for &r in &roots {
-            let shallow = peak[r as usize] - level < h_mm;
-            let wide_neck = level >= neck_ratio * peak[r as usize];
-            if r != dominant && shallow && wide_neck {
-                parent[r as usize] = dominant;
+            queue.push_back(i);
+            while let Some(k) = queue.pop_front() {
+                neighbours.each(k, |j| {
+                    if basin_of[j] == UNSEEN && same_level(j) {
+                        basin_of[j] = b;
+                        queue.push_back(j);
+                    }
+                });
             }
         }
-        basin_of[i] = dominant;
+        start = end;
     }
     // Final ids 1.. in raster order of each grain's first voxel, written over the
     // basin indices (one volume less at the peak).
@@ -124,6 +147,44 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
     }
     let ids = Array3::from_shape_vec((nz, ny, nx), basin_of).expect("one id per voxel");
     Components { ids, count }
+}
+
+/// The 6-neighbours of a voxel index in a `(nz, ny, nx)` raster.
+struct Neighbours6 {
+    nz: usize,
+    ny: usize,
+    nx: usize,
+}
+
+impl Neighbours6 {
+    fn each(&self, i: usize, mut f: impl FnMut(usize)) {
+        let (sz, sy) = (self.ny * self.nx, self.nx);
+        let (z, y, x) = (i / sz, i % sz / sy, i % sy);
+        if z > 0 {
+            f(i - sz);
+        }
+        if z + 1 < self.nz {
+            f(i + sz);
+        }
+        if y > 0 {
+            f(i - sy);
+        }
+        if y + 1 < self.ny {
+            f(i + sy);
+        }
+        if x > 0 {
+            f(i - 1);
+        }
+        if x + 1 < self.nx {
+            f(i + 1);
+        }
+    }
+
+    fn any(&self, i: usize, mut f: impl FnMut(usize) -> bool) -> bool {
+        let mut found = false;
+        self.each(i, |j| found = found || f(j));
+        found
+    }
 }
 
 /// Distance levels beyond which the flooding order falls back to a sort of keys.

@@ -50,6 +50,9 @@ pub(super) fn imaging_lines(r: &LabellingReport) -> String {
         if let Some(blur) = i.boundary_blur_vox {
             out += &format!("; boundary blur {blur:.2} vox");
         }
+        if let Some(level) = i.boundary_level {
+            out += &format!(" at level {level:.1}");
+        }
         if i.boundaries_on_denoised {
             out += "; boundaries on the denoised image";
         }
