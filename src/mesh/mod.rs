@@ -203,8 +203,8 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
     Ok(())
 }
 
-/// Gives every pocket of tets whose region has no seed (TetGen's `-A` numbers such
-/// regions itself: a cavity of a tet or two that remeshed surfaces sealed off; a
+/// Gives every pocket of tets whose region has no seed (TetGen's `-A` gives such
+/// regions 0 or numbers of its own: a cavity of a tet or two that remeshed surfaces sealed off; a
 /// backend may also leave them unlabelled) the
 /// label its bounding faces' tags give for its side. Returns the tets relabelled.
 pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {

@@ -120,12 +120,13 @@ fn mesh_lines(s: &MeshSummary) -> String {
     if i.passes > 0 {
         outln!(
             out,
-            "sliver removal: {} tets of quality below {} deg before, {} after, in {} rounds: {} edges removed, {} 2-3 flips, {} vertex moves ({} surface vertices slid, farthest {:.3} mm), {} slivers reassigned and {} dropped (largest region volume change {:.3} %)",
+            "sliver removal: {} tets of quality below {} deg before, {} after, in {} rounds: {} edges removed, {} split, {} 2-3 flips, {} vertex moves ({} surface vertices slid, farthest {:.3} mm), {} slivers reassigned and {} dropped (largest region volume change {:.3} %)",
             i.tets_below_target_before,
             i.target_deg,
             i.tets_below_target_after,
             i.passes,
             i.edges_removed,
+            i.edges_split,
             i.flips_2_3,
             i.vertices_moved,
             i.surface_vertices_moved,

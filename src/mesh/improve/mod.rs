@@ -16,6 +16,9 @@
 //! faces are then inside one region, where the flips can remove it. A tet below 10
 //! degrees that nothing else fixes may also go to a region sharing only one of its
 //! faces (never to the outside, as its fourth vertex may be off the sample surface).
+//! What is still below the bound after all that gets an edge split: a vertex at
+//! the middle of one of its edges, moved within its freedom (see `split`), and as
+//! many rounds again. A mesh that meets the bound without it is not touched by it.
 //!
 //! Tets are visited in index order and one at a time: the result does not depend on
 //! the thread count.
@@ -34,6 +37,7 @@ use crate::model::{
 mod flips;
 mod reassign;
 mod smooth;
+mod split;
 #[cfg(test)]
 mod tests;
 
@@ -90,6 +94,8 @@ pub struct ImproveReport {
     pub largest_surface_move_mm: f64,
     pub flips_2_3: usize,
     pub edges_removed: usize,
+    /// Edges split at a sliver that nothing else lifted past the bound.
+    pub edges_split: usize,
     /// Slivers given to the region across their surface faces, and dropped at the
     /// outside, with the volume they moved and the largest change of one region's
     /// volume relative to its own.
@@ -231,6 +237,40 @@ impl Work<'_> {
 }
 
 impl Work<'_> {
+    /// The tets below `below` degrees, in index order.
+    fn below(&self, below: f64) -> Vec<u32> {
+        use rayon::prelude::*;
+        (0..self.tets.len() as u32)
+            .into_par_iter()
+            .filter(|&t| self.alive[t as usize] && self.q(t as usize) < below)
+            .collect()
+    }
+
+    /// One try at every tet below `below` degrees, in index order; whether
+    /// anything changed.
+    fn round(&mut self, below: f64, options: &ImproveOptions, report: &mut ImproveReport) -> bool {
+        let mut changed = false;
+        for t in self.below(below) {
+            if self.alive[t as usize] && self.q(t as usize) < below {
+                changed |= self.fix(t, options, report);
+            }
+        }
+        changed
+    }
+
+    /// An edge split at every tet still below the bound; whether any was kept.
+    fn split_hard(&mut self, report: &mut ImproveReport) -> bool {
+        let mut changed = false;
+        for t in self.below(HARD_SLIVER_DEG) {
+            if self.alive[t as usize] && self.q(t as usize) < HARD_SLIVER_DEG && self.split_worst(t)
+            {
+                report.edges_split += 1;
+                changed = true;
+            }
+        }
+        changed
+    }
+
     /// One try at tet `t`, below the target: the first of removing one of its
     /// edges, a 2-3 flip, moving its vertices that works, then (if none did, or
     /// the tet is still below the bound) giving it to the region across. Whether
@@ -369,25 +409,19 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         } else {
             HARD_SLIVER_DEG
         };
-        let bad: Vec<u32> = {
-            use rayon::prelude::*;
-            (0..w.tets.len() as u32)
-                .into_par_iter()
-                .filter(|&t| w.alive[t as usize] && w.q(t as usize) < below)
-                .collect()
-        };
         report.passes = pass + 1;
-        if bad.is_empty() {
+        if !w.round(below, options, &mut report) {
             break;
         }
-        let mut changed = false;
-        for t in bad {
-            if w.alive[t as usize] && w.q(t as usize) < below {
-                changed |= w.fix(t, options, &mut report);
+    }
+    // The last resort, for what is still below the bound: split an edge, then as
+    // many rounds again.
+    if w.split_hard(&mut report) {
+        for _ in 0..options.bound_passes {
+            report.passes += 1;
+            if !w.round(HARD_SLIVER_DEG, options, &mut report) {
+                break;
             }
-        }
-        if !changed {
-            break;
         }
     }
     report.surface_vertices_moved = w.surface_moves;

@@ -249,3 +249,98 @@ fn a_sliver_below_the_bound_may_move_twice_the_volume_budget() {
         assert_eq!(w.region[0], if joins { 2 } else { 1 });
     }
 }
+
+/// A sliver (0, 1, 2, 3) in region 2 whose crossing edges are (0, 1), low, and
+/// (2, 3), `h` above: two tets of region 2 above close the ring around (2, 3),
+/// two of region 3 below lie on its faces through (0, 1), which are tagged as
+/// their contact.
+fn sliver_on_a_contact(h: f64, tags: &TagTable) -> (Vec<[f64; 3]>, Vec<[u32; 4]>, FaceMap) {
+    let points = vec![
+        [-1.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, -1.0, h],
+        [0.0, 1.0, h],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ];
+    let positive = |t: [u32; 4]| {
+        let [a, b, c, d] = t.map(|v| points[v as usize]);
+        if signed_volume(a, b, c, d) > 0.0 {
+            t
+        } else {
+            [t[1], t[0], t[2], t[3]]
+        }
+    };
+    let tets: Vec<[u32; 4]> = [
+        [0, 1, 2, 3],
+        [2, 3, 1, 4],
+        [2, 3, 4, 0],
+        [0, 1, 2, 5],
+        [0, 1, 3, 5],
+    ]
+    .map(positive)
+    .to_vec();
+    let contact = tags.face_id(FaceTag::Contact(2, 3)).unwrap();
+    let faces = [[0, 1, 2], [0, 1, 3]]
+        .map(|f| (face_key(f), (f, contact)))
+        .into_iter()
+        .collect();
+    (points, tets, faces)
+}
+
+fn region_volumes(w: &Work<'_>) -> [f64; 2] {
+    let mut v = [0.0; 2];
+    for t in (0..w.tets.len()).filter(|&t| w.alive[t]) {
+        v[w.region[t] as usize - 2] += w.tet_volume(t as u32);
+    }
+    v
+}
+
+#[test]
+fn an_edge_split_lifts_a_sliver_on_a_contact_and_keeps_volumes_and_tags() {
+    let tags = TagTable::new(&[1, 2, 3], &[FaceTag::Contact(2, 3)]);
+    let (mut points, tets, faces) = sliver_on_a_contact(0.02, &tags);
+    let mut w = work(&mut points, tets, &tags);
+    w.region = vec![2, 2, 2, 3, 3];
+    w.faces = faces;
+    w.region_volume = vec![0.0, 0.0, 1.0, 1.0];
+    w.region_change = vec![0.0; 4];
+    w.region_tets = vec![0, 0, 3, 2];
+    let before = w.q(0);
+    assert!(before < HARD_SLIVER_DEG, "{before}");
+    let volumes = region_volumes(&w);
+    let contact_faces = w.faces.clone();
+    assert!(w.split_edge(2, 3));
+    // The new vertex is inside region 2, off the sliver's plane; every tet is
+    // better than the sliver was, and the contact is untouched.
+    let worst = live(&w).into_iter().fold(f64::INFINITY, f64::min);
+    assert!(worst > 2.0 * before, "{worst} from {before}");
+    assert!(w.points[6][2] > 0.1, "{:?}", w.points[6]);
+    assert_eq!(w.faces, contact_faces);
+    for (got, want) in region_volumes(&w).iter().zip(volumes) {
+        assert!((got - want).abs() < 1e-12, "{got} {want}");
+    }
+    assert_eq!(w.region_tets, vec![0, 0, 6, 2]);
+}
+
+#[test]
+fn an_edge_split_that_does_not_help_is_undone() {
+    // Splitting the contact edge (0, 1): its middle is where sheets fold, held,
+    // and the halves of the sliver are no better than it.
+    let tags = TagTable::new(&[1, 2, 3], &[FaceTag::Contact(2, 3)]);
+    let (mut points, tets, faces) = sliver_on_a_contact(0.02, &tags);
+    let mut w = work(&mut points, tets, &tags);
+    w.region = vec![2, 2, 2, 3, 3];
+    w.faces = faces;
+    w.region_volume = vec![0.0, 0.0, 1.0, 1.0];
+    w.region_change = vec![0.0; 4];
+    w.region_tets = vec![0, 0, 3, 2];
+    let (tets, faces, star) = (w.tets.clone(), w.faces.clone(), w.star.clone());
+    assert!(!w.split_edge(0, 1));
+    assert_eq!(w.points.len(), 6);
+    assert_eq!(w.tets, tets);
+    assert!(w.alive.iter().all(|&a| a));
+    assert_eq!(w.faces, faces);
+    assert_eq!(w.star, star);
+    assert_eq!(w.region_tets, vec![0, 0, 3, 2]);
+}

@@ -185,8 +185,10 @@ fn into_mesh(raw: ffi::RawMesh, tags: TagTable) -> Result<TetMesh> {
         tets.push([index(c[0])?, index(c[1])?, index(c[2])?, index(c[3])?]);
     }
     let mut tet_region = Vec::with_capacity(tets.len());
+    // A pocket no seed reached comes back as 0 or a number of TetGen's own; the
+    // caller relabels it from its faces (`relabel_unseeded_pockets`).
     for &attr in &raw.tet_regions {
-        if attr < 1.0 || attr.fract() != 0.0 {
+        if attr < 0.0 || attr.fract() != 0.0 {
             return Err(backend_error(format!(
                 "a tetrahedron has region attribute {attr}: some region was not reached by its seed point"
             )));
