@@ -150,9 +150,8 @@ fn d50(l: &Labelled) -> f64 {
 /// The x-ray scan: aggregates inferred brighter (the rim the reconstruction darkens
 /// and the mortar's darker part make fewer bodies), the same with `--modality
 /// xray`, denoising that lowers the noise, and the neutron scan's specimen: counts
-/// within 25 %, sieve-curve d50 within 15 %, aggregate fractions within 5 points
-/// (measured 4.0: the x-ray's particles come out thinner than they look there, not
-/// resolved yet).
+/// within 25 %, sieve-curve d50 within 15 %, aggregate fractions within 2 points
+/// (the boundary half level measured at the gradient's ridges in both).
 #[test]
 fn the_real_xray_scan_agrees_with_the_neutron_scan() {
     let (Some(xray), Some(neutron)) = (scan(XRAY), scan(NEUTRON)) else {
@@ -184,7 +183,7 @@ fn the_real_xray_scan_agrees_with_the_neutron_scan() {
     );
     let (fnt, fx) = (aggregate_fraction(&n), aggregate_fraction(&inferred));
     assert!(
-        (fx - fnt).abs() <= 0.05,
+        (fx - fnt).abs() <= 0.02,
         "fractions x-ray {fx:.3} vs neutron {fnt:.3}"
     );
     let (dn, dx) = (d50(&n), d50(&inferred));
