@@ -5,7 +5,8 @@
 //! [--neck-ratio R] [--default-only] [--contrast C] [--noise N] [--noise-correlation V]
 //! [--pores N] [--container-wall V] [--container-gap V] [--container-grey G]
 //! [--gaussian] [--otsu] [--refine-denoised] [--seed-confidence P] [--diffusion S]
-//! [--pore-diameter MIN MAX] [--pores-apart]`
+//! [--pore-diameter MIN MAX] [--pores-apart] [--blur VOX] [--supersample K]
+//! [--texture T] [--cupping C] [--rings R]`
 //!
 //! The phantom options model harder scans (see `PhantomOptions`): e.g. low-contrast
 //! x-ray is `--xray --contrast 0.1 --noise 0.02`, a bright touching mould
@@ -58,6 +59,14 @@ fn main() {
         container_wall_vox: value("--container-wall").unwrap_or(0.0),
         container_gap_vox: value("--container-gap").unwrap_or(0.0),
         container_grey: value("--container-grey"),
+        formation: tomomesh::phantom::ImageFormation {
+            blur_vox: value("--blur").unwrap_or(defaults.formation.blur_vox),
+            supersample: value("--supersample")
+                .map_or(defaults.formation.supersample, |k| k as usize),
+            texture: value("--texture").unwrap_or(defaults.formation.texture),
+            cupping: value("--cupping").unwrap_or(defaults.formation.cupping),
+            rings: value("--rings").unwrap_or(defaults.formation.rings),
+        },
         ..defaults
     })
     .expect("phantom");
@@ -170,6 +179,32 @@ fn main() {
             })
             .collect();
         ratios.sort_by(f64::total_cmp);
+        let median_ratio = |cut: bool| {
+            let mut r: Vec<f64> = p
+                .truth
+                .aggregates
+                .iter()
+                .filter(|a| (a.cut_lateral || a.cut_top || a.cut_bottom) == cut)
+                .filter_map(|a| {
+                    let (_, q) = best.get(&a.label)?;
+                    Some(predicted_size[q] as f64 / a.volume_voxels as f64)
+                })
+                .collect();
+            r.sort_by(f64::total_cmp);
+            (r.get(r.len() / 2).copied().unwrap_or(f64::NAN), r.len())
+        };
+        println!(
+            "         dominant label / truth, median: inside {:?}, cut by the sample surface {:?}",
+            median_ratio(false),
+            median_ratio(true)
+        );
+        println!(
+            "         matched particles' volume error: median {:+.2} %, median absolute {:.2} %; boundary level {:?}, blur {:?} vox",
+            100.0 * m.median_volume_error,
+            100.0 * m.median_abs_volume_error,
+            l.report.imaging.boundary_level,
+            l.report.imaging.boundary_blur_vox
+        );
         if !ratios.is_empty() {
             println!(
                 "         volume of the dominant label / truth: median {:.3}, quartiles {:.3} {:.3}",
@@ -230,7 +265,7 @@ fn main() {
                 );
             }
         }
-        if list_missed && h == Some(1.0) {
+        if list_missed && (h == Some(1.0) || default_only) {
             for a in p.truth.aggregates.iter().filter(|a| a.above_sieve) {
                 let mut counts: HashMap<u32, u64> = HashMap::new();
                 for (&t, &q) in p.labels.data.iter().zip(l.labels.data.iter()) {

@@ -23,8 +23,11 @@ fn score(p: &Phantom) -> (LabelMatch, Option<f64>) {
 /// of the particles matched one to one, the median signed volume error within 2 %,
 /// the median absolute one within 4 %; the boundary blur measured within a fifth of
 /// a voxel of the one formed. (Not resolved yet: in neutron contrast at a
-/// blur of one voxel 94 % match and come out 3.5 % small, and at 1.5 voxels, either
-/// contrast, 86 % and 7-10 % small.)
+/// blur of one voxel 95.5 % match and come out 3.6 % small, at 1.5 voxels 88 % and
+/// 7 % small; x-ray at 1.5 voxels 89 %, 4.9 % median absolute error. The particles
+/// inside the sample are within 1 % at one voxel; those the sample's surface cuts
+/// are 9 % small in neutron contrast: the rim gains read the wall effect, a rim
+/// richer in aggregate, as blur.)
 #[test]
 fn boundaries_are_unbiased_on_scans_formed_otherwise() {
     let mut failures = Vec::new();
