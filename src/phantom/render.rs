@@ -72,13 +72,44 @@ pub(super) fn render(
 ) -> Result<Phantom> {
     let n = options.size;
     let grid = Grid::new([n, n, n], [vs; 3]);
+    let Rasterized {
+        solid,
+        pore,
+        mut raw_labels,
+        cut,
+    } = rasterize(options, &sample, &packer);
+    let scan = form_image(options, &sample, &solid, &pore);
+    drop((solid, pore));
+    let (order, map) = renumber(&mut raw_labels, &sample, packer.grains.len());
+    let labels = LabelVolume::new(grid, raw_labels);
+    let truth = make_truth(
+        options, vs, sample, &packer, &labels, &order, &cut, &pairs, &map, pores,
+    );
+    Ok(Phantom {
+        scan: Volume::new(grid, scan),
+        labels,
+        truth,
+    })
+}
+
+/// The grains on the voxel grid.
+struct Rasterized {
+    /// Partial-volume fractions of aggregate and of pore per voxel.
+    solid: Array3<f32>,
+    pore: Array3<f32>,
+    /// Grain ids (1..) of the sample's voxels whose centre a grain owns.
+    raw_labels: Array3<u32>,
+    /// Per grain: cut by the lateral surface, the top, the bottom.
+    cut: Vec<[bool; 3]>,
+}
+
+fn rasterize(options: &PhantomOptions, sample: &Sample, packer: &Packer) -> Rasterized {
+    let n = options.size;
     let mut solid = Array3::<f32>::zeros((n, n, n));
     let mut pore = Array3::<f32>::zeros((n, n, n));
     let mut raw_labels = Array3::<u32>::zeros((n, n, n));
-    // Per grain: cut flags (lateral, top, bottom).
     let mut cut = vec![[false; 3]; packer.grains.len() + 1];
-    let formation = options.formation;
-    let k = formation.supersample;
+    let k = options.formation.supersample;
     for (i, g) in packer.grains.iter().enumerate() {
         let id = i as u32 + 1;
         let target = if g.kind == Kind::Pore {
@@ -110,50 +141,87 @@ pub(super) fn render(
             }
         }
     }
-    let i_air = 0.05;
-    // A granular packing's matrix is the air; its grains take the x-ray step.
-    let i_mortar = match (options.granular, options.xray) {
-        (true, _) => i_air,
-        (false, true) => 0.50,
-        (false, false) => 0.75,
-    };
-    let step = if options.granular {
-        0.45
-    } else {
-        i_mortar - i_air
-    };
-    let contrast = options.aggregate_contrast.unwrap_or(if options.xray {
-        0.30 / 0.45
-    } else {
-        0.35 / 0.70
-    });
-    let i_agg = if options.xray || options.granular {
-        i_mortar + contrast * step
-    } else {
-        i_mortar - contrast * step
-    };
-    let i_wall = options.container_grey.map_or(I_WALL, |g| g * i_mortar);
+    Rasterized {
+        solid,
+        pore,
+        raw_labels,
+        cut,
+    }
+}
+
+/// The phantom's grey levels before the scan's scaling (air 0.05).
+struct Greys {
+    air: f64,
+    mortar: f64,
+    aggregate: f64,
+    wall: f64,
+    /// The mortar-air step (the grains' step in a granular packing): what texture,
+    /// rings and noise are fractions of.
+    step: f64,
+}
+
+impl Greys {
+    fn of(options: &PhantomOptions) -> Greys {
+        let air = 0.05;
+        // A granular packing's matrix is the air; its grains take the x-ray step.
+        let mortar = match (options.granular, options.xray) {
+            (true, _) => air,
+            (false, true) => 0.50,
+            (false, false) => 0.75,
+        };
+        let step = if options.granular { 0.45 } else { mortar - air };
+        let contrast = options.aggregate_contrast.unwrap_or(if options.xray {
+            0.30 / 0.45
+        } else {
+            0.35 / 0.70
+        });
+        let aggregate = if options.xray || options.granular {
+            mortar + contrast * step
+        } else {
+            mortar - contrast * step
+        };
+        Greys {
+            air,
+            mortar,
+            aggregate,
+            wall: options.container_grey.map_or(I_WALL, |g| g * mortar),
+            step,
+        }
+    }
+}
+
+/// The scan: the phases' greys by their fractions, cupping, the container, then
+/// texture, blur, rings and noise as the options ask, scaled to 16 bits.
+fn form_image(
+    options: &PhantomOptions,
+    sample: &Sample,
+    solid: &Array3<f32>,
+    pore: &Array3<f32>,
+) -> Array3<u16> {
+    let n = options.size;
+    let formation = options.formation;
+    let g = Greys::of(options);
     let mut grey = Array3::<f32>::zeros((n, n, n));
     Zip::indexed(&mut grey)
-        .and(&solid)
-        .and(&pore)
+        .and(solid)
+        .and(pore)
         .par_for_each(|(z, y, x), v, &fa, &fp| {
             let p = [z as f64, y as f64, x as f64];
             let fs = sample.fraction(p);
             let (fa, fp) = (f64::from(fa), f64::from(fp));
-            let inside = fa * i_agg + fp * i_air + (1.0 - fa - fp).max(0.0) * i_mortar;
+            let inside = fa * g.aggregate + fp * g.air + (1.0 - fa - fp).max(0.0) * g.mortar;
             let r2 =
                 ((p[1] - sample.cy).powi(2) + (p[2] - sample.cx).powi(2)) / (sample.r * sample.r);
             let cupping = 1.0 - formation.cupping * (1.0 - r2.min(1.0));
             let fw = sample
                 .wall_fraction(p, options.container_wall_vox, options.container_gap_vox)
                 .min(1.0 - fs);
-            *v = (fs * inside * cupping + fw * i_wall + (1.0 - fs - fw) * i_air) as f32;
+            *v = (fs * inside * cupping + fw * g.wall + (1.0 - fs - fw) * g.air) as f32;
         });
     if formation.texture > 0.0 {
         // Inside the sample only: the phases' own grain, not the air's.
         let texture = noise_field(n, options.seed ^ TEXTURE_SEED, TEXTURE_CORRELATION_VOX);
-        let amplitude = (formation.texture * step) as f32;
+        let amplitude = (formation.texture * g.step) as f32;
         Zip::indexed(&mut grey)
             .and(&texture)
             .par_for_each(|(z, y, x), v, &t| {
@@ -169,7 +237,7 @@ pub(super) fn render(
     if formation.rings > 0.0 {
         // A reconstruction artefact: an offset per radius about the rotation axis
         // (the sample's), linear between whole voxels of radius.
-        let amplitude = formation.rings * step;
+        let amplitude = formation.rings * g.step;
         let ring = |i: u64| amplitude * normal_at(options.seed ^ RINGS_SEED, i);
         Zip::indexed(&mut grey).par_for_each(|(_, y, x), v| {
             let r = ((y as f64 - sample.cy).powi(2) + (x as f64 - sample.cx).powi(2)).sqrt();
@@ -177,25 +245,29 @@ pub(super) fn render(
             *v += ((1.0 - t) * ring(i) + t * ring(i + 1)) as f32;
         });
     }
-    let sigma = options.noise.map_or(0.025, |f| f * step);
+    let sigma = options.noise.map_or(0.025, |f| f * g.step);
     let noise = noise_field(n, options.seed, options.noise_correlation_vox);
     let mut scan = Array3::<u16>::zeros((n, n, n));
     Zip::from(&mut scan)
-        .and(&mut grey)
+        .and(&grey)
         .and(&noise)
-        .par_for_each(|out, v, &e| {
-            let noisy = f64::from(*v) + sigma * f64::from(e);
+        .par_for_each(|out, &v, &e| {
+            let noisy = f64::from(v) + sigma * f64::from(e);
             *out = (noisy * 50_000.0 + 1000.0).round().clamp(0.0, 65535.0) as u16;
         });
-    drop(noise);
+    scan
+}
 
-    // Sample voxels are matrix unless a grain owns them; then renumber grains.
-    Zip::indexed(&mut raw_labels).par_for_each(|(z, y, x), l| {
+/// Sample voxels no grain owns become matrix; grains are renumbered from 2 by
+/// decreasing voxel count (ties by first voxel). The grain ids in that order, and
+/// the new label of each grain id.
+fn renumber(raw_labels: &mut Array3<u32>, sample: &Sample, grains: usize) -> (Vec<u32>, Vec<u32>) {
+    Zip::indexed(&mut *raw_labels).par_for_each(|(z, y, x), l| {
         if *l == 0 && sample.contains([z as f64, y as f64, x as f64]) {
             *l = u32::MAX; // matrix, before renumbering
         }
     });
-    let mut counts = vec![(0u64, usize::MAX); packer.grains.len() + 1];
+    let mut counts = vec![(0u64, usize::MAX); grains + 1];
     for (i, &l) in raw_labels.iter().enumerate() {
         if l != 0 && l != u32::MAX {
             let c = &mut counts[l as usize];
@@ -221,13 +293,5 @@ pub(super) fn render(
         u32::MAX => MATRIX_LABEL,
         id => map[id as usize],
     });
-    let labels = LabelVolume::new(grid, raw_labels);
-    let truth = make_truth(
-        options, vs, sample, &packer, &labels, &order, &cut, &pairs, &map, pores,
-    );
-    Ok(Phantom {
-        scan: Volume::new(grid, scan),
-        labels,
-        truth,
-    })
+    (order, map)
 }

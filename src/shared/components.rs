@@ -149,110 +149,29 @@ fn union(parent: &mut [u32], a: u32, b: u32) -> u32 {
 /// count.
 pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> Components {
     let (nz, ny, nx) = mask.dim();
-    let n = nz * ny * nx;
     assert!(
-        n < u32::MAX as usize,
+        nz * ny * nx < u32::MAX as usize,
         "volume too large for 32-bit voxel indices"
     );
+    let raster = Raster {
+        dims: (nz, ny, nx),
+        connectivity,
+        backward: connectivity.backward(),
+        slab_planes: nz.div_ceil(rayon::current_num_threads().max(1) * 2).max(1),
+    };
     let inside = mask.as_slice().expect("standard layout");
-    let backward = connectivity.backward();
-    let plane = ny * nx;
-    let slab_planes = nz.div_ceil(rayon::current_num_threads().max(1) * 2).max(1);
     let mut ids = Array3::<u32>::zeros((nz, ny, nx));
     // Touch every page up front: page faults taken by the slab threads at once
     // contend in the kernel and made the parallel scan slower than a serial one.
     ids.par_mapv_inplace(|_| 0);
-
-    // Backward neighbours of voxel (z, y, x) within planes z_from..=z, as indices.
-    let neighbours = |z: usize, y: usize, x: usize, z_from: usize, out: &mut Vec<usize>| {
-        out.clear();
-        if connectivity == Connectivity::Six {
-            let i = (z * ny + y) * nx + x;
-            if x > 0 {
-                out.push(i - 1);
-            }
-            if y > 0 {
-                out.push(i - nx);
-            }
-            if z > z_from {
-                out.push(i - plane);
-            }
-            return;
-        }
-        for d in &backward {
-            let (qz, qy, qx) = (z as i64 + d[0], y as i64 + d[1], x as i64 + d[2]);
-            if qz < z_from as i64 || qy < 0 || qx < 0 || qy >= ny as i64 || qx >= nx as i64 {
-                continue;
-            }
-            out.push((qz as usize * ny + qy as usize) * nx + qx as usize);
-        }
-    };
-
-    // Per slab: provisional labels 1.. (local), their equivalences, and the raster
-    // index of each label's first voxel.
-    struct Slab {
-        parent: Vec<u32>,
-        first: Vec<usize>,
-    }
+    let slab_voxels = raster.slab_planes * ny * nx;
     let slabs: Vec<Slab> = ids
         .as_slice_mut()
         .expect("standard layout")
-        .par_chunks_mut(slab_planes * plane)
+        .par_chunks_mut(slab_voxels)
         .enumerate()
-        .map(|(s, out)| {
-            let z0 = s * slab_planes;
-            let offset = z0 * plane;
-            let mut parent: Vec<u32> = vec![0];
-            let mut first: Vec<usize> = vec![0];
-            let mut near = Vec::with_capacity(13);
-            for z in z0..(z0 + slab_planes).min(nz) {
-                for y in 0..ny {
-                    for x in 0..nx {
-                        let i = (z * ny + y) * nx + x;
-                        if !inside[i] {
-                            continue;
-                        }
-                        let mut label = 0u32;
-                        // Neighbours mostly carry the same label: no union then.
-                        let mut join = |l: u32, parent: &mut Vec<u32>| {
-                            if l != 0 && l != label {
-                                label = if label == 0 {
-                                    l
-                                } else {
-                                    union(parent, label, l)
-                                };
-                            }
-                        };
-                        if connectivity == Connectivity::Six {
-                            let local = i - offset;
-                            if x > 0 {
-                                join(out[local - 1], &mut parent);
-                            }
-                            if y > 0 {
-                                join(out[local - nx], &mut parent);
-                            }
-                            if z > z0 {
-                                join(out[local - plane], &mut parent);
-                            }
-                        } else {
-                            neighbours(z, y, x, z0, &mut near);
-                            for &j in &near {
-                                join(out[j - offset], &mut parent);
-                            }
-                        }
-                        if label == 0 {
-                            label = parent.len() as u32;
-                            parent.push(label);
-                            first.push(i);
-                        }
-                        out[i - offset] = label;
-                    }
-                }
-            }
-            Slab { parent, first }
-        })
+        .map(|(s, out)| raster.scan_slab(s, inside, out))
         .collect();
-
     // One label space: slab s's labels shifted past those of the slabs before it.
     let mut shift = Vec::with_capacity(slabs.len());
     let mut parent: Vec<u32> = vec![0];
@@ -265,36 +184,157 @@ pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> 
     }
     drop(slabs);
     let out = ids.as_slice_mut().expect("standard layout");
-    let global = |out: &[u32], j: usize| {
-        if out[j] == 0 {
-            0
-        } else {
-            out[j] + shift[j / (slab_planes * plane)]
+    raster.join_slabs(inside, out, &shift, &mut parent);
+    let (final_id, count) = number_by_first_voxel(&mut parent, &first);
+    out.par_chunks_mut(slab_voxels)
+        .enumerate()
+        .for_each(|(s, chunk)| {
+            let base = shift[s];
+            for l in chunk.iter_mut().filter(|l| **l != 0) {
+                *l = final_id[(*l + base) as usize];
+            }
+        });
+    Components { ids, count }
+}
+
+/// The volume's raster order, its slabs, and the neighbours scanned before a voxel.
+struct Raster {
+    dims: (usize, usize, usize),
+    connectivity: Connectivity,
+    backward: Vec<[i64; 3]>,
+    slab_planes: usize,
+}
+
+/// One slab's provisional labels 1.. (local): their equivalences, and the raster
+/// index of each label's first voxel.
+struct Slab {
+    parent: Vec<u32>,
+    first: Vec<usize>,
+}
+
+impl Raster {
+    /// Backward neighbours of voxel (z, y, x) within planes z_from..=z, as indices.
+    fn neighbours(&self, (z, y, x): (usize, usize, usize), z_from: usize, out: &mut Vec<usize>) {
+        let (_, ny, nx) = self.dims;
+        out.clear();
+        if self.connectivity == Connectivity::Six {
+            let i = (z * ny + y) * nx + x;
+            if x > 0 {
+                out.push(i - 1);
+            }
+            if y > 0 {
+                out.push(i - nx);
+            }
+            if z > z_from {
+                out.push(i - ny * nx);
+            }
+            return;
         }
-    };
-    // Slab boundaries: the first plane of each slab against the plane before it.
-    let mut near = Vec::with_capacity(13);
-    for z in (slab_planes..nz).step_by(slab_planes) {
-        for y in 0..ny {
-            for x in 0..nx {
-                let i = (z * ny + y) * nx + x;
-                if !inside[i] {
-                    continue;
+        for d in &self.backward {
+            let (qz, qy, qx) = (z as i64 + d[0], y as i64 + d[1], x as i64 + d[2]);
+            if qz < z_from as i64 || qy < 0 || qx < 0 || qy >= ny as i64 || qx >= nx as i64 {
+                continue;
+            }
+            out.push((qz as usize * ny + qy as usize) * nx + qx as usize);
+        }
+    }
+
+    /// Scans slab `s` in raster order into `out` (its part of the ids): a voxel
+    /// copies a backward neighbour's label, or opens a new one.
+    fn scan_slab(&self, s: usize, inside: &[bool], out: &mut [u32]) -> Slab {
+        let (nz, ny, nx) = self.dims;
+        let plane = ny * nx;
+        let z0 = s * self.slab_planes;
+        let offset = z0 * plane;
+        let mut parent: Vec<u32> = vec![0];
+        let mut first: Vec<usize> = vec![0];
+        let mut near = Vec::with_capacity(13);
+        for z in z0..(z0 + self.slab_planes).min(nz) {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let i = (z * ny + y) * nx + x;
+                    if !inside[i] {
+                        continue;
+                    }
+                    let mut label = 0u32;
+                    // Neighbours mostly carry the same label: no union then.
+                    let mut join = |l: u32, parent: &mut Vec<u32>| {
+                        if l != 0 && l != label {
+                            label = if label == 0 {
+                                l
+                            } else {
+                                union(parent, label, l)
+                            };
+                        }
+                    };
+                    if self.connectivity == Connectivity::Six {
+                        let local = i - offset;
+                        if x > 0 {
+                            join(out[local - 1], &mut parent);
+                        }
+                        if y > 0 {
+                            join(out[local - nx], &mut parent);
+                        }
+                        if z > z0 {
+                            join(out[local - plane], &mut parent);
+                        }
+                    } else {
+                        self.neighbours((z, y, x), z0, &mut near);
+                        for &j in &near {
+                            join(out[j - offset], &mut parent);
+                        }
+                    }
+                    if label == 0 {
+                        label = parent.len() as u32;
+                        parent.push(label);
+                        first.push(i);
+                    }
+                    out[i - offset] = label;
                 }
-                neighbours(z, y, x, z - 1, &mut near);
-                for &j in &near {
-                    if j < z * plane && out[j] != 0 {
-                        union(&mut parent, global(out, i), global(out, j));
+            }
+        }
+        Slab { parent, first }
+    }
+
+    /// Joins the labels across slab boundaries: the first plane of each slab against
+    /// the plane before it. `shift` maps a slab's local labels into `parent`'s.
+    fn join_slabs(&self, inside: &[bool], out: &[u32], shift: &[u32], parent: &mut [u32]) {
+        let (nz, ny, nx) = self.dims;
+        let plane = ny * nx;
+        let global = |j: usize| {
+            if out[j] == 0 {
+                0
+            } else {
+                out[j] + shift[j / (self.slab_planes * plane)]
+            }
+        };
+        let mut near = Vec::with_capacity(13);
+        for z in (self.slab_planes..nz).step_by(self.slab_planes) {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let i = (z * ny + y) * nx + x;
+                    if !inside[i] {
+                        continue;
+                    }
+                    self.neighbours((z, y, x), z - 1, &mut near);
+                    for &j in &near {
+                        if j < z * plane && out[j] != 0 {
+                            union(parent, global(i), global(j));
+                        }
                     }
                 }
             }
         }
     }
-    // Number the roots by their component's first voxel in raster order.
+}
+
+/// Final ids 1.. per provisional label, the roots numbered by their component's
+/// first voxel in raster order; and the number of components.
+fn number_by_first_voxel(parent: &mut [u32], first: &[usize]) -> (Vec<u32>, u32) {
     let labels = parent.len();
     let mut root_first = vec![usize::MAX; labels];
     for l in 1..labels as u32 {
-        let r = find(&mut parent, l) as usize;
+        let r = find(parent, l) as usize;
         root_first[r] = root_first[r].min(first[l as usize]);
     }
     let mut roots: Vec<u32> = (1..labels as u32)
@@ -308,18 +348,7 @@ pub fn connected_components(mask: &Array3<bool>, connectivity: Connectivity) -> 
     for l in 1..labels {
         final_id[l] = final_id[parent[l] as usize];
     }
-    out.par_chunks_mut(slab_planes * plane)
-        .enumerate()
-        .for_each(|(s, chunk)| {
-            let base = shift[s];
-            for l in chunk.iter_mut().filter(|l| **l != 0) {
-                *l = final_id[(*l + base) as usize];
-            }
-        });
-    Components {
-        ids,
-        count: roots.len() as u32,
-    }
+    (final_id, roots.len() as u32)
 }
 
 #[cfg(test)]
