@@ -138,147 +138,34 @@ pub(crate) fn sizes(
     let n = positions.len();
     let (min_size, max_size) = options.bounds(voxel);
     let chord = options.chord_error_vox * voxel;
-    // Per vertex: its patches, and an area-weighted normal (meaningful for a
-    // vertex of one patch).
-    let mut vertex_patches: Vec<Vec<u32>> = vec![Vec::new(); n];
-    let mut vertex_sides = vec![(0u32, 0u32); n];
-    let mut normals = vec![[0.0f64; 3]; n];
-    for (t, tri) in triangles.iter().enumerate() {
-        let p = tri.map(|v| positions[v as usize]);
-        let normal = cross(sub(p[1], p[0]), sub(p[2], p[0]));
-        for &v in tri {
-            let list = &mut vertex_patches[v as usize];
-            if !list.contains(&patches[t]) {
-                list.push(patches[t]);
-            }
-            let m = &mut normals[v as usize];
-            *m = [0, 1, 2].map(|k| m[k] + normal[k]);
-            vertex_sides[v as usize] = sides[t];
-        }
-    }
-    for m in &mut normals {
-        let len = norm(*m);
-        if len > 0.0 {
-            *m = m.map(|x| x / len);
-        }
-    }
-    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for tri in triangles {
-        for k in 0..3 {
-            let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            if !neighbours[a as usize].contains(&b) {
-                neighbours[a as usize].push(b);
-                neighbours[b as usize].push(a);
-            }
-        }
-    }
-    // Normals averaged over the neighbours of the same patch, twice: the
-    // smoothed voxel surface still has a voxel-scale ripple that would read as
-    // curvature.
-    let same_patch = |v: usize, u: usize| {
-        vertex_patches[v].len() == 1 && vertex_patches[u].contains(&vertex_patches[v][0])
-    };
-    let mut smooth_normals = normals.clone();
-    for _ in 0..NORMAL_SMOOTHING_PASSES {
-        smooth_normals = (0..n)
-            .into_par_iter()
-            .map(|v| {
-                let sum = neighbours[v]
-                    .iter()
-                    .map(|&u| u as usize)
-                    .filter(|&u| same_patch(v, u))
-                    .fold(smooth_normals[v], |s, u| {
-                        [0, 1, 2].map(|k| s[k] + smooth_normals[u][k])
-                    });
-                let len = norm(sum);
-                if len > 0.0 {
-                    sum.map(|x| x / len)
-                } else {
-                    smooth_normals[v]
-                }
-            })
-            .collect();
-    }
+    let around = Surroundings::new(positions, triangles, patches, sides);
     let grid = PointGrid::new(positions, max_size / GAP_FACTOR);
     let initial: Vec<f64> = (0..n)
         .into_par_iter()
         .map(|v| {
-            if vertex_patches[v].is_empty() {
+            if around.patches[v].is_empty() {
                 return max_size;
             }
-            let p = positions[v];
             if held[v] {
                 if resampled(v) {
                     return max_size;
                 }
-                let held_edges: Vec<f64> = neighbours[v]
-                    .iter()
-                    .filter(|&&u| held[u as usize])
-                    .map(|&u| norm(sub(positions[u as usize], p)))
-                    .collect();
-                if held_edges.is_empty() {
-                    return min_size;
-                }
-                return (held_edges.iter().sum::<f64>() / held_edges.len() as f64)
-                    .clamp(min_size, max_size);
+                return around
+                    .held_edge_length(v, held)
+                    .map_or(min_size, |length| length.clamp(min_size, max_size));
             }
-            let own = vertex_patches[v][0];
-            let normal = smooth_normals[v];
-            // A thin layer of a region R between v and u: both sheets bound R,
-            // their normals into R face each other, and u lies ahead of v's.
-            let (inside, outside) = vertex_sides[v];
-            let gap = grid.nearest(p, |u| {
-                let u = u as usize;
-                if u == v || vertex_patches[u].len() != 1 || neighbours[v].contains(&(u as u32)) {
-                    return false;
-                }
-                let (i, o) = vertex_sides[u];
-                let nu = smooth_normals[u];
-                [inside, outside].into_iter().any(|r| {
-                    if r != i && r != o {
-                        return false;
-                    }
-                    let into_v = if r == outside {
-                        normal
-                    } else {
-                        normal.map(|x| -x)
-                    };
-                    let into_u = if r == o { nu } else { nu.map(|x| -x) };
-                    dot(into_v, into_u) < -0.5 && dot(into_v, sub(positions[u], p)) > 0.0
-                })
-            });
-            // Curvature: the mean turn of the normal per mm to the neighbours
-            // of the same patch.
-            let turns: Vec<f64> = neighbours[v]
-                .iter()
-                .map(|&u| u as usize)
-                .filter(|&u| vertex_patches[u].contains(&own))
-                .filter_map(|u| {
-                    let d = norm(sub(positions[u], p));
-                    (d > 0.0).then(|| {
-                        dot(smooth_normals[u], smooth_normals[v])
-                            .clamp(-1.0, 1.0)
-                            .acos()
-                            / d
-                    })
-                })
-                .collect();
-            let curvature = if turns.is_empty() {
-                0.0
-            } else {
-                turns.iter().sum::<f64>() / turns.len() as f64
-            };
             let mut size = max_size;
-            if let Some(gap) = gap {
+            if let Some(gap) = around.gap(v, &grid) {
                 size = size.min(GAP_FACTOR * gap);
             }
+            let curvature = around.curvature(v);
             if curvature > 0.0 {
                 size = size.min((8.0 * chord / curvature).sqrt());
             }
             size.clamp(min_size, max_size)
         })
         .collect();
-    let graded = grade(positions, &neighbours, initial, options.grading);
+    let graded = grade(positions, &around.neighbours, initial, options.grading);
     let mut sorted = graded.clone();
     sorted.sort_by(f64::total_cmp);
     let report = SizingReport {
@@ -290,6 +177,164 @@ pub(crate) fn sizes(
         largest_mm: sorted.last().copied().unwrap_or(0.0),
     };
     (graded, report)
+}
+
+/// What the size at a vertex depends on: its patches, the sides of its triangles,
+/// its neighbours along edges, and its normal smoothed over its patch.
+struct Surroundings<'a> {
+    positions: &'a [[f64; 3]],
+    patches: Vec<Vec<u32>>,
+    sides: Vec<(u32, u32)>,
+    neighbours: Vec<Vec<u32>>,
+    normals: Vec<[f64; 3]>,
+}
+
+impl<'a> Surroundings<'a> {
+    fn new(
+        positions: &'a [[f64; 3]],
+        triangles: &[[u32; 3]],
+        patches: &[u32],
+        sides: &[(u32, u32)],
+    ) -> Surroundings<'a> {
+        let n = positions.len();
+        // Per vertex: its patches, and an area-weighted normal (meaningful for a
+        // vertex of one patch).
+        let mut vertex_patches: Vec<Vec<u32>> = vec![Vec::new(); n];
+        let mut vertex_sides = vec![(0u32, 0u32); n];
+        let mut normals = vec![[0.0f64; 3]; n];
+        for (t, tri) in triangles.iter().enumerate() {
+            let p = tri.map(|v| positions[v as usize]);
+            let normal = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+            for &v in tri {
+                let list = &mut vertex_patches[v as usize];
+                if !list.contains(&patches[t]) {
+                    list.push(patches[t]);
+                }
+                let m = &mut normals[v as usize];
+                *m = [0, 1, 2].map(|k| m[k] + normal[k]);
+                vertex_sides[v as usize] = sides[t];
+            }
+        }
+        for m in &mut normals {
+            let len = norm(*m);
+            if len > 0.0 {
+                *m = m.map(|x| x / len);
+            }
+        }
+        let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for tri in triangles {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                if !neighbours[a as usize].contains(&b) {
+                    neighbours[a as usize].push(b);
+                    neighbours[b as usize].push(a);
+                }
+            }
+        }
+        let mut around = Surroundings {
+            positions,
+            patches: vertex_patches,
+            sides: vertex_sides,
+            neighbours,
+            normals,
+        };
+        around.smooth_normals();
+        around
+    }
+
+    /// Normals averaged over the neighbours of the same patch, twice: the smoothed
+    /// voxel surface still has a voxel-scale ripple that would read as curvature.
+    fn smooth_normals(&mut self) {
+        let same_patch = |v: usize, u: usize| {
+            self.patches[v].len() == 1 && self.patches[u].contains(&self.patches[v][0])
+        };
+        let mut smooth = self.normals.clone();
+        for _ in 0..NORMAL_SMOOTHING_PASSES {
+            smooth = (0..self.positions.len())
+                .into_par_iter()
+                .map(|v| {
+                    let sum = self.neighbours[v]
+                        .iter()
+                        .map(|&u| u as usize)
+                        .filter(|&u| same_patch(v, u))
+                        .fold(smooth[v], |s, u| [0, 1, 2].map(|k| s[k] + smooth[u][k]));
+                    let len = norm(sum);
+                    if len > 0.0 {
+                        sum.map(|x| x / len)
+                    } else {
+                        smooth[v]
+                    }
+                })
+                .collect();
+        }
+        self.normals = smooth;
+    }
+
+    /// The mean length of the edges from held vertex `v` to held neighbours.
+    fn held_edge_length(&self, v: usize, held: &[bool]) -> Option<f64> {
+        let p = self.positions[v];
+        let lengths: Vec<f64> = self.neighbours[v]
+            .iter()
+            .filter(|&&u| held[u as usize])
+            .map(|&u| norm(sub(self.positions[u as usize], p)))
+            .collect();
+        (!lengths.is_empty()).then(|| lengths.iter().sum::<f64>() / lengths.len() as f64)
+    }
+
+    /// The distance across the thinnest layer of a region at `v`: to the nearest
+    /// vertex u on a sheet that bounds the same region, whose normal into it faces
+    /// v's, and that lies ahead of v's.
+    fn gap(&self, v: usize, grid: &PointGrid) -> Option<f64> {
+        let p = self.positions[v];
+        let normal = self.normals[v];
+        let (inside, outside) = self.sides[v];
+        grid.nearest(p, |u| {
+            let u = u as usize;
+            if u == v || self.patches[u].len() != 1 || self.neighbours[v].contains(&(u as u32)) {
+                return false;
+            }
+            let (i, o) = self.sides[u];
+            let nu = self.normals[u];
+            [inside, outside].into_iter().any(|r| {
+                if r != i && r != o {
+                    return false;
+                }
+                let into_v = if r == outside {
+                    normal
+                } else {
+                    normal.map(|x| -x)
+                };
+                let into_u = if r == o { nu } else { nu.map(|x| -x) };
+                dot(into_v, into_u) < -0.5 && dot(into_v, sub(self.positions[u], p)) > 0.0
+            })
+        })
+    }
+
+    /// The mean turn of the normal per mm from `v` to its neighbours of the same
+    /// patch.
+    fn curvature(&self, v: usize) -> f64 {
+        let p = self.positions[v];
+        let own = self.patches[v][0];
+        let turns: Vec<f64> = self.neighbours[v]
+            .iter()
+            .map(|&u| u as usize)
+            .filter(|&u| self.patches[u].contains(&own))
+            .filter_map(|u| {
+                let d = norm(sub(self.positions[u], p));
+                (d > 0.0).then(|| {
+                    dot(self.normals[u], self.normals[v])
+                        .clamp(-1.0, 1.0)
+                        .acos()
+                        / d
+                })
+            })
+            .collect();
+        if turns.is_empty() {
+            0.0
+        } else {
+            turns.iter().sum::<f64>() / turns.len() as f64
+        }
+    }
 }
 
 /// h(v) = min over u of h0(u) + grading |uv| along the edges: Dijkstra from every
