@@ -96,6 +96,121 @@ fn quad_part(quad: &Quad, centre: [f64; 3], shape: &SampleShape, voxel: f64) -> 
     }
 }
 
+/// The quad edges: those between two quads of one patch (as both directed
+/// pairs), and the feature edges (boundary, junction or a patch change), once each.
+#[allow(clippy::type_complexity)]
+fn classify_edges(quads: &[Quad], quad_parts: &[Parts]) -> (Vec<(u32, u32)>, Vec<(u32, u32)>) {
+    // Every quad edge once per quad, grouped by edge.
+    let mut edges: Vec<(u64, u32)> = quads
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(q, quad)| {
+            (0..4).map(move |k| {
+                let (a, b) = (quad.corners[k], quad.corners[(k + 1) % 4]);
+                let (a, b) = if a < b { (a, b) } else { (b, a) };
+                ((u64::from(a) << 32) | u64::from(b), q as u32)
+            })
+        })
+        .collect();
+    edges.par_sort_unstable();
+    let same_patch = |p: u32, q: u32| {
+        let (p, q) = (p as usize, q as usize);
+        quads[p].tag == quads[q].tag && quad_parts[p] == quad_parts[q]
+    };
+    let mut net_pairs: Vec<(u32, u32)> = Vec::with_capacity(edges.len());
+    let mut feature_edges = Vec::new();
+    let mut start = 0;
+    while start < edges.len() {
+        let key = edges[start].0;
+        let mut end = start + 1;
+        while end < edges.len() && edges[end].0 == key {
+            end += 1;
+        }
+        let (a, b) = ((key >> 32) as u32, key as u32);
+        let regular = end - start == 2 && same_patch(edges[start].1, edges[start + 1].1);
+        if regular {
+            net_pairs.push((a, b));
+            net_pairs.push((b, a));
+        } else {
+            feature_edges.push((a, b));
+        }
+        start = end;
+    }
+    (net_pairs, feature_edges)
+}
+
+/// A vertex on no feature edge is free, on two a curve vertex, else a corner.
+fn vertex_kinds(n: usize, feature_edges: &[(u32, u32)]) -> Vec<VertexKind> {
+    let mut feature_count = vec![0u32; n];
+    for &(a, b) in feature_edges {
+        feature_count[a as usize] += 1;
+        feature_count[b as usize] += 1;
+    }
+    feature_count
+        .iter()
+        .map(|&c| match c {
+            0 => VertexKind::Free,
+            2 => VertexKind::Curve,
+            _ => VertexKind::Corner,
+        })
+        .collect()
+}
+
+/// The neighbours each vertex is smoothed towards, as offsets and a flat list: a
+/// free vertex's along the net, a curve vertex's along its curve, none for corners.
+fn neighbour_lists(
+    n: usize,
+    net_pairs: Vec<(u32, u32)>,
+    feature_edges: &[(u32, u32)],
+    kinds: &[VertexKind],
+) -> (Vec<u32>, Vec<u32>) {
+    let mut pairs: Vec<(u32, u32)> = net_pairs
+        .into_iter()
+        .filter(|&(a, _)| kinds[a as usize] == VertexKind::Free)
+        .collect();
+    for &(a, b) in feature_edges {
+        if kinds[a as usize] == VertexKind::Curve {
+            pairs.push((a, b));
+        }
+        if kinds[b as usize] == VertexKind::Curve {
+            pairs.push((b, a));
+        }
+    }
+    pairs.par_sort_unstable();
+    let mut neighbour_start = vec![0u32; n + 1];
+    for &(a, _) in &pairs {
+        neighbour_start[a as usize + 1] += 1;
+    }
+    for i in 0..n {
+        neighbour_start[i + 1] += neighbour_start[i];
+    }
+    (neighbour_start, pairs.iter().map(|&(_, b)| b).collect())
+}
+
+/// Per vertex: the sample surface parts of its quads, and their tag when they all
+/// have one.
+fn vertex_parts_and_tags(
+    n: usize,
+    quads: &[Quad],
+    quad_parts: &[Parts],
+) -> (Vec<Parts>, Vec<Option<FaceTag>>) {
+    let mut parts = vec![0 as Parts; n];
+    // None: no quad seen yet; Some(None): quads of different tags.
+    let mut tags: Vec<Option<Option<FaceTag>>> = vec![None; n];
+    for (quad, &part) in quads.iter().zip(quad_parts) {
+        for &v in &quad.corners {
+            let v = v as usize;
+            parts[v] |= part;
+            tags[v] = match tags[v] {
+                None => Some(Some(quad.tag)),
+                Some(Some(t)) if t == quad.tag => Some(Some(t)),
+                _ => Some(None),
+            };
+        }
+    }
+    (parts, tags.into_iter().map(Option::flatten).collect())
+}
+
 impl Net {
     pub fn new(
         faces: VoxelFaces,
@@ -121,76 +236,9 @@ impl Net {
                 .collect(),
             None => vec![0; quads.len()],
         };
-        // Every quad edge once per quad, grouped by edge.
-        let mut edges: Vec<(u64, u32)> = quads
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(q, quad)| {
-                (0..4).map(move |k| {
-                    let (a, b) = (quad.corners[k], quad.corners[(k + 1) % 4]);
-                    let (a, b) = if a < b { (a, b) } else { (b, a) };
-                    ((u64::from(a) << 32) | u64::from(b), q as u32)
-                })
-            })
-            .collect();
-        edges.par_sort_unstable();
-        let same_patch = |p: u32, q: u32| {
-            let (p, q) = (p as usize, q as usize);
-            quads[p].tag == quads[q].tag && quad_parts[p] == quad_parts[q]
-        };
-        let mut net_pairs: Vec<(u32, u32)> = Vec::with_capacity(edges.len());
-        let mut feature_edges = Vec::new();
-        let mut start = 0;
-        while start < edges.len() {
-            let key = edges[start].0;
-            let mut end = start + 1;
-            while end < edges.len() && edges[end].0 == key {
-                end += 1;
-            }
-            let (a, b) = ((key >> 32) as u32, key as u32);
-            let regular = end - start == 2 && same_patch(edges[start].1, edges[start + 1].1);
-            if regular {
-                net_pairs.push((a, b));
-                net_pairs.push((b, a));
-            } else {
-                feature_edges.push((a, b));
-            }
-            start = end;
-        }
-        let mut feature_count = vec![0u32; n];
-        for &(a, b) in &feature_edges {
-            feature_count[a as usize] += 1;
-            feature_count[b as usize] += 1;
-        }
-        let kinds: Vec<VertexKind> = feature_count
-            .iter()
-            .map(|&c| match c {
-                0 => VertexKind::Free,
-                2 => VertexKind::Curve,
-                _ => VertexKind::Corner,
-            })
-            .collect();
-        let mut pairs: Vec<(u32, u32)> = net_pairs
-            .into_iter()
-            .filter(|&(a, _)| kinds[a as usize] == VertexKind::Free)
-            .collect();
-        for &(a, b) in &feature_edges {
-            if kinds[a as usize] == VertexKind::Curve {
-                pairs.push((a, b));
-            }
-            if kinds[b as usize] == VertexKind::Curve {
-                pairs.push((b, a));
-            }
-        }
-        pairs.par_sort_unstable();
-        let mut neighbour_start = vec![0u32; n + 1];
-        for &(a, _) in &pairs {
-            neighbour_start[a as usize + 1] += 1;
-        }
-        for i in 0..n {
-            neighbour_start[i + 1] += neighbour_start[i];
-        }
-        let neighbours: Vec<u32> = pairs.iter().map(|&(_, b)| b).collect();
+        let (net_pairs, feature_edges) = classify_edges(&quads, &quad_parts);
+        let kinds = vertex_kinds(n, &feature_edges);
+        let (neighbour_start, neighbours) = neighbour_lists(n, net_pairs, &feature_edges, &kinds);
 
         let outer_faces = quads.iter().filter(|q| q.outside == OUTSIDE_LABEL).count();
         let outer_faces_off_shape = if shape.is_some() {
@@ -202,21 +250,7 @@ impl Net {
         } else {
             0
         };
-        let mut parts = vec![0 as Parts; n];
-        // None: no quad seen yet; Some(None): quads of different tags.
-        let mut tags: Vec<Option<Option<FaceTag>>> = vec![None; n];
-        for (quad, &part) in quads.iter().zip(&quad_parts) {
-            for &v in &quad.corners {
-                let v = v as usize;
-                parts[v] |= part;
-                tags[v] = match tags[v] {
-                    None => Some(Some(quad.tag)),
-                    Some(Some(t)) if t == quad.tag => Some(Some(t)),
-                    _ => Some(None),
-                };
-            }
-        }
-        let single_tag = tags.into_iter().map(Option::flatten).collect();
+        let (parts, single_tag) = vertex_parts_and_tags(n, &quads, &quad_parts);
         let half_box = grid.spacing.map(|s| s * constraint_vox);
         let mut net = Net {
             quads,
