@@ -115,43 +115,23 @@ pub fn segment(
         flatten_and_guide(scan, median, &sample, air_level, options, guide_sigma);
     let zones = sample_zones(&smooth, &grid, &sample, &flattening, options.flatten)?;
     let inner = zones.mapv(|z| z == zone::INNER);
-    // The phases are fitted to the voxels inside them: the flattest of the guide,
-    // where no boundary blurs two phases together.
-    let flat_inner =
-        (options.phases == PhaseModel::Mixture).then(|| flattest(&smooth, &inner, FLAT_FRACTION));
-    let Phases {
-        denoised,
-        classes,
-        polarity_evidence,
-    } = fit_phases_and_denoise(
-        PhaseInputs {
-            flat: &flat,
-            guide: &smooth,
-            inner: &inner,
-            flat_inner: flat_inner.as_ref(),
-            zones: &zones,
-            air_level,
+    let (
+        Phases {
+            denoised,
+            classes,
+            polarity_evidence,
         },
+        noise,
+        smoothing_of_values,
+    ) = phases_and_noise(
+        (&flat, &smooth, &inner, &zones),
+        air_level,
+        options,
         given_polarity,
-        options.denoise,
-        diffusion_sigma,
+        (guide_sigma, diffusion_sigma),
         smallest_particle_vox,
     );
     let values = denoised.as_ref().unwrap_or(&smooth);
-    // The values' correlation volume follows the smoothing they had.
-    let smoothing_of_values = if denoised.is_some() {
-        diffusion_sigma.max(guide_sigma)
-    } else {
-        guide_sigma
-    };
-    // Noise before and after denoising, over the same voxels (the surest mortar by
-    // the final phases): so the two are comparable and denoising cannot seem to add
-    // noise by measuring it elsewhere.
-    let noise = classes.as_ref().and_then(|c| {
-        let within = flat_inner.as_ref().unwrap_or(&inner);
-        noise_report(c, &flat, values, within, options.min_cnr, diffusion_sigma)
-    });
-    drop(flat_inner);
     let solid = Zip::from(values)
         .and(&inner)
         .par_map_collect(|&v, &i| i && f64::from(v) > air_threshold);
@@ -229,6 +209,52 @@ pub fn segment(
         },
         sample_histogram: hist,
     })
+}
+
+/// The phases fitted (and the scan denoised) on the flattest voxels inside them,
+/// the noise before and after denoising, and the smoothing the values had (the
+/// guide's sigma, or the diffusion's where it denoised).
+fn phases_and_noise(
+    (flat, smooth, inner, zones): (&Array3<f32>, &Array3<f32>, &Array3<bool>, &Array3<u8>),
+    air_level: f64,
+    options: &ImagingOptions,
+    given_polarity: Option<Polarity>,
+    (guide_sigma, diffusion_sigma): (f64, f64),
+    smallest_particle_vox: Option<f64>,
+) -> (Phases, Option<NoiseReport>, f64) {
+    // The phases are fitted to the voxels inside them: the flattest of the guide,
+    // where no boundary blurs two phases together.
+    let flat_inner =
+        (options.phases == PhaseModel::Mixture).then(|| flattest(smooth, inner, FLAT_FRACTION));
+    let phases = fit_phases_and_denoise(
+        PhaseInputs {
+            flat,
+            guide: smooth,
+            inner,
+            flat_inner: flat_inner.as_ref(),
+            zones,
+            air_level,
+        },
+        given_polarity,
+        options.denoise,
+        diffusion_sigma,
+        smallest_particle_vox,
+    );
+    let values = phases.denoised.as_ref().unwrap_or(smooth);
+    // The values' correlation volume follows the smoothing they had.
+    let smoothing_of_values = if phases.denoised.is_some() {
+        diffusion_sigma.max(guide_sigma)
+    } else {
+        guide_sigma
+    };
+    // Noise before and after denoising, over the same voxels (the surest mortar by
+    // the final phases): so the two are comparable and denoising cannot seem to add
+    // noise by measuring it elsewhere.
+    let noise = phases.classes.as_ref().and_then(|c| {
+        let within = flat_inner.as_ref().unwrap_or(inner);
+        noise_report(c, flat, values, within, options.min_cnr, diffusion_sigma)
+    });
+    (phases, noise, smoothing_of_values)
 }
 
 /// The guide's and the diffusion's sigma in voxels, capped by the smallest
