@@ -46,8 +46,60 @@ fn ticks(lo: f64, hi: f64, log: bool) -> Vec<f64> {
     out
 }
 
+/// The plot's page: its size, margins and data ranges, and where a value lands.
+struct Frame {
+    w: f64,
+    h: f64,
+    left: f64,
+    right: f64,
+    top: f64,
+    bottom: f64,
+    x0: f64,
+    x1: f64,
+    y1: f64,
+    log_x: bool,
+}
+
+impl Frame {
+    fn fx(&self, x: f64) -> f64 {
+        let t = if self.log_x {
+            (x.log10() - self.x0.log10()) / (self.x1.log10() - self.x0.log10())
+        } else {
+            (x - self.x0) / (self.x1 - self.x0)
+        };
+        self.left + t * (self.w - self.left - self.right)
+    }
+
+    fn fy(&self, y: f64) -> f64 {
+        self.h - self.bottom - y / self.y1 * (self.h - self.top - self.bottom)
+    }
+}
+
 impl Plot<'_> {
     pub fn to_svg(&self) -> String {
+        let f = self.frame();
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" font-family="sans-serif" font-size="12">"#,
+            f.w, f.h
+        );
+        let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#,
+            f.w / 2.0,
+            escape(self.title)
+        );
+        self.write_axes(&f, &mut s);
+        self.write_series(&f, &mut s);
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// The page, with the ranges of the series and markers (x) and of the series
+    /// from 0 (y).
+    fn frame(&self) -> Frame {
         let (w, h, left, right, top, bottom) = (720.0, 450.0, 70.0, 20.0, 58.0, 55.0);
         let all: Vec<(f64, f64)> = self
             .series
@@ -77,27 +129,23 @@ impl Plot<'_> {
         if self.log_x {
             x0 = x0.max(1e-9);
         }
-        let fx = |x: f64| {
-            let t = if self.log_x {
-                (x.log10() - x0.log10()) / (x1.log10() - x0.log10())
-            } else {
-                (x - x0) / (x1 - x0)
-            };
-            left + t * (w - left - right)
-        };
-        let fy = |y: f64| h - bottom - y / y1 * (h - top - bottom);
-        let mut s = String::new();
-        let _ = writeln!(
-            s,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-        );
-        let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#,
-            w / 2.0,
-            escape(self.title)
-        );
+        Frame {
+            w,
+            h,
+            left,
+            right,
+            top,
+            bottom,
+            x0,
+            x1,
+            y1,
+            log_x: self.log_x,
+        }
+    }
+
+    /// Both axes with their ticks and labels.
+    fn write_axes(&self, f: &Frame, s: &mut String) {
+        let (w, h, left, right, top, bottom) = (f.w, f.h, f.left, f.right, f.top, f.bottom);
         let _ = writeln!(
             s,
             r#"<line x1="{left}" y1="{}" x2="{}" y2="{}" stroke="black"/>"#,
@@ -110,8 +158,8 @@ impl Plot<'_> {
             r#"<line x1="{left}" y1="{top}" x2="{left}" y2="{}" stroke="black"/>"#,
             h - bottom
         );
-        for t in ticks(x0, x1, self.log_x) {
-            let x = fx(t);
+        for t in ticks(f.x0, f.x1, self.log_x) {
+            let x = f.fx(t);
             let _ = writeln!(
                 s,
                 r#"<line x1="{x:.1}" y1="{}" x2="{x:.1}" y2="{}" stroke="black"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"#,
@@ -121,8 +169,8 @@ impl Plot<'_> {
                 fmt_tick(t)
             );
         }
-        for t in ticks(0.0, y1, false) {
-            let y = fy(t);
+        for t in ticks(0.0, f.y1, false) {
+            let y = f.fy(t);
             let _ = writeln!(
                 s,
                 r#"<line x1="{}" y1="{y:.1}" x2="{left}" y2="{y:.1}" stroke="black"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"#,
@@ -145,13 +193,17 @@ impl Plot<'_> {
             (top + h - bottom) / 2.0,
             escape(self.y_label)
         );
+    }
+
+    /// The series as polylines with their legend, then the markers.
+    fn write_series(&self, f: &Frame, s: &mut String) {
         for (i, series) in self.series.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
             let pts: Vec<String> = series
                 .points
                 .iter()
                 .filter(|p| !self.log_x || p.0 > 0.0)
-                .map(|&(x, y)| format!("{:.2},{:.2}", fx(x), fy(y)))
+                .map(|&(x, y)| format!("{:.2},{:.2}", f.fx(x), f.fy(y)))
                 .collect();
             let _ = writeln!(
                 s,
@@ -159,7 +211,7 @@ impl Plot<'_> {
                 pts.join(" ")
             );
             // Legend in a row between the title and the plot.
-            let lx = left + 170.0 * i as f64;
+            let lx = f.left + 170.0 * i as f64;
             let _ = writeln!(
                 s,
                 r#"<line x1="{lx}" y1="40" x2="{}" y2="40" stroke="{colour}" stroke-width="2"/><text x="{}" y="44">{}</text>"#,
@@ -172,18 +224,17 @@ impl Plot<'_> {
             if self.log_x && *x <= 0.0 {
                 continue;
             }
-            let px = fx(*x);
+            let px = f.fx(*x);
             let _ = writeln!(
                 s,
-                r#"<line x1="{px:.1}" y1="{top}" x2="{px:.1}" y2="{}" stroke="grey" stroke-dasharray="4 3"/><text x="{:.1}" y="{}" fill="grey">{}</text>"#,
-                h - bottom,
+                r#"<line x1="{px:.1}" y1="{}" x2="{px:.1}" y2="{}" stroke="grey" stroke-dasharray="4 3"/><text x="{:.1}" y="{}" fill="grey">{}</text>"#,
+                f.top,
+                f.h - f.bottom,
                 px + 3.0,
-                top + 12.0,
+                f.top + 12.0,
                 escape(name)
             );
         }
-        s.push_str("</svg>\n");
-        s
     }
 }
 
