@@ -262,117 +262,176 @@ fn profile_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> Optio
     if bins.len() < 16 {
         return None;
     }
-    let means: Vec<(f64, f64, f64)> = bins.iter().map(|&(d, m, _)| (d, m, 1.0)).collect();
-    let deviations: Vec<(f64, f64, f64)> = bins.iter().map(|&(d, _, s)| (d, s, 1.0)).collect();
-    let quarter = |lo: f64, hi: f64| {
-        let n = ((hi - lo) / PROFILE_BIN_VOX).round() as usize;
-        (0..=n).map(move |i| lo + i as f64 * PROFILE_BIN_VOX)
+    let profiles = Profiles {
+        means: bins.iter().map(|&(d, m, _)| (d, m, 1.0)).collect(),
+        deviations: bins.iter().map(|&(d, _, s)| (d, s, 1.0)).collect(),
     };
-    let blurs = [0.5, 0.7, 0.9, 1.2, 1.6];
-    let direct_basis = |s0: f64, sigma: f64| {
-        move |d: f64| {
-            let p = normal_cdf((d - s0) / sigma);
-            [1.0 - p, p, p * d]
-        }
+    let direct = profiles.direct_fit()?;
+    let best = profiles.best_wall(&direct, max_wall_vox)?;
+    if best.score >= 1.0 || best.concrete_start <= 0.0 {
+        return None;
+    }
+    // A flat wall's inner edge is fitted with its blur; a sloped one's fades.
+    let [level, trend] = best.concrete;
+    let depth_vox = if best.sloped {
+        inner_edge(&bins, best.wall_start, best.concrete_start, |d| {
+            level + trend * d
+        })
+    } else {
+        best.concrete_start
     };
-    let mut direct: Option<(f64, f64, [f64; 3])> = None; // mean rss, deviation rss, mean levels
-    for s0 in quarter(-2.0, 3.0) {
-        for &sigma in &blurs {
-            let (Some(m), Some(sd)) = (
-                fit_levels(&means, direct_basis(s0, sigma)),
-                fit_levels(&deviations, direct_basis(s0, sigma)),
-            ) else {
-                continue;
-            };
-            let better =
-                direct.is_none_or(|b| m.0 / b.0.max(1e-300) + sd.0 / b.1.max(1e-300) < 2.0);
-            if better {
-                direct = Some((m.0, sd.0, m.1));
+    (depth_vox > 0.0).then_some(depth_vox * h)
+}
+
+/// Positions on a grid of quarter voxels from `lo` to `hi`.
+fn quarters(lo: f64, hi: f64) -> impl Iterator<Item = f64> {
+    let n = ((hi - lo) / PROFILE_BIN_VOX).round() as usize;
+    (0..=n).map(move |i| lo + i as f64 * PROFILE_BIN_VOX)
+}
+
+/// The blurs (voxels) the edges are fitted with.
+const EDGE_BLURS: [f64; 5] = [0.5, 0.7, 0.9, 1.2, 1.6];
+
+/// The radial profiles of the mean and of the deviation, as (depth, value, weight).
+struct Profiles {
+    means: Vec<(f64, f64, f64)>,
+    deviations: Vec<(f64, f64, f64)>,
+}
+
+/// Air meeting the concrete directly: each profile's residual, and the mean levels
+/// (air, concrete, the concrete's trend).
+struct DirectFit {
+    mean_rss: f64,
+    deviation_rss: f64,
+    levels: [f64; 3],
+}
+
+/// The best wall: its score (the residuals relative to the direct fit's), where it
+/// starts, where the concrete starts, the concrete's level and trend, and whether
+/// the wall's level runs across it.
+#[derive(Clone, Copy)]
+struct WallFit {
+    score: f64,
+    wall_start: f64,
+    concrete_start: f64,
+    concrete: [f64; 2],
+    sloped: bool,
+}
+
+impl Profiles {
+    fn direct_fit(&self) -> Option<DirectFit> {
+        let basis = |s0: f64, sigma: f64| {
+            move |d: f64| {
+                let p = normal_cdf((d - s0) / sigma);
+                [1.0 - p, p, p * d]
+            }
+        };
+        let mut best: Option<DirectFit> = None;
+        for s0 in quarters(-2.0, 3.0) {
+            for &sigma in &EDGE_BLURS {
+                let (Some(m), Some(sd)) = (
+                    fit_levels(&self.means, basis(s0, sigma)),
+                    fit_levels(&self.deviations, basis(s0, sigma)),
+                ) else {
+                    continue;
+                };
+                let better = best.as_ref().is_none_or(|b| {
+                    m.0 / b.mean_rss.max(1e-300) + sd.0 / b.deviation_rss.max(1e-300) < 2.0
+                });
+                if better {
+                    best = Some(DirectFit {
+                        mean_rss: m.0,
+                        deviation_rss: sd.0,
+                        levels: m.1,
+                    });
+                }
             }
         }
+        best
     }
-    let (direct_mean, direct_deviation, [air, concrete, _]) = direct?;
-    let step = (concrete - air).abs();
-    // (score, where the wall starts, where the concrete starts, the concrete's level
-    // and trend, whether the wall's level runs across it)
-    type WallFit = (f64, f64, f64, [f64; 2], bool);
-    let mut best: Option<WallFit> = None;
-    for s0 in quarter(-2.0, 2.0) {
-        for t in quarter(MIN_WALL_VOX, max_wall_vox) {
-            for g in std::iter::once(0.0).chain(quarter(0.5, 3.0)) {
-                for &sigma in &blurs {
-                    let edges = |d: f64| {
-                        let cdf = |at: f64| normal_cdf((d - at) / sigma);
-                        (cdf(s0), cdf(s0 + t), cdf(s0 + t + g))
-                    };
-                    // Levels: air (outside and in the gap), wall, concrete (and its
-                    // trend inward).
-                    let flat = |d: f64| {
-                        let (p0, pt, pg) = edges(d);
-                        [1.0 - p0 + pt - pg, p0 - pt, pg, pg * d]
-                    };
-                    let fits = fit_levels(&means, flat).zip(fit_levels(&deviations, flat));
-                    let flat_fit = fits.map(|((rm, m), (rs, sd))| {
-                        // A wall differs from the concrete by its level or by its
-                        // homogeneity.
-                        let distinct = (m[1] - m[2]).abs() >= 0.25 * step || sd[1] <= 0.5 * sd[2];
-                        (rm, rs, [m[2], m[3]], distinct, false)
-                    });
-                    // The wall's level may also run across it (a mould's skin and
-                    // its inner layer differ). Such a wall touches the concrete and
-                    // lies beyond it from the air, at both of its faces and on
-                    // average by a tenth of the step; else it would model the
-                    // blurred edge.
-                    let sloped = |d: f64| {
-                        let (p0, pt, pg) = edges(d);
-                        let wall = p0 - pt;
-                        [
-                            1.0 - p0 + pt - pg,
-                            wall,
-                            wall * (d - s0 - 0.5 * t),
-                            pg,
-                            pg * d,
-                        ]
-                    };
-                    let fits = (g == 0.0 && t >= MIN_SLOPED_WALL_VOX)
-                        .then(|| fit_levels(&means, sloped).zip(fit_levels(&deviations, sloped)))
-                        .flatten();
-                    let sloped_fit = fits.map(|((rm, m), (rs, _))| {
-                        let concrete = m[3] + m[4] * (s0 + t);
-                        let outward = (concrete - air).signum();
-                        let beyond = |level: f64, by: f64| (level - concrete) * outward >= by;
-                        let faces = [m[1] - 0.5 * t * m[2], m[1] + 0.5 * t * m[2]];
-                        let distinct =
-                            beyond(m[1], 0.1 * step) && faces.iter().all(|&f| beyond(f, 0.0));
-                        (rm, rs, [m[3], m[4]], distinct, true)
-                    });
-                    for (rm, rs, concrete, distinct, slope) in
-                        flat_fit.into_iter().chain(sloped_fit)
-                    {
-                        if !distinct {
-                            continue;
-                        }
-                        let score =
-                            rm / direct_mean.max(1e-300) + rs / direct_deviation.max(1e-300);
-                        if best.is_none_or(|b| score < b.0) {
-                            best = Some((score, s0, s0 + t + g, concrete, slope));
+
+    /// The wall (start, thickness, gap behind it, blur) that fits both profiles best.
+    fn best_wall(&self, direct: &DirectFit, max_wall_vox: f64) -> Option<WallFit> {
+        let mut best: Option<WallFit> = None;
+        for s0 in quarters(-2.0, 2.0) {
+            for t in quarters(MIN_WALL_VOX, max_wall_vox) {
+                for g in std::iter::once(0.0).chain(quarters(0.5, 3.0)) {
+                    for &sigma in &EDGE_BLURS {
+                        for fit in self.walls_at(direct, (s0, t, g, sigma)) {
+                            if best.is_none_or(|b| fit.score < b.score) {
+                                best = Some(fit);
+                            }
                         }
                     }
                 }
             }
         }
+        best
     }
-    let (score, wall_start, concrete_start, [level, trend], sloped) = best?;
-    if score >= 1.0 || concrete_start <= 0.0 {
-        return None;
+
+    /// The distinct walls starting at `s0`, `t` thick, with a gap `g` behind, blurred
+    /// by `sigma`: one of flat level, and one whose level runs across it.
+    fn walls_at(
+        &self,
+        direct: &DirectFit,
+        (s0, t, g, sigma): (f64, f64, f64, f64),
+    ) -> impl Iterator<Item = WallFit> {
+        let [air, _, _] = direct.levels;
+        let step = (direct.levels[1] - air).abs();
+        let edges = |d: f64| {
+            let cdf = |at: f64| normal_cdf((d - at) / sigma);
+            (cdf(s0), cdf(s0 + t), cdf(s0 + t + g))
+        };
+        // Levels: air (outside and in the gap), wall, concrete (and its trend inward).
+        let flat = |d: f64| {
+            let (p0, pt, pg) = edges(d);
+            [1.0 - p0 + pt - pg, p0 - pt, pg, pg * d]
+        };
+        let fits = fit_levels(&self.means, flat).zip(fit_levels(&self.deviations, flat));
+        let flat_fit = fits.map(|((rm, m), (rs, sd))| {
+            // A wall differs from the concrete by its level or by its homogeneity.
+            let distinct = (m[1] - m[2]).abs() >= 0.25 * step || sd[1] <= 0.5 * sd[2];
+            (rm, rs, [m[2], m[3]], distinct, false)
+        });
+        // The wall's level may also run across it (a mould's skin and its inner
+        // layer differ). Such a wall touches the concrete and lies beyond it from
+        // the air, at both of its faces and on average by a tenth of the step; else
+        // it would model the blurred edge.
+        let sloped = |d: f64| {
+            let (p0, pt, pg) = edges(d);
+            let wall = p0 - pt;
+            [
+                1.0 - p0 + pt - pg,
+                wall,
+                wall * (d - s0 - 0.5 * t),
+                pg,
+                pg * d,
+            ]
+        };
+        let fits = (g == 0.0 && t >= MIN_SLOPED_WALL_VOX)
+            .then(|| fit_levels(&self.means, sloped).zip(fit_levels(&self.deviations, sloped)))
+            .flatten();
+        let sloped_fit = fits.map(|((rm, m), (rs, _))| {
+            let concrete = m[3] + m[4] * (s0 + t);
+            let outward = (concrete - air).signum();
+            let beyond = |level: f64, by: f64| (level - concrete) * outward >= by;
+            let faces = [m[1] - 0.5 * t * m[2], m[1] + 0.5 * t * m[2]];
+            let distinct = beyond(m[1], 0.1 * step) && faces.iter().all(|&f| beyond(f, 0.0));
+            (rm, rs, [m[3], m[4]], distinct, true)
+        });
+        let (direct_mean, direct_deviation) = (direct.mean_rss, direct.deviation_rss);
+        flat_fit
+            .into_iter()
+            .chain(sloped_fit)
+            .filter(|fit| fit.3)
+            .map(move |(rm, rs, concrete, _, sloped)| WallFit {
+                score: rm / direct_mean.max(1e-300) + rs / direct_deviation.max(1e-300),
+                wall_start: s0,
+                concrete_start: s0 + t + g,
+                concrete,
+                sloped,
+            })
     }
-    // A flat wall's inner edge is fitted with its blur; a sloped one's fades.
-    let depth_vox = if sloped {
-        inner_edge(&bins, wall_start, concrete_start, |d| level + trend * d)
-    } else {
-        concrete_start
-    };
-    (depth_vox > 0.0).then_some(depth_vox * h)
 }
 
 /// The share of the wall's contrast to the concrete left where the concrete starts.
