@@ -3,9 +3,11 @@
 
 use tomomesh::error::{Error, Result};
 use tomomesh::export::MeshFormat;
-use tomomesh::imageops::{Denoise, Modality, PhaseModel, Polarity, SampleSpec, Threshold};
+use tomomesh::imageops::{
+    Denoise, ImagingOptions, Modality, PhaseModel, Polarity, SampleSpec, Threshold,
+};
 use tomomesh::io::{Endian, RawSpec, ReadOptions};
-use tomomesh::labelling::{PoreMode, Separation};
+use tomomesh::labelling::{LabelOptions, PoreMode, Separation};
 use tomomesh::model::{Cylinder, SampleBox};
 use tomomesh::pipeline::JobConfig;
 use tomomesh::surface::{RemeshMode, RemeshOptions, SizingOptions};
@@ -23,73 +25,52 @@ impl ImagingArgs {
             (None, Some(name)) => JobConfig::preset(name)?,
             (None, None) => JobConfig::default(),
         };
+        self.apply_imaging(&mut config.imaging)?;
+        self.apply_labelling(&mut config.labelling)?;
+        Ok(config)
+    }
+
+    /// The imaging flags given, on top of `imaging`.
+    fn apply_imaging(&self, imaging: &mut ImagingOptions) -> Result<()> {
         if let Some(t) = &self.threshold {
-            config.imaging.threshold = parse_threshold(t)?;
+            imaging.threshold = parse_threshold(t)?;
         }
         if let Some(m) = self.modality {
-            config.imaging.modality = Some(match m {
+            imaging.modality = Some(match m {
                 ModalityArg::Neutron => Modality::Neutron,
                 ModalityArg::Xray => Modality::Xray,
             });
         }
         if let Some(p) = self.polarity {
-            config.imaging.polarity = match p {
+            imaging.polarity = match p {
                 PolarityArg::Dark => Some(Polarity::Dark),
                 PolarityArg::Bright => Some(Polarity::Bright),
                 PolarityArg::Auto => None,
             };
         }
-        if self.sieve_radius.is_some() {
-            config.labelling.sieve_radius_mm = self.sieve_radius;
-        }
-        if let Some(v) = self.sieve_volume {
-            config.labelling.sieve_volume_mm3 = v;
-        }
-        if let Some(v) = self.open_radius {
-            config.labelling.opening_radius_mm = v;
-        }
-        if let Some(v) = self.close_radius {
-            config.labelling.closing_radius_mm = v;
-        }
-        if let Some(v) = self.despeckle {
-            config.labelling.despeckle_passes = v;
-        }
-        if let Some(v) = self.min_gap {
-            config.labelling.min_gap_vox = v;
-        }
-        if let Some(p) = self.pores {
-            config.labelling.pores = match p {
-                PoresArg::Matrix => PoreMode::Matrix,
-                PoresArg::Void => PoreMode::Void,
-                PoresArg::Region => PoreMode::Region,
-            };
-        }
-        if self.pore_min_radius.is_some() {
-            config.labelling.pore_min_radius_mm = self.pore_min_radius;
-        }
         if let Some(d) = self.denoise {
-            config.imaging.denoise = match d {
+            imaging.denoise = match d {
                 DenoiseArg::Diffusion => Denoise::Diffusion,
                 DenoiseArg::Gaussian => Denoise::Gaussian,
             };
         }
         if let Some(v) = self.denoise_sigma {
-            config.imaging.denoise_sigma_vox = v;
+            imaging.denoise_sigma_vox = v;
         }
         if let Some(v) = self.diffusion_sigma {
-            config.imaging.diffusion_sigma_vox = v;
+            imaging.diffusion_sigma_vox = v;
         }
         if let Some(p) = self.phases {
-            config.imaging.phases = match p {
+            imaging.phases = match p {
                 PhasesArg::Mixture => PhaseModel::Mixture,
                 PhasesArg::Otsu => PhaseModel::Otsu,
             };
         }
         if let Some(v) = self.median_radius {
-            config.imaging.median_radius_vox = v;
+            imaging.median_radius_vox = v;
         }
         if let Some(text) = &self.refine_sigma {
-            config.imaging.refine_sigma_vox =
+            imaging.refine_sigma_vox =
                 match text.as_str() {
                     "none" => None,
                     text => Some(text.parse::<f64>().ok().filter(|v| *v >= 0.0).ok_or_else(
@@ -102,10 +83,65 @@ impl ImagingArgs {
                     )?),
                 };
         }
+        if let Some(shape) = self.sample_shape {
+            imaging.sample = match shape {
+                ShapeArg::Auto => SampleSpec::Fit,
+                ShapeArg::Cylinder => SampleSpec::FitCylinder,
+                ShapeArg::Box => SampleSpec::FitBox,
+            };
+        }
+        if let Some(c) = &self.cylinder {
+            imaging.sample = SampleSpec::Cylinder(parse_cylinder(c)?);
+        }
+        if let Some(b) = &self.sample_box {
+            imaging.sample = SampleSpec::Box(parse_box(b)?);
+        }
+        if self.keep_container {
+            imaging.find_container_wall = false;
+        }
+        if let Some(m) = self.sample_margin {
+            imaging.sample_margin_mm = m;
+        }
+        if self.no_flatten {
+            imaging.flatten = false;
+        }
+        Ok(())
+    }
+
+    /// The labelling flags given, on top of `labelling`.
+    fn apply_labelling(&self, labelling: &mut LabelOptions) -> Result<()> {
+        if self.sieve_radius.is_some() {
+            labelling.sieve_radius_mm = self.sieve_radius;
+        }
+        if let Some(v) = self.sieve_volume {
+            labelling.sieve_volume_mm3 = v;
+        }
+        if let Some(v) = self.open_radius {
+            labelling.opening_radius_mm = v;
+        }
+        if let Some(v) = self.close_radius {
+            labelling.closing_radius_mm = v;
+        }
+        if let Some(v) = self.despeckle {
+            labelling.despeckle_passes = v;
+        }
+        if let Some(v) = self.min_gap {
+            labelling.min_gap_vox = v;
+        }
+        if let Some(p) = self.pores {
+            labelling.pores = match p {
+                PoresArg::Matrix => PoreMode::Matrix,
+                PoresArg::Void => PoreMode::Void,
+                PoresArg::Region => PoreMode::Region,
+            };
+        }
+        if self.pore_min_radius.is_some() {
+            labelling.pore_min_radius_mm = self.pore_min_radius;
+        }
         if self.no_watershed {
-            config.labelling.separation = Separation::Components;
+            labelling.separation = Separation::Components;
         } else if self.watershed_h.is_some() || self.neck_ratio.is_some() {
-            let (h, neck) = match config.labelling.separation {
+            let (h, neck) = match labelling.separation {
                 Separation::Watershed { h_mm, neck_ratio } => (h_mm, neck_ratio),
                 Separation::Components => (None, 0.0),
             };
@@ -116,34 +152,12 @@ impl ImagingArgs {
                     "give a fraction such as 0.6, or 0 to turn the neck rule off",
                 ));
             }
-            config.labelling.separation = Separation::Watershed {
+            labelling.separation = Separation::Watershed {
                 h_mm: self.watershed_h.or(h),
                 neck_ratio,
             };
         }
-        if let Some(shape) = self.sample_shape {
-            config.imaging.sample = match shape {
-                ShapeArg::Auto => SampleSpec::Fit,
-                ShapeArg::Cylinder => SampleSpec::FitCylinder,
-                ShapeArg::Box => SampleSpec::FitBox,
-            };
-        }
-        if let Some(c) = &self.cylinder {
-            config.imaging.sample = SampleSpec::Cylinder(parse_cylinder(c)?);
-        }
-        if let Some(b) = &self.sample_box {
-            config.imaging.sample = SampleSpec::Box(parse_box(b)?);
-        }
-        if self.keep_container {
-            config.imaging.find_container_wall = false;
-        }
-        if let Some(m) = self.sample_margin {
-            config.imaging.sample_margin_mm = m;
-        }
-        if self.no_flatten {
-            config.imaging.flatten = false;
-        }
-        Ok(config)
+        Ok(())
     }
 }
 
