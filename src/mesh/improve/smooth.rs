@@ -68,48 +68,19 @@ impl Work<'_> {
         }
         let slide_limit = self.slide_limit[v as usize];
         let sample = self.sample;
-        // Volume each region would gain with `v` at `p` (surface vertices only: an
-        // interior vertex's star is one region, whose volume it cannot change).
-        let region_gain = |w: &Self, p: [f64; 3]| -> Vec<(u32, f64)> {
-            let mut gain: Vec<(u32, f64)> = Vec::new();
-            for &t in &star {
-                let tet = w.tets[t as usize];
-                let moved = tet.map(|u| if u == v { p } else { w.points[u as usize] });
-                let d = signed_volume(moved[0], moved[1], moved[2], moved[3]) - w.tet_volume(t);
-                let r = w.region[t as usize];
-                match gain.iter_mut().find(|(q, _)| *q == r) {
-                    Some(g) => g.1 += d,
-                    None => gain.push((r, d)),
-                }
-            }
-            gain
-        };
         let allowed = |w: &Self, p: [f64; 3]| -> bool {
             if !on_surface {
                 return true;
             }
             norm(sub(p, origin)) <= slide_limit
-                && region_gain(w, p).iter().all(|&(r, d)| {
+                && w.region_gain(v, &star, p).iter().all(|&(r, d)| {
                     (w.region_change[r as usize] + d).abs()
                         <= w.max_change * w.region_volume[r as usize]
                 })
         };
         for round in 0..3 {
-            let from = best_p;
-            let mut targets = vec![centroid];
-            for f in [0.5, 0.25] {
-                targets.push([0, 1, 2].map(|k| from[k] + f * (centroid[k] - from[k])));
-            }
-            let h = mean_edge * [0.1, 0.04, 0.015][round];
-            for k in 0..3 {
-                for s in [-1.0, 1.0] {
-                    let mut c = from;
-                    c[k] += s * h;
-                    targets.push(c);
-                }
-            }
             let mut improved = false;
-            for target in targets {
+            for target in candidates(best_p, centroid, mean_edge * [0.1, 0.04, 0.015][round]) {
                 let Some(c) = freedom.constrain(original, target, sample.as_ref()) else {
                     continue;
                 };
@@ -128,7 +99,7 @@ impl Work<'_> {
             return false;
         }
         if on_surface {
-            for (r, d) in region_gain(self, best_p) {
+            for (r, d) in self.region_gain(v, &star, best_p) {
                 self.region_change[r as usize] += d;
             }
             self.surface_moves += 1;
@@ -136,4 +107,41 @@ impl Work<'_> {
         self.points[v as usize] = best_p;
         true
     }
+}
+
+impl Work<'_> {
+    /// Volume each region of `star` would gain with vertex `v` at `p` (surface
+    /// vertices only: an interior vertex's star is one region, whose volume it
+    /// cannot change).
+    fn region_gain(&self, v: u32, star: &[u32], p: [f64; 3]) -> Vec<(u32, f64)> {
+        let mut gain: Vec<(u32, f64)> = Vec::new();
+        for &t in star {
+            let tet = self.tets[t as usize];
+            let moved = tet.map(|u| if u == v { p } else { self.points[u as usize] });
+            let d = signed_volume(moved[0], moved[1], moved[2], moved[3]) - self.tet_volume(t);
+            let r = self.region[t as usize];
+            match gain.iter_mut().find(|(q, _)| *q == r) {
+                Some(g) => g.1 += d,
+                None => gain.push((r, d)),
+            }
+        }
+        gain
+    }
+}
+
+/// Where a vertex at `from` may go next: towards `centroid` (all, half, a quarter
+/// of the way) and `step` along each axis.
+fn candidates(from: [f64; 3], centroid: [f64; 3], step: f64) -> Vec<[f64; 3]> {
+    let mut targets = vec![centroid];
+    for f in [0.5, 0.25] {
+        targets.push([0, 1, 2].map(|k| from[k] + f * (centroid[k] - from[k])));
+    }
+    for k in 0..3 {
+        for s in [-1.0, 1.0] {
+            let mut c = from;
+            c[k] += s * step;
+            targets.push(c);
+        }
+    }
+    targets
 }
