@@ -19,7 +19,7 @@ use super::backend::{PatchInput, RemeshedPatch, SurfaceBackend};
 use super::graded;
 use super::net::{Net, Parts, VertexKind};
 use super::patch::PatchTriangle;
-use super::sizing::{self, SizingReport};
+use super::sizing::{self, SizingOptions, SizingReport};
 use crate::error::Result;
 use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{FaceTag, SampleShape, MATRIX_LABEL, OUTSIDE_LABEL};
@@ -108,22 +108,7 @@ pub(crate) fn remesh(
         return Ok(None);
     };
     let (iterations, resample_junctions) = (options.iterations, options.resample_junctions);
-    let triangles: Vec<PatchTriangle> = triangles
-        .iter()
-        .enumerate()
-        .map(|(t, &vertices)| {
-            let q = t / 2;
-            let quad = &net.quads[q];
-            PatchTriangle {
-                vertices,
-                inside: quad.inside,
-                outside: quad.outside,
-                tag: quad.tag,
-                parts: net.quad_parts[q],
-                patch: 0,
-            }
-        })
-        .collect();
+    let triangles = patch_triangles(net, triangles);
     let triangles_before = triangles.len();
     let constrained: Vec<bool> = (0..net.len())
         .map(|v| net.kinds[v] != VertexKind::Free || net.single_tag[v].is_none())
@@ -131,27 +116,14 @@ pub(crate) fn remesh(
     // The graded sizes, on the smoothed complex, before the curves are resampled
     // to them.
     let graded_sizes = sizing.map(|options| {
-        let mut patch_ids: BTreeMap<(FaceTag, Parts), u32> = BTreeMap::new();
-        for t in &triangles {
-            let next = patch_ids.len() as u32;
-            patch_ids.entry(t.patch_key()).or_insert(next);
-        }
-        let patch_of: Vec<u32> = triangles
-            .iter()
-            .map(|t| patch_ids[&t.patch_key()])
-            .collect();
-        let sides: Vec<(u32, u32)> = triangles.iter().map(|t| (t.inside, t.outside)).collect();
-        let flat: Vec<[u32; 3]> = triangles.iter().map(|t| t.vertices).collect();
-        let on_curve = |v: usize| resample_junctions && net.kinds[v] == VertexKind::Curve;
-        sizing::sizes(
+        graded_sizes(
+            net,
             positions,
-            &flat,
-            &patch_of,
-            &sides,
+            &triangles,
             &constrained,
-            &on_curve,
             options,
             voxel,
+            resample_junctions,
         )
     });
     let pass = Pass {
@@ -216,6 +188,62 @@ pub(crate) fn remesh(
     };
     remeshed.report.junction_resampling_retries = 2;
     Ok(Some(remeshed))
+}
+
+/// The smoothed complex's triangles (two per voxel quad) with their quad's sides,
+/// tag and sample parts.
+fn patch_triangles(net: &Net, triangles: &[[u32; 3]]) -> Vec<PatchTriangle> {
+    triangles
+        .iter()
+        .enumerate()
+        .map(|(t, &vertices)| {
+            let q = t / 2;
+            let quad = &net.quads[q];
+            PatchTriangle {
+                vertices,
+                inside: quad.inside,
+                outside: quad.outside,
+                tag: quad.tag,
+                parts: net.quad_parts[q],
+                patch: 0,
+            }
+        })
+        .collect()
+}
+
+/// The graded sizes at the smoothed complex's vertices, before the curves are
+/// resampled to them.
+fn graded_sizes(
+    net: &Net,
+    positions: &[[f64; 3]],
+    triangles: &[PatchTriangle],
+    constrained: &[bool],
+    options: &SizingOptions,
+    voxel: f64,
+    resample_junctions: bool,
+) -> (Vec<f64>, SizingReport) {
+    let mut patch_ids: BTreeMap<(FaceTag, Parts), u32> = BTreeMap::new();
+    for t in triangles {
+        let next = patch_ids.len() as u32;
+        patch_ids.entry(t.patch_key()).or_insert(next);
+    }
+    let patch_of: Vec<u32> = triangles
+        .iter()
+        .map(|t| patch_ids[&t.patch_key()])
+        .collect();
+    let sides: Vec<(u32, u32)> = triangles.iter().map(|t| (t.inside, t.outside)).collect();
+    let flat: Vec<[u32; 3]> = triangles.iter().map(|t| t.vertices).collect();
+    let on_curve = |v: usize| resample_junctions && net.kinds[v] == VertexKind::Curve;
+    sizing::sizes(
+        positions,
+        &flat,
+        &patch_of,
+        &sides,
+        constrained,
+        &on_curve,
+        options,
+        voxel,
+    )
 }
 
 const MAX_REVERT_ROUNDS: usize = 6;
