@@ -35,25 +35,16 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
     );
     let dist = distance.as_slice().expect("standard layout");
     let order = flooding_order(dist);
-
-    const UNSEEN: u32 = u32::MAX;
-    // In the queue of its level's flooding, not yet in a basin.
-    const QUEUED: u32 = u32::MAX - 1;
-    let mut basin_of = vec![UNSEEN; n];
-    let mut parent: Vec<u32> = Vec::new();
-    let mut peak: Vec<f32> = Vec::new();
-    fn find(parent: &mut [u32], mut b: u32) -> u32 {
-        while parent[b as usize] != b {
-            let up = parent[parent[b as usize] as usize];
-            parent[b as usize] = up;
-            b = up;
-        }
-        b
-    }
-    let neighbours = Neighbours6 { nz, ny, nx };
-    let flooded = |b: u32| b != UNSEEN && b != QUEUED;
-    let mut roots: Vec<u32> = Vec::with_capacity(6);
-    let mut queue = std::collections::VecDeque::new();
+    let mut flood = Flood {
+        dist,
+        basin_of: vec![UNSEEN; n],
+        parent: Vec::new(),
+        peak: Vec::new(),
+        neighbours: Neighbours6 { nz, ny, nx },
+        h_mm,
+        neck_ratio,
+        queue: std::collections::VecDeque::new(),
+    };
     let mut start = 0;
     while start < order.len() {
         let level = dist[order[start] as usize];
@@ -62,28 +53,76 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
                 .iter()
                 .take_while(|&&i| dist[i as usize].to_bits() == level.to_bits())
                 .count();
-        let same_level = |j: usize| dist[j].to_bits() == level.to_bits();
-        // A level floods breadth first from the basins above it, so that a plateau
-        // is shared by the fronts that reach it at the same pace, whatever the
-        // volume's orientation (in raster order the first basin would take it).
-        for &i in &order[start..end] {
+        flood.from_basins(&order[start..end], level);
+        flood.new_maxima(&order[start..end], level);
+        start = end;
+    }
+    let (ids, count) = flood.numbered();
+    let ids = Array3::from_shape_vec((nz, ny, nx), ids).expect("one id per voxel");
+    Components { ids, count }
+}
+
+const UNSEEN: u32 = u32::MAX;
+/// In the queue of its level's flooding, not yet in a basin.
+const QUEUED: u32 = u32::MAX - 1;
+
+/// The flooding's state: each voxel's basin, the basins' merges and peaks.
+struct Flood<'a> {
+    dist: &'a [f32],
+    basin_of: Vec<u32>,
+    parent: Vec<u32>,
+    peak: Vec<f32>,
+    neighbours: Neighbours6,
+    h_mm: f32,
+    neck_ratio: f32,
+    queue: std::collections::VecDeque<usize>,
+}
+
+fn find(parent: &mut [u32], mut b: u32) -> u32 {
+    while parent[b as usize] != b {
+        let up = parent[parent[b as usize] as usize];
+        parent[b as usize] = up;
+        b = up;
+    }
+    b
+}
+
+fn flooded(b: u32) -> bool {
+    b != UNSEEN && b != QUEUED
+}
+
+impl Flood<'_> {
+    fn same_level(&self, j: usize, level: f32) -> bool {
+        self.dist[j].to_bits() == level.to_bits()
+    }
+
+    /// Floods the voxels of one `level` breadth first from the basins above it, so
+    /// that a plateau is shared by the fronts that reach it at the same pace,
+    /// whatever the volume's orientation (in raster order the first basin would
+    /// take it). Where basins meet, the shallow ones with a wide neck merge into
+    /// the one with the highest peak.
+    fn from_basins(&mut self, voxels: &[u32], level: f32) {
+        for &i in voxels {
             let i = i as usize;
-            if neighbours.any(i, |j| flooded(basin_of[j])) {
-                basin_of[i] = QUEUED;
-                queue.push_back(i);
+            if self.neighbours.any(i, |j| flooded(self.basin_of[j])) {
+                self.basin_of[i] = QUEUED;
+                self.queue.push_back(i);
             }
         }
-        while let Some(i) = queue.pop_front() {
+        let mut roots: Vec<u32> = Vec::with_capacity(6);
+        while let Some(i) = self.queue.pop_front() {
             roots.clear();
-            neighbours.each(i, |j| {
+            let (basin_of, parent) = (&self.basin_of, &mut self.parent);
+            self.neighbours.each(i, |j| {
                 let b = basin_of[j];
                 if flooded(b) {
-                    let r = find(&mut parent, b);
+                    let r = find(parent, b);
                     if !roots.contains(&r) {
                         roots.push(r);
                     }
                 }
             });
+            let peak = &self.peak;
             let dominant = *roots
                 .iter()
                 .max_by(|&&a, &&b| {
@@ -93,60 +132,70 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
                 })
                 .expect("a queued voxel touches a basin");
             for &r in &roots {
-                let shallow = peak[r as usize] - level < h_mm;
-                let wide_neck = level >= neck_ratio * peak[r as usize];
+                let shallow = self.peak[r as usize] - level < self.h_mm;
+                let wide_neck = level >= self.neck_ratio * self.peak[r as usize];
                 if r != dominant && shallow && wide_neck {
-                    parent[r as usize] = dominant;
+                    self.parent[r as usize] = dominant;
                 }
             }
-            basin_of[i] = dominant;
-            neighbours.each(i, |j| {
-                if basin_of[j] == UNSEEN && same_level(j) {
-                    basin_of[j] = QUEUED;
-                    queue.push_back(j);
-                }
-            });
+            self.basin_of[i] = dominant;
+            self.enqueue_level(i, level, QUEUED);
         }
-        // What no front reached is a new maximum: each plateau of it one basin.
-        for &i in &order[start..end] {
+    }
+
+    /// Marks the unseen neighbours of `i` at `level` as `mark` and queues them.
+    fn enqueue_level(&mut self, i: usize, level: f32, mark: u32) {
+        let (mut found, mut count) = ([0usize; 6], 0);
+        self.neighbours.each(i, |j| {
+            if self.basin_of[j] == UNSEEN && self.same_level(j, level) {
+                found[count] = j;
+                count += 1;
+            }
+        });
+        for &j in &found[..count] {
+            self.basin_of[j] = mark;
+            self.queue.push_back(j);
+        }
+    }
+
+    /// What no front reached at `level` is a new maximum: each plateau of it one
+    /// basin.
+    fn new_maxima(&mut self, voxels: &[u32], level: f32) {
+        for &i in voxels {
             let i = i as usize;
-            if basin_of[i] != UNSEEN {
+            if self.basin_of[i] != UNSEEN {
                 continue;
             }
-            let b = parent.len() as u32;
-            parent.push(b);
-            peak.push(level);
-            basin_of[i] = b;
-            queue.push_back(i);
-            while let Some(k) = queue.pop_front() {
-                neighbours.each(k, |j| {
-                    if basin_of[j] == UNSEEN && same_level(j) {
-                        basin_of[j] = b;
-                        queue.push_back(j);
-                    }
-                });
+            let b = self.parent.len() as u32;
+            self.parent.push(b);
+            self.peak.push(level);
+            self.basin_of[i] = b;
+            self.queue.push_back(i);
+            while let Some(k) = self.queue.pop_front() {
+                self.enqueue_level(k, level, b);
             }
         }
-        start = end;
     }
-    // Final ids 1.. in raster order of each grain's first voxel, written over the
-    // basin indices (one volume less at the peak).
-    let mut id_of_root = vec![0u32; parent.len()];
-    let mut count = 0u32;
-    for b in basin_of.iter_mut() {
-        if *b == UNSEEN {
-            *b = 0;
-            continue;
+
+    /// Final ids 1.. in raster order of each grain's first voxel, written over the
+    /// basin indices (one volume less at the peak), and their count.
+    fn numbered(mut self) -> (Vec<u32>, u32) {
+        let mut id_of_root = vec![0u32; self.parent.len()];
+        let mut count = 0u32;
+        for b in self.basin_of.iter_mut() {
+            if *b == UNSEEN {
+                *b = 0;
+                continue;
+            }
+            let r = find(&mut self.parent, *b) as usize;
+            if id_of_root[r] == 0 {
+                count += 1;
+                id_of_root[r] = count;
+            }
+            *b = id_of_root[r];
         }
-        let r = find(&mut parent, *b) as usize;
-        if id_of_root[r] == 0 {
-            count += 1;
-            id_of_root[r] = count;
-        }
-        *b = id_of_root[r];
+        (self.basin_of, count)
     }
-    let ids = Array3::from_shape_vec((nz, ny, nx), basin_of).expect("one id per voxel");
-    Components { ids, count }
 }
 
 /// The 6-neighbours of a voxel index in a `(nz, ny, nx)` raster.
