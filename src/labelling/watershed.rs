@@ -53,7 +53,7 @@ pub fn watershed(distance: &Array3<f32>, h_mm: f32, neck_ratio: f32) -> Componen
                 .iter()
                 .take_while(|&&i| dist[i as usize].to_bits() == level.to_bits())
                 .count();
-        flood.from_basins(&order[start..end], level);
+        flood.flood_from_basins(&order[start..end], level);
         flood.new_maxima(&order[start..end], level);
         start = end;
     }
@@ -101,7 +101,7 @@ impl Flood<'_> {
     /// whatever the volume's orientation (in raster order the first basin would
     /// take it). Where basins meet, the shallow ones with a wide neck merge into
     /// the one with the highest peak.
-    fn from_basins(&mut self, voxels: &[u32], level: f32) {
+    fn flood_from_basins(&mut self, voxels: &[u32], level: f32) {
         for &i in voxels {
             let i = i as usize;
             if self.neighbours.any(i, |j| flooded(self.basin_of[j])) {
