@@ -235,6 +235,85 @@ fn no_source_file_is_longer_than_the_bound() {
     );
 }
 
+/// Longest function, in lines from its `fn` to its closing brace: past it, a
+/// function does more than one thing.
+const MAX_FUNCTION_LINES: usize = 121;
+
+/// The functions of a rustfmt-formatted file with a body, as (name, first line
+/// from 1, lines): the body ends at the first `}` line at the `fn`'s indent.
+fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        let line = lines[i];
+        let indent = line.len() - line.trim_start().len();
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let at = words.iter().position(|w| *w == "fn");
+        let is_fn = at.is_some_and(|k| {
+            words[..k].iter().all(|w| {
+                w.starts_with("pub") || ["const", "unsafe", "async", "extern", "\"C\""].contains(w)
+            })
+        });
+        if !is_fn {
+            i += 1;
+            continue;
+        }
+        let name = ident_at(words[at.unwrap() + 1]);
+        // The signature may span lines: it ends at `{` (a body) or `;` (none).
+        let mut open = i;
+        while open < lines.len() && !lines[open].trim_end().ends_with('{') {
+            if lines[open].trim_end().ends_with(';') {
+                break;
+            }
+            open += 1;
+        }
+        if open >= lines.len() || !lines[open].trim_end().ends_with('{') {
+            i = open + 1;
+            continue;
+        }
+        let close = (open + 1..lines.len())
+            .find(|&k| {
+                let l = lines[k];
+                l.len() - l.trim_start().len() == indent && l.trim_start().starts_with('}')
+            })
+            .unwrap_or(lines.len() - 1);
+        out.push((name, i + 1, close - i + 1));
+        i = close + 1;
+    }
+    out
+}
+
+#[test]
+fn no_function_is_longer_than_the_bound() {
+    let (src, files) = sources();
+    let mut long = Vec::new();
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        for (name, line, length) in function_lengths(&text) {
+            if length > MAX_FUNCTION_LINES {
+                long.push(format!(
+                    "{}:{line} {name} ({length} lines)",
+                    f.strip_prefix(&src).unwrap().display()
+                ));
+            }
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "split these into steps of their own (at most {MAX_FUNCTION_LINES} lines): {long:?}"
+    );
+}
+
+#[test]
+fn the_function_lengths_are_counted_from_fn_to_its_brace() {
+    let text = "impl X {\n    pub(crate) fn a(\n        x: u32,\n    ) -> u32 {\n        x\n    }\n\n    fn b(&self);\n}\n\nconst fn c() {\n    if true {\n    }\n}\n";
+    assert_eq!(
+        function_lengths(text),
+        vec![("a".to_string(), 2, 5), ("c".to_string(), 11, 4)]
+    );
+}
+
 /// The module paths a file's code names, as far as they are modules of the
 /// crate: `super::` chains climbed from the file's module, and `crate::` paths.
 fn module_references(
