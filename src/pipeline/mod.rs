@@ -212,7 +212,8 @@ impl Job {
         labels: &LabelVolume,
         sample: Option<SampleShape>,
     ) -> Result<(SurfaceComplex, SurfaceReport)> {
-        crate::surface::build(labels, sample, &self.config.surface, &Cgal)
+        // Job::new validated the options.
+        crate::surface::build_validated(labels, sample, &self.config.surface, &Cgal)
     }
 
     /// The whole job on a grey scan.

@@ -297,6 +297,17 @@ pub fn build(
     repair: &dyn SurfaceBackend,
 ) -> Result<(SurfaceComplex, SurfaceReport)> {
     validate(options)?;
+    build_validated(labels, shape, options, repair)
+}
+
+/// [`build`] with `options` already validated (a job checks them all before any
+/// stage runs).
+pub(crate) fn build_validated(
+    labels: &LabelVolume,
+    shape: Option<SampleShape>,
+    options: &SurfaceOptions,
+    repair: &dyn SurfaceBackend,
+) -> Result<(SurfaceComplex, SurfaceReport)> {
     let grid = labels.grid;
     let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
     let mut clock = std::time::Instant::now();
