@@ -3,6 +3,7 @@
 //! corrected for the boundary's curvature.
 
 use ndarray::{Array3, Zip};
+use rayon::prelude::*;
 
 use super::classes::PhaseClasses;
 use super::diffusion::quantile_of;
@@ -101,42 +102,46 @@ pub(super) fn ridge_half_level(
         }
     });
     let straight_edge = contrast.abs() / ((2.0 * std::f64::consts::PI).sqrt() * blur_vox);
-    let mut levels: Vec<f64> = Zip::indexed(values)
-        .and(solid)
-        .and(&magnitude)
-        .par_map_collect(|(z, y, x), &v, &s, &m| {
-            let m = f64::from(m);
-            if !s || m < 0.75 * straight_edge {
-                return None;
-            }
-            // A ridge across the boundary: no steeper along the gradient one voxel
-            // either way; its sub-voxel peak from the parabola through the three.
-            let [gx, gy, gz] = gradient(z, y, x);
-            let along = |t: f64| {
-                let p = [
-                    x as f64 + t * gx / m,
-                    y as f64 + t * gy / m,
-                    z as f64 + t * gz / m,
-                ];
-                trilinear(&magnitude, p)
-            };
-            let (ahead, behind) = (along(1.0)?, along(-1.0)?);
-            if m < ahead || m <= behind {
-                return None;
-            }
-            let bend = ahead - 2.0 * m + behind;
-            let peak = if bend < 0.0 {
-                (0.5 * (behind - ahead) / bend).clamp(-0.5, 0.5)
-            } else {
-                0.0
-            };
-            let level = f64::from(v) + peak * m;
-            (0.2..0.8)
-                .contains(&((level - mortar) / contrast))
-                .then_some(level)
+    // The level at a ridge voxel, None elsewhere.
+    let ridge_level = |(z, y, x): (usize, usize, usize)| -> Option<f64> {
+        let (v, m) = (values[[z, y, x]], f64::from(magnitude[[z, y, x]]));
+        if !solid[[z, y, x]] || m < 0.75 * straight_edge {
+            return None;
+        }
+        // A ridge across the boundary: no steeper along the gradient one voxel
+        // either way; its sub-voxel peak from the parabola through the three.
+        let [gx, gy, gz] = gradient(z, y, x);
+        let along = |t: f64| {
+            let p = [
+                x as f64 + t * gx / m,
+                y as f64 + t * gy / m,
+                z as f64 + t * gz / m,
+            ];
+            trilinear(&magnitude, p)
+        };
+        let (ahead, behind) = (along(1.0)?, along(-1.0)?);
+        if m < ahead || m <= behind {
+            return None;
+        }
+        let bend = ahead - 2.0 * m + behind;
+        let peak = if bend < 0.0 {
+            (0.5 * (behind - ahead) / bend).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        let level = f64::from(v) + peak * m;
+        (0.2..0.8)
+            .contains(&((level - mortar) / contrast))
+            .then_some(level)
+    };
+    // Only the ridge voxels' levels are kept: an option per voxel would be 16 B.
+    let mut levels: Vec<f64> = (0..nz)
+        .into_par_iter()
+        .flat_map_iter(|z| {
+            (0..ny)
+                .flat_map(move |y| (0..nx).map(move |x| (z, y, x)))
+                .filter_map(ridge_level)
         })
-        .into_iter()
-        .flatten()
         .collect();
     if levels.len() < 100 {
         return None;

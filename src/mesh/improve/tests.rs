@@ -288,6 +288,22 @@ fn sliver_on_a_contact(h: f64, tags: &TagTable) -> (Vec<[f64; 3]>, Vec<[u32; 4]>
     (points, tets, faces)
 }
 
+/// The work on [`sliver_on_a_contact`]: regions 2 (three tets) and 3 (two).
+fn contact_work<'a>(
+    points: &'a mut Vec<[f64; 3]>,
+    tets: Vec<[u32; 4]>,
+    faces: FaceMap,
+    tags: &'a TagTable,
+) -> Work<'a> {
+    let mut w = work(points, tets, tags);
+    w.region = vec![2, 2, 2, 3, 3];
+    w.faces = faces;
+    w.region_volume = vec![0.0, 0.0, 1.0, 1.0];
+    w.region_change = vec![0.0; 4];
+    w.region_tets = vec![0, 0, 3, 2];
+    w
+}
+
 fn region_volumes(w: &Work<'_>) -> [f64; 2] {
     let mut v = [0.0; 2];
     for t in (0..w.tets.len()).filter(|&t| w.alive[t]) {
@@ -300,12 +316,7 @@ fn region_volumes(w: &Work<'_>) -> [f64; 2] {
 fn an_edge_split_lifts_a_sliver_on_a_contact_and_keeps_volumes_and_tags() {
     let tags = TagTable::new(&[1, 2, 3], &[FaceTag::Contact(2, 3)]);
     let (mut points, tets, faces) = sliver_on_a_contact(0.02, &tags);
-    let mut w = work(&mut points, tets, &tags);
-    w.region = vec![2, 2, 2, 3, 3];
-    w.faces = faces;
-    w.region_volume = vec![0.0, 0.0, 1.0, 1.0];
-    w.region_change = vec![0.0; 4];
-    w.region_tets = vec![0, 0, 3, 2];
+    let mut w = contact_work(&mut points, tets, faces, &tags);
     let before = w.q(0);
     assert!(before < HARD_SLIVER_DEG, "{before}");
     let volumes = region_volumes(&w);
@@ -325,16 +336,11 @@ fn an_edge_split_lifts_a_sliver_on_a_contact_and_keeps_volumes_and_tags() {
 
 #[test]
 fn an_edge_split_that_does_not_help_is_undone() {
-    // Splitting the contact edge (0, 1): its middle is where sheets fold, held,
-    // and the halves of the sliver are no better than it.
+    // Splitting the contact edge (0, 1): its middle may only slide on the folded
+    // contact, and the halves of the sliver are no better than it.
     let tags = TagTable::new(&[1, 2, 3], &[FaceTag::Contact(2, 3)]);
     let (mut points, tets, faces) = sliver_on_a_contact(0.02, &tags);
-    let mut w = work(&mut points, tets, &tags);
-    w.region = vec![2, 2, 2, 3, 3];
-    w.faces = faces;
-    w.region_volume = vec![0.0, 0.0, 1.0, 1.0];
-    w.region_change = vec![0.0; 4];
-    w.region_tets = vec![0, 0, 3, 2];
+    let mut w = contact_work(&mut points, tets, faces, &tags);
     let (tets, faces, star) = (w.tets.clone(), w.faces.clone(), w.star.clone());
     assert!(!w.split_edge(0, 1));
     assert_eq!(w.points.len(), 6);
