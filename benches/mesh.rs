@@ -58,10 +58,7 @@ fn main() {
         c.surface.remesh = RemeshOptions::off();
         c.mesh.max_tet_volume = Some(regular_tet(3.0 * voxel));
         c.mesh.improve.passes = 0;
-        variants.push((
-            "previous default (voxel surface, -Y, -a of 3 voxels)".into(),
-            c,
-        ));
+        variants.push(("voxel-scale surface (-Y, -a of 3 voxels)".into(), c));
         let mut c = base();
         c.surface.remesh = RemeshOptions::off();
         c.mesh.max_radius_edge_ratio = 1.2;

@@ -1,6 +1,6 @@
 //! Surface-stage throughput on labelled phantoms: extraction in Mvox/s and every
-//! step of the stage: smoothed only, remeshed uniformly to two voxel edges (the
-//! previous default) and with the defaults (graded sizes). Prints a table; no timing
+//! step of the stage: smoothed only, remeshed uniformly to two voxel edges
+//! and with the defaults (graded sizes). Prints a table; no timing
 //! assertions.
 //!
 //! `cargo bench --bench surface -- [SIZE ...]` (default 256)
