@@ -14,7 +14,7 @@ use super::args::{
 use super::{config, print};
 
 /// `tomomesh config`: the defaults as a job file, or a preset's file.
-pub(super) fn config(preset: Option<String>) -> Result<()> {
+pub(super) fn print_config(preset: Option<String>) -> Result<()> {
     if let Some(name) = preset {
         JobConfig::preset(&name)?;
         let (_, text) = pipeline::PRESETS

@@ -89,7 +89,7 @@ fn dispatch(command: Command) -> Result<()> {
             print::demo(&run, size);
             Ok(())
         }
-        Command::Config { preset } => commands::config(preset),
+        Command::Config { preset } => commands::print_config(preset),
         Command::Mesh(args) => commands::mesh(args),
         Command::Surface(args) => commands::surface(args),
         Command::Compare(args) => commands::compare(args),
