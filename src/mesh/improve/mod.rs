@@ -262,7 +262,9 @@ impl Work<'_> {
     fn split_hard(&mut self, report: &mut ImproveReport) -> bool {
         let mut changed = false;
         for t in self.below(HARD_SLIVER_DEG) {
-            if self.alive[t as usize] && self.q(t as usize) < HARD_SLIVER_DEG && self.split_worst(t)
+            if self.alive[t as usize]
+                && self.q(t as usize) < HARD_SLIVER_DEG
+                && self.split_an_edge(t)
             {
                 report.edges_split += 1;
                 changed = true;

@@ -2,7 +2,8 @@
 //! leave below the bound: a vertex at the middle of one of its edges (on the
 //! edge's sheet or junction curve if it has one, so no surface changes), then
 //! moved within its freedom. The split is kept only if it raises the worst
-//! quality of the tets around the edge, else undone.
+//! quality of the tets around the edge and leaves no more of them below the
+//! bound, else undone.
 
 use super::*;
 
@@ -157,9 +158,8 @@ impl Work<'_> {
         self.slide_limit.pop();
     }
 
-    /// Splits the edge of tet `t` whose split helps most, trying the longest first
-    /// and keeping the first that helps.
-    pub(super) fn split_worst(&mut self, t: u32) -> bool {
+    /// Splits an edge of tet `t`: the longest whose split is kept.
+    pub(super) fn split_an_edge(&mut self, t: u32) -> bool {
         let tet = self.tets[t as usize];
         let mut edges: Vec<(f64, u32, u32)> = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
             .iter()
