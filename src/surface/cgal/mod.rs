@@ -80,7 +80,10 @@ pub fn check_triangle_soup(
         })
         .collect();
     // Per slab: intersecting pairs and degenerate triangles, in global indices.
-    type SlabFindings = (Vec<(u32, u32)>, Vec<u32>);
+    struct SlabFindings {
+        pairs: Vec<(u32, u32)>,
+        degenerate: Vec<u32>,
+    }
     let results: Vec<Result<SlabFindings>> = members
         .par_iter()
         .map(|ids| {
@@ -100,15 +103,18 @@ pub fn check_triangle_soup(
                     (a.min(b), a.max(b))
                 })
                 .collect();
-            Ok((pairs, out.degenerate.into_iter().map(global).collect()))
+            Ok(SlabFindings {
+                pairs,
+                degenerate: out.degenerate.into_iter().map(global).collect(),
+            })
         })
         .collect();
     let mut pairs = Vec::new();
     let mut degenerate = Vec::new();
     for r in results {
-        let (p, d) = r?;
-        pairs.extend(p);
-        degenerate.extend(d);
+        let found = r?;
+        pairs.extend(found.pairs);
+        degenerate.extend(found.degenerate);
     }
     pairs.sort_unstable();
     pairs.dedup();
