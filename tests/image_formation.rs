@@ -23,11 +23,11 @@ fn score(p: &Phantom) -> (LabelMatch, Option<f64>) {
 /// of the particles matched one to one, the median signed volume error within 2 %,
 /// the median absolute one within 4 %; the boundary blur measured within a fifth of
 /// a voxel of the one formed. (Not resolved yet: in neutron contrast at a
-/// blur of one voxel 95.5 % match and come out 3.6 % small, at 1.5 voxels 88 % and
-/// 7 % small; x-ray at 1.5 voxels 89 %, 4.9 % median absolute error. The particles
+/// blur of one voxel 96 % match and come out 3.4 % small, at 1.5 voxels 91 % and
+/// 4.9 % small; x-ray at 1.5 voxels 93 %, 4.7 % median absolute error. The particles
 /// inside the sample are within 1 % at one voxel; those the sample's surface cuts
-/// are 9 % small in neutron contrast: the rim gains read the wall effect, a rim
-/// richer in aggregate, as blur.)
+/// are 6 % small in neutron contrast: the rim gains read this phantom's rim, richer
+/// in aggregate than inside, as blur.)
 #[test]
 fn boundaries_are_unbiased_on_scans_formed_otherwise() {
     let mut failures = Vec::new();

@@ -15,6 +15,7 @@ mod polarity;
 mod pores;
 mod resample;
 mod sample;
+mod sample_surface;
 mod segment;
 mod threshold;
 

@@ -26,6 +26,7 @@ use super::phases::{
 use super::polarity::{polarity_of, PolarityEvidence};
 use super::pores::{near, pore_mask, PORE_GROWTH_VOX};
 use super::sample::{fit_sample, SampleFit};
+use super::sample_surface::refined_to_subvoxel;
 use super::threshold::{class_stats, multi_otsu3, otsu};
 use crate::error::{Error, Result};
 use crate::model::{zone, Grid, PhaseMasks, SampleShape, Volume};
@@ -345,12 +346,11 @@ fn locate_sample(filtered: &Array3<f32>, grid: &Grid, options: &ImagingOptions) 
         classes[2].0
     };
     let air_level = classes[0].0;
-    let edge_threshold = 0.5 * (air_level + mortar_level);
     let (found, sample_fit) = match (options.sample.fit_kind(), options.sample.given()) {
         (Some(kind), _) => {
             let fit = fit_sample(
                 filtered,
-                edge_threshold,
+                0.5 * (air_level + mortar_level),
                 grid,
                 kind,
                 options.find_container_wall,
@@ -362,6 +362,10 @@ fn locate_sample(filtered: &Array3<f32>, grid: &Grid, options: &ImagingOptions) 
                     "check that the scan contains a sample",
                 )
             })?;
+            let fit = SampleFit {
+                shape: refined_to_subvoxel(filtered, grid, &fit),
+                ..fit
+            };
             (fit.shape, Some(fit))
         }
         (None, Some(given)) => (given, None),
