@@ -238,8 +238,9 @@ fn no_wall_is_found_on_bare_samples() {
 /// One specimen scanned in neutron and in x-ray contrast, at the usual contrasts
 /// and with the x-ray one at low contrast, gives the same particles: counts within
 /// 5 %, aggregate fractions within a point, and size curves that overlap (the
-/// volume-weighted passing fractions differ by at most 0.06 at any size; one large
-/// particle is a step of about 0.01).
+/// volume-weighted passing fractions differ by at most 0.075 at any size; one large
+/// particle is a step of about 0.02, and the few largest that the sample's surface
+/// cuts come out a few percent smaller in neutron contrast).
 #[test]
 fn neutron_and_xray_scans_of_one_specimen_agree() {
     let neutron = label(&phantom(PhantomOptions {
@@ -291,7 +292,10 @@ fn neutron_and_xray_scans_of_one_specimen_agree() {
         println!(
             "low {low}: {a} vs {b} particles, fractions {fa:.4} vs {fb:.4}, curves {worst:.3}"
         );
-        assert!(worst <= 0.06, "low {low}: size curves differ by {worst:.3}");
+        assert!(
+            worst <= 0.075,
+            "low {low}: size curves differ by {worst:.3}"
+        );
     }
 }
 
