@@ -70,6 +70,39 @@ fn a_scan_without_a_sample_exits_4_and_writes_nothing() {
     assert_eq!(files_in(dir.path()), vec!["flat.npy"]);
 }
 
+/// An output in a folder that does not exist is refused before any work (this scan
+/// would fail its imaging with 4 after reading): exit 6, the folder and the fix
+/// named, nothing written.
+#[test]
+fn an_output_in_a_missing_folder_exits_6_before_any_work() {
+    use ndarray_npy::WriteNpyExt;
+    let dir = tempfile::tempdir().unwrap();
+    let npy = dir.path().join("flat.npy");
+    ndarray::Array3::<u16>::from_elem((16, 16, 16), 7)
+        .write_npy(std::fs::File::create(&npy).unwrap())
+        .unwrap();
+    let missing = dir.path().join("no-such-folder");
+    for (command, name) in [("mesh", "m.msh"), ("label", "l.tif")] {
+        let out = missing.join(name);
+        let o = tomomesh(&[
+            command,
+            npy.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--voxel-size",
+            "0.1",
+        ]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(6), "{command}: {e}");
+        assert!(
+            e.contains("no-such-folder") && e.contains("does not exist"),
+            "{e}"
+        );
+        assert!(e.contains("mkdir"), "{e}");
+        assert_eq!(files_in(dir.path()), vec!["flat.npy"]);
+    }
+}
+
 #[test]
 fn bad_parameters_exit_2() {
     for args in [

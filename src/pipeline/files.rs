@@ -12,6 +12,7 @@ use crate::imageops::{SampleSpec, ShapeKind};
 use crate::io::{read_volume, ReadOptions, Scan};
 use crate::model::{AnyVolume, Grid, SampleShape, Volume};
 use crate::phantom::Phantom;
+use crate::shared::atomic::check_writable;
 use crate::shared::histogram::{histogram, Histogram};
 use crate::shared::write_atomic;
 use crate::surface::{ComplexCheck, SurfaceOptions, SurfaceReport};
@@ -123,6 +124,7 @@ impl Job {
     /// `export.formats` (the Gmsh file at `output`) and `output` with `.json`, the
     /// summary.
     pub fn mesh_file(&self, scan: &ScanSource, output: &Path) -> Result<MeshRun> {
+        check_writable(output)?;
         let start = Instant::now();
         let out = self.mesh_scan(scan)?;
         let mut summary = out.summary;
@@ -153,6 +155,7 @@ impl Job {
     /// (u16, or u32 beyond 65535 labels, on the scan's grid) and beside it `.csv`
     /// (measures), `.json` (the report), `_sieve.csv/.svg` and `_histogram.csv/.svg`.
     pub fn label_file(&self, scan: &ScanSource, output: &Path) -> Result<LabelRun> {
+        check_writable(output)?;
         let volume = scan.grey()?;
         let grid = volume.grid;
         let start = Instant::now();
@@ -270,6 +273,7 @@ impl Job {
         output: &Path,
         stl_dir: Option<&Path>,
     ) -> Result<SurfaceRun> {
+        check_writable(output)?;
         let (scan, grid) = labels.read()?;
         let path = scan.path.clone();
         let labels = scan.into_labels(grid)?;
@@ -432,6 +436,9 @@ pub fn compare_files(
     options: &crate::report::CompareOptions,
     json: Option<&Path>,
 ) -> Result<crate::report::Comparison> {
+    if let Some(path) = json {
+        check_writable(path)?;
+    }
     let mesh_a = crate::export::read_mesh(a)?;
     let mesh_b = crate::export::read_mesh(b)?;
     let comparison = crate::report::compare(&mesh_a, &mesh_b, options)?;

@@ -50,3 +50,60 @@ pub(crate) fn temporary_path(path: &Path) -> PathBuf {
         .unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
+
+/// Checks, before any work, that `path` can be written: its folder exists, is a
+/// folder and takes a new file, and `path` is not itself a folder. A run that would
+/// fail only at its first write fails here instead, with the fix.
+pub fn check_writable(path: &Path) -> Result<()> {
+    let refuse = |problem: String| Err(Error::output(path, std::io::Error::other(problem)));
+    if path.is_dir() {
+        return refuse("it is a folder; give the path of a file in it instead".into());
+    }
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !folder.is_dir() {
+        return refuse(format!(
+            "its folder {} does not exist; create it (mkdir -p) or write into an existing folder",
+            folder.display()
+        ));
+    }
+    // Writable is known only by trying: permissions, read-only mounts, quotas.
+    let probe = temporary_path(&folder.join(".tomomesh-write-check"));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => refuse(format!(
+            "its folder {} does not take new files ({e}); write into a folder you can write to",
+            folder.display()
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_output_in_a_missing_folder_or_on_a_folder_is_refused() {
+        let dir = std::env::temp_dir().join(format!("tomomesh-check-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(check_writable(&dir.join("mesh.msh")).is_ok());
+        let missing = check_writable(&dir.join("no-such-folder").join("mesh.msh"))
+            .expect_err("a missing folder")
+            .to_string();
+        assert!(missing.contains("does not exist"), "{missing}");
+        let folder = check_writable(&dir).expect_err("a folder").to_string();
+        assert!(folder.contains("is a folder"), "{folder}");
+        // The check leaves nothing behind.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
