@@ -3,7 +3,8 @@
 //! behind it is not the mortar (a column is sample where most slices say so, at
 //! half the mortar's step). The mean grey profile across a face is a sum of blurred
 //! steps, one per phase behind it, all centred on the face: it is steepest at the
-//! face whatever the mix of phases and their levels. Each face is moved there.
+//! face whatever the mix of phases and their levels. Each face is moved there (a
+//! box's four sides together, by their common profile).
 
 use ndarray::{Array3, Axis};
 use rayon::prelude::*;
@@ -99,9 +100,8 @@ fn profiles(values: &Array3<f32>, grid: &Grid, shape: &SampleShape) -> Profiles 
 /// The depth in voxels (positive inward) where the mean profile rises fastest:
 /// its rise over one voxel, taken at every pair of profile points a voxel apart,
 /// peaks there, and a parabola through the logarithms of the peak and its two
-/// neighbours (exact for a Gaussian) places it between them. The sign of the
-/// rise says which side the sample is; None when the steepest rise is at an end of
-/// the profile (no face within it).
+/// neighbours (exact for a Gaussian) places it between them. None when the
+/// steepest rise is at an end of the profile (no face within it).
 fn steepest(sums: &[Sums]) -> Option<f64> {
     let mean = |b: usize| (sums[b][0] > 0.0).then(|| sums[b][1] / sums[b][0]);
     let step = BINS_PER_VOX as usize;
