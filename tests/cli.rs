@@ -49,14 +49,20 @@ fn unknown_voxel_size_exits_3_with_the_fix() {
     assert_eq!(files_in(dir.path()), vec!["scan.npy"]);
 }
 
-#[test]
-fn a_scan_without_a_sample_exits_4_and_writes_nothing() {
+/// `dir/flat.npy`: 16^3 voxels of one grey value, a scan without a sample in it.
+fn flat_scan(dir: &Path) -> std::path::PathBuf {
     use ndarray_npy::WriteNpyExt;
-    let dir = tempfile::tempdir().unwrap();
-    let npy = dir.path().join("flat.npy");
+    let npy = dir.join("flat.npy");
     ndarray::Array3::<u16>::from_elem((16, 16, 16), 7)
         .write_npy(std::fs::File::create(&npy).unwrap())
         .unwrap();
+    npy
+}
+
+#[test]
+fn a_scan_without_a_sample_exits_4_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let npy = flat_scan(dir.path());
     let out = dir.path().join("m.msh");
     let o = tomomesh(&[
         "mesh",
@@ -75,12 +81,8 @@ fn a_scan_without_a_sample_exits_4_and_writes_nothing() {
 /// named, nothing written.
 #[test]
 fn an_output_in_a_missing_folder_exits_6_before_any_work() {
-    use ndarray_npy::WriteNpyExt;
     let dir = tempfile::tempdir().unwrap();
-    let npy = dir.path().join("flat.npy");
-    ndarray::Array3::<u16>::from_elem((16, 16, 16), 7)
-        .write_npy(std::fs::File::create(&npy).unwrap())
-        .unwrap();
+    let npy = flat_scan(dir.path());
     let missing = dir.path().join("no-such-folder");
     for (command, name) in [("mesh", "m.msh"), ("label", "l.tif")] {
         let out = missing.join(name);
