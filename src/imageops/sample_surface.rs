@@ -3,8 +3,9 @@
 //! behind it is not the mortar (a column is sample where most slices say so, at
 //! half the mortar's step). The mean grey profile across a face is a sum of blurred
 //! steps, one per phase behind it, all centred on the face: it is steepest at the
-//! face whatever the mix of phases and their levels. Each face is moved there (a
-//! box's four sides together, by their common profile).
+//! face whatever the mix of phases and their levels, as long as the mix does not
+//! change within a few blur widths of the face. Each face is moved there (a box's
+//! four sides together, by their common profile).
 
 use ndarray::{Array3, Axis};
 use rayon::prelude::*;
