@@ -19,6 +19,9 @@ const BINS_PER_VOX: f64 = 5.0;
 /// fitted face.
 const SEARCH_VOX: f64 = 3.0;
 
+/// The profile must reach this far, in voxels, on both sides of the fitted face.
+const COVERED_VOX: f64 = 1.5;
+
 /// Count and sum of values per bin.
 type Sums = [f64; 2];
 
@@ -102,9 +105,18 @@ fn profiles(values: &Array3<f32>, grid: &Grid, shape: &SampleShape) -> Profiles 
 /// its rise over one voxel, taken at every pair of profile points a voxel apart,
 /// peaks there, and a parabola through the logarithms of the peak and its two
 /// neighbours (exact for a Gaussian) places it between them. None when the
-/// steepest rise is at an end of the profile (no face within it).
+/// profile does not reach COVERED_VOX to either side of the fitted face (the face
+/// is at the volume's edge: a rise inside the sample would be taken for it) or
+/// the steepest rise is at an end of the profile (no face within it).
 fn steepest(sums: &[Sums]) -> Option<f64> {
     let mean = |b: usize| (sums[b][0] > 0.0).then(|| sums[b][1] / sums[b][0]);
+    let populated = |b: &usize| sums[*b][0] > 0.0;
+    let first = (0..sums.len()).find(populated)?;
+    let last = (0..sums.len()).rev().find(populated)?;
+    let depth_of = |b: usize| (b as f64 + 0.5) / BINS_PER_VOX - SEARCH_VOX;
+    if depth_of(first) > -COVERED_VOX || depth_of(last) < COVERED_VOX {
+        return None;
+    }
     let step = BINS_PER_VOX as usize;
     // Rises over one voxel at the midpoints of pairs of populated bins.
     let rises: Vec<(f64, f64)> = (0..sums.len().saturating_sub(step))
@@ -232,5 +244,24 @@ mod tests {
         };
         let kept = refined_to_subvoxel(&blurred, &grid, &walled);
         assert_eq!(kept.as_cylinder().map(|c| c.radius), Some(start.radius));
+    }
+
+    /// A face at the volume's edge has no profile outside it: a rise of the
+    /// sample's own grey just inside (a layer of another phase) is not taken for it.
+    #[test]
+    fn a_face_at_the_volume_edge_stays() {
+        let mut sums = vec![[0.0; 2]; bins()];
+        let face = bin_of(0.0).expect("in the profile");
+        let layer = bin_of(1.4).expect("in the profile");
+        for (b, s) in sums.iter_mut().enumerate().skip(face) {
+            *s = [1.0, if b < layer { 1.0 } else { 1.5 }];
+        }
+        assert_eq!(steepest(&sums), None);
+        // With air outside the face, the face is found, not the layer.
+        for s in &mut sums[..face] {
+            *s = [1.0, 0.0];
+        }
+        let found = steepest(&sums).expect("a face");
+        assert!(found.abs() < 0.6, "{found}");
     }
 }
