@@ -46,10 +46,19 @@ pub(super) fn curvature_corrected_extent(
             if !(0.25..0.75).contains(&f) {
                 return f >= 0.75;
             }
-            let level = isophote_curvature(guide, [z, y, x], [nz, ny, nx], 0.1 * contrast.abs())
-                .map_or(0.5, |k| {
-                    (0.5 - 0.2 * blur_vox * orientation * k).clamp(0.25, 0.75)
-                });
+            // Next to the air (the sample's surface, a pore) the guide's step to it
+            // would bend the isophotes: the stencil is mirrored off it there, which
+            // keeps a cut face flat and the particle's curvature along it.
+            let level = isophote_curvature(
+                guide,
+                Some(solid),
+                [z, y, x],
+                [nz, ny, nx],
+                0.1 * contrast.abs(),
+            )
+            .map_or(0.5, |k| {
+                (0.5 - 0.2 * blur_vox * orientation * k).clamp(0.25, 0.75)
+            });
             f >= level
         })
 }
@@ -208,16 +217,40 @@ pub(super) fn edge_blur_vox(
 /// Divergence of the unit gradient of `g` at a voxel (the sum of the principal
 /// curvatures of its isosurface, signed along the gradient), by central differences
 /// with edges clamped; None where the gradient is below `min_gradient` per voxel.
+/// With `within`, a neighbour outside it is replaced by its mirror image across
+/// the voxel along each axis that leads out (a zero normal derivative there); None
+/// where the mirror image is outside too.
 pub(super) fn isophote_curvature(
     g: &Array3<f32>,
+    within: Option<&Array3<bool>>,
     [z, y, x]: [usize; 3],
     [nz, ny, nx]: [usize; 3],
     min_gradient: f64,
 ) -> Option<f64> {
-    let at = |dz: i64, dy: i64, dx: i64| {
-        let c = |i: usize, d: i64, n: usize| (i as i64 + d).clamp(0, n as i64 - 1) as usize;
-        f64::from(g[[c(z, dz, nz), c(y, dy, ny), c(x, dx, nx)]])
+    let c = |i: usize, d: i64, n: usize| (i as i64 + d).clamp(0, n as i64 - 1) as usize;
+    let index = |[dz, dy, dx]: [i64; 3]| [c(z, dz, nz), c(y, dy, ny), c(x, dx, nx)];
+    let inside = |d: [i64; 3]| within.is_none_or(|m| m[index(d)]);
+    // Per axis (z, y, x): whether the step -1 and +1 along it leaves `within`.
+    let leaves = |axis: usize, step: i64| {
+        let mut d = [0; 3];
+        d[axis] = step;
+        !inside(d)
     };
+    let out = [0, 1, 2].map(|a| [leaves(a, -1), leaves(a, 1)]);
+    let bounded = std::cell::Cell::new(true);
+    let at = |d: [i64; 3]| {
+        let mut m = d;
+        for (a, o) in m.iter_mut().enumerate() {
+            if (*o == -1 && out[a][0]) || (*o == 1 && out[a][1]) {
+                *o = -*o;
+            }
+        }
+        if !inside(m) {
+            bounded.set(false);
+        }
+        f64::from(g[index(m)])
+    };
+    let at = |dz: i64, dy: i64, dx: i64| at([dz, dy, dx]);
     let v = at(0, 0, 0);
     let (gx, gy, gz) = (
         0.5 * (at(0, 0, 1) - at(0, 0, -1)),
@@ -247,7 +280,7 @@ pub(super) fn isophote_curvature(
     let (gxy, gxz, gyz) = (cross(ex, ey), cross(ex, ez), cross(ey, ez));
     let numerator = (gyy + gzz) * gx * gx + (gxx + gzz) * gy * gy + (gxx + gyy) * gz * gz
         - 2.0 * (gx * gy * gxy + gx * gz * gxz + gy * gz * gyz);
-    Some(numerator / norm2.powf(1.5))
+    bounded.get().then(|| numerator / norm2.powf(1.5))
 }
 /// The images a particle extent can be placed on.
 pub(super) struct ExtentSource<'a> {
@@ -333,6 +366,44 @@ mod tests {
             sigma: 0.05,
             weight: 0.5,
         }
+    }
+
+    /// A bright ball of radius 6 cut through its centre by the sample's face (air,
+    /// 0, below it): at the ball's edge on the face the step to the air would take
+    /// the curvature; mirrored off the face (the ball is symmetric about it), it is
+    /// the whole ball's.
+    #[test]
+    fn a_cut_face_keeps_the_particles_curvature() {
+        let n = 32;
+        let face = 16;
+        let ball = |z: usize, y: usize, x: usize| {
+            let d =
+                ((z as f64 - 16.0).powi(2) + (y as f64 - 16.0).powi(2) + (x as f64 - 16.0).powi(2))
+                    .sqrt();
+            0.5 * (1.0 - ((d - 6.0) / 1.2).tanh())
+        };
+        let guide = Array3::from_shape_fn((n, n, n), |(z, y, x)| {
+            if z < face {
+                0.0
+            } else {
+                0.2 + ball(z, y, x) as f32
+            }
+        });
+        let whole = Array3::from_shape_fn((n, n, n), |(z, y, x)| 0.2 + ball(z, y, x) as f32);
+        let within = Array3::from_shape_fn((n, n, n), |(z, _, _)| z >= face);
+        let at = [face, 16, 22];
+        let own = isophote_curvature(&whole, None, at, [n; 3], 0.01).unwrap();
+        assert!(own < -0.25, "a convex bright ball: {own}");
+        let mirrored = isophote_curvature(&guide, Some(&within), at, [n; 3], 0.01).unwrap();
+        assert!((mirrored - own).abs() < 1e-6, "{mirrored} against {own}");
+        let stepped = isophote_curvature(&guide, None, at, [n; 3], 0.01).unwrap();
+        assert!((stepped - own).abs() > 0.1, "{stepped} against {own}");
+        // A voxel with the air on both sides along an axis has no curvature.
+        let sliver = Array3::from_shape_fn((n, n, n), |(z, _, _)| z == face);
+        assert_eq!(
+            isophote_curvature(&guide, Some(&sliver), at, [n; 3], 0.01),
+            None
+        );
     }
 
     /// Dark balls of radius 3, 5 and 8 voxels in a mortar of grey 1, blurred by

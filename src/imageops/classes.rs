@@ -20,7 +20,7 @@ pub struct GreyClass {
 
 impl GreyClass {
     /// Weighted density at `x`.
-    fn density(&self, x: f64) -> f64 {
+    pub(super) fn density(&self, x: f64) -> f64 {
         let z = (x - self.mean) / self.sigma;
         self.weight * (-0.5 * z * z).exp() / (self.sigma * (2.0 * std::f64::consts::PI).sqrt())
     }

@@ -1,26 +1,21 @@
 //! Flat-field correction inside the sample: cupping (beam hardening makes the
 //! centre of a sample darker) and the partial-volume rim where the sample's surface
 //! is blurred with the air. Both are gains on the attenuation above air, measured
-//! from the scan's own mean profiles, so one threshold fits the whole sample.
+//! from the scan's own profiles, so one threshold fits the whole sample: from the
+//! phases' levels per bin where the phases are apart enough, so that a rim richer
+//! or poorer in aggregates is not read as a gain; else from the mean levels.
 
-use ndarray::{Array3, Axis, Zip};
-use rayon::prelude::*;
+use ndarray::{Array3, Zip};
 use serde::Serialize;
 
+use super::depth_bins::{binned, binned_histograms, Bands, LATERAL_BINS_PER_VOX};
+use super::phase_gain::{phase_gains, reference_phases};
 use crate::model::{Grid, SampleShape};
 
-/// Depth below a surface, in voxels, beyond which the rim gain is taken as 1, at
-/// most: a real x-ray scan's rim darkens over six voxels. At most a fifth of the
-/// sample's half width, which leaves the cupping fit the rest.
-const BAND_VOX: f64 = 8.0;
-const BAND_SHARE: f64 = 0.2;
 /// Rim gains above this are noise or composition, not blur: taken as 1.
 const FLAT_ENOUGH: f64 = 0.98;
 /// The smallest gain applied: a voxel centre barely inside the sample.
 const MIN_GAIN: f64 = 0.2;
-/// Lateral depth bins per voxel: the blurred edge changes fast within a voxel, and
-/// voxel centres lie at every depth below a curved surface.
-const LATERAL_BINS_PER_VOX: f64 = 5.0;
 
 /// The gains measured on one scan; `apply` corrects a value at a position.
 #[derive(Debug, Clone, Serialize)]
@@ -39,6 +34,9 @@ pub struct Flattening {
     /// Gains per voxel of depth above the bottom and below the top.
     pub bottom: Vec<f64>,
     pub top: Vec<f64>,
+    /// Read from the phases' own levels (else from the mean levels, which the
+    /// phases' shares move too).
+    pub from_phases: bool,
     #[serde(skip)]
     shape: SampleShape,
     #[serde(skip)]
@@ -55,8 +53,23 @@ impl Flattening {
             lateral: Vec::new(),
             bottom: Vec::new(),
             top: Vec::new(),
+            from_phases: false,
             shape,
             spacing: grid.spacing,
+        }
+    }
+
+    /// This flattening with the cupping `[a, b]` (see [`Flattening::cupping`]) and no
+    /// rim gains.
+    fn with_cupping(&self, cupping: [f64; 2]) -> Flattening {
+        let edge = self.shape.lateral_half_width();
+        Flattening {
+            cupping,
+            cupping_percent: 100.0 * (cupping[0] / (cupping[0] + cupping[1] * edge * edge) - 1.0),
+            lateral: Vec::new(),
+            bottom: Vec::new(),
+            top: Vec::new(),
+            ..self.clone()
         }
     }
 
@@ -77,7 +90,11 @@ impl Flattening {
     }
 
     fn cupping_gain(&self, p: [f64; 3]) -> f64 {
-        let r = self.shape.axis_distance(p);
+        self.cupping_profile(self.shape.axis_distance(p))
+    }
+
+    /// The cupping gain at `r` mm from the axis.
+    fn cupping_profile(&self, r: f64) -> f64 {
         (self.cupping[0] + self.cupping[1] * r * r).clamp(0.5, 2.0)
     }
 
@@ -88,72 +105,15 @@ impl Flattening {
     }
 }
 
-/// Sums per bin: count, and sum of the values above air.
-type Sums = [f64; 2];
-
-fn accumulate(bins: &mut [Sums], b: usize, v: f64) {
-    if let Some(s) = bins.get_mut(b) {
-        s[0] += 1.0;
-        s[1] += v;
-    }
-}
-
-fn merge(mut a: Vec<Sums>, b: Vec<Sums>) -> Vec<Sums> {
-    for (x, y) in a.iter_mut().zip(&b) {
-        x[0] += y[0];
-        x[1] += y[1];
-    }
-    a
-}
-
-/// Sums over the sample's voxels, binned by `bin` (the bins, below `n`, a voxel
-/// counts in: up to three, one pass for several profiles), of `value(v, p)`.
-fn binned(
-    values: &Array3<f32>,
-    grid: &Grid,
-    shape: &SampleShape,
-    n: usize,
-    bin: impl Fn([f64; 3]) -> [Option<usize>; 3] + Sync,
-    value: impl Fn(f64, [f64; 3]) -> f64 + Sync,
-) -> Vec<Sums> {
-    values
-        .axis_iter(Axis(0))
-        .into_par_iter()
-        .enumerate()
-        .map(|(z, slice)| {
-            let mut bins = vec![[0.0; 2]; n];
-            for ((y, x), &v) in slice.indexed_iter() {
-                let p = grid.world([z, y, x]);
-                if shape.contains(p) {
-                    let targets = bin(p);
-                    if targets.iter().any(Option::is_some) {
-                        let v = value(f64::from(v), p);
-                        for b in targets.into_iter().flatten() {
-                            accumulate(&mut bins, b, v);
-                        }
-                    }
-                }
-            }
-            bins
-        })
-        .collect::<Vec<_>>()
-        .into_iter()
-        // Summed in slice order: the same sums for any thread count.
-        .fold(vec![[0.0; 2]; n], merge)
-}
-
-/// Gains from the mean levels of the bins, outermost first, relative to `level`:
-/// at most 1, never rising towards the surface, 1 from the first bin that is flat
-/// enough inward.
-fn rim_gains(sums: &[Sums], level: f64) -> Vec<f64> {
-    let mut gains: Vec<f64> = sums
+/// Rim gains from per-bin `(voxels, level relative to the deep sample)`, outermost
+/// first: at most 1, never rising towards the surface, 1 from the first bin that is
+/// flat enough inward.
+fn rim_gains(bins: &[(f64, Option<f64>)]) -> Vec<f64> {
+    let mut gains: Vec<f64> = bins
         .iter()
-        .map(|s| {
-            if s[0] < 16.0 {
-                1.0
-            } else {
-                (s[1] / s[0] / level).clamp(MIN_GAIN, 1.0)
-            }
+        .map(|&(n, level)| match level {
+            Some(g) if n >= 16.0 => g.clamp(MIN_GAIN, 1.0),
+            _ => 1.0,
         })
         .collect();
     if let Some(flat) = gains.iter().position(|&g| g >= FLAT_ENOUGH) {
@@ -165,48 +125,12 @@ fn rim_gains(sums: &[Sums], level: f64) -> Vec<f64> {
     gains
 }
 
-/// Measures cupping and the rim gains of `values` inside `shape`; `air` is the grey
-/// value of air.
-pub fn measure_flattening(
-    values: &Array3<f32>,
-    grid: &Grid,
-    shape: &SampleShape,
-    air: f64,
-) -> Flattening {
-    let h = grid.spacing[0];
-    let hz = grid.spacing[2];
-    let band_vox = BAND_VOX
-        .min(BAND_SHARE * shape.lateral_half_width() / h)
-        .max(1.0);
-    let band = band_vox * h;
-    let band_z = band_vox * hz;
-    let deep = |p: [f64; 3]| shape.lateral_depth(p) > band && shape.axial_depth(p) > band_z;
-    // Cupping: least squares of the level against r^2 over one-voxel radial bins of
-    // the sample away from its surfaces.
-    let radial_bins = (shape.lateral_half_width() * std::f64::consts::SQRT_2 / h) as usize + 2;
-    let radial = binned(
-        values,
-        grid,
-        shape,
-        radial_bins,
-        |p| {
-            [
-                deep(p).then(|| (shape.axis_distance(p) / h) as usize),
-                None,
-                None,
-            ]
-        },
-        |v, _| v - air,
-    );
-    let mut none = Flattening::none(*shape, grid);
-    none.air = air;
+/// Least squares of `level = a + b r^2` over radial bins `(weight, r, level)`,
+/// normalised to 1 on average; None where the bins cannot say.
+fn cupping_fit(bins: &[(f64, f64, f64)]) -> Option<[f64; 2]> {
     let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for (b, s) in radial.iter().enumerate() {
-        if s[0] == 0.0 {
-            continue;
-        }
-        let r = (b as f64 + 0.5) * h;
-        let (x, y, w) = (r * r, s[1] / s[0], s[0]);
+    for &(w, r, y) in bins {
+        let x = r * r;
         sw += w;
         sx += w * x;
         sy += w * y;
@@ -215,73 +139,161 @@ pub fn measure_flattening(
     }
     let det = sw * sxx - sx * sx;
     if sw == 0.0 || sy <= 0.0 || det.abs() < 1e-12 * sw * sxx {
-        return none;
+        return None;
     }
     let b = (sw * sxy - sx * sy) / det;
     let a = (sy - b * sx) / sw;
     let mean = sy / sw;
-    if mean <= 0.0 || a <= 0.0 {
+    (mean > 0.0 && a > 0.0).then(|| [a / mean, b / mean])
+}
+
+/// Measures cupping and the rim gains of `values` inside `shape`; `air` is the grey
+/// value of air. Both are read from the phases' own levels where the deep sample's
+/// phases are apart enough (see [`super::phase_gain`]), else from the mean levels.
+pub fn measure_flattening(
+    values: &Array3<f32>,
+    grid: &Grid,
+    shape: &SampleShape,
+    air: f64,
+) -> Flattening {
+    let bands = Bands::of(grid, shape);
+    let by_means = mean_flattening(values, grid, shape, air, &bands);
+    phase_flattening(values, grid, shape, &bands, &by_means).unwrap_or(by_means)
+}
+
+/// Cupping and rim gains from the mean level of each bin.
+fn mean_flattening(
+    values: &Array3<f32>,
+    grid: &Grid,
+    shape: &SampleShape,
+    air: f64,
+    bands: &Bands,
+) -> Flattening {
+    // Cupping: least squares of the level against r^2 over one-voxel radial bins of
+    // the sample away from its surfaces.
+    let radial = binned(
+        values,
+        grid,
+        shape,
+        bands.radial_bins,
+        |p| [bands.radial(shape, p), None, None],
+        |v, _| v - air,
+    );
+    let mut none = Flattening::none(*shape, grid);
+    none.air = air;
+    let levels: Vec<(f64, f64, f64)> = radial
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s[0] > 0.0)
+        .map(|(b, s)| (s[0], (b as f64 + 0.5) * bands.h, s[1] / s[0]))
+        .collect();
+    let Some(cupping) = cupping_fit(&levels) else {
         return none;
-    }
-    let cupping = [a / mean, b / mean];
-    let edge = shape.lateral_half_width();
-    let cupping_percent = 100.0 * (a / (a + b * edge * edge) - 1.0);
-    let levelled = Flattening {
-        cupping,
-        cupping_percent,
-        ..none
     };
+    let levelled = none.with_cupping(cupping);
     // Rim: levels after cupping per depth bin, relative to the deep level.
-    let lateral_bins = (LATERAL_BINS_PER_VOX * band_vox) as usize;
-    let axial_bins = band_vox as usize;
-    let (lo, hi) = shape.z_range();
-    let level = |v: f64, p: [f64; 3]| (v - air) / levelled.cupping_gain(p);
-    // One pass: bin 0 the deep sample, then the lateral, bottom and top profiles.
-    let (first_bottom, first_top) = (1 + lateral_bins, 1 + lateral_bins + axial_bins);
     let sums = binned(
         values,
         grid,
         shape,
-        first_top + axial_bins,
-        |p| {
-            let (dl, da) = (shape.lateral_depth(p), shape.axial_depth(p));
-            let lateral = if da > band_z {
-                if dl > band {
-                    Some(0)
-                } else {
-                    Some(1 + ((LATERAL_BINS_PER_VOX * dl / h) as usize).min(lateral_bins - 1))
-                }
-            } else {
-                None
-            };
-            let axial = |depth: f64, first: usize| {
-                let b = (depth / hz) as usize;
-                (dl > band && b < axial_bins).then_some(first + b)
-            };
-            [
-                lateral,
-                axial(p[2] - lo, first_bottom),
-                axial(hi - p[2], first_top),
-            ]
-        },
-        level,
+        bands.rim_bin_count(),
+        |p| bands.rim(shape, p),
+        |v, p| (v - air) / levelled.cupping_gain(p),
     );
     let reference = sums[0];
     if reference[0] == 0.0 || reference[1] <= 0.0 {
         return levelled;
     }
     let deep_level = reference[1] / reference[0];
-    let (lateral, bottom, top) = (
-        &sums[1..first_bottom],
-        &sums[first_bottom..first_top],
-        &sums[first_top..],
-    );
+    let gains = |range: std::ops::Range<usize>| {
+        let per_bin: Vec<(f64, Option<f64>)> = sums[range]
+            .iter()
+            .map(|s| (s[0], (s[0] > 0.0).then(|| s[1] / s[0] / deep_level)))
+            .collect();
+        rim_gains(&per_bin)
+    };
     Flattening {
-        lateral: rim_gains(lateral, deep_level),
-        bottom: rim_gains(bottom, deep_level),
-        top: rim_gains(top, deep_level),
+        lateral: gains(1..bands.first_bottom()),
+        bottom: gains(bands.first_bottom()..bands.first_top()),
+        top: gains(bands.first_top()..bands.rim_bin_count()),
         ..levelled
     }
+}
+
+/// Cupping and rim gains read from the phases' levels, starting from the means'
+/// cupping `by_means`; None where the deep sample's phases are too close to tell a
+/// gain from a change of their shares.
+fn phase_flattening(
+    values: &Array3<f32>,
+    grid: &Grid,
+    shape: &SampleShape,
+    bands: &Bands,
+    by_means: &Flattening,
+) -> Option<Flattening> {
+    let air = by_means.air;
+    // The unit of the histograms: the deep sample's mean level above air.
+    let deep_sums = binned(
+        values,
+        grid,
+        shape,
+        1,
+        |p| [bands.radial(shape, p).map(|_| 0), None, None],
+        |v, p| (v - air) / by_means.cupping_gain(p),
+    )[0];
+    let unit = deep_sums[1] / deep_sums[0];
+    if unit.is_nan() || unit <= 0.0 {
+        return None;
+    }
+    let deep = bands.radial_bins;
+    let radial = binned_histograms(
+        values,
+        grid,
+        shape,
+        deep + 1,
+        |p| {
+            let b = bands.radial(shape, p);
+            [b, b.map(|_| deep), None]
+        },
+        |v, p| (v - air) / by_means.cupping_gain(p) / unit,
+    );
+    let reference = reference_phases(&radial, deep)?;
+    // The radial bins' gains on top of the means' cupping give the phases' cupping.
+    let levels: Vec<(f64, f64, f64)> = phase_gains(&radial, &reference)
+        .into_iter()
+        .take(deep)
+        .enumerate()
+        .filter_map(|(b, (n, g))| {
+            let r = (b as f64 + 0.5) * bands.h;
+            let g = g?;
+            Some((n as f64, r, g * by_means.cupping_profile(r)))
+        })
+        .collect();
+    let levelled = by_means.with_cupping(cupping_fit(&levels)?);
+    let rim = binned_histograms(
+        values,
+        grid,
+        shape,
+        bands.rim_bin_count(),
+        |p| bands.rim(shape, p),
+        |v, p| (v - air) / levelled.cupping_gain(p) / unit,
+    );
+    let reference = reference_phases(&rim, 0).unwrap_or(reference);
+    let per_bin = phase_gains(&rim, &reference);
+    let deep_gain = per_bin[0].1?;
+    let gains = |range: std::ops::Range<usize>| {
+        let relative: Vec<(f64, Option<f64>)> = per_bin[range]
+            .iter()
+            .map(|&(n, g)| (n as f64, g.map(|g| g / deep_gain)))
+            .collect();
+        rim_gains(&relative)
+    };
+    Some(Flattening {
+        lateral: gains(1..bands.first_bottom()),
+        bottom: gains(bands.first_bottom()..bands.first_top()),
+        top: gains(bands.first_top()..bands.rim_bin_count()),
+        from_phases: true,
+        ..levelled
+    })
 }
 
 /// Corrects `values` in place inside `shape` and sets the outside to air.
@@ -302,6 +314,81 @@ mod tests {
     use super::*;
     use crate::model::Cylinder;
     use crate::shared::gaussian::gaussian_blur;
+
+    /// Dark aggregate blocks (grey 0.4, of 4 voxels) in a mortar (0.75), a quarter
+    /// of the sample deep inside and 60 % within 3 mm of its side, blurred: the
+    /// mortar's level below the side, where only the composition changes, stays
+    /// within 3 % of the deep mortar's (the blocks' blurred boundaries, denser where
+    /// the aggregates are, move the phases' fit a little), where gains read from
+    /// the means move it by more than 10 %.
+    #[test]
+    fn a_rim_richer_in_aggregates_is_not_read_as_a_gain() {
+        use super::super::phase_gain::tests::normal;
+        let n = 64;
+        let grid = Grid::new([n, n, n], [0.5; 3]);
+        let c = Cylinder {
+            centre: [16.0, 16.0],
+            radius: 13.0,
+            z_min: 4.0,
+            z_max: 28.0,
+        };
+        let shape = SampleShape::Cylinder(c);
+        let block = |z: usize, y: usize, x: usize| ((z / 4) * 64 + y / 4) * 64 + x / 4;
+        let aggregate = |z: usize, y: usize, x: usize| {
+            let p = grid.world([4 * (z / 4) + 2, 4 * (y / 4) + 2, 4 * (x / 4) + 2]);
+            // The normal quantiles of shares 0.6 and 0.25.
+            let quantile = if shape.lateral_depth(p) < 3.0 {
+                0.2533
+            } else {
+                -0.6745
+            };
+            normal(7, block(z, y, x) as u64) < quantile
+        };
+        let sharp = Array3::from_shape_fn((n, n, n), |(z, y, x)| {
+            if !shape.contains(grid.world([z, y, x])) {
+                return 0.05f32;
+            }
+            if aggregate(z, y, x) {
+                0.40
+            } else {
+                0.75
+            }
+        });
+        let mut blurred = gaussian_blur(&sharp, [0.8; 3]);
+        Zip::indexed(&mut blurred).for_each(|(z, y, x), v| {
+            *v += (0.01 * normal(8, ((z * n + y) * n + x) as u64)) as f32;
+        });
+        let bands = Bands::of(&grid, &shape);
+        let by_means = mean_flattening(&blurred, &grid, &shape, 0.05, &bands);
+        let by_phases = measure_flattening(&blurred, &grid, &shape, 0.05);
+        assert!(by_phases.from_phases, "{by_phases:?}");
+        // The mortar voxels (mortar two voxels around, beyond the blur's reach) at
+        // 1.5..2.5 mm below the side and deep inside, corrected.
+        let mortar_level = |f: &Flattening, deep: bool| {
+            let (mut sum, mut count) = (0.0, 0.0);
+            for ((z, y, x), &v) in blurred.indexed_iter() {
+                let p = grid.world([z, y, x]);
+                let depth = shape.lateral_depth(p);
+                let wanted = if deep {
+                    depth > 4.0 && shape.axial_depth(p) > 4.0
+                } else {
+                    (1.5..2.5).contains(&depth) && shape.axial_depth(p) > 4.0
+                };
+                let all_mortar = (0..125).all(|i| {
+                    let q = [z + i / 25, y + i / 5 % 5, x + i % 5].map(|k| k.saturating_sub(2));
+                    !aggregate(q[0], q[1], q[2])
+                });
+                if wanted && all_mortar {
+                    sum += f64::from(f.apply(v, p));
+                    count += 1.0;
+                }
+            }
+            sum / count
+        };
+        let error = |f: &Flattening| mortar_level(f, false) / mortar_level(f, true) - 1.0;
+        assert!(error(&by_phases).abs() < 0.03, "{}", error(&by_phases));
+        assert!(error(&by_means).abs() > 0.1, "{}", error(&by_means));
+    }
 
     #[test]
     fn cupping_and_a_blurred_rim_are_levelled() {

@@ -5,11 +5,13 @@
 mod boundary;
 mod classes;
 mod container;
+mod depth_bins;
 mod diffusion;
 mod filter;
 mod flatten;
 mod hysteresis;
 mod options;
+mod phase_gain;
 mod phases;
 mod polarity;
 mod pores;

@@ -65,7 +65,7 @@ pub fn pore_mask(
             if f < 0.25 {
                 return false;
             }
-            let level = isophote_curvature(guide, [z, y, x], [nz, ny, nx], 0.1 * step)
+            let level = isophote_curvature(guide, None, [z, y, x], [nz, ny, nx], 0.1 * step)
                 .map_or(0.5, |k| (0.5 - 0.2 * blur * k).clamp(0.25, 0.5));
             if f < level {
                 return false;
