@@ -21,10 +21,12 @@ use crate::shared::gaussian::blur_in_place;
 /// half-contrast boundary shrinks convex particles and loses the small ones' volume.
 /// The curvature is that of the guide's isosurface at the voxel; the level stays
 /// within 0.25..0.75, and is 0.5 where the guide's gradient is too weak to say.
+/// `sample` holds the sample's voxels: off its surface the curvature's stencil is
+/// mirrored.
 pub(super) fn curvature_corrected_extent(
     values: &Array3<f32>,
     guide: &Array3<f32>,
-    solid: &Array3<bool>,
+    (solid, sample): (&Array3<bool>, &Array3<bool>),
     classes: &PhaseClasses,
     blur_vox: f64,
 ) -> Array3<bool> {
@@ -46,12 +48,12 @@ pub(super) fn curvature_corrected_extent(
             if !(0.25..0.75).contains(&f) {
                 return f >= 0.75;
             }
-            // Next to the air (the sample's surface, a pore) the guide's step to it
-            // would bend the isophotes: the stencil is mirrored off it there, which
-            // keeps a cut face flat and the particle's curvature along it.
+            // At the sample's surface the guide's step to the air would bend the
+            // isophotes: the stencil is mirrored off it there, which keeps a cut
+            // face flat and the particle's curvature along it.
             let level = isophote_curvature(
                 guide,
-                Some(solid),
+                Some(sample),
                 [z, y, x],
                 [nz, ny, nx],
                 0.1 * contrast.abs(),
@@ -296,6 +298,12 @@ pub(super) struct ExtentSource<'a> {
 }
 
 impl ExtentSource<'_> {
+    /// Whether each voxel is inside the sample.
+    fn sample_voxels(&self, grid: &Grid) -> Array3<bool> {
+        Zip::indexed(self.solid)
+            .par_map_collect(|(z, y, x), _| self.sample.contains(grid.world([z, y, x])))
+    }
+
     /// The extent mask (see [`ImagingOptions::refine_sigma_vox`]) and the boundary
     /// it was placed at, when measured.
     pub fn extent(
@@ -324,7 +332,13 @@ impl ExtentSource<'_> {
                 .unwrap_or_else(|| c.half_level());
             let c = c.centred_on(half_level);
             Some((
-                curvature_corrected_extent(source, self.guide, self.solid, &c, blur_vox),
+                curvature_corrected_extent(
+                    source,
+                    self.guide,
+                    (self.solid, &self.sample_voxels(grid)),
+                    &c,
+                    blur_vox,
+                ),
                 BoundaryFit {
                     blur_vox,
                     half_level,
