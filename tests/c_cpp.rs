@@ -327,7 +327,12 @@ fn the_conduction_solver_is_exact_for_one_phase_and_within_bounds_for_two() {
 
 /// valgrind on the C example: no invalid access and no definite leak in the caller's
 /// process; the children (TetGen, CGAL) leave with `_exit` by design, so only their
-/// memory errors count, not what they did not free.
+/// memory errors count, not what they did not free. valgrind rounds to nearest
+/// whatever rounding mode is set, which breaks the interval arithmetic of CGAL's
+/// filtered predicates: some surfaces then fail the intersection checks under
+/// valgrind only (32^3 phantoms of seeds 5, 7 and 8 do today). The phantom is a
+/// small one whose surfaces pass; pick another if a change of the imaging makes
+/// this one fail here with "triangles still flip or intersect" and nowhere else.
 #[test]
 fn valgrind_finds_no_invalid_access_or_leak_in_the_c_example() {
     if Command::new("valgrind").arg("--version").output().is_err() {
@@ -347,7 +352,7 @@ fn valgrind_finds_no_invalid_access_or_leak_in_the_c_example() {
         .arg(format!("--log-file={}", log.display()))
         .arg(&exe)
         .arg(dir.path().join("vg.msh"))
-        .arg("32")
+        .args(["24", "7"])
         .output()
         .unwrap();
     let mut logs = String::new();

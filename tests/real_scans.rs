@@ -116,10 +116,10 @@ fn the_real_neutron_scan_is_read_right() {
         "{s}"
     );
     assert!((43_500.0..47_500.0).contains(&classes.mortar.mean), "{s}");
-    // 0.328 over the whole sample (0.336 inside r < 43 mm: aggregates thin out at
+    // 0.331 over the whole sample (more inside r < 43 mm: aggregates thin out at
     // the mould, and paste-rich layers lie at the top and bottom).
     let fraction = aggregate_fraction(&l);
-    assert!((0.32..=0.42).contains(&fraction), "{s}");
+    assert!((0.33..=0.42).contains(&fraction), "{s}");
     assert!(l.measures.particles.len() >= 600, "{s}");
     assert_denoising_lowers_noise(&l);
     // The modality gives the same labels as the inference.

@@ -468,13 +468,13 @@ fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
     assert_valid_complex(&l, &c, &report, 0.01);
 }
 
-/// On this phantom in a container tube, remeshing with every junction curve
-/// resampled leaves triangles intersecting that putting patches back cannot
+/// On this phantom in a container tube (seed 4; of seeds 1-10 only it does today),
+/// remeshing with every junction curve resampled leaves triangles intersecting that putting patches back cannot
 /// mend (those patches have the collapsed curves); the retry keeps the curves
 /// around them, so the remeshing is not lost and the complex stays valid.
 #[test]
 fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
-    let l = container_labels(1);
+    let l = container_labels(4);
     let mut options = SurfaceOptions::default();
     options.remesh.resample_junctions = true;
     let (c, report) = surface(&l, &options);
