@@ -19,19 +19,16 @@ fn score(p: &Phantom) -> (LabelMatch, Option<f64>) {
 }
 
 /// Sub-sampled partial volume, texture, correlated noise, 10 % cupping and rings, at
-/// a blur of half a voxel in both contrasts and of one voxel in x-ray contrast: 98 %
-/// of the particles matched one to one, the median signed volume error within 2 %,
-/// the median absolute one within 4 %; the boundary blur measured within a fifth of
-/// a voxel of the one formed. (Not resolved yet: in neutron contrast at a
-/// blur of one voxel 96 % match and come out 3.4 % small, at 1.5 voxels 91 % and
-/// 4.9 % small; x-ray at 1.5 voxels 93 %, 4.7 % median absolute error. The particles
-/// inside the sample are within 1 % at one voxel; those the sample's surface cuts
-/// are 6 % small in neutron contrast: the rim gains read this phantom's rim, richer
-/// in aggregate than inside, as blur.)
+/// a blur of half a voxel and of one voxel in both contrasts: 98 % of the particles
+/// matched one to one, the median signed volume error within 2 %, the median
+/// absolute one within 4 %; the boundary blur measured within a fifth of a voxel of
+/// the one formed. (Not resolved yet: at 1.5 voxels of blur 94 % (neutron) and 96 %
+/// (x-ray) match, and neutron contrast comes out 2.9 % small with a median absolute
+/// error of 5.7 %.)
 #[test]
 fn boundaries_are_unbiased_on_scans_formed_otherwise() {
     let mut failures = Vec::new();
-    for (blur, xray) in [(0.5, false), (0.5, true), (1.0, true)] {
+    for (blur, xray) in [(0.5, false), (0.5, true), (1.0, false), (1.0, true)] {
         let p = generate(&PhantomOptions {
             size: 96,
             seed: 3,
