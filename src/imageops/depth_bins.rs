@@ -1,7 +1,7 @@
 //! Which depth or radial bin of the sample a voxel counts in, and the sums and
 //! histograms of grey levels per bin the flat-field gains are read from.
 
-use ndarray::{Array3, Axis};
+use ndarray::{Array3, ArrayView2, Axis};
 use rayon::prelude::*;
 
 use super::phase_gain::BinHistograms;
@@ -34,6 +34,31 @@ fn merge(mut a: Vec<Sums>, b: Vec<Sums>) -> Vec<Sums> {
     a
 }
 
+/// Calls `visit(b, value(v, p))` for every bin `b` that `bin(p)` names, for each
+/// voxel of the sample in slice `z`.
+fn visit_slice(
+    slice: ArrayView2<'_, f32>,
+    z: usize,
+    grid: &Grid,
+    shape: &SampleShape,
+    bin: &impl Fn([f64; 3]) -> [Option<usize>; 3],
+    value: &impl Fn(f64, [f64; 3]) -> f64,
+    mut visit: impl FnMut(usize, f64),
+) {
+    for ((y, x), &v) in slice.indexed_iter() {
+        let p = grid.world([z, y, x]);
+        if shape.contains(p) {
+            let targets = bin(p);
+            if targets.iter().any(Option::is_some) {
+                let v = value(f64::from(v), p);
+                for b in targets.into_iter().flatten() {
+                    visit(b, v);
+                }
+            }
+        }
+    }
+}
+
 /// Sums over the sample's voxels, binned by `bin` (the bins, below `n`, a voxel
 /// counts in: up to three, one pass for several profiles), of `value(v, p)`.
 pub(super) fn binned(
@@ -50,18 +75,9 @@ pub(super) fn binned(
         .enumerate()
         .map(|(z, slice)| {
             let mut bins = vec![[0.0; 2]; n];
-            for ((y, x), &v) in slice.indexed_iter() {
-                let p = grid.world([z, y, x]);
-                if shape.contains(p) {
-                    let targets = bin(p);
-                    if targets.iter().any(Option::is_some) {
-                        let v = value(f64::from(v), p);
-                        for b in targets.into_iter().flatten() {
-                            accumulate(&mut bins, b, v);
-                        }
-                    }
-                }
-            }
+            visit_slice(slice, z, grid, shape, &bin, &value, |b, v| {
+                accumulate(&mut bins, b, v)
+            });
             bins
         })
         .collect::<Vec<_>>()
@@ -87,18 +103,7 @@ pub(super) fn binned_histograms(
         .fold(
             || BinHistograms::new(n),
             |mut h, (z, slice)| {
-                for ((y, x), &v) in slice.indexed_iter() {
-                    let p = grid.world([z, y, x]);
-                    if shape.contains(p) {
-                        let targets = bin(p);
-                        if targets.iter().any(Option::is_some) {
-                            let l = level(f64::from(v), p);
-                            for b in targets.into_iter().flatten() {
-                                h.add(b, l);
-                            }
-                        }
-                    }
-                }
+                visit_slice(slice, z, grid, shape, &bin, &level, |b, l| h.add(b, l));
                 h
             },
         )

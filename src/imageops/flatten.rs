@@ -315,6 +315,18 @@ mod tests {
     use crate::model::Cylinder;
     use crate::shared::gaussian::gaussian_blur;
 
+    /// A 64^3 grid of 0.5 mm voxels and the cylinder of the sample in it.
+    fn test_sample() -> (usize, Grid, Cylinder) {
+        let n = 64;
+        let cylinder = Cylinder {
+            centre: [16.0, 16.0],
+            radius: 13.0,
+            z_min: 4.0,
+            z_max: 28.0,
+        };
+        (n, Grid::new([n, n, n], [0.5; 3]), cylinder)
+    }
+
     /// Dark aggregate blocks (grey 0.4, of 4 voxels) in a mortar (0.75), a quarter
     /// of the sample deep inside and 60 % within 3 mm of its side, blurred: the
     /// mortar's level below the side, where only the composition changes, stays
@@ -324,14 +336,7 @@ mod tests {
     #[test]
     fn a_rim_richer_in_aggregates_is_not_read_as_a_gain() {
         use super::super::phase_gain::tests::normal;
-        let n = 64;
-        let grid = Grid::new([n, n, n], [0.5; 3]);
-        let c = Cylinder {
-            centre: [16.0, 16.0],
-            radius: 13.0,
-            z_min: 4.0,
-            z_max: 28.0,
-        };
+        let (n, grid, c) = test_sample();
         let shape = SampleShape::Cylinder(c);
         let block = |z: usize, y: usize, x: usize| ((z / 4) * 64 + y / 4) * 64 + x / 4;
         let aggregate = |z: usize, y: usize, x: usize| {
@@ -392,14 +397,7 @@ mod tests {
 
     #[test]
     fn cupping_and_a_blurred_rim_are_levelled() {
-        let n = 64;
-        let grid = Grid::new([n, n, n], [0.5; 3]);
-        let c = Cylinder {
-            centre: [16.0, 16.0],
-            radius: 13.0,
-            z_min: 4.0,
-            z_max: 28.0,
-        };
+        let (n, grid, c) = test_sample();
         let shape = SampleShape::Cylinder(c);
         let (air, solid) = (0.05f32, 0.7f32);
         // 10 % cupping (darker centre) on the sample's partial-volume fraction (4^3
