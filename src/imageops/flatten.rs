@@ -157,18 +157,21 @@ pub fn measure_flattening(
     air: f64,
 ) -> Flattening {
     let bands = Bands::of(grid, shape);
-    let by_means = mean_flattening(values, grid, shape, air, &bands);
-    phase_flattening(values, grid, shape, &bands, &by_means).unwrap_or(by_means)
+    let (by_means, deep_level) = mean_flattening(values, grid, shape, air, &bands);
+    deep_level
+        .and_then(|unit| phase_flattening(values, grid, shape, &bands, (&by_means, unit)))
+        .unwrap_or(by_means)
 }
 
-/// Cupping and rim gains from the mean level of each bin.
+/// Cupping and rim gains from the mean level of each bin, and the deep sample's
+/// mean level above air after that cupping (None where it could not be measured).
 fn mean_flattening(
     values: &Array3<f32>,
     grid: &Grid,
     shape: &SampleShape,
     air: f64,
     bands: &Bands,
-) -> Flattening {
+) -> (Flattening, Option<f64>) {
     // Cupping: least squares of the level against r^2 over one-voxel radial bins of
     // the sample away from its surfaces.
     let radial = binned(
@@ -188,7 +191,7 @@ fn mean_flattening(
         .map(|(b, s)| (s[0], (b as f64 + 0.5) * bands.h, s[1] / s[0]))
         .collect();
     let Some(cupping) = cupping_fit(&levels) else {
-        return none;
+        return (none, None);
     };
     let levelled = none.with_cupping(cupping);
     // Rim: levels after cupping per depth bin, relative to the deep level.
@@ -202,7 +205,7 @@ fn mean_flattening(
     );
     let reference = sums[0];
     if reference[0] == 0.0 || reference[1] <= 0.0 {
-        return levelled;
+        return (levelled, None);
     }
     let deep_level = reference[1] / reference[0];
     let gains = |range: std::ops::Range<usize>| {
@@ -212,38 +215,27 @@ fn mean_flattening(
             .collect();
         rim_gains(&per_bin)
     };
-    Flattening {
+    let by_means = Flattening {
         lateral: gains(1..bands.first_bottom()),
         bottom: gains(bands.first_bottom()..bands.first_top()),
         top: gains(bands.first_top()..bands.rim_bin_count()),
         ..levelled
-    }
+    };
+    (by_means, Some(deep_level))
 }
 
 /// Cupping and rim gains read from the phases' levels, starting from the means'
-/// cupping `by_means`; None where the deep sample's phases are too close to tell a
+/// cupping `by_means` and the deep sample's mean level `unit` after it (the unit of
+/// the histograms); None where the deep sample's phases are too close to tell a
 /// gain from a change of their shares.
 fn phase_flattening(
     values: &Array3<f32>,
     grid: &Grid,
     shape: &SampleShape,
     bands: &Bands,
-    by_means: &Flattening,
+    (by_means, unit): (&Flattening, f64),
 ) -> Option<Flattening> {
     let air = by_means.air;
-    // The unit of the histograms: the deep sample's mean level above air.
-    let deep_sums = binned(
-        values,
-        grid,
-        shape,
-        1,
-        |p| [bands.radial(shape, p).map(|_| 0), None, None],
-        |v, p| (v - air) / by_means.cupping_gain(p),
-    )[0];
-    let unit = deep_sums[1] / deep_sums[0];
-    if unit.is_nan() || unit <= 0.0 {
-        return None;
-    }
     let deep = bands.radial_bins;
     let radial = binned_histograms(
         values,
@@ -364,7 +356,7 @@ mod tests {
             *v += (0.01 * normal(8, ((z * n + y) * n + x) as u64)) as f32;
         });
         let bands = Bands::of(&grid, &shape);
-        let by_means = mean_flattening(&blurred, &grid, &shape, 0.05, &bands);
+        let (by_means, _) = mean_flattening(&blurred, &grid, &shape, 0.05, &bands);
         let by_phases = measure_flattening(&blurred, &grid, &shape, 0.05);
         assert!(by_phases.from_phases, "{by_phases:?}");
         // The mortar voxels (mortar two voxels around, beyond the blur's reach) at

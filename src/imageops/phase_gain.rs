@@ -21,7 +21,7 @@ const BINS: usize = 1125;
 
 /// Phases closer than this (their contrast over the wider one's deviation) cannot
 /// tell a gain from a change of their shares: the bins' means are used instead.
-pub(super) const MIN_SEPARATION: f64 = 2.0;
+const MIN_SEPARATION: f64 = 2.0;
 /// Voxels a bin needs for its gain to be fitted.
 const MIN_VOXELS: u64 = 200;
 
