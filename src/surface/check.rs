@@ -36,6 +36,94 @@ impl ComplexCheck {
     }
 }
 
+/// The topology of one region's boundary: how many connected bodies it has, its
+/// genus when it is a closed 2-manifold, and where it is not one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct BodyTopology {
+    /// Connected pieces of the boundary (one for a body without cavities).
+    pub bodies: usize,
+    /// Edges not shared by exactly two of its triangles.
+    pub non_manifold_edges: usize,
+    /// Vertices whose triangles do not form one disk around them.
+    pub non_manifold_vertices: usize,
+    /// Handles: (2 bodies - Euler characteristic) / 2, when the boundary is a
+    /// closed 2-manifold.
+    pub genus: Option<u32>,
+}
+
+/// [`BodyTopology`] of the boundary made of `triangles` (vertex indices).
+pub fn body_topology(triangles: &[[u32; 3]]) -> BodyTopology {
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
+    // Per vertex, the edges of its link: the opposite side of each triangle at it.
+    let mut links: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
+    for &[a, b, c] in triangles {
+        for (u, v, w) in [(a, b, c), (b, c, a), (c, a, b)] {
+            *edges.entry((u.min(v), u.max(v))).or_default() += 1;
+            links.entry(u).or_default().push((v, w));
+        }
+    }
+    let non_manifold_edges = edges.values().filter(|&&n| n != 2).count();
+    let non_manifold_vertices = links.values().filter(|link| !is_one_cycle(link)).count();
+    // Bodies: vertices joined by the triangles' edges.
+    let mut parent: HashMap<u32, u32> = links.keys().map(|&v| (v, v)).collect();
+    fn root(parent: &mut HashMap<u32, u32>, mut v: u32) -> u32 {
+        while parent[&v] != v {
+            let up = parent[&parent[&v]];
+            parent.insert(v, up);
+            v = up;
+        }
+        v
+    }
+    for &(u, v) in edges.keys() {
+        let (ru, rv) = (root(&mut parent, u), root(&mut parent, v));
+        if ru != rv {
+            parent.insert(ru.max(rv), ru.min(rv));
+        }
+    }
+    let vertices: Vec<u32> = parent.keys().copied().collect();
+    let bodies = vertices
+        .into_iter()
+        .filter(|&v| root(&mut parent, v) == v)
+        .count();
+    let euler = links.len() as i64 - edges.len() as i64 + triangles.len() as i64;
+    let closed_manifold = non_manifold_edges == 0 && non_manifold_vertices == 0;
+    let genus = (closed_manifold && (2 * bodies as i64 - euler) >= 0)
+        .then(|| ((2 * bodies as i64 - euler) / 2) as u32);
+    BodyTopology {
+        bodies,
+        non_manifold_edges,
+        non_manifold_vertices,
+        genus,
+    }
+}
+
+/// Whether the link edges around a vertex form one cycle: every neighbour on two of
+/// them, all joined.
+fn is_one_cycle(link: &[(u32, u32)]) -> bool {
+    let mut degree: HashMap<u32, Vec<u32>> = HashMap::new();
+    for &(a, b) in link {
+        degree.entry(a).or_default().push(b);
+        degree.entry(b).or_default().push(a);
+    }
+    if degree.values().any(|n| n.len() != 2) {
+        return false;
+    }
+    let Some(&start) = degree.keys().min() else {
+        return false;
+    };
+    let (mut previous, mut current, mut steps) = (start, degree[&start][0], 1);
+    while current != start {
+        let next = &degree[&current];
+        let step = if next[0] == previous { next[1] } else { next[0] };
+        (previous, current) = (current, step);
+        steps += 1;
+        if steps > degree.len() {
+            return false;
+        }
+    }
+    steps == degree.len()
+}
+
 /// Checks that every region is closed (each boundary edge, oriented outward from the
 /// region, is matched by the opposite edge: this holds for non-manifold boundaries
 /// too), that no triangle is degenerate or duplicated, and, through CGAL, that no

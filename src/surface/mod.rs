@@ -15,6 +15,7 @@ mod backend;
 mod caps;
 pub mod cgal;
 mod check;
+mod contacts;
 mod extract;
 mod graded;
 mod junctions;
@@ -26,13 +27,15 @@ mod sizing;
 mod smooth;
 mod volume_moves;
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::model::{LabelVolume, SampleShape, SurfaceComplex, SurfaceTriangle};
 use backend::Unchecked;
 pub use backend::{PatchInput, RemeshedPatch, SurfaceBackend};
-pub use check::{check_complex, check_topology, ComplexCheck};
+pub use check::{body_topology, check_complex, check_topology, BodyTopology, ComplexCheck};
+pub use contacts::{resolve_contacts, ContactReport};
 use net::{Net, VertexKind};
 pub use remesh::{RemeshMode, RemeshOptions, RemeshReport};
 pub use sizing::{SizingOptions, SizingReport};
@@ -49,6 +52,9 @@ pub struct SurfaceReport {
     pub corner_vertices: usize,
     /// Largest move of a voxel corner onto the analytic sample surface, in voxels.
     pub max_projection_vox: f64,
+    /// Voxel contacts (a region touching itself along an edge or at a corner)
+    /// resolved before the faces were extracted.
+    pub contacts: ContactReport,
     /// Faces against the outside that are not on the sample shape (voids of label
     /// 0 inside the sample, steps in a ragged cap): left where the voxels put them.
     pub outer_faces_off_shape: usize,
@@ -78,6 +84,8 @@ pub struct ParticleSurface {
     pub backed_off_vertices: usize,
     /// Whether any of its patches kept its smoothed triangles when remeshing.
     pub kept_smoothed: bool,
+    /// Its boundary's bodies, genus and any non-manifold edges or vertices.
+    pub topology: BodyTopology,
 }
 
 /// Triangles with an angle below this are needles.
@@ -135,6 +143,7 @@ fn particle_surfaces(
             ..ParticleSurface::default()
         })
         .collect();
+    let mut boundaries: Vec<Vec<[u32; 3]>> = vec![Vec::new(); max_label + 1];
     for t in &complex.triangles {
         let [a, b, c] = t.vertices.map(|v| complex.vertices[v as usize]);
         let angle = min_angle_deg([a, b, c]);
@@ -144,8 +153,16 @@ fn particle_surfaces(
                 p.triangles += 1;
                 p.min_angle_deg = p.min_angle_deg.min(angle);
                 p.needles += usize::from(angle < NEEDLE_DEG);
+                boundaries[l as usize].push(t.vertices);
             }
         }
+    }
+    let topologies: Vec<BodyTopology> = boundaries
+        .par_iter()
+        .map(|triangles| body_topology(triangles))
+        .collect();
+    for (p, topology) in out.iter_mut().zip(topologies) {
+        p.topology = topology;
     }
     let mut backed: std::collections::BTreeSet<(u32, u32)> = std::collections::BTreeSet::new();
     for quad in &net.quads {
@@ -311,6 +328,8 @@ pub(crate) fn build_validated(
     let grid = labels.grid;
     let voxel = grid.spacing.iter().copied().fold(f64::INFINITY, f64::min);
     let mut clock = std::time::Instant::now();
+    let (labels, contacts) = contacts::resolved(labels);
+    let labels = labels.as_ref();
     let mut seconds = Vec::new();
     let mut lap = |step: &'static str| {
         seconds.push((step, clock.elapsed().as_secs_f64()));
@@ -398,6 +417,7 @@ pub(crate) fn build_validated(
         curve_vertices: count(VertexKind::Curve),
         corner_vertices: count(VertexKind::Corner),
         max_projection_vox: max_projection,
+        contacts,
         outer_faces_off_shape: net.outer_faces_off_shape,
         smoothing: SmoothingReport {
             smoothing: Some(options.smoothing),

@@ -1,0 +1,501 @@
+//! Voxel contacts resolved before the surfaces: a region whose voxels touch only
+//! along an edge or at a corner has a boundary that is not a 2-manifold there (four
+//! faces at an edge, two cones at a vertex). DEM codes reject such particle
+//! surfaces and FE users expect one body per region, so one voxel is added to or
+//! taken from a region at each such contact.
+//!
+//! The test is per 2x2x2 cell of voxels around a voxel corner: the boundary of a
+//! region is a manifold disk there when its voxels in the cell, and the others,
+//! are each face-connected within the cell and none of the cell's six 2x2 layers
+//! (the voxels around one of the corner's six half-edges) holds the region on one
+//! diagonal only. A change of one voxel touches the eight cells around it; it is
+//! made only when it lowers the count of such (cell, region) contacts there, so the
+//! count falls with every change and the pass ends. Changes keep every region
+//! face-connected (the voxel's face neighbours of the region it leaves stay
+//! connected around it) and never empty one; the outside (label 0) is never
+//! changed. Cells are visited in raster order, so the result does not depend on the
+//! thread count.
+//!
+//! A voxel whose face neighbours are one body and the outside only (a pit of mortar
+//! one voxel wide in a particle's cut face) is given to that body first: smoothing
+//! would shrink the pit to a line on the sample surface, where the body's boundary
+//! would pinch.
+
+use std::collections::BTreeSet;
+
+use ndarray::Array3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::model::{LabelVolume, MATRIX_LABEL, OUTSIDE_LABEL};
+
+/// What resolving the voxel contacts changed.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ContactReport {
+    /// (cell, region) contacts found: a region's voxels touching along an edge or at
+    /// a corner only, in one 2x2x2 cell.
+    pub contacts: usize,
+    /// Voxels whose face neighbours were one body and the outside, given to it.
+    pub pits_filled: u64,
+    /// Voxels given to a particle or pore, and taken from one (pits included).
+    pub voxels_added: u64,
+    pub voxels_removed: u64,
+    /// The particle or pore whose voxel count changed most, relative to its size:
+    /// label, voxels before, signed change.
+    pub largest_change: Option<(u32, u64, i64)>,
+    /// Contacts no single voxel change could resolve (none on any scan so far).
+    pub unresolved: usize,
+}
+
+/// Regions whose contacts are resolved: every label but the outside and the matrix.
+fn is_body(label: u32) -> bool {
+    label > MATRIX_LABEL
+}
+
+/// `labels` with its voxel contacts resolved: borrowed when it has none.
+pub fn resolved(labels: &LabelVolume) -> (std::borrow::Cow<'_, LabelVolume>, ContactReport) {
+    let pits = pit_voxels(&labels.data);
+    if pits.is_empty() && contact_cells(&labels.data).is_empty() {
+        return (std::borrow::Cow::Borrowed(labels), ContactReport::default());
+    }
+    let mut owned = labels.clone();
+    let report = resolve(&mut owned.data, pits);
+    (std::borrow::Cow::Owned(owned), report)
+}
+
+/// Resolves the voxel contacts of `labels` in place.
+pub fn resolve_contacts(labels: &mut LabelVolume) -> ContactReport {
+    let pits = pit_voxels(&labels.data);
+    resolve(&mut labels.data, pits)
+}
+
+/// The pits filled, then the contacts resolved.
+fn resolve(data: &mut Array3<u32>, pits: Vec<([usize; 3], u32)>) -> ContactReport {
+    let max_label = data.iter().copied().max().unwrap_or(0) as usize;
+    let mut voxels = vec![0u64; max_label + 1];
+    for &l in data.iter() {
+        voxels[l as usize] += 1;
+    }
+    let before = voxels.clone();
+    let mut pits_filled = 0;
+    for (v, body) in pits {
+        let old = data[v];
+        if voxels[old as usize] > 1 {
+            data[v] = body;
+            voxels[old as usize] -= 1;
+            voxels[body as usize] += 1;
+            pits_filled += 1;
+        }
+    }
+    let cells = contact_cells(data);
+    let mut report = resolve_cells(data, cells, &mut voxels);
+    report.pits_filled = pits_filled;
+    report.voxels_added += pits_filled;
+    report.largest_change = (0..=max_label)
+        .filter(|&l| is_body(l as u32) && voxels[l] != before[l])
+        .map(|l| (l as u32, before[l], voxels[l] as i64 - before[l] as i64))
+        .max_by(|a, b| {
+            let relative =
+                |&(_, n, d): &(u32, u64, i64)| d.unsigned_abs() as f64 / n.max(1) as f64;
+            relative(a).total_cmp(&relative(b)).then(b.0.cmp(&a.0))
+        });
+    report
+}
+
+/// Voxels (not of the outside) whose face neighbours are one body other than theirs
+/// and the outside, with that body; in raster order.
+fn pit_voxels(data: &Array3<u32>) -> Vec<([usize; 3], u32)> {
+    let (nz, ny, nx) = data.dim();
+    (0..nz)
+        .into_par_iter()
+        .flat_map_iter(|z| {
+            (0..ny).flat_map(move |y| {
+                (0..nx).filter_map(move |x| {
+                    let own = data[[z, y, x]];
+                    if own == OUTSIDE_LABEL {
+                        return None;
+                    }
+                    let [z, y, x] = [z as i64, y as i64, x as i64];
+                    let mut body = None;
+                    for n in [
+                        [z - 1, y, x],
+                        [z + 1, y, x],
+                        [z, y - 1, x],
+                        [z, y + 1, x],
+                        [z, y, x - 1],
+                        [z, y, x + 1],
+                    ] {
+                        match label_at(data, n) {
+                            OUTSIDE_LABEL => {}
+                            l if is_body(l) && l != own && body.is_none_or(|b| b == l) => {
+                                body = Some(l)
+                            }
+                            _ => return None,
+                        }
+                    }
+                    body.map(|b| ([z as usize, y as usize, x as usize], b))
+                })
+            })
+        })
+        .collect()
+}
+
+/// The label at `[z, y, x]`, the outside beyond the volume.
+fn label_at(data: &Array3<u32>, [z, y, x]: [i64; 3]) -> u32 {
+    let (nz, ny, nx) = data.dim();
+    if z < 0 || y < 0 || x < 0 || z >= nz as i64 || y >= ny as i64 || x >= nx as i64 {
+        return OUTSIDE_LABEL;
+    }
+    data[[z as usize, y as usize, x as usize]]
+}
+
+/// A cell by the voxel at its low corner, `[z, y, x]`, from -1 (cells on the
+/// volume's faces hold outside voxels beyond it).
+type Cell = [i64; 3];
+
+/// The cell's eight voxels: bit 0 of the index is x, bit 1 y, bit 2 z.
+fn cell_voxels([z, y, x]: Cell) -> [[i64; 3]; 8] {
+    std::array::from_fn(|i| {
+        let i = i as i64;
+        [z + (i >> 2 & 1), y + (i >> 1 & 1), x + (i & 1)]
+    })
+}
+
+/// Whether a region holding the cell's voxels of `mask` has a manifold boundary
+/// there (see the module's description).
+fn manifold_mask(mask: u8) -> bool {
+    MANIFOLD.with(|table| table[mask as usize])
+}
+
+thread_local! {
+    static MANIFOLD: [bool; 256] = std::array::from_fn(|m| {
+        let m = m as u8;
+        face_connected(m) && face_connected(!m) && !(0..3).any(|axis| {
+            (0..2).any(|side| diagonal_layer(m, axis, side))
+        })
+    });
+}
+
+/// Whether the voxels of `mask` are face-connected within the cell (none: true).
+fn face_connected(mask: u8) -> bool {
+    if mask == 0 {
+        return true;
+    }
+    let first = mask.trailing_zeros() as u8;
+    let mut reached = 1u8 << first;
+    loop {
+        let mut grown = reached;
+        for i in 0..8u8 {
+            if reached & (1 << i) != 0 {
+                for bit in [1u8, 2, 4] {
+                    let j = i ^ bit;
+                    if mask & (1 << j) != 0 {
+                        grown |= 1 << j;
+                    }
+                }
+            }
+        }
+        if grown == reached {
+            return reached == mask;
+        }
+        reached = grown;
+    }
+}
+
+/// Whether the cell's layer `bit axis == side` holds `mask` on one diagonal only.
+fn diagonal_layer(mask: u8, axis: u8, side: u8) -> bool {
+    let layer: Vec<u8> = (0..8u8).filter(|i| (i >> axis) & 1 == side).collect();
+    let held: Vec<u8> = layer
+        .iter()
+        .copied()
+        .filter(|&i| mask & (1 << i) != 0)
+        .collect();
+    held.len() == 2 && (held[0] ^ held[1]).count_ones() == 2
+}
+
+/// The bodies whose boundary is not a manifold in the cell.
+fn cell_contacts(data: &Array3<u32>, cell: Cell) -> usize {
+    let labels = cell_voxels(cell).map(|v| label_at(data, v));
+    if labels.iter().all(|&l| l == labels[0]) {
+        return 0;
+    }
+    let mut count = 0;
+    for (i, &l) in labels.iter().enumerate() {
+        if !is_body(l) || labels[..i].contains(&l) {
+            continue;
+        }
+        let mask = labels
+            .iter()
+            .enumerate()
+            .filter(|(_, &m)| m == l)
+            .fold(0u8, |acc, (j, _)| acc | 1 << j);
+        count += usize::from(!manifold_mask(mask));
+    }
+    count
+}
+
+/// Every cell with a contact, in raster order.
+fn contact_cells(data: &Array3<u32>) -> Vec<Cell> {
+    let (nz, ny, nx) = data.dim();
+    (-1..nz as i64)
+        .into_par_iter()
+        .flat_map_iter(|z| {
+            (-1..ny as i64).flat_map(move |y| {
+                (-1..nx as i64)
+                    .map(move |x| [z, y, x])
+                    .filter(|&c| cell_contacts(data, c) > 0)
+            })
+        })
+        .collect()
+}
+
+/// The contacts of the eight cells around voxel `v`.
+fn contacts_around(data: &Array3<u32>, [z, y, x]: [i64; 3]) -> usize {
+    cell_voxels([z - 1, y - 1, x - 1])
+        .iter()
+        .map(|&c| cell_contacts(data, c))
+        .sum()
+}
+
+/// Whether `label`'s face neighbours of voxel `v` stay face-connected to each other
+/// through its voxels in the 3x3x3 block around `v` without `v`: then taking `v`
+/// from it keeps it connected.
+fn stays_connected(data: &Array3<u32>, [z, y, x]: [i64; 3], label: u32) -> bool {
+    let at = |dz: i64, dy: i64, dx: i64| label_at(data, [z + dz, y + dy, x + dx]) == label;
+    let index = |dz: i64, dy: i64, dx: i64| ((dz + 1) * 9 + (dy + 1) * 3 + dx + 1) as usize;
+    let mut member = [false; 27];
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                member[index(dz, dy, dx)] = (dz, dy, dx) != (0, 0, 0) && at(dz, dy, dx);
+            }
+        }
+    }
+    let faces = [
+        (-1, 0, 0),
+        (1, 0, 0),
+        (0, -1, 0),
+        (0, 1, 0),
+        (0, 0, -1),
+        (0, 0, 1),
+    ];
+    let touching: Vec<usize> = faces
+        .iter()
+        .filter(|&&(dz, dy, dx)| member[index(dz, dy, dx)])
+        .map(|&(dz, dy, dx)| index(dz, dy, dx))
+        .collect();
+    let Some(&start) = touching.first() else {
+        return true;
+    };
+    let mut reached = [false; 27];
+    let mut stack = vec![start];
+    reached[start] = true;
+    while let Some(i) = stack.pop() {
+        let (dz, dy, dx) = (i as i64 / 9 - 1, i as i64 / 3 % 3 - 1, i as i64 % 3 - 1);
+        for (fz, fy, fx) in faces {
+            let (a, b, c) = (dz + fz, dy + fy, dx + fx);
+            if [a, b, c].iter().all(|d| (-1..=1).contains(d)) {
+                let j = index(a, b, c);
+                if member[j] && !reached[j] {
+                    reached[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+    }
+    touching.iter().all(|&i| reached[i])
+}
+
+/// Resolves the contacts of `cells` (and of the cells the changes touch), one voxel
+/// change at a time.
+fn resolve_cells(data: &mut Array3<u32>, cells: Vec<Cell>, voxels: &mut [u64]) -> ContactReport {
+    let mut report = ContactReport {
+        contacts: cells.iter().map(|&c| cell_contacts(data, c)).sum(),
+        ..ContactReport::default()
+    };
+    if cells.is_empty() {
+        return report;
+    }
+    let (nz, ny, nx) = data.dim();
+    let changeable = |v: [i64; 3]| {
+        v.iter().all(|&c| c >= 0) && v[0] < nz as i64 && v[1] < ny as i64 && v[2] < nx as i64
+    };
+    let mut pending: BTreeSet<Cell> = cells.into_iter().collect();
+    while let Some(cell) = pending.pop_first() {
+        if cell_contacts(data, cell) == 0 {
+            continue;
+        }
+        let Some((v, label)) = best_change(data, cell, voxels, changeable) else {
+            continue;
+        };
+        let index = v.map(|c| c as usize);
+        let old = data[index];
+        data[index] = label;
+        voxels[old as usize] -= 1;
+        voxels[label as usize] += 1;
+        if is_body(label) {
+            report.voxels_added += 1;
+        }
+        if is_body(old) {
+            report.voxels_removed += 1;
+        }
+        for c in cell_voxels([v[0] - 1, v[1] - 1, v[2] - 1]) {
+            if cell_contacts(data, c) > 0 {
+                pending.insert(c);
+            }
+        }
+    }
+    report.unresolved = contact_cells(data)
+        .iter()
+        .map(|&c| cell_contacts(data, c))
+        .sum();
+    report
+}
+
+/// The voxel of `cell` and its new label that lower the contacts around it most:
+/// a voxel given to a body of the cell or taken from one (to the label most of its
+/// face neighbours hold), keeping every region connected and none empty. Ties go
+/// to taking a matrix voxel, then to the first voxel in the cell.
+fn best_change(
+    data: &mut Array3<u32>,
+    cell: Cell,
+    voxels: &[u64],
+    changeable: impl Fn([i64; 3]) -> bool,
+) -> Option<([i64; 3], u32)> {
+    let members = cell_voxels(cell);
+    let labels = members.map(|v| label_at(data, v));
+    let mut best: Option<(usize, bool, [i64; 3], u32)> = None;
+    for &v in &members {
+        let old = label_at(data, v);
+        if !changeable(v) || old == OUTSIDE_LABEL || voxels[old as usize] <= 1 {
+            continue;
+        }
+        if !stays_connected(data, v, old) {
+            continue;
+        }
+        let mut options: Vec<u32> = labels
+            .iter()
+            .copied()
+            .filter(|&l| is_body(l) && l != old)
+            .collect();
+        if is_body(old) {
+            options.extend(most_common_neighbour(data, v, old));
+        }
+        options.sort_unstable();
+        options.dedup();
+        let index = v.map(|c| c as usize);
+        let now = contacts_around(data, v);
+        for label in options {
+            data[index] = label;
+            let after = contacts_around(data, v);
+            data[index] = old;
+            if after >= now {
+                continue;
+            }
+            let from_matrix = old == MATRIX_LABEL;
+            let better = best.is_none_or(|(count, matrix, _, _)| {
+                after < count || (after == count && from_matrix && !matrix)
+            });
+            if better {
+                best = Some((after, from_matrix, v, label));
+            }
+        }
+    }
+    best.map(|(_, _, v, label)| (v, label))
+}
+
+/// The label other than `label` and the outside that most face neighbours of `v`
+/// hold (ties: the smaller), if any.
+fn most_common_neighbour(data: &Array3<u32>, [z, y, x]: [i64; 3], label: u32) -> Option<u32> {
+    let mut found: Vec<u32> = [
+        [z - 1, y, x],
+        [z + 1, y, x],
+        [z, y - 1, x],
+        [z, y + 1, x],
+        [z, y, x - 1],
+        [z, y, x + 1],
+    ]
+    .iter()
+    .map(|&n| label_at(data, n))
+    .filter(|&l| l != label && l != OUTSIDE_LABEL)
+    .collect();
+    found.sort_unstable();
+    let mut best: Option<(usize, u32)> = None;
+    for chunk in found.chunk_by(|a, b| a == b) {
+        if best.is_none_or(|(n, _)| chunk.len() > n) {
+            best = Some((chunk.len(), chunk[0]));
+        }
+    }
+    best.map(|(_, l)| l)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Grid;
+
+    fn volume(n: usize, voxels: &[([usize; 3], u32)]) -> LabelVolume {
+        let mut data = Array3::from_elem((n, n, n), MATRIX_LABEL);
+        for &(v, l) in voxels {
+            data[v] = l;
+        }
+        LabelVolume::new(Grid::new([n, n, n], [1.0; 3]), data)
+    }
+
+    #[test]
+    fn the_table_knows_the_manifold_cells() {
+        // One voxel, a face pair, an L, a full layer: manifold.
+        for mask in [0b0000_0001, 0b0000_0011, 0b0000_0111, 0b0000_1111, 0b1111_1111] {
+            assert!(manifold_mask(mask), "{mask:08b}");
+        }
+        // Edge contact (a layer's diagonal), corner contact, and the complement's.
+        for mask in [0b0000_1001, 0b1000_0001, 0b0111_1110, 0b0110_1001] {
+            assert!(!manifold_mask(mask), "{mask:08b}");
+        }
+    }
+
+    /// Two face-connected arms of one particle whose tips touch along an edge, and
+    /// two particles touching at a corner only: each becomes manifold, every
+    /// particle keeps its voxels but for the one changed, and stays one piece.
+    #[test]
+    fn edge_and_corner_contacts_are_resolved() {
+        let mut voxels = vec![];
+        // An L-shaped path from [2,2,2] to [2,3,3] through [2,2,3]... closed the
+        // other way round: [2,2,2]-[3,2,2]-[3,3,2]-[3,3,3]-[2,3,3], whose ends
+        // [2,2,2] and [2,3,3] touch along an edge.
+        for v in [[2, 2, 2], [3, 2, 2], [3, 3, 2], [3, 3, 3], [2, 3, 3]] {
+            voxels.push((v, 2));
+        }
+        // Two particles touching at a corner.
+        voxels.push(([6, 6, 6], 3));
+        voxels.push(([7, 7, 7], 4));
+        let mut labels = volume(10, &voxels);
+        let report = resolve_contacts(&mut labels);
+        assert!(report.contacts >= 2, "{report:?}");
+        assert_eq!(report.unresolved, 0, "{report:?}");
+        assert!(contact_cells(&labels.data).is_empty());
+        for label in 2..=4u32 {
+            let count = labels.data.iter().filter(|&&l| l == label).count();
+            assert!(count >= 1, "label {label} lost");
+            let pieces = crate::shared::components::components_by(
+                &labels.data,
+                crate::shared::components::Connectivity::Six,
+                |l| l == label,
+                |a, b| a == b,
+            );
+            assert_eq!(pieces.count, 1, "label {label} in pieces");
+        }
+        assert!(report.voxels_added + report.voxels_removed <= 3, "{report:?}");
+    }
+
+    #[test]
+    fn manifold_labels_are_left_alone() {
+        let voxels: Vec<_> = (2..6)
+            .flat_map(|z| (2..6).flat_map(move |y| (2..6).map(move |x| ([z, y, x], 2))))
+            .collect();
+        let labels = volume(8, &voxels);
+        let (out, report) = resolved(&labels);
+        assert!(matches!(out, std::borrow::Cow::Borrowed(_)));
+        assert_eq!(report, ContactReport::default());
+    }
+}
