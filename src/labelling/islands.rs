@@ -20,8 +20,10 @@ pub struct IslandReport {
 }
 
 /// Makes every particle one 6-connected component: each smaller fragment joins the
-/// particle it shares the most faces with, or else the matrix. Fragments are handled
-/// in raster order of their first voxel, so the result is deterministic.
+/// particle it shares the most faces with (through that particle's kept piece, or
+/// fragments already joined to it), or else the matrix. Fragments are numbered in
+/// raster order of their first voxel and joined in rounds, so the result is
+/// deterministic.
 pub fn remove_islands(labels: &mut Array3<u32>) -> IslandReport {
     let comps = components_by(
         labels,
@@ -46,41 +48,65 @@ pub fn remove_islands(labels: &mut Array3<u32>) -> IslandReport {
             *best = c;
         }
     }
-    // Faces shared by each fragment with other labels.
+    let is_kept = |c: u32| keep[&label_of[c as usize]] == c;
+    // Faces shared by each fragment with each other component.
     let mut contacts: HashMap<u32, HashMap<u32, u64>> = HashMap::new();
     for ((z, y, x), &c) in comps.ids.indexed_iter() {
-        if c == 0 || keep[&label_of[c as usize]] == c {
+        if c == 0 || is_kept(c) {
             continue;
         }
-        let own = label_of[c as usize];
         let entry = contacts.entry(c).or_default();
         for q in face_neighbours(labels.dim(), [z, y, x]) {
-            let l = labels[q];
-            if l > MATRIX_LABEL && l != own {
-                *entry.entry(l).or_insert(0) += 1;
+            let other = comps.ids[q];
+            if other != 0 && other != c {
+                *entry.entry(other).or_insert(0) += 1;
             }
         }
     }
+    // A fragment joins the label it shares the most faces with among components
+    // already settled (kept, or joined in an earlier round), so that it is
+    // connected to that label's kept component: a fragment touching only another
+    // fragment waits for that one. What touches nothing settled becomes matrix.
+    let mut settled: Vec<Option<u32>> = (0..=comps.count)
+        .map(|c| (c != 0 && is_kept(c)).then(|| label_of[c as usize]))
+        .collect();
     let mut report = IslandReport::default();
+    loop {
+        let mut joined = Vec::new();
+        for c in 1..=comps.count {
+            if settled[c as usize].is_some() {
+                continue;
+            }
+            let mut faces: HashMap<u32, u64> = HashMap::new();
+            for (&other, &n) in contacts.get(&c).into_iter().flatten() {
+                if let Some(l) = settled[other as usize] {
+                    *faces.entry(l).or_insert(0) += n;
+                }
+            }
+            let best = faces
+                .iter()
+                .max_by_key(|&(&l, &n)| (n, std::cmp::Reverse(l)))
+                .map(|(&l, _)| l);
+            if let Some(l) = best {
+                joined.push((c, l));
+            }
+        }
+        if joined.is_empty() {
+            break;
+        }
+        for (c, l) in joined {
+            settled[c as usize] = Some(l);
+            report.to_particles += 1;
+        }
+    }
     let mut target = vec![0u32; comps.count as usize + 1];
     for c in 1..=comps.count {
-        if keep[&label_of[c as usize]] == c {
+        if is_kept(c) {
             continue;
         }
         report.fragments += 1;
         report.voxels += size[c as usize];
-        let best = contacts.get(&c).and_then(|m| {
-            m.iter()
-                .max_by_key(|&(&l, &n)| (n, std::cmp::Reverse(l)))
-                .map(|(&l, _)| l)
-        });
-        target[c as usize] = match best {
-            Some(l) => {
-                report.to_particles += 1;
-                l
-            }
-            None => MATRIX_LABEL,
-        };
+        target[c as usize] = settled[c as usize].unwrap_or(MATRIX_LABEL);
     }
     ndarray::Zip::from(labels)
         .and(&comps.ids)
@@ -95,6 +121,26 @@ pub fn remove_islands(labels: &mut Array3<u32>) -> IslandReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A fragment that touches only another fragment follows that one to the body
+    /// it joins, rather than joining a label whose body it does not touch.
+    #[test]
+    fn a_fragment_touching_only_a_fragment_joins_where_that_one_goes() {
+        let mut l = Array3::from_elem((1, 3, 12), MATRIX_LABEL);
+        for x in 0..4 {
+            l[[0, 1, x]] = 2;
+        }
+        for x in 8..12 {
+            l[[0, 0, x]] = 3;
+            l[[0, 2, x]] = 4;
+        }
+        l[[0, 1, 4]] = 3; // a fragment of 3 on the body of 2
+        l[[0, 1, 5]] = 4; // a fragment of 4 on that fragment only
+        let report = remove_islands(&mut l);
+        assert_eq!((report.fragments, report.to_particles), (2, 2));
+        assert_eq!(l[[0, 1, 4]], 2);
+        assert_eq!(l[[0, 1, 5]], 2);
+    }
 
     #[test]
     fn fragments_join_their_neighbour_or_the_matrix() {

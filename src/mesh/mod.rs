@@ -1,12 +1,14 @@
 //! The mesh stage ([`mesh`]): volume meshing of a surface complex, behind the
 //! [`TetMesher`] trait, and the quality of the result.
 
+mod bodies;
 mod improve;
 mod quality;
 mod slide;
 pub mod tetgen;
 mod voids;
 
+pub use bodies::{region_bodies, RegionBody};
 pub use improve::{improve, ImproveOptions, ImproveReport};
 pub use quality::{
     dihedral_range, mesh_quality, mesh_quality_with, radius_ratio, MeshQuality, QualityBound,

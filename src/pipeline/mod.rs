@@ -254,13 +254,17 @@ impl Job {
         };
         let particles_in = labelled.measures.particles.len();
         let sample = labelled.report.imaging.sample;
-        let meshed_labels = crate::labelling::downscale_labels_within(
+        let mut meshed_labels = crate::labelling::downscale_labels_within(
             &labelled.labels,
             config.downscale,
             Some(&|p| sample.contains(p)),
         );
         timer.lap(STAGE_DOWNSCALE)?;
-        let (mut complex, surface_stage) = self.surface(&meshed_labels, Some(sample))?;
+        // Resolved here, in the surface stage's time, rather than inside it so that
+        // the summary's voxel volumes are those of the labels meshed.
+        let contacts = crate::surface::resolve_contacts(&mut meshed_labels);
+        let (mut complex, mut surface_stage) = self.surface(&meshed_labels, Some(sample))?;
+        surface_stage.contacts = contacts;
         complex.first_pore_label = labelled.first_pore_label();
         timer.lap(STAGE_SURFACE)?;
         // The surface stage's last step was a CGAL check that found no intersecting or

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::{Labelled, LabellingReport};
 use crate::labelling::PoreMode;
-use crate::mesh::{mesh_quality, ImproveReport, MeshQuality};
+use crate::mesh::{mesh_quality, ImproveReport, MeshQuality, RegionBody};
 use crate::model::{Grid, LabelVolume, TetMesh, MATRIX_LABEL};
 use crate::surface::ComplexCheck;
 use crate::surface::SurfaceReport;
@@ -116,6 +116,9 @@ pub struct MeshSummary {
     /// None: pores are matrix.
     pub pores: Option<PoreSummary>,
     pub region_volumes: Vec<RegionVolume>,
+    /// Every particle's and pore's boundary in the mesh: one closed manifold body
+    /// and its genus, or where it is not one.
+    pub region_bodies: Vec<RegionBody>,
     pub face_tags: Vec<(u32, String)>,
     pub timings: Vec<StageTime>,
 }
@@ -241,6 +244,7 @@ pub(super) fn summarize(
         particle_volume_errors: VolumeErrors::of(region_volumes.iter().filter(|r| !is_pore(r.id))),
         pores,
         region_volumes,
+        region_bodies: crate::mesh::region_bodies(mesh),
         face_tags: mesh.tags.faces.clone(),
         timings,
     }

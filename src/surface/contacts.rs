@@ -95,8 +95,7 @@ fn resolve(data: &mut Array3<u32>, pits: Vec<([usize; 3], u32)>) -> ContactRepor
         .filter(|&l| is_body(l as u32) && voxels[l] != before[l])
         .map(|l| (l as u32, before[l], voxels[l] as i64 - before[l] as i64))
         .max_by(|a, b| {
-            let relative =
-                |&(_, n, d): &(u32, u64, i64)| d.unsigned_abs() as f64 / n.max(1) as f64;
+            let relative = |&(_, n, d): &(u32, u64, i64)| d.unsigned_abs() as f64 / n.max(1) as f64;
             relative(a).total_cmp(&relative(b)).then(b.0.cmp(&a.0))
         });
     report
@@ -325,23 +324,31 @@ fn resolve_cells(data: &mut Array3<u32>, cells: Vec<Cell>, voxels: &mut [u64]) -
         if cell_contacts(data, cell) == 0 {
             continue;
         }
-        let Some((v, label)) = best_change(data, cell, voxels, changeable) else {
-            continue;
+        // A corner contact, or a tunnel one voxel wide, may need two voxels of the
+        // cell changed at once (a face path across it).
+        let changes: Vec<([i64; 3], u32)> = match best_change(data, cell, voxels, &changeable) {
+            Some(change) => vec![change],
+            None => match best_pair_change(data, cell, voxels, &changeable) {
+                Some((first, second)) => vec![first, second],
+                None => continue,
+            },
         };
-        let index = v.map(|c| c as usize);
-        let old = data[index];
-        data[index] = label;
-        voxels[old as usize] -= 1;
-        voxels[label as usize] += 1;
-        if is_body(label) {
-            report.voxels_added += 1;
-        }
-        if is_body(old) {
-            report.voxels_removed += 1;
-        }
-        for c in cell_voxels([v[0] - 1, v[1] - 1, v[2] - 1]) {
-            if cell_contacts(data, c) > 0 {
-                pending.insert(c);
+        for (v, label) in changes {
+            let index = v.map(|c| c as usize);
+            let old = data[index];
+            data[index] = label;
+            voxels[old as usize] -= 1;
+            voxels[label as usize] += 1;
+            if is_body(label) {
+                report.voxels_added += 1;
+            }
+            if is_body(old) {
+                report.voxels_removed += 1;
+            }
+            for c in cell_voxels([v[0] - 1, v[1] - 1, v[2] - 1]) {
+                if cell_contacts(data, c) > 0 {
+                    pending.insert(c);
+                }
             }
         }
     }
@@ -352,6 +359,99 @@ fn resolve_cells(data: &mut Array3<u32>, cells: Vec<Cell>, voxels: &mut [u64]) -
     report
 }
 
+/// The labels voxel `v` may take: a body of the cell other than its own, or, for a
+/// body voxel, the label most of its face neighbours hold; none where taking it
+/// from its region would empty that or split it around `v` (the matrix may split
+/// where `matrix_may_split`).
+fn change_options(
+    data: &Array3<u32>,
+    v: [i64; 3],
+    cell_labels: &[u32; 8],
+    voxels: &[u64],
+    changeable: &impl Fn([i64; 3]) -> bool,
+    matrix_may_split: bool,
+) -> Vec<u32> {
+    let old = label_at(data, v);
+    let may_split = matrix_may_split && old == MATRIX_LABEL;
+    if !changeable(v)
+        || old == OUTSIDE_LABEL
+        || voxels[old as usize] <= 1
+        || !(may_split || stays_connected(data, v, old))
+    {
+        return Vec::new();
+    }
+    let mut options: Vec<u32> = cell_labels
+        .iter()
+        .copied()
+        .filter(|&l| is_body(l) && l != old)
+        .collect();
+    if is_body(old) {
+        options.extend(most_common_neighbour(data, v, old));
+    }
+    options.sort_unstable();
+    options.dedup();
+    options
+}
+
+/// The contacts of the 27 cells that share a voxel with `cell`: all that a change
+/// of its voxels can touch.
+fn contacts_near(data: &Array3<u32>, [z, y, x]: Cell) -> usize {
+    let mut n = 0;
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                n += cell_contacts(data, [z + dz, y + dy, x + dx]);
+            }
+        }
+    }
+    n
+}
+
+/// Two voxels of `cell` and their new labels that together lower the contacts
+/// near it, where no single change does; the fewest contacts left, then the first
+/// pair in the cell's order. Each change keeps the particles and pores connected
+/// (checked after the first is made) and none empty; the matrix may be split (a
+/// tunnel of it one voxel wide through a particle filled).
+#[allow(clippy::type_complexity)]
+fn best_pair_change(
+    data: &mut Array3<u32>,
+    cell: Cell,
+    voxels: &[u64],
+    changeable: &impl Fn([i64; 3]) -> bool,
+) -> Option<(([i64; 3], u32), ([i64; 3], u32))> {
+    let members = cell_voxels(cell);
+    let labels = members.map(|v| label_at(data, v));
+    let now = contacts_near(data, cell);
+    let mut counts = voxels.to_vec();
+    let mut best: Option<(usize, ([i64; 3], u32), ([i64; 3], u32))> = None;
+    for (i, &a) in members.iter().enumerate() {
+        let a_index = a.map(|c| c as usize);
+        let a_old = data[a_index];
+        for a_label in change_options(data, a, &labels, voxels, changeable, true) {
+            data[a_index] = a_label;
+            counts[a_old as usize] -= 1;
+            counts[a_label as usize] += 1;
+            let after_first = members.map(|v| label_at(data, v));
+            for &b in &members[i + 1..] {
+                let b_index = b.map(|c| c as usize);
+                let b_old = data[b_index];
+                for b_label in change_options(data, b, &after_first, &counts, changeable, true) {
+                    data[b_index] = b_label;
+                    let after = contacts_near(data, cell);
+                    data[b_index] = b_old;
+                    if after < now && best.is_none_or(|(count, _, _)| after < count) {
+                        best = Some((after, (a, a_label), (b, b_label)));
+                    }
+                }
+            }
+            counts[a_old as usize] += 1;
+            counts[a_label as usize] -= 1;
+            data[a_index] = a_old;
+        }
+    }
+    best.map(|(_, first, second)| (first, second))
+}
+
 /// The voxel of `cell` and its new label that lower the contacts around it most:
 /// a voxel given to a body of the cell or taken from one (to the label most of its
 /// face neighbours hold), keeping every region connected and none empty. Ties go
@@ -360,29 +460,17 @@ fn best_change(
     data: &mut Array3<u32>,
     cell: Cell,
     voxels: &[u64],
-    changeable: impl Fn([i64; 3]) -> bool,
+    changeable: &impl Fn([i64; 3]) -> bool,
 ) -> Option<([i64; 3], u32)> {
     let members = cell_voxels(cell);
     let labels = members.map(|v| label_at(data, v));
     let mut best: Option<(usize, bool, [i64; 3], u32)> = None;
     for &v in &members {
         let old = label_at(data, v);
-        if !changeable(v) || old == OUTSIDE_LABEL || voxels[old as usize] <= 1 {
+        let options = change_options(data, v, &labels, voxels, changeable, false);
+        if options.is_empty() {
             continue;
         }
-        if !stays_connected(data, v, old) {
-            continue;
-        }
-        let mut options: Vec<u32> = labels
-            .iter()
-            .copied()
-            .filter(|&l| is_body(l) && l != old)
-            .collect();
-        if is_body(old) {
-            options.extend(most_common_neighbour(data, v, old));
-        }
-        options.sort_unstable();
-        options.dedup();
         let index = v.map(|c| c as usize);
         let now = contacts_around(data, v);
         for label in options {
@@ -445,7 +533,13 @@ mod tests {
     #[test]
     fn the_table_knows_the_manifold_cells() {
         // One voxel, a face pair, an L, a full layer: manifold.
-        for mask in [0b0000_0001, 0b0000_0011, 0b0000_0111, 0b0000_1111, 0b1111_1111] {
+        for mask in [
+            0b0000_0001,
+            0b0000_0011,
+            0b0000_0111,
+            0b0000_1111,
+            0b1111_1111,
+        ] {
             assert!(manifold_mask(mask), "{mask:08b}");
         }
         // Edge contact (a layer's diagonal), corner contact, and the complement's.
@@ -485,7 +579,10 @@ mod tests {
             );
             assert_eq!(pieces.count, 1, "label {label} in pieces");
         }
-        assert!(report.voxels_added + report.voxels_removed <= 3, "{report:?}");
+        assert!(
+            report.voxels_added + report.voxels_removed <= 3,
+            "{report:?}"
+        );
     }
 
     #[test]

@@ -6,7 +6,8 @@
 //!
 //! A collapse is made only where it is valid everywhere: the triangles it removes
 //! are exactly those on the collapsed curve edge, no triangle or edge is
-//! duplicated, no triangle turns by more than 60 degrees or gets an angle below 5
+//! duplicated, no region comes to hold an edge with more than two of its
+//! triangles, no triangle turns by more than 60 degrees or gets an angle below 5
 //! degrees, and no edge grows beyond 1.3 targets
 //! (the remeshing cannot split the edges at a held vertex). Vertices only disappear, so the
 //! ones left stay where smoothing and projection put them (outer ones on the
@@ -61,6 +62,52 @@ impl Complex<'_> {
             .flat_map(|&t| self.triangles[t].vertices)
             .filter(|&x| x != v)
             .collect()
+    }
+
+    /// Whether collapsing `v` into `u` (taking the `removed` triangles, moving the
+    /// others to `moved`) gives a region more than two of its triangles on an edge at
+    /// `u` where it had at most two on each of the edges merged: two junction curves
+    /// becoming one edge across a patch one triangle wide, where the region would
+    /// touch itself along that edge.
+    fn merges_region_edges(
+        &self,
+        u: u32,
+        v: u32,
+        removed: &[usize],
+        moved: &[(usize, [u32; 3])],
+    ) -> bool {
+        type EdgeRegion = (u32, u32);
+        let count = |triangles: &mut dyn Iterator<Item = ([u32; 3], usize)>, at: u32| {
+            let mut counts: HashMap<EdgeRegion, usize> = HashMap::new();
+            for (vertices, t) in triangles {
+                let tri = &self.triangles[t];
+                for &x in vertices.iter().filter(|&&x| x != at) {
+                    *counts.entry((x, tri.inside)).or_default() += 1;
+                    *counts.entry((x, tri.outside)).or_default() += 1;
+                }
+            }
+            counts
+        };
+        let vertices = |t: usize| (self.triangles[t].vertices, t);
+        let before_u = count(&mut self.around(u).into_iter().map(vertices), u);
+        let before_v = count(&mut self.around(v).into_iter().map(vertices), v);
+        let after = count(
+            &mut self
+                .around(u)
+                .into_iter()
+                .filter(|t| !removed.contains(t))
+                .map(vertices)
+                .chain(moved.iter().map(|&(t, m)| (m, t))),
+            u,
+        );
+        after.iter().any(|(key, &n)| {
+            let was = before_u
+                .get(key)
+                .max(before_v.get(key))
+                .copied()
+                .unwrap_or(0);
+            n > 2 && n > was
+        })
     }
 
     /// Collapses curve vertex `v` into its curve neighbour `u` if that is valid
@@ -132,6 +179,9 @@ impl Complex<'_> {
                 return false;
             }
             new.push((t, moved));
+        }
+        if self.merges_region_edges(u, v, &removed, &new) {
+            return false;
         }
         for t in removed {
             self.alive[t] = false;

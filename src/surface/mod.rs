@@ -32,9 +32,10 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::model::{LabelVolume, SampleShape, SurfaceComplex, SurfaceTriangle};
+pub use crate::shared::topology::{body_topology, BodyTopology};
 use backend::Unchecked;
 pub use backend::{PatchInput, RemeshedPatch, SurfaceBackend};
-pub use check::{body_topology, check_complex, check_topology, BodyTopology, ComplexCheck};
+pub use check::{check_complex, check_topology, ComplexCheck};
 pub use contacts::{resolve_contacts, ContactReport};
 use net::{Net, VertexKind};
 pub use remesh::{RemeshMode, RemeshOptions, RemeshReport};

@@ -1,10 +1,11 @@
 //! The whole mesh run in a few lines, and the surface stage alone.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use tomomesh::labelling::PoreMode;
 use tomomesh::pipeline::{MeshRun, MeshSummary, SurfaceRun};
-use tomomesh::surface::Smoothing;
+use tomomesh::surface::{BodyTopology, ContactReport, Smoothing};
 
 use super::imaging::{fit_note, imaging_lines, inferred};
 use super::{paths, print_out};
@@ -94,6 +95,65 @@ fn surface_line(s: &MeshSummary) -> String {
         100.0 * volume_error,
         remeshed
     );
+    out += &topology_line(
+        s.region_bodies.iter().map(|b| (b.region, &b.topology)),
+        &ss.contacts,
+        "in the mesh",
+    );
+    out
+}
+
+/// The particles' and pores' boundaries as bodies (one closed manifold each, and
+/// its genus), in the surfaces or the mesh, and the voxel contacts resolved to
+/// make them so.
+fn topology_line<'a>(
+    bodies: impl Iterator<Item = (u32, &'a BodyTopology)>,
+    contacts: &ContactReport,
+    of: &str,
+) -> String {
+    let mut out = String::new();
+    let mut genus = BTreeMap::<u32, usize>::new();
+    let mut not_one_body = Vec::new();
+    let mut regions = 0;
+    for (label, topology) in bodies {
+        regions += 1;
+        match topology.genus {
+            Some(g) if topology.bodies == 1 => *genus.entry(g).or_default() += 1,
+            _ => not_one_body.push(label),
+        }
+    }
+    let genus = genus
+        .iter()
+        .map(|(g, n)| format!("genus {g}: {n}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let largest = match contacts.largest_change {
+        Some((label, before, change)) => {
+            format!(" (largest: region {label}, {change:+} of {before})")
+        }
+        None => String::new(),
+    };
+    outln!(
+        out,
+        "bodies: {} of {} particles and pores one closed manifold {} ({}); {} voxel contacts and {} pits resolved, +{}/-{} voxels{}",
+        regions - not_one_body.len(),
+        regions,
+        of,
+        if genus.is_empty() { "none".to_string() } else { genus },
+        contacts.contacts,
+        contacts.pits_filled,
+        contacts.voxels_added,
+        contacts.voxels_removed,
+        largest
+    );
+    if !not_one_body.is_empty() || contacts.unresolved > 0 {
+        outln!(
+            out,
+            "  warning: not one closed manifold: regions {:?}; {} voxel contacts left unresolved (per region in the JSON)",
+            not_one_body,
+            contacts.unresolved
+        );
+    }
     out
 }
 
@@ -274,6 +334,11 @@ pub fn surface(run: &SurfaceRun, stl_dir: Option<&Path>) {
         report.particles.len(),
         worst,
         needles
+    );
+    out += &topology_line(
+        report.particles.iter().map(|p| (p.label, &p.topology)),
+        &report.contacts,
+        "in the surfaces",
     );
     if let Some(r) = &report.remesh {
         match &r.failed {

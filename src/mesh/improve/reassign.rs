@@ -1,5 +1,6 @@
 //! Slivers squeezed between surface triangles given to the region across them
-//! (or dropped at the outside), the tags of their faces following.
+//! (or dropped at the outside), the tags of their faces following, unless that
+//! makes a region touch itself along an edge or at a vertex.
 
 use super::*;
 
@@ -20,6 +21,100 @@ impl Work<'_> {
             (p, q) => FaceTag::Contact(p, q),
         };
         self.tags.face_id(tag)
+    }
+
+    /// Around the tets holding every vertex of `common` (a vertex, or an edge's
+    /// two), with tet `t` counted in `t_region`: how many pieces, beyond one, the
+    /// tets of `region` and the others (the outside included) each fall into,
+    /// joined through faces holding `common`. Nonzero where `region`'s boundary
+    /// pinches: two sheets on one edge, or two cones at one vertex.
+    fn pieces_beyond_one(&self, common: &[u32], t: u32, t_region: u32, region: u32) -> usize {
+        let tets: Vec<u32> = self
+            .live_star(common[0])
+            .into_iter()
+            .filter(|&s| common.iter().all(|v| self.tets[s as usize].contains(v)))
+            .collect();
+        let in_region = |i: usize| match tets.get(i) {
+            Some(&s) if s == t => t_region == region,
+            Some(&s) => self.region[s as usize] == region,
+            None => region == OUTSIDE_LABEL,
+        };
+        // Union-find over the tets and, last, the outside.
+        let outside = tets.len();
+        let mut parent: Vec<usize> = (0..=outside).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut on_face: HashMap<[u32; 3], usize> = HashMap::new();
+        for (i, &s) in tets.iter().enumerate() {
+            let tet = self.tets[s as usize];
+            for w in tet.iter().filter(|w| !common.contains(w)) {
+                let mut key = [0; 3];
+                for (slot, &x) in key.iter_mut().zip(tet.iter().filter(|&x| x != w)) {
+                    *slot = x;
+                }
+                key.sort_unstable();
+                if let Some(j) = on_face.remove(&key) {
+                    if in_region(i) == in_region(j) {
+                        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                        parent[a] = b;
+                    }
+                } else {
+                    on_face.insert(key, i);
+                }
+            }
+        }
+        // Faces met once are on the mesh's boundary, against the outside.
+        for &i in on_face.values() {
+            if in_region(i) == in_region(outside) {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, outside));
+                parent[a] = b;
+            }
+        }
+        // The outside counts only where the mesh's boundary passes here.
+        let nodes = if on_face.is_empty() {
+            outside
+        } else {
+            outside + 1
+        };
+        let mut roots = [
+            std::collections::BTreeSet::new(),
+            std::collections::BTreeSet::new(),
+        ];
+        for i in 0..nodes {
+            let r = root(&mut parent, i);
+            roots[in_region(i) as usize].insert(r);
+        }
+        roots.iter().map(|r| r.len().saturating_sub(1)).sum()
+    }
+
+    /// Whether giving tet `t` from `own` to `to` pinches either region's boundary
+    /// at one of its vertices or edges more than it was: a region touching itself
+    /// along an edge or at a vertex, which DEM codes and per-particle STLs reject.
+    fn pinches(&self, t: u32, own: u32, to: u32) -> bool {
+        let tet = self.tets[t as usize];
+        let mut around: Vec<Vec<u32>> = tet.iter().map(|&v| vec![v]).collect();
+        for i in 0..4 {
+            for j in i + 1..4 {
+                around.push(vec![tet[i], tet[j]]);
+            }
+        }
+        [own, to]
+            .into_iter()
+            .filter(|&r| r != OUTSIDE_LABEL)
+            .any(|region| {
+                let count = |t_region: u32| -> usize {
+                    around
+                        .iter()
+                        .map(|common| self.pieces_beyond_one(common, t, t_region, region))
+                        .sum()
+                };
+                count(to) > count(own)
+            })
     }
 
     /// Gives sliver `t` to the region that shares two or more of its faces, if
@@ -92,6 +187,9 @@ impl Work<'_> {
         if !within(own, self.region_change[own as usize] - volume)
             || !within(to, self.region_change[to as usize] + volume)
         {
+            return None;
+        }
+        if self.pinches(t, own, to) {
             return None;
         }
         for face in faces {
