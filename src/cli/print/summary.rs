@@ -146,12 +146,20 @@ fn topology_line<'a>(
         contacts.voxels_removed,
         largest
     );
-    if !not_one_body.is_empty() || contacts.unresolved > 0 {
+    if !not_one_body.is_empty() {
         outln!(
             out,
-            "  warning: not one closed manifold: regions {:?}; {} voxel contacts left unresolved (per region in the JSON)",
+            "  warning: regions {:?} are not one closed manifold {} ({} voxel contacts left unresolved; per region in the JSON)",
             not_one_body,
+            of,
             contacts.unresolved
+        );
+    } else if contacts.unresolved > 0 {
+        outln!(
+            out,
+            "  {} voxel contacts left unresolved, none pinching a region {}",
+            contacts.unresolved,
+            of
         );
     }
     out

@@ -92,9 +92,10 @@ impl Work<'_> {
         roots.iter().map(|r| r.len().saturating_sub(1)).sum()
     }
 
-    /// Whether giving tet `t` from `own` to `to` pinches either region's boundary
-    /// at one of its vertices or edges more than it was: a region touching itself
-    /// along an edge or at a vertex, which DEM codes and per-particle STLs reject.
+    /// Whether giving tet `t` from `own` to `to` pinches a particle's or pore's
+    /// boundary at one of the tet's vertices or edges more than it was: a region
+    /// touching itself along an edge or at a vertex, which DEM codes and
+    /// per-particle STLs reject (the matrix may).
     fn pinches(&self, t: u32, own: u32, to: u32) -> bool {
         let tet = self.tets[t as usize];
         let mut around: Vec<Vec<u32>> = tet.iter().map(|&v| vec![v]).collect();
@@ -105,15 +106,12 @@ impl Work<'_> {
         }
         [own, to]
             .into_iter()
-            .filter(|&r| r != OUTSIDE_LABEL)
+            .filter(|&r| r > MATRIX_LABEL)
             .any(|region| {
-                let count = |t_region: u32| -> usize {
-                    around
-                        .iter()
-                        .map(|common| self.pieces_beyond_one(common, t, t_region, region))
-                        .sum()
-                };
-                count(to) > count(own)
+                around.iter().any(|common| {
+                    self.pieces_beyond_one(common, t, to, region)
+                        > self.pieces_beyond_one(common, t, own, region)
+                })
             })
     }
 

@@ -225,6 +225,39 @@ fn a_sliver_between_two_faces_of_a_particle_joins_it_and_the_tags_follow() {
     assert_eq!(w.region[0], 1);
 }
 
+/// A sliver between two faces of particle 2 that also has a tet on the sliver's
+/// edge (0, 1) alone: giving it the sliver would make the particle touch itself
+/// along that edge, so it stays in the matrix.
+#[test]
+fn a_sliver_is_not_given_to_a_particle_it_would_pinch() {
+    let tags = TagTable::new(&[1, 2], &[FaceTag::Interface(2)]);
+    let interface = tags.face_id(FaceTag::Interface(2)).unwrap();
+    for on_the_edge in [false, true] {
+        let (mut points, mut tets) = sliver_with_neighbours(0.1);
+        let mut region = vec![1, 2, 2, 1, 1];
+        if on_the_edge {
+            let first = points.len() as u32;
+            points.extend([[-5.0, -5.0, -5.0], [-6.0, -5.0, -5.0]]);
+            tets.push([0, 1, first, first + 1]);
+            region.push(2);
+        }
+        let mut w = work(&mut points, tets, &tags);
+        for k in 0..2 {
+            let f = face_opposite(SLIVER, k);
+            w.faces.insert(face_key(f), (f, interface));
+        }
+        w.region_tets = vec![0, 3, region.len() - 3];
+        w.region = region;
+        w.region_volume = vec![0.0, 100.0, 100.0];
+        w.region_change = vec![0.0; 3];
+        let joined = w.reassign(0, 0.002).is_some();
+        assert_eq!(
+            joined, !on_the_edge,
+            "with a tet on the edge: {on_the_edge}"
+        );
+    }
+}
+
 /// A sliver worth 1.5 budgets of the particle it would join: refused at 19
 /// degrees, given to the particle below the 10 degree bound (twice the budget).
 #[test]

@@ -1,18 +1,20 @@
 //! Voxel contacts resolved before the surfaces: a region whose voxels touch only
 //! along an edge or at a corner has a boundary that is not a 2-manifold there (four
 //! faces at an edge, two cones at a vertex). DEM codes reject such particle
-//! surfaces and FE users expect one body per region, so one voxel is added to or
-//! taken from a region at each such contact.
+//! surfaces and FE users expect one body per region, so a voxel is added to or
+//! taken from a region at each such contact (two at once where no single change
+//! helps: a corner contact, or a one-voxel tunnel of matrix, needs a face path).
 //!
 //! The test is per 2x2x2 cell of voxels around a voxel corner: the boundary of a
 //! region is a manifold disk there when its voxels in the cell, and the others,
 //! are each face-connected within the cell and none of the cell's six 2x2 layers
 //! (the voxels around one of the corner's six half-edges) holds the region on one
 //! diagonal only. A change of one voxel touches the eight cells around it; it is
-//! made only when it lowers the count of such (cell, region) contacts there, so the
-//! count falls with every change and the pass ends. Changes keep every region
-//! face-connected (the voxel's face neighbours of the region it leaves stay
-//! connected around it) and never empty one; the outside (label 0) is never
+//! made only when it lowers the count of such (cell, region) contacts there (a pair
+//! in one cell: in the 27 cells around that cell), so the count falls with every
+//! change and the pass ends. Changes keep every region face-connected (the voxel's
+//! face neighbours of the region it leaves stay connected around it; only a pair
+//! may split the matrix) and never empty one; the outside (label 0) is never
 //! changed. Cells are visited in raster order, so the result does not depend on the
 //! thread count.
 //!
@@ -28,6 +30,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::model::{LabelVolume, MATRIX_LABEL, OUTSIDE_LABEL};
+
+mod cells;
+use cells::{
+    cell_contacts, cell_voxels, contact_cells, contacts_around, contacts_near, label_at, Cell,
+};
 
 /// What resolving the voxel contacts changed.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -46,6 +53,9 @@ pub struct ContactReport {
     /// Contacts no single voxel change could resolve (none on any scan so far).
     pub unresolved: usize,
 }
+
+/// A voxel and the label it is given.
+type Change = ([i64; 3], u32);
 
 /// Regions whose contacts are resolved: every label but the outside and the matrix.
 fn is_body(label: u32) -> bool {
@@ -139,123 +149,6 @@ fn pit_voxels(data: &Array3<u32>) -> Vec<([usize; 3], u32)> {
         .collect()
 }
 
-/// The label at `[z, y, x]`, the outside beyond the volume.
-fn label_at(data: &Array3<u32>, [z, y, x]: [i64; 3]) -> u32 {
-    let (nz, ny, nx) = data.dim();
-    if z < 0 || y < 0 || x < 0 || z >= nz as i64 || y >= ny as i64 || x >= nx as i64 {
-        return OUTSIDE_LABEL;
-    }
-    data[[z as usize, y as usize, x as usize]]
-}
-
-/// A cell by the voxel at its low corner, `[z, y, x]`, from -1 (cells on the
-/// volume's faces hold outside voxels beyond it).
-type Cell = [i64; 3];
-
-/// The cell's eight voxels: bit 0 of the index is x, bit 1 y, bit 2 z.
-fn cell_voxels([z, y, x]: Cell) -> [[i64; 3]; 8] {
-    std::array::from_fn(|i| {
-        let i = i as i64;
-        [z + (i >> 2 & 1), y + (i >> 1 & 1), x + (i & 1)]
-    })
-}
-
-/// Whether a region holding the cell's voxels of `mask` has a manifold boundary
-/// there (see the module's description).
-fn manifold_mask(mask: u8) -> bool {
-    MANIFOLD.with(|table| table[mask as usize])
-}
-
-thread_local! {
-    static MANIFOLD: [bool; 256] = std::array::from_fn(|m| {
-        let m = m as u8;
-        face_connected(m) && face_connected(!m) && !(0..3).any(|axis| {
-            (0..2).any(|side| diagonal_layer(m, axis, side))
-        })
-    });
-}
-
-/// Whether the voxels of `mask` are face-connected within the cell (none: true).
-fn face_connected(mask: u8) -> bool {
-    if mask == 0 {
-        return true;
-    }
-    let first = mask.trailing_zeros() as u8;
-    let mut reached = 1u8 << first;
-    loop {
-        let mut grown = reached;
-        for i in 0..8u8 {
-            if reached & (1 << i) != 0 {
-                for bit in [1u8, 2, 4] {
-                    let j = i ^ bit;
-                    if mask & (1 << j) != 0 {
-                        grown |= 1 << j;
-                    }
-                }
-            }
-        }
-        if grown == reached {
-            return reached == mask;
-        }
-        reached = grown;
-    }
-}
-
-/// Whether the cell's layer `bit axis == side` holds `mask` on one diagonal only.
-fn diagonal_layer(mask: u8, axis: u8, side: u8) -> bool {
-    let layer: Vec<u8> = (0..8u8).filter(|i| (i >> axis) & 1 == side).collect();
-    let held: Vec<u8> = layer
-        .iter()
-        .copied()
-        .filter(|&i| mask & (1 << i) != 0)
-        .collect();
-    held.len() == 2 && (held[0] ^ held[1]).count_ones() == 2
-}
-
-/// The bodies whose boundary is not a manifold in the cell.
-fn cell_contacts(data: &Array3<u32>, cell: Cell) -> usize {
-    let labels = cell_voxels(cell).map(|v| label_at(data, v));
-    if labels.iter().all(|&l| l == labels[0]) {
-        return 0;
-    }
-    let mut count = 0;
-    for (i, &l) in labels.iter().enumerate() {
-        if !is_body(l) || labels[..i].contains(&l) {
-            continue;
-        }
-        let mask = labels
-            .iter()
-            .enumerate()
-            .filter(|(_, &m)| m == l)
-            .fold(0u8, |acc, (j, _)| acc | 1 << j);
-        count += usize::from(!manifold_mask(mask));
-    }
-    count
-}
-
-/// Every cell with a contact, in raster order.
-fn contact_cells(data: &Array3<u32>) -> Vec<Cell> {
-    let (nz, ny, nx) = data.dim();
-    (-1..nz as i64)
-        .into_par_iter()
-        .flat_map_iter(|z| {
-            (-1..ny as i64).flat_map(move |y| {
-                (-1..nx as i64)
-                    .map(move |x| [z, y, x])
-                    .filter(|&c| cell_contacts(data, c) > 0)
-            })
-        })
-        .collect()
-}
-
-/// The contacts of the eight cells around voxel `v`.
-fn contacts_around(data: &Array3<u32>, [z, y, x]: [i64; 3]) -> usize {
-    cell_voxels([z - 1, y - 1, x - 1])
-        .iter()
-        .map(|&c| cell_contacts(data, c))
-        .sum()
-}
-
 /// Whether `label`'s face neighbours of voxel `v` stay face-connected to each other
 /// through its voxels in the 3x3x3 block around `v` without `v`: then taking `v`
 /// from it keeps it connected.
@@ -326,7 +219,7 @@ fn resolve_cells(data: &mut Array3<u32>, cells: Vec<Cell>, voxels: &mut [u64]) -
         }
         // A corner contact, or a tunnel one voxel wide, may need two voxels of the
         // cell changed at once (a face path across it).
-        let changes: Vec<([i64; 3], u32)> = match best_change(data, cell, voxels, &changeable) {
+        let changes: Vec<Change> = match best_change(data, cell, voxels, &changeable) {
             Some(change) => vec![change],
             None => match best_pair_change(data, cell, voxels, &changeable) {
                 Some((first, second)) => vec![first, second],
@@ -393,37 +286,22 @@ fn change_options(
     options
 }
 
-/// The contacts of the 27 cells that share a voxel with `cell`: all that a change
-/// of its voxels can touch.
-fn contacts_near(data: &Array3<u32>, [z, y, x]: Cell) -> usize {
-    let mut n = 0;
-    for dz in -1..=1 {
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                n += cell_contacts(data, [z + dz, y + dy, x + dx]);
-            }
-        }
-    }
-    n
-}
-
 /// Two voxels of `cell` and their new labels that together lower the contacts
 /// near it, where no single change does; the fewest contacts left, then the first
 /// pair in the cell's order. Each change keeps the particles and pores connected
 /// (checked after the first is made) and none empty; the matrix may be split (a
 /// tunnel of it one voxel wide through a particle filled).
-#[allow(clippy::type_complexity)]
 fn best_pair_change(
     data: &mut Array3<u32>,
     cell: Cell,
     voxels: &[u64],
     changeable: &impl Fn([i64; 3]) -> bool,
-) -> Option<(([i64; 3], u32), ([i64; 3], u32))> {
+) -> Option<(Change, Change)> {
     let members = cell_voxels(cell);
     let labels = members.map(|v| label_at(data, v));
     let now = contacts_near(data, cell);
     let mut counts = voxels.to_vec();
-    let mut best: Option<(usize, ([i64; 3], u32), ([i64; 3], u32))> = None;
+    let mut best: Option<(usize, Change, Change)> = None;
     for (i, &a) in members.iter().enumerate() {
         let a_index = a.map(|c| c as usize);
         let a_old = data[a_index];
@@ -461,7 +339,7 @@ fn best_change(
     cell: Cell,
     voxels: &[u64],
     changeable: &impl Fn([i64; 3]) -> bool,
-) -> Option<([i64; 3], u32)> {
+) -> Option<Change> {
     let members = cell_voxels(cell);
     let labels = members.map(|v| label_at(data, v));
     let mut best: Option<(usize, bool, [i64; 3], u32)> = None;
@@ -519,6 +397,7 @@ fn most_common_neighbour(data: &Array3<u32>, [z, y, x]: [i64; 3], label: u32) ->
 
 #[cfg(test)]
 mod tests {
+    use super::cells::manifold_mask;
     use super::*;
     use crate::model::Grid;
 
