@@ -178,6 +178,16 @@ pub struct MeshArgs {
     /// formats [default: 0, none].
     #[arg(long)]
     pub clumps: Option<usize>,
+    /// Zero-thickness cohesive elements (6-node wedges, nodes duplicated so that
+    /// each region keeps its own copy) on the matrix/particle interfaces, the
+    /// particle/particle contacts, or all of them: Abaqus COH3D6, Gmsh 2.2 prisms,
+    /// VTU wedges (OUT_cohesive.vtu) [default: none].
+    #[arg(long, value_enum)]
+    pub cohesive: Option<CohesiveArg>,
+    /// Gmsh files: number the face groups after the regions, for readers that key
+    /// physical names by id alone whatever their dimension (Akantu).
+    #[arg(long)]
+    pub gmsh_unique_ids: bool,
     /// Downscale the grey scan by this integer factor (block mean) before
     /// labelling, for scans finer than the mesh needs [default: 1].
     #[arg(long)]
@@ -378,6 +388,26 @@ pub struct ImagingArgs {
     /// Do not correct cupping and the blurred rim before thresholding.
     #[arg(long)]
     pub no_flatten: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CohesiveArg {
+    None,
+    Interfaces,
+    Contacts,
+    All,
+}
+
+impl CohesiveArg {
+    pub fn faces(self) -> tomomesh::export::CohesiveFaces {
+        use tomomesh::export::CohesiveFaces;
+        match self {
+            CohesiveArg::None => CohesiveFaces::None,
+            CohesiveArg::Interfaces => CohesiveFaces::Interfaces,
+            CohesiveArg::Contacts => CohesiveFaces::Contacts,
+            CohesiveArg::All => CohesiveFaces::All,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -116,6 +116,8 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
         format,
         order,
         clumps,
+        cohesive,
+        gmsh_unique_ids,
         grey_downscale,
         remesh,
         raw,
@@ -126,6 +128,12 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
     }
     if let Some(order) = order {
         config.export.order = order;
+    }
+    if let Some(c) = cohesive {
+        config.export.cohesive = c.faces();
+    }
+    if gmsh_unique_ids {
+        config.export.gmsh_unique_ids = true;
     }
     if let Some(n) = clumps {
         config.export.clump_spheres = n;

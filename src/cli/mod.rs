@@ -36,6 +36,7 @@ const FLAGS: &[(&str, &str)] = &[
     ("`surface.remesh.edge_length_mm`", "--edge-length"),
     ("`mesh.max_tet_volume`", "--max-tet-volume"),
     ("`export.order`", "--order"),
+    ("`export.cohesive`", "--cohesive"),
     ("`imaging.sample_margin_mm`", "--sample-margin"),
     ("`labelling.neck_ratio`", "--neck-ratio"),
 ];

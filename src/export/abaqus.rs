@@ -22,7 +22,10 @@ use super::sides::face_sides;
 /// particle's for `interface_<l>` (normals point into the matrix), the lower label's
 /// for `contact_<a>_<b>`. Node and element numbers are 1-based mesh indices.
 /// Second order: `C3D10` elements (mid-side nodes after the corners, in Abaqus's
-/// order), face node sets with their mid-side nodes.
+/// order), face node sets with their mid-side nodes. With cohesive wedges, the
+/// nodes are the split mesh's (a face tag's `*NSET` holds the copies of the tets
+/// behind it: the lower region's for a face between two) and the wedges follow as
+/// `COH3D6` (see [`write_cohesive`]).
 pub(super) fn write_abaqus(
     path: &Path,
     mesh: &TetMesh,
@@ -85,6 +88,7 @@ pub(super) fn write_abaqus(
                 }
             }
         }
+        write_cohesive(w, mesh, element_nodes)?;
         let (pores, particles): (Vec<u32>, Vec<u32>) = regions
             .iter()
             .copied()
@@ -130,6 +134,38 @@ pub(super) fn write_abaqus(
         }
         Ok(())
     })
+}
+
+/// The cohesive wedges as `COH3D6` elements numbered after the tets, one `*ELSET`
+/// `cohesive_<tag>` per face tag and `cohesive` over them all.
+fn write_cohesive(
+    w: &mut impl Write,
+    mesh: &TetMesh,
+    element_nodes: &ElementNodes,
+) -> std::io::Result<()> {
+    let (wedges, tags) = element_nodes.wedges();
+    if wedges.is_empty() {
+        return Ok(());
+    }
+    let mut by_tag: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    for (i, &tag) in tags.iter().enumerate() {
+        by_tag.entry(tag).or_default().push(i);
+    }
+    let mut sets = Vec::new();
+    for (tag, members) in by_tag {
+        let set = format!("cohesive_{}", mesh.tags.face_name(tag).unwrap_or("face"));
+        writeln!(w, "*ELEMENT, TYPE=COH3D6, ELSET={set}")?;
+        for i in members {
+            write!(w, "{}", mesh.tets.len() + i + 1)?;
+            for n in wedges[i] {
+                write!(w, ", {}", n + 1)?;
+            }
+            writeln!(w)?;
+        }
+        sets.push(set);
+    }
+    writeln!(w, "*ELSET, ELSET=cohesive")?;
+    write_list(w, &sets)
 }
 
 /// Data lines of a set: at most 16 entries and 80 characters per line (Abaqus takes

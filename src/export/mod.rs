@@ -2,6 +2,7 @@
 //! Every writer goes through a temporary file renamed into place.
 
 mod abaqus;
+mod cohesive;
 mod dem;
 mod medit;
 mod msh;
@@ -22,12 +23,13 @@ use crate::error::{Error, Result};
 use crate::model::TetMesh;
 
 use abaqus::write_abaqus;
+pub use cohesive::{split as split_for_cohesive, CohesiveFaces, CohesiveSplit};
 pub use dem::{
     particle_clumps, particle_inertia, write_clumps, write_dem, write_region_stls, Clump,
     ParticleInertia, DEM_DENSITY_KG_M3,
 };
 pub use medit::write_medit;
-use msh::write_msh22;
+use msh::{write_msh22, GmshIds};
 use msh41::write_msh41;
 pub use read::{read_mesh, READ_EXTENSIONS};
 pub use surface::{complex_tags, mesh_surface, write_particle_stls, write_ply};
@@ -153,6 +155,15 @@ pub struct ExportOptions {
     /// The share of a particle's volume its clump must cover before the sphere
     /// count runs out (default 0.9).
     pub clump_coverage: f64,
+    /// Zero-thickness cohesive elements on these faces (default none): `COH3D6`
+    /// in Abaqus, 6-node prisms in Gmsh 2.2, VTK wedges beside the VTU, on a mesh
+    /// whose nodes are duplicated across them (see [`CohesiveSplit`]).
+    pub cohesive: CohesiveFaces,
+    /// Gmsh files: number the face groups after the regions (`top` is then the
+    /// largest region id + 1, and so on), for readers that key physical names by
+    /// id alone, whatever their dimension (Akantu). Default false: the ids of the
+    /// tag table, as in every other format.
+    pub gmsh_unique_ids: bool,
 }
 
 impl Default for ExportOptions {
@@ -162,7 +173,83 @@ impl Default for ExportOptions {
             order: 1,
             clump_spheres: 0,
             clump_coverage: 0.9,
+            cohesive: CohesiveFaces::None,
+            gmsh_unique_ids: false,
         }
+    }
+}
+
+impl ExportOptions {
+    /// Checks the options on their own, before any work: the order, the clumps,
+    /// and formats that cannot carry what is asked.
+    pub fn validate(&self) -> Result<()> {
+        if self.formats.is_empty() {
+            return Err(Error::parameter(
+                "no mesh format to write",
+                "list at least one format in `export.formats`, e.g. [\"msh22\", \"vtu\"]",
+            ));
+        }
+        if !matches!(self.order, 1 | 2) {
+            return Err(Error::parameter(
+                format!("element order {} is not 1 or 2", self.order),
+                "give `export.order` 1 (4-node tets) or 2 (10-node tets)",
+            ));
+        }
+        if self.clump_spheres > 0 {
+            if !self.formats.contains(&MeshFormat::Dem) {
+                return Err(Error::parameter(
+                    "clumps (`export.clump_spheres`) come with the DEM output",
+                    "add `dem` to the formats, or set `export.clump_spheres` to 0",
+                ));
+            }
+            if !(self.clump_coverage > 0.0 && self.clump_coverage <= 1.0) {
+                return Err(Error::parameter(
+                    format!(
+                        "`export.clump_coverage` {} is not in (0, 1]",
+                        self.clump_coverage
+                    ),
+                    "give the share of each particle's volume to cover, e.g. 0.9",
+                ));
+            }
+        }
+        if self.order == 2 && self.formats.contains(&MeshFormat::Medit) {
+            return Err(Error::parameter(
+                "second-order tets are not written in MEDIT",
+                "drop `mesh` from the formats, or write order 1",
+            ));
+        }
+        if self.cohesive != CohesiveFaces::None {
+            if self.order != 1 {
+                return Err(Error::parameter(
+                    "cohesive elements (`export.cohesive`) are linear 6-node wedges, written with 4-node tets only",
+                    "set `export.order` to 1, or `export.cohesive` to none",
+                ));
+            }
+            let cannot: Vec<&str> = self
+                .formats
+                .iter()
+                .filter(|f| {
+                    matches!(
+                        f,
+                        MeshFormat::Msh41
+                            | MeshFormat::Msh41Binary
+                            | MeshFormat::Xdmf
+                            | MeshFormat::Medit
+                    )
+                })
+                .map(|f| f.name())
+                .collect();
+            if !cannot.is_empty() {
+                return Err(Error::parameter(
+                    format!(
+                        "cohesive elements are not written in {}: dolfinx reads one cell type per XDMF mesh, and tomomesh writes the prisms in Gmsh 2.2 only",
+                        cannot.join(", ")
+                    ),
+                    "write them with `msh`, `inp` or `vtu`, or set `export.cohesive` to none",
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -199,46 +286,12 @@ pub fn output_paths(output: &Path, formats: &[MeshFormat]) -> Vec<(MeshFormat, P
 
 /// The export stage: writes `mesh` in every format of `options`, returns the files.
 pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<Vec<PathBuf>> {
-    if options.formats.is_empty() {
-        return Err(Error::parameter(
-            "no mesh format to write",
-            "list at least one format in `export.formats`, e.g. [\"msh22\", \"vtu\"]",
-        ));
-    }
+    options.validate()?;
     let mut formats: Vec<MeshFormat> = Vec::with_capacity(options.formats.len());
     for &f in &options.formats {
         if !formats.contains(&f) {
             formats.push(f);
         }
-    }
-    if !matches!(options.order, 1 | 2) {
-        return Err(Error::parameter(
-            format!("element order {} is not 1 or 2", options.order),
-            "give `export.order` 1 (4-node tets) or 2 (10-node tets)",
-        ));
-    }
-    if options.clump_spheres > 0 {
-        if !formats.contains(&MeshFormat::Dem) {
-            return Err(Error::parameter(
-                "clumps (`export.clump_spheres`) come with the DEM output",
-                "add `dem` to the formats, or set `export.clump_spheres` to 0",
-            ));
-        }
-        if !(options.clump_coverage > 0.0 && options.clump_coverage <= 1.0) {
-            return Err(Error::parameter(
-                format!(
-                    "`export.clump_coverage` {} is not in (0, 1]",
-                    options.clump_coverage
-                ),
-                "give the share of each particle's volume to cover, e.g. 0.9",
-            ));
-        }
-    }
-    if options.order == 2 && formats.contains(&MeshFormat::Medit) {
-        return Err(Error::parameter(
-            "second-order tets are not written in MEDIT",
-            "drop `mesh` from the formats, or write order 1",
-        ));
     }
     let targets = output_paths(output, &formats);
     for (i, (format, path)) in targets.iter().enumerate() {
@@ -277,11 +330,33 @@ fn write_one(
     if format == MeshFormat::Stl {
         return write_region_stls(&path, mesh);
     }
-    write_format_order(mesh, format, options.order, &path)?;
+    let ids = GmshIds::new(mesh, options.gmsh_unique_ids);
+    let nodes = || -> Result<nodes::ElementNodes> {
+        if options.cohesive == CohesiveFaces::None {
+            nodes::ElementNodes::new(mesh, options.order)
+        } else {
+            Ok(nodes::ElementNodes::cohesive(mesh, options.cohesive))
+        }
+    };
+    match format {
+        MeshFormat::Msh22 => write_msh22(&path, mesh, &nodes()?, ids)?,
+        MeshFormat::Msh41 => write_msh41(&path, mesh, &nodes()?, false, ids)?,
+        MeshFormat::Msh41Binary => write_msh41(&path, mesh, &nodes()?, true, ids)?,
+        MeshFormat::Vtu => write_vtu(&path, mesh, &nodes()?)?,
+        MeshFormat::Abaqus => write_abaqus(&path, mesh, &nodes()?)?,
+        // The others of the mesh itself (validate refused those that cannot
+        // carry cohesive elements).
+        _ => write_format_order(mesh, format, options.order, &path)?,
+    }
     let mut written = Vec::new();
     match format {
         MeshFormat::Xdmf => written.push(path.with_extension("h5")),
-        MeshFormat::Vtu => written.push(vtu::faces_path(&path)),
+        MeshFormat::Vtu => {
+            written.push(vtu::faces_path(&path));
+            if options.cohesive != CohesiveFaces::None {
+                written.push(vtu::cohesive_path(&path));
+            }
+        }
         MeshFormat::Dem => {
             written.push(dem::liggghts_path(&path));
             if options.clump_spheres > 0 {
@@ -312,9 +387,9 @@ pub fn write_format_order(
 ) -> Result<()> {
     let nodes = || nodes::ElementNodes::new(mesh, order);
     match format {
-        MeshFormat::Msh22 => write_msh22(path, mesh, &nodes()?),
-        MeshFormat::Msh41 => write_msh41(path, mesh, &nodes()?, false),
-        MeshFormat::Msh41Binary => write_msh41(path, mesh, &nodes()?, true),
+        MeshFormat::Msh22 => write_msh22(path, mesh, &nodes()?, GmshIds::default()),
+        MeshFormat::Msh41 => write_msh41(path, mesh, &nodes()?, false, GmshIds::default()),
+        MeshFormat::Msh41Binary => write_msh41(path, mesh, &nodes()?, true, GmshIds::default()),
         MeshFormat::Vtu => write_vtu(path, mesh, &nodes()?),
         MeshFormat::Abaqus => write_abaqus(path, mesh, &nodes()?),
         MeshFormat::Xdmf => write_xdmf(path, mesh, &nodes()?),

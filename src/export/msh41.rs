@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::Path;
 
-use super::msh::gmsh_types;
+use super::msh::{gmsh_types, GmshIds};
 use super::nodes::ElementNodes;
 use crate::error::Result;
 use crate::model::TetMesh;
@@ -172,8 +172,10 @@ pub(super) fn write_msh41(
     mesh: &TetMesh,
     nodes: &ElementNodes,
     binary: bool,
+    ids: GmshIds,
 ) -> Result<()> {
     let layout = Layout::new(mesh, nodes);
+    let offset = ids.face_offset;
     write_atomic(path, |w| {
         if binary {
             w.write_all(b"$MeshFormat\n4.1 1 8\n")?;
@@ -182,21 +184,26 @@ pub(super) fn write_msh41(
         } else {
             w.write_all(b"$MeshFormat\n4.1 0 8\n$EndMeshFormat\n")?;
         }
-        write_physical_names(w, mesh, &layout)?;
+        write_physical_names(w, mesh, &layout, offset)?;
         let mut s = Section {
             out: w,
             binary,
             line_start: true,
         };
-        s.entities(mesh, &layout)?;
+        s.entities(mesh, &layout, offset)?;
         s.nodes(&layout, &nodes.points)?;
         s.elements(mesh, nodes, &layout)
     })
 }
 
 /// `$PhysicalNames`: the face groups (tags and the parts cut faces are on), then
-/// the regions.
-fn write_physical_names(w: &mut dyn Write, mesh: &TetMesh, layout: &Layout) -> std::io::Result<()> {
+/// the regions; face groups' ids moved by `face_offset` (see [`GmshIds`]).
+fn write_physical_names(
+    w: &mut dyn Write,
+    mesh: &TetMesh,
+    layout: &Layout,
+    face_offset: u32,
+) -> std::io::Result<()> {
     let surface_groups: BTreeSet<u32> = layout
         .surfaces
         .keys()
@@ -212,7 +219,7 @@ fn write_physical_names(w: &mut dyn Write, mesh: &TetMesh, layout: &Layout) -> s
             .tags
             .face_name(id)
             .map_or_else(|| format!("face_{id}"), str::to_string);
-        writeln!(w, "2 {id} \"{name}\"")?;
+        writeln!(w, "2 {} \"{name}\"", id + face_offset)?;
     }
     for &id in layout.volumes.keys() {
         let name = mesh
@@ -237,7 +244,12 @@ impl Section<'_> {
 
     /// `$Entities`: bounding boxes, physical groups and, for volumes, the bounding
     /// surfaces.
-    fn entities(&mut self, mesh: &TetMesh, layout: &Layout) -> std::io::Result<()> {
+    fn entities(
+        &mut self,
+        mesh: &TetMesh,
+        layout: &Layout,
+        face_offset: u32,
+    ) -> std::io::Result<()> {
         self.out.write_all(b"$Entities\n")?;
         for count in [0, 0, layout.surfaces.len(), layout.volumes.len()] {
             self.size(count)?;
@@ -251,6 +263,9 @@ impl Section<'_> {
                 }
                 let groups = if dim == 2 {
                     physicals(mesh, id)
+                        .into_iter()
+                        .map(|g| g + face_offset)
+                        .collect()
                 } else {
                     vec![id]
                 };

@@ -5,6 +5,7 @@
 use std::borrow::Cow;
 use std::collections::HashMap;
 
+use super::cohesive::{self, CohesiveFaces};
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, sub};
 use crate::model::{FaceTag, SampleFace, SampleShape, TetMesh};
@@ -24,6 +25,9 @@ pub struct ElementNodes<'a> {
     faces: Cow<'a, [u32]>,
     pub per_tet: usize,
     pub per_face: usize,
+    /// Cohesive 6-node wedges (see [`super::cohesive`]) and the face tag of each.
+    wedges: Vec<[u32; 6]>,
+    wedge_tags: Vec<u32>,
 }
 
 impl<'a> ElementNodes<'a> {
@@ -36,6 +40,8 @@ impl<'a> ElementNodes<'a> {
                 faces: Cow::Borrowed(mesh.faces.as_flattened()),
                 per_tet: 4,
                 per_face: 3,
+                wedges: Vec::new(),
+                wedge_tags: Vec::new(),
             }),
             2 => Ok(quadratic(mesh)),
             _ => Err(Error::parameter(
@@ -43,6 +49,29 @@ impl<'a> ElementNodes<'a> {
                 "give `export.order` 1 (4-node tets) or 2 (10-node tets)",
             )),
         }
+    }
+
+    /// The mesh at order 1 split for cohesive elements on the faces `which`
+    /// selects (borrowed, with no wedges, for none).
+    pub fn cohesive(mesh: &'a TetMesh, which: CohesiveFaces) -> ElementNodes<'a> {
+        if which == CohesiveFaces::None {
+            return ElementNodes::new(mesh, 1).expect("order 1");
+        }
+        let split = cohesive::split(mesh, which);
+        ElementNodes {
+            points: Cow::Owned(split.points),
+            tets: Cow::Owned(split.tets.into_flattened()),
+            faces: Cow::Owned(split.faces.into_flattened()),
+            per_tet: 4,
+            per_face: 3,
+            wedges: split.wedges,
+            wedge_tags: split.wedge_tags,
+        }
+    }
+
+    /// The cohesive wedges: six nodes each, and their face tag ids.
+    pub fn wedges(&self) -> (&[[u32; 6]], &[u32]) {
+        (&self.wedges, &self.wedge_tags)
     }
 
     pub fn tet(&self, t: usize) -> &[u32] {
@@ -140,5 +169,7 @@ fn quadratic(mesh: &TetMesh) -> ElementNodes<'static> {
         faces: Cow::Owned(faces),
         per_tet: 10,
         per_face: 6,
+        wedges: Vec::new(),
+        wedge_tags: Vec::new(),
     }
 }

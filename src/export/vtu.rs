@@ -17,11 +17,16 @@ use crate::shared::write_atomic;
 
 /// Where [`write_vtu`] puts the faces of the mesh written at `path`: `<stem>_faces.vtu`.
 pub fn faces_path(path: &Path) -> PathBuf {
+    beside(path, "faces")
+}
+
+/// `<stem>_<what>.vtu` beside `path`.
+fn beside(path: &Path, what: &str) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!("{stem}_faces.vtu"))
+    path.with_file_name(format!("{stem}_{what}.vtu"))
 }
 
 /// Writes the tets as VTK XML UnstructuredGrid with the cell arrays `region` (the
@@ -30,7 +35,9 @@ pub fn faces_path(path: &Path) -> PathBuf {
 /// (the face's group: `top` for every face on the top plane) and `patch` (its own
 /// tag: `particle_<l>_cut_top` for a particle's face there; names in the JSON
 /// summary). Second-order elements are VTK's
-/// quadratic tets and triangles; the quality arrays are of the corner tets.
+/// quadratic tets and triangles; the quality arrays are of the corner tets. Cohesive
+/// wedges go to [`cohesive_path`] (VTK wedges with the same `tag` and `patch`
+/// arrays), on the split mesh's points as the tets and faces are.
 pub(super) fn write_vtu(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Result<()> {
     let (tet_type, triangle_type) = if nodes.quadratic() {
         (CellType::QuadraticTetra, CellType::QuadraticTriangle)
@@ -78,9 +85,45 @@ pub(super) fn write_vtu(path: &Path, mesh: &TetMesh, nodes: &ElementNodes) -> Re
     );
     let faces_file = faces_path(path);
     write_xml(&faces_file, faces)?;
+    let (wedges, wedge_tags) = nodes.wedges();
+    let cohesive_file = cohesive_path(path);
+    if !wedges.is_empty() {
+        // VTK's wedge has its base's normal pointing away from the top: ours
+        // reversed, both triangles.
+        let vtk_order: Vec<u32> = wedges
+            .iter()
+            .flat_map(|w| [w[0], w[2], w[1], w[3], w[5], w[4]])
+            .collect();
+        let cohesive = grid(
+            nodes,
+            vtk_order.iter(),
+            6,
+            CellType::Wedge,
+            vec![
+                Attribute::scalars("tag", 1).with_data(
+                    wedge_tags
+                        .iter()
+                        .map(|&t| mesh.tags.group_of(t) as i32)
+                        .collect::<Vec<i32>>(),
+                ),
+                Attribute::scalars("patch", 1)
+                    .with_data(wedge_tags.iter().map(|&t| t as i32).collect::<Vec<i32>>()),
+            ],
+        );
+        write_xml(&cohesive_file, cohesive).inspect_err(|_| {
+            let _ = std::fs::remove_file(&faces_file);
+        })?;
+    }
     write_xml(path, tets).inspect_err(|_| {
         let _ = std::fs::remove_file(&faces_file);
+        let _ = std::fs::remove_file(&cohesive_file);
     })
+}
+
+/// Where [`write_vtu`] puts the cohesive wedges of the mesh written at `path`:
+/// `<stem>_cohesive.vtu`.
+pub fn cohesive_path(path: &Path) -> PathBuf {
+    beside(path, "cohesive")
 }
 
 fn grid<'a>(

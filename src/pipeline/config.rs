@@ -164,7 +164,8 @@ impl JobConfig {
                 "give `downscale` / `grey_downscale` 1 (none), 2, 3...",
             ));
         }
-        crate::surface::validate(&self.surface)
+        crate::surface::validate(&self.surface)?;
+        self.export.validate()
     }
 }
 
