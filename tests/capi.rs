@@ -270,6 +270,70 @@ struct SharedVolume(TomomeshVolume);
 
 unsafe impl Sync for SharedVolume {}
 
+/// The cohesive view: the mesh's tets on split nodes at the same points, wedges
+/// whose two triangles are copies of one face, the same arrays on a second call,
+/// and a bad choice of faces refused with a message.
+#[test]
+fn the_cohesive_view_splits_the_nodes_and_keeps_the_tets() {
+    let phantom = Phantom::new(40, 7);
+    let job = small_job();
+    let mesh = job.mesh(&phantom.volume()).expect("the phantom meshes");
+    let (nodes, tets, _, _, face_tag) = mesh.arrays();
+    let cohesive = |faces: &str| {
+        let mut v = std::mem::MaybeUninit::uninit();
+        let status = unsafe { tomomesh_mesh_cohesive(mesh.0, c(faces).as_ptr(), v.as_mut_ptr()) };
+        (status == TomomeshStatus::Ok).then(|| unsafe { v.assume_init() })
+    };
+    let v = cohesive("interfaces").expect("interfaces");
+    let split_nodes = unsafe { std::slice::from_raw_parts(v.nodes, 3 * v.n_nodes) };
+    let original = unsafe { std::slice::from_raw_parts(v.node_original, v.n_nodes) };
+    let split_tets = unsafe { std::slice::from_raw_parts(v.tets, 4 * v.n_tets) };
+    let wedges = unsafe { std::slice::from_raw_parts(v.wedges, 6 * v.n_wedges) };
+    let wedge_tag = unsafe { std::slice::from_raw_parts(v.wedge_tag, v.n_wedges) };
+    assert!(v.n_nodes > nodes.len() / 3, "nodes were duplicated");
+    assert_eq!(split_tets.len(), tets.len());
+    for (&s, &t) in split_tets.iter().zip(&tets) {
+        assert_eq!(original[s as usize], t);
+    }
+    for (i, &o) in original.iter().enumerate() {
+        assert_eq!(
+            split_nodes[3 * i..3 * i + 3],
+            nodes[3 * o as usize..3 * o as usize + 3]
+        );
+    }
+    // One wedge per interface face.
+    let interface_tags: Vec<i32> = mesh
+        .table(false)
+        .into_iter()
+        .filter(|(_, name)| name.starts_with("interface_"))
+        .map(|(id, _)| id)
+        .collect();
+    let faces_on_interfaces = face_tag
+        .iter()
+        .filter(|t| interface_tags.contains(t))
+        .count();
+    assert_eq!(v.n_wedges, faces_on_interfaces);
+    for (w, tag) in wedges.chunks(6).zip(wedge_tag) {
+        assert!(interface_tags.contains(tag));
+        for k in 0..3 {
+            assert_ne!(w[k], w[k + 3]);
+            assert_eq!(original[w[k] as usize], original[w[k + 3] as usize]);
+        }
+    }
+    let again = cohesive("interfaces").unwrap();
+    assert_eq!(
+        (again.nodes, again.wedges),
+        (v.nodes, v.wedges),
+        "borrowed, made once"
+    );
+    assert!(cohesive("everything").is_none());
+    let message = text(unsafe { tomomesh_mesh_last_error(mesh.0) });
+    assert!(
+        message.contains("everything") && message.contains("interfaces"),
+        "{message}"
+    );
+}
+
 #[test]
 fn one_job_handle_runs_on_two_threads_at_once_with_the_same_result() {
     let phantom = Phantom::new(36, 3);

@@ -97,8 +97,12 @@ fn assert_valid_complex(
         .iter()
         .all(|p| p.triangles >= 4 && p.min_angle_deg > 0.0 && p.label >= 2));
     // Volumes within the tolerance (1 %) of the voxel volumes, for every particle
-    // and the matrix.
-    let target = voxel_volumes(&l.labels);
+    // and the matrix: those of the labels with their voxel contacts resolved, as
+    // the surface stage meshes them (a few voxels per contact).
+    let mut resolved = l.labels.clone();
+    let contacts = tomomesh::surface::resolve_contacts(&mut resolved);
+    assert_eq!(report.contacts, contacts, "the report's contacts");
+    let target = voxel_volumes(&resolved);
     let got = enclosed_volumes(c, max_label);
     for label in MATRIX_LABEL as usize..=max_label {
         let e = (got[label] - target[label]).abs() / target[label];
@@ -226,13 +230,16 @@ fn unsmoothed_faces_carry_the_labels_on_either_side() {
     // Without a sample shape the faces stay on the voxel boundary: half a voxel
     // along the normal on either side is a voxel centre.
     let (c, _) = build_surface(&l.labels, None, &options, &Cgal).unwrap();
+    // The faces are those of the labels with their voxel contacts resolved.
+    let mut resolved = l.labels.clone();
+    tomomesh::surface::resolve_contacts(&mut resolved);
     let grid = l.labels.grid;
     let label_at = |p: [f64; 3]| -> u32 {
         let idx = [2, 1, 0].map(|k| ((p[k] - grid.origin[k]) / grid.spacing[k]).round() as i64);
         if (0..3).any(|a| idx[a] < 0 || idx[a] >= grid.shape[a] as i64) {
             OUTSIDE_LABEL
         } else {
-            l.labels.data[[idx[0] as usize, idx[1] as usize, idx[2] as usize]]
+            resolved.data[[idx[0] as usize, idx[1] as usize, idx[2] as usize]]
         }
     };
     for t in &c.triangles {
@@ -468,19 +475,21 @@ fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
     assert_valid_complex(&l, &c, &report, 0.01);
 }
 
-/// On this phantom in a container tube (seed 4; of seeds 1-10 only it does today),
-/// remeshing with every junction curve resampled leaves triangles intersecting that putting patches back cannot
-/// mend (those patches have the collapsed curves); the retry keeps the curves
-/// around them, so the remeshing is not lost and the complex stays valid.
+/// On this phantom in a container tube (seed 4), remeshing with every junction
+/// curve resampled used to leave triangles intersecting that putting patches back
+/// could not mend, where two curves had been collapsed into one edge; the
+/// resampling now refuses that collapse, and the retry that keeps the curves around
+/// the patches put back is not needed (on seeds 1-6). Either way the remeshing is
+/// not lost and the complex stays valid.
 #[test]
-fn junction_resampling_that_fails_is_retried_around_the_patches_put_back() {
+fn junction_resampling_on_a_container_phantom_keeps_the_remeshing() {
     let l = container_labels(4);
     let mut options = SurfaceOptions::default();
     options.remesh.resample_junctions = true;
     let (c, report) = surface(&l, &options);
     let remesh = report.remesh.as_ref().expect("remeshing report");
     assert!(remesh.failed.is_none(), "{remesh:?}");
-    assert_eq!(remesh.junction_resampling_retries, 1, "{remesh:?}");
+    assert_eq!(remesh.junction_resampling_retries, 0, "{remesh:?}");
     assert!(remesh.junction_vertices_removed > 1000, "{remesh:?}");
     assert!(
         remesh.triangles_after * 3 < remesh.triangles_before,

@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 use super::errors::{guarded, no_panic, null_handle, ErrorSlot, TomomeshStatus};
 use super::text_arg;
 use crate::error::{Error, Result};
-use crate::export::MeshFormat;
+use crate::export::{split_for_cohesive, CohesiveFaces, CohesiveSplit, MeshFormat};
 use crate::model::TetMesh;
 use crate::pipeline::MeshOutput;
 
@@ -51,12 +51,37 @@ pub struct TomomeshMeshView {
     pub face_patch: *const i32,
 }
 
+/// The mesh split for cohesive elements (see `tomomesh_mesh_cohesive`), borrowed:
+/// valid and unchanged until the mesh is freed. Indices are 0-based.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct TomomeshCohesiveView {
+    /// The mesh's nodes, then the copies: `3 * n_nodes` coordinates in mm.
+    pub n_nodes: usize,
+    pub nodes: *const f64,
+    /// `n_nodes` indices of the mesh node each node is (a copy's original).
+    pub node_original: *const i32,
+    /// `4 * n_tets` node indices: the mesh's tets (same order, regions and
+    /// orientation as the view's), each on its own region's copies.
+    pub n_tets: usize,
+    pub tets: *const i32,
+    /// `6 * n_wedges` node indices: nodes 0-2 on the lower region's side, ordered
+    /// so that their normal points to the higher region, 3-5 the same points'
+    /// copies on the other side (Abaqus `COH3D6` order).
+    pub n_wedges: usize,
+    pub wedges: *const i32,
+    /// `n_wedges` face tag ids (`interface_<l>`, `contact_<a>_<b>`).
+    pub wedge_tag: *const i32,
+}
+
 /// A tet mesh made by a job run. Immutable, so thread-safe.
 pub struct TomomeshMesh {
     mesh: TetMesh,
     /// The group of each face (`face_tag` of the view).
     face_group: Vec<u32>,
     tets_i64: OnceLock<Vec<i64>>,
+    /// The cohesive splits made so far: interfaces, contacts, all.
+    cohesive: [OnceLock<CohesiveSplit>; 3],
     /// Owned names; `regions` and `tags` point into them.
     _names: Vec<CString>,
     regions: Vec<TomomeshName>,
@@ -115,6 +140,7 @@ impl TomomeshMesh {
             face_group,
             mesh,
             tets_i64: OnceLock::new(),
+            cohesive: Default::default(),
             _names: names,
             regions,
             tags,
@@ -208,6 +234,71 @@ pub unsafe extern "C" fn tomomesh_mesh_view(
         unsafe { *view = mesh.view() };
         Ok(())
     };
+    // SAFETY: `mesh` is NULL or live, by the caller's contract.
+    unsafe { with_mesh(mesh, run) }
+}
+
+/// Fills `*view` with the mesh split for zero-thickness cohesive elements on the
+/// faces `faces` names: `"interfaces"` (matrix/particle), `"contacts"`
+/// (particle/particle) or `"all"`. Every node on such a face has one copy per
+/// group of tets joined through faces without a wedge (N regions at a node, N
+/// copies); each face is a 6-node wedge. Made on the first call for each choice,
+/// borrowed until the mesh is freed. To write them to files instead, set
+/// `export.cohesive` on the job.
+///
+/// # Safety
+/// `mesh` is NULL or a live handle; `faces` is NULL or NUL-terminated; `view` is
+/// NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn tomomesh_mesh_cohesive(
+    mesh: *const TomomeshMesh,
+    faces: *const c_char,
+    view: *mut TomomeshCohesiveView,
+) -> TomomeshStatus {
+    let run =
+        |mesh: &TomomeshMesh| {
+            // SAFETY: NULL or NUL-terminated, by the caller's contract.
+            let name = unsafe { text_arg(faces, "the faces") }?;
+            let (slot, which) = match name {
+                "interfaces" => (0, CohesiveFaces::Interfaces),
+                "contacts" => (1, CohesiveFaces::Contacts),
+                "all" => (2, CohesiveFaces::All),
+                other => {
+                    return Err(Error::parameter(
+                        format!("`{other}` names no set of faces for cohesive elements"),
+                        "pass \"interfaces\", \"contacts\" or \"all\"",
+                    ))
+                }
+            };
+            if view.is_null() {
+                return Err(Error::parameter(
+                    "the view argument is NULL",
+                    "pass the address of a TomomeshCohesiveView",
+                ));
+            }
+            let split = mesh.cohesive[slot].get_or_init(|| split_for_cohesive(&mesh.mesh, which));
+            if split.points.len() > i32::MAX as usize {
+                return Err(Error::parameter(
+                format!("the split mesh has {} nodes, beyond 32-bit indices", split.points.len()),
+                "coarsen the mesh, or write the cohesive elements to a file (`export.cohesive`)",
+            ));
+            }
+            // SAFETY: non-NULL and writable, by the caller's contract; the arrays are
+            // u32 below 2^31, the same bits as i32, and live as long as the handle.
+            unsafe {
+                *view = TomomeshCohesiveView {
+                    n_nodes: split.points.len(),
+                    nodes: split.points.as_ptr().cast(),
+                    node_original: split.original.as_ptr().cast(),
+                    n_tets: split.tets.len(),
+                    tets: split.tets.as_ptr().cast(),
+                    n_wedges: split.wedges.len(),
+                    wedges: split.wedges.as_ptr().cast(),
+                    wedge_tag: split.wedge_tags.as_ptr().cast(),
+                }
+            };
+            Ok(())
+        };
     // SAFETY: `mesh` is NULL or live, by the caller's contract.
     unsafe { with_mesh(mesh, run) }
 }

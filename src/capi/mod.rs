@@ -29,10 +29,10 @@ pub use job::{
     TomomeshVolume, TOMOMESH_DTYPE_F32, TOMOMESH_DTYPE_U16, TOMOMESH_DTYPE_U8,
 };
 pub use mesh::{
-    tomomesh_mesh_free, tomomesh_mesh_last_error, tomomesh_mesh_region_id, tomomesh_mesh_regions,
-    tomomesh_mesh_report_json, tomomesh_mesh_tag_id, tomomesh_mesh_tags, tomomesh_mesh_tets_i64,
-    tomomesh_mesh_view, tomomesh_mesh_write, tomomesh_mesh_write_order, TomomeshMesh,
-    TomomeshMeshView, TomomeshName,
+    tomomesh_mesh_cohesive, tomomesh_mesh_free, tomomesh_mesh_last_error, tomomesh_mesh_region_id,
+    tomomesh_mesh_regions, tomomesh_mesh_report_json, tomomesh_mesh_tag_id, tomomesh_mesh_tags,
+    tomomesh_mesh_tets_i64, tomomesh_mesh_view, tomomesh_mesh_write, tomomesh_mesh_write_order,
+    TomomeshCohesiveView, TomomeshMesh, TomomeshMeshView, TomomeshName,
 };
 pub use phantom::{
     tomomesh_phantom_free, tomomesh_phantom_generate, tomomesh_phantom_particles,

@@ -119,6 +119,27 @@ typedef struct TomomeshMeshView {
   const int32_t *face_patch;
 } TomomeshMeshView;
 
+// The mesh split for cohesive elements (see `tomomesh_mesh_cohesive`), borrowed:
+// valid and unchanged until the mesh is freed. Indices are 0-based.
+typedef struct TomomeshCohesiveView {
+  // The mesh's nodes, then the copies: `3 * n_nodes` coordinates in mm.
+  size_t n_nodes;
+  const double *nodes;
+  // `n_nodes` indices of the mesh node each node is (a copy's original).
+  const int32_t *node_original;
+  // `4 * n_tets` node indices: the mesh's tets (same order, regions and
+  // orientation as the view's), each on its own region's copies.
+  size_t n_tets;
+  const int32_t *tets;
+  // `6 * n_wedges` node indices: nodes 0-2 on the lower region's side, ordered
+  // so that their normal points to the higher region, 3-5 the same points'
+  // copies on the other side (Abaqus `COH3D6` order).
+  size_t n_wedges;
+  const int32_t *wedges;
+  // `n_wedges` face tag ids (`interface_<l>`, `contact_<a>_<b>`).
+  const int32_t *wedge_tag;
+} TomomeshCohesiveView;
+
 // An id and its name, as the region and tag tables hold them. `name` is valid until
 // the mesh is freed.
 typedef struct TomomeshName {
@@ -250,6 +271,21 @@ const char *tomomesh_mesh_last_error(const struct TomomeshMesh *mesh);
 // `mesh` is NULL or a live handle; `view` is NULL or writable.
 enum TomomeshStatus tomomesh_mesh_view(const struct TomomeshMesh *mesh,
                                        struct TomomeshMeshView *view);
+
+// Fills `*view` with the mesh split for zero-thickness cohesive elements on the
+// faces `faces` names: `"interfaces"` (matrix/particle), `"contacts"`
+// (particle/particle) or `"all"`. Every node on such a face has one copy per
+// group of tets joined through faces without a wedge (N regions at a node, N
+// copies); each face is a 6-node wedge. Made on the first call for each choice,
+// borrowed until the mesh is freed. To write them to files instead, set
+// `export.cohesive` on the job.
+//
+// # Safety
+// `mesh` is NULL or a live handle; `faces` is NULL or NUL-terminated; `view` is
+// NULL or writable.
+enum TomomeshStatus tomomesh_mesh_cohesive(const struct TomomeshMesh *mesh,
+                                           const char *faces,
+                                           struct TomomeshCohesiveView *view);
 
 // The tets' node indices as 64-bit integers (`nodes_per_tet * n_tets`), for codes
 // that index with `int64_t`; made on the first call, borrowed until the mesh is

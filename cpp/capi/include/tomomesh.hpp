@@ -119,6 +119,22 @@ struct Name {
     std::string_view name;
 };
 
+/// A mesh split for zero-thickness cohesive elements (see `Mesh::cohesive`),
+/// borrowed from its mesh: valid while the mesh lives.
+struct Cohesive {
+    /// The mesh's nodes, then the copies: x, y, z of each, in mm.
+    span<const double> nodes;
+    /// The mesh node each node is (a copy's original).
+    span<const std::int32_t> node_original;
+    /// The mesh's tets, in its order, each on its own region's copies.
+    span<const std::int32_t> tets;
+    /// Six node indices per wedge: 0-2 on the lower region's side, ordered so that
+    /// their normal points to the higher region, 3-5 the copies on the other side.
+    span<const std::int32_t> wedges;
+    /// The face tag of each wedge.
+    span<const std::int32_t> wedge_tags;
+};
+
 /// A tet mesh with a region id per tet and a tag per boundary and interface face.
 class Mesh {
 public:
@@ -164,6 +180,20 @@ public:
     std::int32_t tag_id(const std::string &name) const {
         return tomomesh_mesh_tag_id(handle_.get(), name.c_str());
     }
+    /// The mesh split for cohesive elements on "interfaces" (matrix/particle),
+    /// "contacts" (particle/particle) or "all" faces: each node on them has a copy
+    /// per group of tets joined through faces without a wedge.
+    Cohesive cohesive(const std::string &faces) const {
+        TomomeshCohesiveView v{};
+        detail::check(tomomesh_mesh_cohesive(handle_.get(), faces.c_str(), &v),
+                      tomomesh_mesh_last_error(handle_.get()));
+        return {{v.nodes, 3 * v.n_nodes},
+                {v.node_original, v.n_nodes},
+                {v.tets, 4 * v.n_tets},
+                {v.wedges, 6 * v.n_wedges},
+                {v.wedge_tag, v.n_wedges}};
+    }
+
     /// The run's summary as JSON (quality, volumes, timings).
     std::string_view report_json() const { return tomomesh_mesh_report_json(handle_.get()); }
 

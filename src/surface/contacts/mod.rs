@@ -98,7 +98,7 @@ fn resolve(data: &mut Array3<u32>, pits: Vec<([usize; 3], u32)>) -> ContactRepor
         }
     }
     let cells = contact_cells(data);
-    let mut report = resolve_cells(data, cells, &mut voxels);
+    let mut report = resolve_cells(data, cells, &mut voxels, &before);
     report.pits_filled = pits_filled;
     report.voxels_added += pits_filled;
     report.largest_change = (0..=max_label)
@@ -200,7 +200,12 @@ fn stays_connected(data: &Array3<u32>, [z, y, x]: [i64; 3], label: u32) -> bool 
 
 /// Resolves the contacts of `cells` (and of the cells the changes touch), one voxel
 /// change at a time.
-fn resolve_cells(data: &mut Array3<u32>, cells: Vec<Cell>, voxels: &mut [u64]) -> ContactReport {
+fn resolve_cells(
+    data: &mut Array3<u32>,
+    cells: Vec<Cell>,
+    voxels: &mut [u64],
+    before: &[u64],
+) -> ContactReport {
     let mut report = ContactReport {
         contacts: cells.iter().map(|&c| cell_contacts(data, c)).sum(),
         ..ContactReport::default()
@@ -219,7 +224,7 @@ fn resolve_cells(data: &mut Array3<u32>, cells: Vec<Cell>, voxels: &mut [u64]) -
         }
         // A corner contact, or a tunnel one voxel wide, may need two voxels of the
         // cell changed at once (a face path across it).
-        let changes: Vec<Change> = match best_change(data, cell, voxels, &changeable) {
+        let changes: Vec<Change> = match best_change(data, cell, (voxels, before), &changeable) {
             Some(change) => vec![change],
             None => match best_pair_change(data, cell, voxels, &changeable) {
                 Some((first, second)) => vec![first, second],
@@ -333,16 +338,23 @@ fn best_pair_change(
 /// The voxel of `cell` and its new label that lower the contacts around it most:
 /// a voxel given to a body of the cell or taken from one (to the label most of its
 /// face neighbours hold), keeping every region connected and none empty. Ties go
-/// to taking a matrix voxel, then to the first voxel in the cell.
+/// to the change that keeps the bodies' voxel counts nearest to where they began
+/// (`before`), so that resolving contacts grows no body on the whole, then to the
+/// first voxel in the cell.
 fn best_change(
     data: &mut Array3<u32>,
     cell: Cell,
-    voxels: &[u64],
+    (voxels, before): (&[u64], &[u64]),
     changeable: &impl Fn([i64; 3]) -> bool,
 ) -> Option<Change> {
     let members = cell_voxels(cell);
     let labels = members.map(|v| label_at(data, v));
-    let mut best: Option<(usize, bool, [i64; 3], u32)> = None;
+    // How much further from its count at the start a change takes each body.
+    let drift = |label: usize, step: i64| {
+        let net = voxels[label] as i64 - before[label] as i64;
+        (net + step).abs() - net.abs()
+    };
+    let mut best: Option<(usize, i64, [i64; 3], u32)> = None;
     for &v in &members {
         let old = label_at(data, v);
         let options = change_options(data, v, &labels, voxels, changeable, false);
@@ -358,12 +370,20 @@ fn best_change(
             if after >= now {
                 continue;
             }
-            let from_matrix = old == MATRIX_LABEL;
-            let better = best.is_none_or(|(count, matrix, _, _)| {
-                after < count || (after == count && from_matrix && !matrix)
+            let balance = if is_body(old) {
+                drift(old as usize, -1)
+            } else {
+                0
+            } + if is_body(label) {
+                drift(label as usize, 1)
+            } else {
+                0
+            };
+            let better = best.is_none_or(|(count, least, _, _)| {
+                after < count || (after == count && balance < least)
             });
             if better {
-                best = Some((after, from_matrix, v, label));
+                best = Some((after, balance, v, label));
             }
         }
     }
