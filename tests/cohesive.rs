@@ -11,7 +11,6 @@ mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
-use std::process::Command;
 use std::sync::OnceLock;
 
 use tomomesh::export::{split_for_cohesive, CohesiveFaces, ExportOptions, MeshFormat};
@@ -37,20 +36,7 @@ fn mesh() -> &'static TetMesh {
     })
 }
 
-fn python(script: &str, args: &[&Path]) -> String {
-    let out = Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .args(args)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "python failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::python;
 
 const MODES: [(CohesiveFaces, &str); 3] = [
     (CohesiveFaces::Interfaces, "interface_"),

@@ -23,20 +23,7 @@ fn mesh() -> &'static TetMesh {
     })
 }
 
-fn python(script: &str, args: &[&Path]) -> String {
-    let out = Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .args(args)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "python failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::python;
 
 /// What a reader should find: per region id its tet count and volume.
 fn expected(mesh: &TetMesh) -> BTreeMap<u32, (usize, f64)> {

@@ -9,7 +9,6 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 
 use tomomesh::export::{ExportOptions, MeshFormat};
 use tomomesh::model::{LabelVolume, MATRIX_LABEL};
@@ -67,18 +66,7 @@ print(json.dumps(out))
 "#;
 
 fn stl_topology(dir: &Path) -> serde_json::Value {
-    let out = Command::new("python3")
-        .arg("-c")
-        .arg(STL_TOPOLOGY)
-        .arg(dir)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "python failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    serde_json::from_str(&common::python(STL_TOPOLOGY, &[dir])).unwrap()
 }
 
 fn assert_one_manifold_body_per_particle(name: &str, out: &MeshOutput) {

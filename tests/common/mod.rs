@@ -421,3 +421,20 @@ pub fn assert_boundary_groups_cover_the_sample(mesh: &TetMesh) {
         );
     }
 }
+
+/// Runs a Python script with `args` and returns what it prints; fails the test
+/// with Python's error when it fails.
+pub fn python(script: &str, args: &[&std::path::Path]) -> String {
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "python failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}

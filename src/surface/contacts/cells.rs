@@ -17,6 +17,18 @@ pub(super) fn label_at(data: &Array3<u32>, [z, y, x]: [i64; 3]) -> u32 {
     data[[z as usize, y as usize, x as usize]]
 }
 
+/// The six face neighbours of voxel `[z, y, x]` (beyond the volume too).
+pub(super) fn face_neighbours([z, y, x]: [i64; 3]) -> [[i64; 3]; 6] {
+    [
+        [z - 1, y, x],
+        [z + 1, y, x],
+        [z, y - 1, x],
+        [z, y + 1, x],
+        [z, y, x - 1],
+        [z, y, x + 1],
+    ]
+}
+
 /// A cell by the voxel at its low corner, `[z, y, x]`, from -1 (cells on the
 /// volume's faces hold outside voxels beyond it).
 pub(super) type Cell = [i64; 3];

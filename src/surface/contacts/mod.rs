@@ -33,7 +33,8 @@ use crate::model::{LabelVolume, MATRIX_LABEL, OUTSIDE_LABEL};
 
 mod cells;
 use cells::{
-    cell_contacts, cell_voxels, contact_cells, contacts_around, contacts_near, label_at, Cell,
+    cell_contacts, cell_voxels, contact_cells, contacts_around, contacts_near, face_neighbours,
+    label_at, Cell,
 };
 
 /// What resolving the voxel contacts changed.
@@ -124,16 +125,8 @@ fn pit_voxels(data: &Array3<u32>) -> Vec<([usize; 3], u32)> {
                     if own == OUTSIDE_LABEL {
                         return None;
                     }
-                    let [z, y, x] = [z as i64, y as i64, x as i64];
                     let mut body = None;
-                    for n in [
-                        [z - 1, y, x],
-                        [z + 1, y, x],
-                        [z, y - 1, x],
-                        [z, y + 1, x],
-                        [z, y, x - 1],
-                        [z, y, x + 1],
-                    ] {
+                    for n in face_neighbours([z as i64, y as i64, x as i64]) {
                         match label_at(data, n) {
                             OUTSIDE_LABEL => {}
                             l if is_body(l) && l != own && body.is_none_or(|b| b == l) => {
@@ -142,7 +135,7 @@ fn pit_voxels(data: &Array3<u32>) -> Vec<([usize; 3], u32)> {
                             _ => return None,
                         }
                     }
-                    body.map(|b| ([z as usize, y as usize, x as usize], b))
+                    body.map(|b| ([z, y, x], b))
                 })
             })
         })
@@ -392,19 +385,12 @@ fn best_change(
 
 /// The label other than `label` and the outside that most face neighbours of `v`
 /// hold (ties: the smaller), if any.
-fn most_common_neighbour(data: &Array3<u32>, [z, y, x]: [i64; 3], label: u32) -> Option<u32> {
-    let mut found: Vec<u32> = [
-        [z - 1, y, x],
-        [z + 1, y, x],
-        [z, y - 1, x],
-        [z, y + 1, x],
-        [z, y, x - 1],
-        [z, y, x + 1],
-    ]
-    .iter()
-    .map(|&n| label_at(data, n))
-    .filter(|&l| l != label && l != OUTSIDE_LABEL)
-    .collect();
+fn most_common_neighbour(data: &Array3<u32>, v: [i64; 3], label: u32) -> Option<u32> {
+    let mut found: Vec<u32> = face_neighbours(v)
+        .iter()
+        .map(|&n| label_at(data, n))
+        .filter(|&l| l != label && l != OUTSIDE_LABEL)
+        .collect();
     found.sort_unstable();
     let mut best: Option<(usize, u32)> = None;
     for chunk in found.chunk_by(|a, b| a == b) {
