@@ -100,9 +100,9 @@ fn corner(mesh: &TetMesh, t: u32, v: u32) -> u32 {
     4 * t + k as u32
 }
 
-/// Splits `mesh` for cohesive elements on the faces `which` selects.
-pub fn split(mesh: &TetMesh, which: CohesiveFaces) -> CohesiveSplit {
-    // Every interior face with its two tets.
+/// Every face of every tet (sorted vertices) with its tet, sorted: a face inside
+/// the mesh comes twice in a row.
+fn sorted_tet_faces(mesh: &TetMesh) -> Vec<([u32; 3], u32)> {
     let mut tet_faces: Vec<([u32; 3], u32)> = Vec::with_capacity(4 * mesh.tets.len());
     for (t, tet) in mesh.tets.iter().enumerate() {
         for k in 0..4 {
@@ -119,13 +119,16 @@ pub fn split(mesh: &TetMesh, which: CohesiveFaces) -> CohesiveSplit {
         }
     }
     tet_faces.sort_unstable();
-    let mut sides: HashMap<[u32; 3], [u32; 2]> = HashMap::new();
-    let mut interior: Vec<([u32; 3], [u32; 2])> = Vec::new();
-    for pair in tet_faces.windows(2) {
-        if pair[0].0 == pair[1].0 {
-            interior.push((pair[0].0, [pair[0].1, pair[1].1]));
-        }
-    }
+    tet_faces
+}
+
+/// The corners joined through every interior face that gets no wedge, and the
+/// faces that get one with their two tets.
+fn join_corners(
+    mesh: &TetMesh,
+    tet_faces: &[([u32; 3], u32)],
+    which: CohesiveFaces,
+) -> (Corners, HashMap<[u32; 3], [u32; 2]>) {
     let tagged: HashMap<[u32; 3], u32> = mesh
         .faces
         .iter()
@@ -136,48 +139,65 @@ pub fn split(mesh: &TetMesh, which: CohesiveFaces) -> CohesiveSplit {
             (key, tag)
         })
         .collect();
-    let cohesive_tag = |key: &[u32; 3]| {
+    let is_cut = |key: &[u32; 3]| {
         tagged
             .get(key)
-            .copied()
-            .filter(|&id| mesh.tags.face_tag(id).is_some_and(|tag| which.selects(tag)))
+            .and_then(|&id| mesh.tags.face_tag(id))
+            .is_some_and(|tag| which.selects(tag))
     };
-    // Corners stay one node through every face without a cohesive element.
     let mut corners = Corners((0..4 * mesh.tets.len() as u32).collect());
-    for (key, [a, b]) in &interior {
-        if cohesive_tag(key).is_some() {
-            sides.insert(*key, [*a, *b]);
+    let mut cut = HashMap::new();
+    for pair in tet_faces.windows(2) {
+        let ((key, a), (other, b)) = (pair[0], pair[1]);
+        if key != other {
             continue;
         }
-        for &v in key {
-            corners.join(corner(mesh, *a, v), corner(mesh, *b, v));
+        if is_cut(&key) {
+            cut.insert(key, [a, b]);
+            continue;
+        }
+        for v in key {
+            corners.join(corner(mesh, a, v), corner(mesh, b, v));
         }
     }
-    // One node per group of corners: the first group (by its smallest corner, so by
-    // tet index) keeps the mesh's node, the others are copies numbered in order.
-    let mut groups_at: Vec<Vec<u32>> = vec![Vec::new(); mesh.points.len()];
-    for c in 0..4 * mesh.tets.len() as u32 {
-        let root = corners.root(c);
-        if root == c {
-            groups_at[mesh.tets[c as usize / 4][c as usize % 4] as usize].push(root);
+    (corners, cut)
+}
+
+/// One node per group of joined corners: the first group at a mesh node (by its
+/// smallest corner, so by tet index) keeps the node, the others are copies
+/// numbered in order. Returns the points, each one's original, and the node of
+/// each group's root corner.
+fn number_copies(mesh: &TetMesh, corners: &mut Corners) -> (Vec<[f64; 3]>, Vec<u32>, Vec<u32>) {
+    let n_corners = 4 * mesh.tets.len() as u32;
+    let mut roots_at: Vec<Vec<u32>> = vec![Vec::new(); mesh.points.len()];
+    for c in 0..n_corners {
+        if corners.root(c) == c {
+            roots_at[mesh.tets[c as usize / 4][c as usize % 4] as usize].push(c);
         }
     }
     let mut points = mesh.points.clone();
     let mut original: Vec<u32> = (0..mesh.points.len() as u32).collect();
-    let mut node_of_root: HashMap<u32, u32> = HashMap::new();
-    for (v, roots) in groups_at.iter().enumerate() {
+    let mut node_of_root = vec![u32::MAX; n_corners as usize];
+    for (v, roots) in roots_at.iter().enumerate() {
         for (i, &root) in roots.iter().enumerate() {
-            let node = if i == 0 {
+            node_of_root[root as usize] = if i == 0 {
                 v as u32
             } else {
                 points.push(mesh.points[v]);
                 original.push(v as u32);
                 points.len() as u32 - 1
             };
-            node_of_root.insert(root, node);
         }
     }
-    let mut node = |t: u32, v: u32| node_of_root[&corners.root(corner(mesh, t, v))];
+    (points, original, node_of_root)
+}
+
+/// Splits `mesh` for cohesive elements on the faces `which` selects.
+pub fn split(mesh: &TetMesh, which: CohesiveFaces) -> CohesiveSplit {
+    let tet_faces = sorted_tet_faces(mesh);
+    let (mut corners, cut) = join_corners(mesh, &tet_faces, which);
+    let (points, original, node_of_root) = number_copies(mesh, &mut corners);
+    let mut node = |t: u32, v: u32| node_of_root[corners.root(corner(mesh, t, v)) as usize];
     let tets: Vec<[u32; 4]> = (0..mesh.tets.len() as u32)
         .map(|t| mesh.tets[t as usize].map(|v| node(t, v)))
         .collect();
@@ -204,7 +224,7 @@ pub fn split(mesh: &TetMesh, which: CohesiveFaces) -> CohesiveSplit {
     for (f, &tag) in mesh.faces.iter().zip(&mesh.face_tag) {
         let mut key = *f;
         key.sort_unstable();
-        let Some(&[a, b]) = sides.get(&key) else {
+        let Some(&[a, b]) = cut.get(&key) else {
             continue;
         };
         let (low, high) = if mesh.tet_region[a as usize] <= mesh.tet_region[b as usize] {
