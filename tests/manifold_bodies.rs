@@ -128,7 +128,11 @@ fn assert_contacts_resolved(name: &str, labels: &LabelVolume) {
     let mut resolved = labels.clone();
     let report = tomomesh::surface::resolve_contacts(&mut resolved);
     let again = tomomesh::surface::resolve_contacts(&mut resolved.clone());
-    assert_eq!(again.contacts, 0, "{name}: contacts left after {report:?}");
+    assert_eq!(
+        (again.contacts, again.pits_filled),
+        (0, 0),
+        "{name}: resolving again changes something after {report:?}"
+    );
     let count = |l: &LabelVolume| {
         let mut n = BTreeMap::<u32, u64>::new();
         for &x in l.data.iter().filter(|&&x| x > MATRIX_LABEL) {

@@ -464,7 +464,9 @@ fn container_labels(seed: u64) -> Labelling {
 /// the intersection, not wholly, and the complex stays valid.
 #[test]
 fn intersecting_graded_patches_are_put_back_only_around_the_intersection() {
-    let l = container_labels(1);
+    // Seed 5: of seeds 1-6 it puts back two patches and keeps none smoothed (seeds
+    // 1 and 2 keep one and two smoothed since the voxel contacts are resolved).
+    let l = container_labels(5);
     let mut options = SurfaceOptions::default();
     options.remesh.resample_junctions = false;
     let (c, report) = surface(&l, &options);

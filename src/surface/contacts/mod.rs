@@ -80,28 +80,53 @@ pub fn resolve_contacts(labels: &mut LabelVolume) -> ContactReport {
     resolve(&mut labels.data, pits)
 }
 
-/// The pits filled, then the contacts resolved.
-fn resolve(data: &mut Array3<u32>, pits: Vec<([usize; 3], u32)>) -> ContactReport {
+/// Rounds of pits filled and contacts resolved: resolving a contact can leave a
+/// new pit, and filling a pit a new contact. Never more than a few on any scan.
+const MAX_ROUNDS: usize = 8;
+
+/// The pits filled, then the contacts resolved, in rounds until neither is left
+/// (or a round changes nothing), so that resolving again changes nothing.
+fn resolve(data: &mut Array3<u32>, first_pits: Vec<([usize; 3], u32)>) -> ContactReport {
     let max_label = data.iter().copied().max().unwrap_or(0) as usize;
     let mut voxels = vec![0u64; max_label + 1];
     for &l in data.iter() {
         voxels[l as usize] += 1;
     }
     let before = voxels.clone();
-    let mut pits_filled = 0;
-    for (v, body) in pits {
-        let old = data[v];
-        if voxels[old as usize] > 1 {
-            data[v] = body;
-            voxels[old as usize] -= 1;
-            voxels[body as usize] += 1;
-            pits_filled += 1;
+    let mut report = ContactReport::default();
+    let mut pits = first_pits;
+    for _ in 0..MAX_ROUNDS {
+        let mut filled = 0;
+        for &(v, body) in &pits {
+            let old = data[v];
+            if voxels[old as usize] > 1 {
+                data[v] = body;
+                voxels[old as usize] -= 1;
+                voxels[body as usize] += 1;
+                filled += 1;
+                if is_body(old) {
+                    report.voxels_removed += 1;
+                }
+            }
+        }
+        let cells = contact_cells(data);
+        if filled == 0 && cells.is_empty() {
+            break;
+        }
+        let round = resolve_cells(data, cells, &mut voxels, &before);
+        report.contacts += round.contacts;
+        report.pits_filled += filled;
+        report.voxels_added += filled + round.voxels_added;
+        report.voxels_removed += round.voxels_removed;
+        pits = pit_voxels(data);
+        if filled == 0 && round.voxels_added + round.voxels_removed == 0 && pits.is_empty() {
+            break;
         }
     }
-    let cells = contact_cells(data);
-    let mut report = resolve_cells(data, cells, &mut voxels, &before);
-    report.pits_filled = pits_filled;
-    report.voxels_added += pits_filled;
+    report.unresolved = contact_cells(data)
+        .iter()
+        .map(|&c| cell_contacts(data, c))
+        .sum();
     report.largest_change = (0..=max_label)
         .filter(|&l| is_body(l as u32) && voxels[l] != before[l])
         .map(|l| (l as u32, before[l], voxels[l] as i64 - before[l] as i64))
@@ -192,7 +217,7 @@ fn stays_connected(data: &Array3<u32>, [z, y, x]: [i64; 3], label: u32) -> bool 
 }
 
 /// Resolves the contacts of `cells` (and of the cells the changes touch), one voxel
-/// change at a time.
+/// change at a time (`unresolved` is left to the caller).
 fn resolve_cells(
     data: &mut Array3<u32>,
     cells: Vec<Cell>,
@@ -243,10 +268,6 @@ fn resolve_cells(
             }
         }
     }
-    report.unresolved = contact_cells(data)
-        .iter()
-        .map(|&c| cell_contacts(data, c))
-        .sum();
     report
 }
 
