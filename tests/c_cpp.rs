@@ -404,3 +404,25 @@ fn the_readme_cpp_example_builds_and_runs() {
     assert!(text.contains(" tets; tet 0 in region "), "{text}");
     assert!(dir.path().join("mesh.msh").exists());
 }
+
+/// The C++ wrapper's cohesive view, from a program built against the installed
+/// library: wedges on copies of one triangle, tets on their own copies (the
+/// program checks them and exits non-zero otherwise), a bad choice refused.
+#[test]
+fn the_cpp_cohesive_view_splits_the_nodes() {
+    let install = installed();
+    let dir = tempfile::tempdir().unwrap();
+    let exe = dir.path().join("cohesive_view");
+    run(Command::new("c++")
+        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/cohesive_view.cpp"))
+        .args(install.pkg_config(&["--cflags", "--libs"]))
+        .arg("-o")
+        .arg(&exe));
+    let scan = phantom_scan(dir.path(), 40, 5);
+    let out = run(install.command(&exe).arg(&scan).current_dir(dir.path()));
+    let text = stdout(&out);
+    let wedges = value_after(&text, "wedges");
+    let nodes = value_after(&text, "nodes");
+    assert!(wedges[0] > 100.0 && nodes[0] > nodes[1], "{text}");
+}
