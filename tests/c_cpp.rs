@@ -147,6 +147,17 @@ fn phantom_scan(dir: &Path, size: usize, seed: u64) -> PathBuf {
     dir.join("scan.tif")
 }
 
+/// Builds a C++17 program against the installed library with every warning an
+/// error.
+fn build_cpp(install: &Installed, source: &Path, exe: &Path) {
+    run(Command::new("c++")
+        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror"])
+        .arg(source)
+        .args(install.pkg_config(&["--cflags", "--libs"]))
+        .arg("-o")
+        .arg(exe));
+}
+
 fn stdout(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
@@ -392,12 +403,7 @@ fn the_readme_cpp_example_builds_and_runs() {
     let source = dir.path().join("readme.cpp");
     std::fs::write(&source, code).unwrap();
     let exe = dir.path().join("readme");
-    run(Command::new("c++")
-        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror"])
-        .arg(&source)
-        .args(install.pkg_config(&["--cflags", "--libs"]))
-        .arg("-o")
-        .arg(&exe));
+    build_cpp(install, &source, &exe);
     let scan = phantom_scan(dir.path(), 40, 5);
     let out = run(install.command(&exe).arg(&scan).current_dir(dir.path()));
     let text = stdout(&out);
@@ -413,12 +419,8 @@ fn the_cpp_cohesive_view_splits_the_nodes() {
     let install = installed();
     let dir = tempfile::tempdir().unwrap();
     let exe = dir.path().join("cohesive_view");
-    run(Command::new("c++")
-        .args(["-std=c++17", "-Wall", "-Wextra", "-Werror"])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/cohesive_view.cpp"))
-        .args(install.pkg_config(&["--cflags", "--libs"]))
-        .arg("-o")
-        .arg(&exe));
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/cohesive_view.cpp");
+    build_cpp(install, &source, &exe);
     let scan = phantom_scan(dir.path(), 40, 5);
     let out = run(install.command(&exe).arg(&scan).current_dir(dir.path()));
     let text = stdout(&out);

@@ -307,11 +307,29 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
             ));
         }
     }
+    // The element nodes (second order, or split for cohesive elements) are made
+    // once for every format that takes them.
+    let takes_nodes = |f: &MeshFormat| {
+        matches!(
+            f,
+            MeshFormat::Msh22
+                | MeshFormat::Msh41
+                | MeshFormat::Msh41Binary
+                | MeshFormat::Vtu
+                | MeshFormat::Abaqus
+                | MeshFormat::Xdmf
+        )
+    };
+    let nodes = match (formats.iter().any(takes_nodes), options.cohesive) {
+        (false, _) => None,
+        (true, CohesiveFaces::None) => Some(nodes::ElementNodes::new(mesh, options.order)?),
+        (true, which) => Some(nodes::ElementNodes::cohesive(mesh, which)),
+    };
     // The formats are written side by side (each through its own temporary
     // file); the list of files keeps their order.
     let per_format: Vec<Result<Vec<PathBuf>>> = targets
         .into_par_iter()
-        .map(|(format, path)| write_one(mesh, options, format, path))
+        .map(|(format, path)| write_one(mesh, options, nodes.as_ref(), format, path))
         .collect();
     let mut written = Vec::new();
     for files in per_format {
@@ -320,10 +338,12 @@ pub fn write(mesh: &TetMesh, options: &ExportOptions, output: &Path) -> Result<V
     Ok(written)
 }
 
-/// Writes one format of [`write`]; returns the files it wrote.
+/// Writes one format of [`write`] (with the element nodes it made, for the
+/// formats that take them); returns the files it wrote.
 fn write_one(
     mesh: &TetMesh,
     options: &ExportOptions,
+    nodes: Option<&nodes::ElementNodes>,
     format: MeshFormat,
     path: PathBuf,
 ) -> Result<Vec<PathBuf>> {
@@ -331,19 +351,13 @@ fn write_one(
         return write_region_stls(&path, mesh);
     }
     let ids = GmshIds::new(mesh, options.gmsh_unique_ids);
-    let nodes = || -> Result<nodes::ElementNodes> {
-        if options.cohesive == CohesiveFaces::None {
-            nodes::ElementNodes::new(mesh, options.order)
-        } else {
-            Ok(nodes::ElementNodes::cohesive(mesh, options.cohesive))
-        }
-    };
-    match format {
-        MeshFormat::Msh22 => write_msh22(&path, mesh, &nodes()?, ids)?,
-        MeshFormat::Msh41 => write_msh41(&path, mesh, &nodes()?, false, ids)?,
-        MeshFormat::Msh41Binary => write_msh41(&path, mesh, &nodes()?, true, ids)?,
-        MeshFormat::Vtu => write_vtu(&path, mesh, &nodes()?)?,
-        MeshFormat::Abaqus => write_abaqus(&path, mesh, &nodes()?)?,
+    match (format, nodes) {
+        (MeshFormat::Msh22, Some(n)) => write_msh22(&path, mesh, n, ids)?,
+        (MeshFormat::Msh41, Some(n)) => write_msh41(&path, mesh, n, false, ids)?,
+        (MeshFormat::Msh41Binary, Some(n)) => write_msh41(&path, mesh, n, true, ids)?,
+        (MeshFormat::Vtu, Some(n)) => write_vtu(&path, mesh, n)?,
+        (MeshFormat::Abaqus, Some(n)) => write_abaqus(&path, mesh, n)?,
+        (MeshFormat::Xdmf, Some(n)) => write_xdmf(&path, mesh, n)?,
         // The others of the mesh itself (validate refused those that cannot
         // carry cohesive elements).
         _ => write_format_order(mesh, format, options.order, &path)?,
