@@ -184,6 +184,13 @@ pub struct MeshArgs {
     /// VTU wedges (OUT_cohesive.vtu) [default: none].
     #[arg(long, value_enum)]
     pub cohesive: Option<CohesiveArg>,
+    /// An interfacial transition zone of this thickness (mm) around every
+    /// particle, on the mortar side: one region `itz`, its faces with the mortar
+    /// `itz_<l>_mortar` (particle faces stay `interface_<l>`); its tets, flat where
+    /// it is thinner than the elements, are reported apart from the quality bound
+    /// [default: none].
+    #[arg(long, value_name = "MM")]
+    pub itz: Option<f64>,
     /// Gmsh files: number the face groups after the regions, for readers that key
     /// physical names by id alone whatever their dimension (Akantu).
     #[arg(long)]

@@ -35,6 +35,7 @@ pub(super) fn print_config(preset: Option<String>) -> Result<()> {
              # [surface] smoothing: \"taubin\", \"hc\", \"laplace\" or \"none\";\n\
              #   [surface.remesh] mode: \"graded\" (default), \"uniform\" (with edge_length_mm) or \"off\" (voxel-scale surfaces);\n\
              #   [surface.remesh.sizing] (graded only): min_size_mm, max_size_mm (omit: 1 and 4 voxels), grading, chord_error_vox;\n\
+             #   itz_thickness_mm: omit for no interfacial transition zone;\n\
              # [mesh] max_tet_volume: omit for no bound (tets grow away from the surfaces);\n\
              # [export] formats: any of \"msh22\", \"msh41\", \"msh41b\", \"vtu\", \"inp\", \"mesh\", \"xdmf\", \"dem\", \"stl\", \"ply\".\n{}",
             JobConfig::default().to_toml()
@@ -117,6 +118,7 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
         order,
         clumps,
         cohesive,
+        itz,
         gmsh_unique_ids,
         grey_downscale,
         remesh,
@@ -134,6 +136,9 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
     }
     if gmsh_unique_ids {
         config.export.gmsh_unique_ids = true;
+    }
+    if itz.is_some() {
+        config.surface.itz_thickness_mm = itz;
     }
     if let Some(n) = clumps {
         config.export.clump_spheres = n;

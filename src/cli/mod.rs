@@ -37,6 +37,7 @@ const FLAGS: &[(&str, &str)] = &[
     ("`mesh.max_tet_volume`", "--max-tet-volume"),
     ("`export.order`", "--order"),
     ("`export.cohesive`", "--cohesive"),
+    ("`surface.itz_thickness_mm`", "--itz"),
     ("`imaging.sample_margin_mm`", "--sample-margin"),
     ("`labelling.neck_ratio`", "--neck-ratio"),
 ];

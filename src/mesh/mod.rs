@@ -3,6 +3,7 @@
 
 mod bodies;
 mod improve;
+mod itz;
 mod quality;
 mod slide;
 pub mod tetgen;
@@ -79,6 +80,9 @@ pub fn mesh(
 ) -> Result<Meshed> {
     validate_plc(complex, options)?;
     let mut mesh = mesher.mesh(complex, options)?;
+    if let Some(itz) = &complex.itz {
+        itz::fill_itz(&mut mesh, complex, itz)?;
+    }
     let pocket_tets_relabelled = relabel_unseeded_pockets(&mut mesh)?;
     drop_unused_points(&mut mesh);
     Ok(Meshed {
@@ -171,10 +175,17 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
         .collect();
     labels.sort_unstable();
     labels.dedup();
-    for label in labels {
+    let itz = complex.itz.as_ref().map(|itz| itz.label);
+    for label in labels.into_iter().filter(|&l| Some(l) != itz) {
         if !complex.region_seeds.iter().any(|(l, _)| *l == label) {
             return Err(invalid(format!("region {label} has no seed point")));
         }
+    }
+    if itz.is_some() && !options.preserve_surface {
+        return Err(Error::parameter(
+            "an ITZ needs the surfaces kept as they are: its prisms are built on their triangles",
+            "leave `mesh.preserve_surface` at true, or leave `surface.itz_thickness_mm` unset",
+        ));
     }
     if options.max_radius_edge_ratio.is_nan() || options.max_radius_edge_ratio < 1.0 {
         return Err(Error::parameter(
@@ -248,6 +259,7 @@ pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
         .filter_map(|(f, id)| Some((f, mesh.tags.face_tag(id)?)))
         .collect();
     let in_pocket: BTreeSet<usize> = pocket.iter().copied().collect();
+    let around_particles = mesh.tags.itz().unwrap_or(crate::model::MATRIX_LABEL);
     let mut label: BTreeMap<usize, u32> = BTreeMap::new();
     for &start in &pocket {
         if label.contains_key(&start) {
@@ -270,7 +282,9 @@ pub fn relabel_unseeded_pockets(mesh: &mut TetMesh) -> Result<usize> {
                             FaceTag::Top | FaceTag::Bottom | FaceTag::Lateral => {
                                 (crate::model::MATRIX_LABEL, OUTSIDE_LABEL)
                             }
-                            FaceTag::Interface(p) => (crate::model::MATRIX_LABEL, p),
+                            // With an ITZ, a particle's interface is with the layer.
+                            FaceTag::Interface(p) => (around_particles, p),
+                            FaceTag::ItzMortar(_) => (crate::model::MATRIX_LABEL, around_particles),
                             FaceTag::Cut(p, _) | FaceTag::Pore(p) => (p, OUTSIDE_LABEL),
                             FaceTag::Contact(p, q) => (p, q),
                         };
@@ -339,7 +353,10 @@ pub fn check_closed(mesh: &TetMesh) -> Result<()> {
         if n == 1 {
             tagged_once.push(f);
         }
-        let inner = matches!(tag, FaceTag::Interface(_) | FaceTag::Contact(..));
+        let inner = matches!(
+            tag,
+            FaceTag::Interface(_) | FaceTag::Contact(..) | FaceTag::ItzMortar(_)
+        );
         if n == 0 || (n == 1 && !outer) || (n == 2 && !inner && !matches!(tag, FaceTag::Pore(_))) {
             wrong.push((tag, n, f));
         }

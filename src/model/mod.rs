@@ -20,6 +20,6 @@ mod volume;
 pub use masks::{zone, PhaseMasks};
 pub use mesh::TetMesh;
 pub use sample::{Cylinder, SampleBox, SampleShape};
-pub use surface::{SurfaceComplex, SurfaceTriangle};
+pub use surface::{ItzShell, SurfaceComplex, SurfaceTriangle};
 pub use tags::{FaceTag, SampleFace, TagTable, MATRIX_LABEL, OUTSIDE_LABEL};
 pub use volume::{AnyVolume, Grid, LabelVolume, Volume};

@@ -55,6 +55,9 @@ pub enum FaceTag {
     Contact(u32, u32),
     /// The surface of pore `label` left as a hole (see `mesh::remove_pores`).
     Pore(u32),
+    /// The interfacial transition zone around particle `label` / matrix: the outer
+    /// side of the layer whose inner side is `Interface(label)`.
+    ItzMortar(u32),
 }
 
 impl FaceTag {
@@ -67,6 +70,7 @@ impl FaceTag {
             FaceTag::Cut(l, part) => format!("particle_{l}_cut_{}", part.name()),
             FaceTag::Contact(a, b) => format!("contact_{a}_{b}"),
             FaceTag::Pore(l) => format!("pore_{l}"),
+            FaceTag::ItzMortar(l) => format!("itz_{l}_mortar"),
         }
     }
 
@@ -116,6 +120,9 @@ pub struct TagTable {
     /// Labels from this one on are pores.
     #[serde(skip)]
     first_pore: Option<u32>,
+    /// The label of the interfacial transition zone, when the mesh has one.
+    #[serde(skip)]
+    itz: Option<u32>,
 }
 
 impl TagTable {
@@ -145,6 +152,7 @@ impl TagTable {
             face_tags: tags,
             face_group: Vec::new(),
             first_pore: None,
+            itz: None,
         }
         .with_pores(None)
     }
@@ -152,10 +160,13 @@ impl TagTable {
     /// The same table with the labels from `first_pore` on named as pores.
     pub fn with_pores(mut self, first_pore: Option<u32>) -> Self {
         self.first_pore = first_pore;
-        let is_pore = |l: u32| first_pore.is_some_and(|f| l >= f);
+        let itz = self.itz;
+        let is_pore = |l: u32| first_pore.is_some_and(|f| l >= f) && Some(l) != itz;
         for (l, name) in &mut self.regions {
             *name = if *l == MATRIX_LABEL {
                 "matrix".to_string()
+            } else if Some(*l) == itz {
+                "itz".to_string()
             } else if is_pore(*l) {
                 format!("pore_{l}")
             } else {
@@ -171,9 +182,27 @@ impl TagTable {
         self.with_groups()
     }
 
+    /// The same table with label `itz` (added to the regions if missing) named as
+    /// the interfacial transition zone, `itz`.
+    pub fn with_itz(mut self, itz: Option<u32>) -> Self {
+        self.itz = itz;
+        if let Some(l) = itz {
+            if let Err(at) = self.regions.binary_search_by_key(&l, |r| r.0) {
+                self.regions.insert(at, (l, String::new()));
+            }
+        }
+        let first_pore = self.first_pore;
+        self.with_pores(first_pore)
+    }
+
+    /// The label of the interfacial transition zone, if the mesh has one.
+    pub fn itz(&self) -> Option<u32> {
+        self.itz
+    }
+
     /// Whether label `l` is a pore.
     pub fn is_pore(&self, l: u32) -> bool {
-        self.first_pore.is_some_and(|f| l >= f)
+        self.first_pore.is_some_and(|f| l >= f) && Some(l) != self.itz
     }
 
     /// The first pore label, if pores are named.
@@ -189,6 +218,7 @@ impl TagTable {
             face_tags: Vec::new(),
             face_group: Vec::new(),
             first_pore: None,
+            itz: None,
         }
         .with_groups()
     }

@@ -165,6 +165,12 @@ impl JobConfig {
             ));
         }
         crate::surface::validate(&self.surface)?;
+        if self.surface.itz_thickness_mm.is_some() && !self.mesh.preserve_surface {
+            return Err(Error::parameter(
+                "an ITZ needs the surfaces kept as they are: its prisms are built on their triangles",
+                "leave `mesh.preserve_surface` at true, or leave `surface.itz_thickness_mm` unset",
+            ));
+        }
         self.export.validate()
     }
 }

@@ -32,7 +32,7 @@ pub use files::{
     compare_files, describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo,
     ScanSource, SurfaceRun,
 };
-pub use summary::{MeshSummary, PoreSummary, RegionVolume, StageTime, VolumeErrors};
+pub use summary::{ItzSummary, MeshSummary, PoreSummary, RegionVolume, StageTime, VolumeErrors};
 
 /// What imaging and labelling decided and changed, for the JSON reports.
 #[derive(Debug, Clone, Serialize)]
@@ -266,6 +266,12 @@ impl Job {
         let (mut complex, mut surface_stage) = self.surface(&meshed_labels, Some(sample))?;
         surface_stage.contacts = contacts;
         complex.first_pore_label = labelled.first_pore_label();
+        let mut itz = None;
+        if let Some(thickness) = config.surface.itz_thickness_mm {
+            let (with_itz, report) = crate::surface::add_itz(complex, thickness, Some(sample), &Cgal)?;
+            complex = with_itz;
+            itz = Some(report);
+        }
         timer.lap(STAGE_SURFACE)?;
         // The surface stage's last step was a CGAL check that found no intersecting or
         // degenerate triangle; what is left to check is the topology.
@@ -303,6 +309,7 @@ impl Job {
                 pocket_tets_relabelled,
                 improvement,
                 pore_holes,
+                itz,
             },
             config.downscale,
             timer.times,

@@ -9,7 +9,7 @@ use crate::labelling::PoreMode;
 use crate::mesh::{mesh_quality, ImproveReport, MeshQuality, RegionBody};
 use crate::model::{Grid, LabelVolume, TetMesh, MATRIX_LABEL};
 use crate::surface::ComplexCheck;
-use crate::surface::SurfaceReport;
+use crate::surface::{ItzReport, SurfaceReport};
 
 /// Seconds spent in one stage.
 #[derive(Debug, Clone, Serialize)]
@@ -120,6 +120,8 @@ pub struct MeshSummary {
     /// and its genus, or where it is not one.
     pub region_bodies: Vec<RegionBody>,
     pub face_tags: Vec<(u32, String)>,
+    /// None: no ITZ was asked for.
+    pub itz: Option<ItzSummary>,
     pub timings: Vec<StageTime>,
 }
 
@@ -131,6 +133,8 @@ pub(super) struct MeshStages {
     pub improvement: ImproveReport,
     /// With pores as holes: each pore's hole volume (mm^3).
     pub pore_holes: Option<BTreeMap<u32, f64>>,
+    /// The ITZ the surface stage added, if asked for.
+    pub itz: Option<ItzReport>,
 }
 
 pub(super) fn summarize(
@@ -165,7 +169,9 @@ pub(super) fn summarize(
         })
         .collect();
     let first_pore = labelled.first_pore_label();
-    let is_pore = |l: u32| first_pore.is_some_and(|f| l >= f);
+    let itz_label = mesh.tags.itz();
+    // The ITZ's label comes after every pore's: neither pore nor particle.
+    let is_pore = |l: u32| first_pore.is_some_and(|f| l >= f) || Some(l) == itz_label;
     let particles_meshed = region_volumes
         .iter()
         .filter(|r| r.id > MATRIX_LABEL && !is_pore(r.id) && r.mesh_volume_mm3 > 0.0)
@@ -246,6 +252,51 @@ pub(super) fn summarize(
         region_volumes,
         region_bodies: crate::mesh::region_bodies(mesh),
         face_tags: mesh.tags.faces.clone(),
+        itz: stages.itz.map(|layer| ItzSummary::of(mesh, layer)),
         timings,
+    }
+}
+
+/// The ITZ: the layer the surface stage built, and its tets in the mesh, which are
+/// flat where the layer is thinner than the elements around it and so are kept
+/// out of the quality bound (`quality` is that of every other tet).
+#[derive(Debug, Clone, Serialize)]
+pub struct ItzSummary {
+    #[serde(flatten)]
+    pub layer: ItzReport,
+    pub tets: usize,
+    pub mesh_volume_mm3: f64,
+    /// The mesh volume against the thickness times the mean of the layer's two
+    /// areas, relative.
+    pub volume_error: f64,
+    pub min_dihedral_deg: f64,
+    pub max_dihedral_deg: f64,
+}
+
+impl ItzSummary {
+    fn of(mesh: &TetMesh, layer: ItzReport) -> ItzSummary {
+        let label = mesh.tags.itz();
+        let mut summary = ItzSummary {
+            tets: 0,
+            mesh_volume_mm3: 0.0,
+            volume_error: 0.0,
+            min_dihedral_deg: f64::INFINITY,
+            max_dihedral_deg: 0.0,
+            layer,
+        };
+        for (t, tet) in mesh.tets.iter().enumerate() {
+            if Some(mesh.tet_region[t]) != label {
+                continue;
+            }
+            summary.tets += 1;
+            summary.mesh_volume_mm3 += mesh.tet_volume(t);
+            let (lo, hi) = crate::mesh::dihedral_range(tet.map(|v| mesh.points[v as usize]));
+            summary.min_dihedral_deg = summary.min_dihedral_deg.min(lo);
+            summary.max_dihedral_deg = summary.max_dihedral_deg.max(hi);
+        }
+        summary.volume_error = summary.mesh_volume_mm3
+            / summary.layer.expected_volume_mm3.max(f64::MIN_POSITIVE)
+            - 1.0;
+        summary
     }
 }

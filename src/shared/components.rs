@@ -401,3 +401,27 @@ mod tests {
         }
     }
 }
+
+/// Disjoint sets of `0..n`, for grouping things joined pairwise (pieces of a
+/// surface sharing edges, and the like).
+#[derive(Debug, Clone)]
+pub struct UnionFind {
+    parent: Vec<u32>,
+}
+
+impl UnionFind {
+    pub fn new(n: usize) -> Self {
+        UnionFind {
+            parent: (0..n as u32).collect(),
+        }
+    }
+
+    /// The root of `i`'s set: the smallest member joined so far.
+    pub fn find(&mut self, i: usize) -> usize {
+        find(&mut self.parent, i as u32) as usize
+    }
+
+    pub fn union(&mut self, a: usize, b: usize) {
+        union(&mut self.parent, a as u32, b as u32);
+    }
+}

@@ -18,6 +18,7 @@ mod check;
 mod contacts;
 mod extract;
 mod graded;
+mod itz;
 mod junctions;
 mod net;
 mod patch;
@@ -36,6 +37,7 @@ pub use crate::shared::topology::{body_topology, BodyTopology};
 use backend::Unchecked;
 pub use backend::{PatchInput, RemeshedPatch, SurfaceBackend};
 pub use check::{check_complex, check_topology, ComplexCheck};
+pub use itz::{add_itz, ItzReport};
 pub use contacts::{resolve_contacts, ContactReport};
 use net::{Net, VertexKind};
 pub use remesh::{RemeshMode, RemeshOptions, RemeshReport};
@@ -401,6 +403,7 @@ pub(crate) fn build_validated(
         region_seeds: Vec::new(),
         junctions,
         first_pore_label: None,
+        itz: None,
     };
     complex.region_seeds = seeds::region_seeds(labels, &complex)?;
     lap("seeds");
@@ -449,6 +452,14 @@ pub fn extract_voxel_faces(labels: &LabelVolume) -> Result<SurfaceComplex> {
 
 /// The surface options' own checks, before any work.
 pub fn validate(options: &SurfaceOptions) -> Result<()> {
+    if let Some(t) = options.itz_thickness_mm {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::parameter(
+                format!("ITZ thickness {t} mm is not a positive length"),
+                "give `surface.itz_thickness_mm` (`--itz`) in mm, e.g. 0.05, or leave it unset",
+            ));
+        }
+    }
     if !(options.strength > 0.0 && options.strength <= 1.0) {
         return Err(Error::parameter(
             format!("smoothing strength {} is outside (0, 1]", options.strength),

@@ -57,6 +57,9 @@ pub struct SurfaceOptions {
     pub preserve_volume: bool,
     /// How the smoothed surfaces are remeshed (`[surface.remesh]`; default graded).
     pub remesh: super::remesh::RemeshOptions,
+    /// Thickness in mm of an interfacial transition zone around every particle,
+    /// on the matrix side: one region `itz` (see `surface::add_itz`). Default none.
+    pub itz_thickness_mm: Option<f64>,
 }
 
 impl Default for SurfaceOptions {
@@ -68,6 +71,7 @@ impl Default for SurfaceOptions {
             constraint_vox: 0.35,
             preserve_volume: true,
             remesh: super::remesh::RemeshOptions::default(),
+            itz_thickness_mm: None,
         }
     }
 }

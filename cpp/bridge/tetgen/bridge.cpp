@@ -29,7 +29,8 @@ TetgenOutput tetgen_tetrahedralize(rust::Str switches, rust::Slice<const double>
                                    rust::Slice<const uint32_t> facet_offsets,
                                    rust::Slice<const int32_t> facet_vertices,
                                    rust::Slice<const int32_t> facet_markers,
-                                   rust::Slice<const double> regions) {
+                                   rust::Slice<const double> regions,
+                                   rust::Slice<const double> holes) {
   return guarded(
       "TetGen",
       [&]() {
@@ -65,6 +66,12 @@ TetgenOutput tetgen_tetrahedralize(rust::Str switches, rust::Slice<const double>
         if (in.numberofregions > 0) {
           in.regionlist = new REAL[regions.size()];
           for (size_t i = 0; i < regions.size(); ++i) in.regionlist[i] = regions[i];
+        }
+
+        in.numberofholes = static_cast<int>(holes.size() / 3);
+        if (in.numberofholes > 0) {
+          in.holelist = new REAL[holes.size()];
+          for (size_t i = 0; i < holes.size(); ++i) in.holelist[i] = holes[i];
         }
 
         std::string sw(switches.data(), switches.size());

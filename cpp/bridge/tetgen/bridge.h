@@ -10,6 +10,7 @@ TetgenOutput tetgen_tetrahedralize(rust::Str switches, rust::Slice<const double>
                                    rust::Slice<const uint32_t> facet_offsets,
                                    rust::Slice<const int32_t> facet_vertices,
                                    rust::Slice<const int32_t> facet_markers,
-                                   rust::Slice<const double> regions);
+                                   rust::Slice<const double> regions,
+                                   rust::Slice<const double> holes);
 
 }  // namespace tomomesh

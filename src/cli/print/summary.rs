@@ -21,6 +21,7 @@ fn summary(s: &MeshSummary, seconds: f64) {
         surface_line(s),
         mesh_lines(s),
         quality_lines(s),
+        itz_line(s),
         volume_lines(s, seconds),
     ]
     .concat();
@@ -202,6 +203,31 @@ fn mesh_lines(s: &MeshSummary) -> String {
             i.slivers_reassigned,
             i.slivers_dropped,
             100.0 * i.max_region_volume_change
+        );
+    }
+    out
+}
+
+/// The ITZ, when there is one: its size, how far its volume is from the
+/// thickness times its area, where it thinned, and its tets' angles.
+fn itz_line(s: &MeshSummary) -> String {
+    let mut out = String::new();
+    if let Some(itz) = &s.itz {
+        let l = &itz.layer;
+        outln!(
+            out,
+            "itz: {} mm around {} particles, {:.1} mm^2, {:.3} mm^3 ({:+.2} % of thickness x area), thinner at {} and nothing at {} of its {} offsets; {} tets, dihedral {:.2}..{:.2} deg, apart from the quality bound",
+            l.thickness_mm,
+            l.particles,
+            0.5 * (l.inner_area_mm2 + l.outer_area_mm2),
+            itz.mesh_volume_mm3,
+            100.0 * itz.volume_error,
+            l.thinned_offsets,
+            l.collapsed_offsets,
+            l.offsets,
+            itz.tets,
+            itz.min_dihedral_deg,
+            itz.max_dihedral_deg
         );
     }
     out

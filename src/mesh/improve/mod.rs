@@ -171,6 +171,10 @@ struct Work<'a> {
     region_volume: Vec<f64>,
     region_change: Vec<f64>,
     region_tets: Vec<usize>,
+    /// The region nothing changes (the ITZ, flat by design), and the vertices of
+    /// its tets, which stay where they are.
+    frozen: Option<u32>,
+    held: Vec<bool>,
 }
 
 impl Work<'_> {
@@ -181,6 +185,10 @@ impl Work<'_> {
     fn tet_volume(&self, t: u32) -> f64 {
         let [a, b, c, d] = self.corners(self.tets[t as usize]);
         signed_volume(a, b, c, d)
+    }
+
+    fn is_frozen(&self, t: u32) -> bool {
+        Some(self.region[t as usize]) == self.frozen
     }
 
     fn q(&self, t: usize) -> f64 {
@@ -242,7 +250,7 @@ impl Work<'_> {
         use rayon::prelude::*;
         (0..self.tets.len() as u32)
             .into_par_iter()
-            .filter(|&t| self.alive[t as usize] && self.q(t as usize) < below)
+            .filter(|&t| self.alive[t as usize] && !self.is_frozen(t) && self.q(t as usize) < below)
             .collect()
     }
 
@@ -336,12 +344,16 @@ fn face_opposite(tet: [u32; 4], k: usize) -> [u32; 3] {
     }
 }
 
-/// The tets below `target` degrees and the smallest dihedral angle of the mesh.
+/// The tets below `target` degrees and the smallest dihedral angle of the mesh,
+/// the ITZ's left out (nothing here changes them).
 fn below_target(mesh: &TetMesh, target: f64) -> (usize, f64) {
     use rayon::prelude::*;
+    let itz = mesh.tags.itz();
     mesh.tets
         .par_iter()
-        .map(|t| {
+        .zip(&mesh.tet_region)
+        .filter(|(_, &r)| Some(r) != itz)
+        .map(|(t, _)| {
             let q = quality(t.map(|v| mesh.points[v as usize]));
             (usize::from(q < target), q)
         })
@@ -384,6 +396,13 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_volume[r as usize] += mesh.tet_volume(t);
         region_tets[r as usize] += 1;
     }
+    let frozen = mesh.tags.itz();
+    let mut held = vec![false; mesh.points.len()];
+    for (tet, &r) in mesh.tets.iter().zip(&mesh.tet_region) {
+        if Some(r) == frozen {
+            tet.iter().for_each(|&v| held[v as usize] = true);
+        }
+    }
     let tets = std::mem::take(&mut mesh.tets);
     let region = std::mem::take(&mut mesh.tet_region);
     let origin = mesh.points.clone();
@@ -404,6 +423,8 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_change: vec![0.0; regions],
         region_volume,
         region_tets,
+        frozen,
+        held,
     };
     for pass in 0..options.passes + options.bound_passes {
         let below = if pass < options.passes {

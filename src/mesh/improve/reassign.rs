@@ -134,7 +134,7 @@ impl Work<'_> {
         for &r in &across {
             let shared = across.iter().filter(|&&x| x == r).count();
             let enough = shared >= 2 || (hard && shared == 1 && r != OUTSIDE_LABEL);
-            if r != own && enough && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
+            if r != own && Some(r) != self.frozen && enough && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
             {
                 best = Some((shared, r));
             }

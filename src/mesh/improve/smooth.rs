@@ -10,7 +10,7 @@ impl Work<'_> {
     /// length of where the mesher put it, and within every region's volume budget.
     pub(super) fn smooth(&mut self, v: u32) -> bool {
         let star = self.live_star(v);
-        if star.is_empty() {
+        if star.is_empty() || self.held[v as usize] {
             return false;
         }
         let surface_faces = self.tagged_faces_at(v, &star);

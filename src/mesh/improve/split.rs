@@ -56,7 +56,7 @@ impl Work<'_> {
             .into_iter()
             .filter(|&s| self.tets[s as usize].contains(&b))
             .collect();
-        if around.is_empty() {
+        if around.is_empty() || around.iter().any(|&s| self.is_frozen(s)) {
             return false;
         }
         let mut on_edge: Vec<([u32; 3], u32)> = Vec::new();
@@ -95,6 +95,7 @@ impl Work<'_> {
         let m = self.points.len() as u32;
         self.points.push(middle);
         self.star.push(Vec::new());
+        self.held.push(false);
         self.origin.push(middle);
         // The new vertex's neighbours on the edge are half an edge away.
         self.slide_limit
@@ -154,6 +155,7 @@ impl Work<'_> {
         self.surface_moves = undo.surface_moves;
         self.points.pop();
         self.star.pop();
+        self.held.pop();
         self.origin.pop();
         self.slide_limit.pop();
     }

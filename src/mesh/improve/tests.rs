@@ -24,6 +24,8 @@ fn work<'a>(points: &'a mut Vec<[f64; 3]>, tets: Vec<[u32; 4]>, tags: &'a TagTab
         region_volume: vec![1.0; 2],
         region_change: vec![0.0; 2],
         region_tets: vec![0, 10],
+        frozen: None,
+        held: vec![false; star.len()],
     }
 }
 

@@ -26,6 +26,7 @@ mod bridge {
             facet_vertices: &[i32],
             facet_markers: &[i32],
             regions: &[f64],
+            holes: &[f64],
         ) -> Result<TetgenOutput>;
     }
 }
@@ -39,6 +40,8 @@ pub(super) struct RawPlc<'a> {
     pub facet_markers: &'a [i32],
     /// Per region: x, y, z, attribute, max volume (-1 for none).
     pub regions: &'a [f64],
+    /// Per hole (a region left empty): x, y, z.
+    pub holes: &'a [f64],
 }
 
 /// TetGen's output as flat arrays.
@@ -81,6 +84,7 @@ pub(super) fn tetrahedralize_isolated(plc: &RawPlc<'_>) -> Result<RawMesh, Failu
             plc.facet_vertices,
             plc.facet_markers,
             plc.regions,
+            plc.holes,
         )
         .map(|out| RawMesh {
             points: out.points,

@@ -25,7 +25,8 @@ impl TetMesher for Tetgen {
                 .collect::<Vec<_>>(),
             &complex.triangles.iter().map(|t| t.tag).collect::<Vec<_>>(),
         )
-        .with_pores(complex.first_pore_label);
+        .with_pores(complex.first_pore_label)
+        .with_itz(complex.itz.as_ref().map(|itz| itz.label));
         let points: Vec<f64> = complex.vertices.iter().flatten().copied().collect();
         let mut facet_offsets = Vec::with_capacity(complex.triangles.len() + 1);
         let mut facet_vertices = Vec::with_capacity(complex.triangles.len() * 3);
@@ -41,6 +42,11 @@ impl TetMesher for Tetgen {
             .iter()
             .flat_map(|(label, p)| [p[0], p[1], p[2], f64::from(*label), -1.0])
             .collect();
+        let holes: Vec<f64> = complex
+            .itz
+            .iter()
+            .flat_map(|itz| itz.holes.iter().flatten().copied())
+            .collect();
         let switches = switches(options);
         let raw = ffi::tetrahedralize_isolated(&ffi::RawPlc {
             switches: &switches,
@@ -49,6 +55,7 @@ impl TetMesher for Tetgen {
             facet_vertices: &facet_vertices,
             facet_markers: &facet_markers,
             regions: &regions,
+            holes: &holes,
         })
         .map_err(|failure| Error::Backend {
             backend: "TetGen",
@@ -114,6 +121,7 @@ fn diagnose(
         facet_vertices,
         facet_markers,
         regions: &[],
+        holes: &[],
     }) else {
         return "TetGen's self-intersection detection (-d) failed too; the input may be degenerate"
             .into();
