@@ -21,6 +21,10 @@ pub(super) struct Cones {
     /// matrix face across that edge within the same piece of matrix.
     pub across: Vec<u32>,
     pub count: usize,
+    /// Per cone: whether it is at an edge where the matrix is pinched (a
+    /// particle touching the sample surface or a pore along a line), where no
+    /// offset can keep the pieces of matrix on either side apart.
+    pub pinched: Vec<bool>,
 }
 
 /// Groups the corners of the matrix faces (those with the matrix on one side)
@@ -44,7 +48,14 @@ pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
     let mut across = vec![u32::MAX; 3 * n];
     let mut edges: Vec<_> = on_edge.into_iter().collect();
     edges.sort_unstable_by_key(|e| e.0);
+    let mut pinched_corners = Vec::new();
     for ((a, b), faces) in edges {
+        if faces.len() > 2 {
+            for &(t, _) in &faces {
+                pinched_corners.push(corner_of(complex, t, a));
+                pinched_corners.push(corner_of(complex, t, b));
+            }
+        }
         for (f, g) in pairs_around(complex, a, b, &faces)? {
             across[3 * f.0 + f.1] = g.0 as u32;
             across[3 * g.0 + g.1] = f.0 as u32;
@@ -62,10 +73,15 @@ pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
             corner_cone[3 * t + k] = *cone_of_root.entry(root).or_insert(next);
         }
     }
+    let mut pinched = vec![false; cone_of_root.len()];
+    for corner in pinched_corners {
+        pinched[corner_cone[corner] as usize] = true;
+    }
     Ok(Cones {
         corner_cone,
         across,
         count: cone_of_root.len(),
+        pinched,
     })
 }
 

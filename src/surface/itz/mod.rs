@@ -87,6 +87,7 @@ pub fn add_itz(
         .iter()
         .map(|d| if d.is_some() { thickness } else { 0.0 })
         .collect();
+    let mut before: Vec<usize> = Vec::new();
     for round in 1..=MAX_ROUNDS {
         report.rounds = round;
         let built = layer.assemble(&complex, &lengths);
@@ -94,12 +95,16 @@ pub fn add_itz(
         if bad.is_empty() {
             return finish(built, &layer, &lengths, report);
         }
-        for k in bad {
+        // The same offsets crossing after halving: it is the topology there, not
+        // the length, so no length will do.
+        let stuck = bad == before;
+        for &k in &bad {
             lengths[k] *= 0.5;
-            if lengths[k] < thickness * MIN_THICKNESS_FRACTION {
+            if stuck || lengths[k] < thickness * MIN_THICKNESS_FRACTION {
                 lengths[k] = 0.0;
             }
         }
+        before = bad;
     }
     Err(Error::stage(
         "surface",
@@ -192,7 +197,8 @@ impl Layer {
         let mut keep = Vec::with_capacity(offsets.len());
         let cones_with_offset = (0..cones.count).filter(|&c| cone_offset[c] != NO_CONE);
         for (k, c) in cones_with_offset.enumerate() {
-            let Some((d, kept)) = constrained(normal_sum[c], &walls[k]) else {
+            let direction_of = || constrained(normal_sum[c], &walls[k]);
+            let Some((d, kept)) = (!cones.pinched[c]).then(direction_of).flatten() else {
                 direction.push(None);
                 stretch.push(0.0);
                 keep.push(Keep::default());
@@ -489,4 +495,5 @@ fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
 }
 
 #[cfg(test)]mod tests;
+
 
