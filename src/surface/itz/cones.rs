@@ -21,10 +21,6 @@ pub(super) struct Cones {
     /// matrix face across that edge within the same piece of matrix.
     pub across: Vec<u32>,
     pub count: usize,
-    /// Per cone: whether it is at an edge where the matrix is pinched (a
-    /// particle touching the sample surface or a pore along a line), where no
-    /// offset can keep the pieces of matrix on either side apart.
-    pub pinched: Vec<bool>,
 }
 
 /// Groups the corners of the matrix faces (those with the matrix on one side)
@@ -48,14 +44,7 @@ pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
     let mut across = vec![u32::MAX; 3 * n];
     let mut edges: Vec<_> = on_edge.into_iter().collect();
     edges.sort_unstable_by_key(|e| e.0);
-    let mut pinched_corners = Vec::new();
     for ((a, b), faces) in edges {
-        if faces.len() > 2 {
-            for &(t, _) in &faces {
-                pinched_corners.push(corner_of(complex, t, a));
-                pinched_corners.push(corner_of(complex, t, b));
-            }
-        }
         for (f, g) in pairs_around(complex, a, b, &faces)? {
             across[3 * f.0 + f.1] = g.0 as u32;
             across[3 * g.0 + g.1] = f.0 as u32;
@@ -64,6 +53,7 @@ pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
             }
         }
     }
+    join_around_touches(complex, &bounds_matrix, &mut corners);
     let mut corner_cone = vec![NO_CONE; 3 * n];
     let mut cone_of_root: HashMap<usize, u32> = HashMap::new();
     for t in (0..n).filter(|&t| bounds_matrix(t)) {
@@ -73,16 +63,70 @@ pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
             corner_cone[3 * t + k] = *cone_of_root.entry(root).or_insert(next);
         }
     }
-    let mut pinched = vec![false; cone_of_root.len()];
-    for corner in pinched_corners {
-        pinched[corner_cone[corner] as usize] = true;
-    }
     Ok(Cones {
         corner_cone,
         across,
         count: cone_of_root.len(),
-        pinched,
     })
+}
+
+/// Joins the cones at a vertex where bodies touch at that vertex only (two
+/// particles, or a particle and the sample surface, meeting at a point): there
+/// the faces at the vertex fall into pieces that share no edge, and the matrix
+/// around each piece is one and the same. Such a piece has one cone of matrix
+/// around it; the cones of all such pieces at the vertex are joined.
+fn join_around_touches(
+    complex: &SurfaceComplex,
+    bounds_matrix: &impl Fn(usize) -> bool,
+    corners: &mut UnionFind,
+) {
+    let mut at_vertex: Vec<Vec<usize>> = vec![Vec::new(); complex.vertices.len()];
+    for (t, tri) in complex.triangles.iter().enumerate() {
+        for &v in &tri.vertices {
+            at_vertex[v as usize].push(t);
+        }
+    }
+    for (v, faces) in at_vertex.iter().enumerate() {
+        if faces.len() < 2 {
+            continue;
+        }
+        let v = v as u32;
+        // Pieces of the faces at v: joined where two share an edge from v.
+        let mut pieces = UnionFind::new(faces.len());
+        let mut by_other: HashMap<u32, usize> = HashMap::new();
+        for (i, &t) in faces.iter().enumerate() {
+            for &x in complex.triangles[t].vertices.iter().filter(|&&x| x != v) {
+                match by_other.get(&x) {
+                    Some(&j) => pieces.union(i, j),
+                    None => {
+                        by_other.insert(x, i);
+                    }
+                }
+            }
+        }
+        let mut cones_of_piece: HashMap<usize, Vec<usize>> = HashMap::new();
+        for (i, &t) in faces.iter().enumerate() {
+            if bounds_matrix(t) {
+                let cone = corners.find(corner_of(complex, t, v));
+                let list = cones_of_piece.entry(pieces.find(i)).or_default();
+                if !list.contains(&cone) {
+                    list.push(cone);
+                }
+            }
+        }
+        if cones_of_piece.len() < 2 {
+            continue;
+        }
+        let mut lone: Vec<usize> = cones_of_piece
+            .values()
+            .filter(|cones| cones.len() == 1)
+            .map(|cones| cones[0])
+            .collect();
+        lone.sort_unstable();
+        for pair in lone.windows(2) {
+            corners.union(pair[0], pair[1]);
+        }
+    }
 }
 
 /// The corner index (`3 t + k`) of vertex `v` in face `t`.

@@ -92,6 +92,8 @@ pub fn add_itz(
         report.rounds = round;
         let built = layer.assemble(&complex, &lengths);
         let bad = layer.crossing_offsets(&built, backend)?;
+        if std::env::var("ITZDEBUG").is_ok() && round == 3 { let tris: Vec<[u32; 3]> = built.complex.triangles.iter().map(|t| t.vertices).collect(); let r = crate::surface::cgal::check_triangle_soup(&built.complex.vertices, &tris, 6)?; for (a, b) in r.pairs { for t in [a, b] { let tr = &built.complex.triangles[t as usize]; eprintln!("DEBUGX {t} {:?} {} {} {:?} base {:?}", tr.tag, tr.inside, tr.outside, tr.vertices, tr.vertices.map(|v| if v >= built.base { layer.offsets[built.offset_of_vertex[(v - built.base) as usize] as usize] as i64 } else { -1 })); } eprintln!("--"); } }
+        if std::env::var("ITZDEBUG").is_ok() { eprintln!("DEBUG round {round} bad {}", bad.len()); }
         if bad.is_empty() {
             return finish(built, &layer, &lengths, report);
         }
@@ -149,8 +151,8 @@ impl Layer {
             + 1;
         let cones = matrix_cones(complex)?;
         let mut interface = Vec::new();
-        // Per cone: the sum of its interface faces' normals into the matrix (as
-        // long as their areas), their unit normals with areas, and its vertex.
+        // Per cone: the sum of its interface faces' normals into the matrix, their
+        // unit normals with areas, and its vertex.
         let mut normal_sum = vec![[0.0; 3]; cones.count];
         let mut face_normals: Vec<Vec<([f64; 3], f64)>> = vec![Vec::new(); cones.count];
         let mut cone_vertex = vec![u32::MAX; cones.count];
@@ -167,7 +169,9 @@ impl Layer {
             let unit = scaled(into_matrix, 1.0 / area.max(f64::MIN_POSITIVE));
             for (k, &v) in tri.vertices.iter().enumerate() {
                 let c = cones.corner_cone[3 * t + k] as usize;
-                normal_sum[c] = add(normal_sum[c], into_matrix);
+                // Angle-weighted: irregular triangles around a vertex do not
+                // tilt it the way area weights do.
+                normal_sum[c] = add(normal_sum[c], scaled(unit, corner_angle(complex, tri.vertices, k)));
                 face_normals[c].push((unit, area));
                 cone_vertex[c] = v;
             }
@@ -197,8 +201,9 @@ impl Layer {
         let mut keep = Vec::with_capacity(offsets.len());
         let cones_with_offset = (0..cones.count).filter(|&c| cone_offset[c] != NO_CONE);
         for (k, c) in cones_with_offset.enumerate() {
-            let direction_of = || constrained(normal_sum[c], &walls[k]);
-            let Some((d, kept)) = (!cones.pinched[c]).then(direction_of).flatten() else {
+            let units: Vec<[f64; 3]> = face_normals[c].iter().map(|f| f.0).collect();
+            let direction_of = || constrained(normal_sum[c], &walls[k], &units);
+            let Some((d, kept)) = direction_of() else {
                 direction.push(None);
                 stretch.push(0.0);
                 keep.push(Keep::default());
@@ -476,6 +481,15 @@ fn interface_particle(tri: &SurfaceTriangle, is_particle: &impl Fn(u32) -> bool)
     }
 }
 
+/// The angle of triangle `t` at its corner `k`, in radians.
+fn corner_angle(complex: &SurfaceComplex, t: [u32; 3], k: usize) -> f64 {
+    let at = |i: usize| complex.vertices[t[i % 3] as usize];
+    let (u, w) = (sub(at(k + 1), at(k)), sub(at(k + 2), at(k)));
+    (dot(u, w) / (norm(u) * norm(w)).max(f64::MIN_POSITIVE))
+        .clamp(-1.0, 1.0)
+        .acos()
+}
+
 fn triangle_normal(complex: &SurfaceComplex, t: [u32; 3]) -> [f64; 3] {
     triangle_normal_at(&complex.vertices, t)
 }
@@ -495,5 +509,7 @@ fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
 }
 
 #[cfg(test)]mod tests;
+
+
 
 

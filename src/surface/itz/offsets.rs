@@ -161,7 +161,17 @@ impl Keep {
 /// angle the interface meets the wall at (where it is almost tangent, a thin
 /// wedge of matrix between a particle and the sample surface, the layer thins
 /// into the wedge). None where there is no direction.
-pub(super) fn constrained(mean: [f64; 3], walls: &[Wall]) -> Option<([f64; 3], Keep)> {
+///
+/// The direction is then the one, within the walls, that is farthest from
+/// making a right angle with any of the cone's interface faces (`faces`, unit
+/// normals into the matrix), so that no prism folds over a face the mean leans
+/// away from (a thin wedge of matrix between two particles, irregular
+/// triangles at a crease).
+pub(super) fn constrained(
+    mean: [f64; 3],
+    walls: &[Wall],
+    faces: &[[f64; 3]],
+) -> Option<([f64; 3], Keep)> {
     let length = norm(mean);
     if length == 0.0 {
         return None;
@@ -192,9 +202,44 @@ pub(super) fn constrained(mean: [f64; 3], walls: &[Wall]) -> Option<([f64; 3], K
     } else {
         within(towards)?
     };
-    let length = norm(d);
-    (length > 1e-12).then(|| (scaled(d, 1.0 / length), keep))
+    let start = unit_or_none(d)?;
+    // The faces' normals within the walls, with the walls' own direction for
+    // the matrix's side of the wall.
+    let mut points: Vec<[f64; 3]> = faces.iter().filter_map(|&n| unit_or_none(within(n)?)).collect();
+    if !walls.is_empty() {
+        points.push(start);
+    }
+    let d = widest(start, &points)?;
+    (points.iter().all(|&p| dot(p, d) > MIN_COSINE)).then_some((d, keep))
 }
+
+/// The direction that makes the smallest largest angle with `points` (unit vectors): the centre of their smallest enclosing ball
+/// (Badoiu and Clarkson's iteration), from `start`. None where it is at the
+/// origin (the points are all around).
+fn widest(start: [f64; 3], points: &[[f64; 3]]) -> Option<[f64; 3]> {
+    let mut centre = start;
+    for k in 1..=WIDEST_ITERATIONS {
+        let Some(&farthest) = points
+            .iter()
+            .min_by(|a, b| dot(centre, **a).total_cmp(&dot(centre, **b)))
+        else {
+            break;
+        };
+        centre = add(centre, scaled(sub(farthest, centre), 1.0 / (k as f64 + 1.0)));
+    }
+    unit_or_none(centre)
+}
+
+fn unit_or_none(d: [f64; 3]) -> Option<[f64; 3]> {
+    let length = norm(d);
+    (length > 1e-12).then(|| scaled(d, 1.0 / length))
+}
+
+/// The smallest cosine an offset direction may make with an interface face around
+/// it: below it the layer there would be flatter than a degree, and the offset is
+/// given up. And the iterations of [`widest`] (its error falls as 1 / sqrt).
+const MIN_COSINE: f64 = 0.02;
+const WIDEST_ITERATIONS: usize = 400;
 
 /// The bisector of triangle `t`'s angle at corner `k`, as long as the angle.
 fn sector_direction(complex: &SurfaceComplex, t: [u32; 3], k: usize) -> [f64; 3] {
