@@ -39,7 +39,10 @@ pub(super) fn fill_itz(
     for tri in &complex.triangles {
         if !present.contains(&key(tri.vertices)) {
             let id = mesh.tags.face_id(tri.tag).ok_or_else(|| {
-                Error::internal(format!("the ITZ face tag {:?} is not in the mesh's table", tri.tag))
+                Error::internal(format!(
+                    "the ITZ face tag {:?} is not in the mesh's table",
+                    tri.tag
+                ))
             })?;
             mesh.faces.push(tri.vertices);
             mesh.face_tag.push(id);
@@ -48,4 +51,3 @@ pub(super) fn fill_itz(
     orient_positive(mesh);
     Ok(mesh.tets.len() - first)
 }
-

@@ -268,7 +268,8 @@ impl Job {
         complex.first_pore_label = labelled.first_pore_label();
         let mut itz = None;
         if let Some(thickness) = config.surface.itz_thickness_mm {
-            let (with_itz, report) = crate::surface::add_itz(complex, thickness, Some(sample), &Cgal)?;
+            let (with_itz, report) =
+                crate::surface::add_itz(complex, thickness, Some(sample), &Cgal)?;
             complex = with_itz;
             itz = Some(report);
         }

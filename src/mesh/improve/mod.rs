@@ -175,6 +175,8 @@ struct Work<'a> {
     /// its tets, which stay where they are.
     frozen: Option<u32>,
     held: Vec<bool>,
+    /// While a sliver is given to the ITZ: the particle of the layer it joins.
+    itz_particle: Option<u32>,
 }
 
 impl Work<'_> {
@@ -425,6 +427,7 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_tets,
         frozen,
         held,
+        itz_particle: None,
     };
     for pass in 0..options.passes + options.bound_passes {
         let below = if pass < options.passes {

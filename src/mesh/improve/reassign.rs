@@ -16,6 +16,10 @@ impl Work<'_> {
     fn tag_between(&self, a: u32, b: u32, outer: Option<SampleFace>) -> Option<u32> {
         let (lo, hi) = (a.min(b), a.max(b));
         let tag = match (lo, hi) {
+            // The ITZ's faces on the sample surface are the plane's own.
+            (OUTSIDE_LABEL, p) if Some(p) == self.frozen => outer?.tag_of(MATRIX_LABEL),
+            (MATRIX_LABEL, p) if Some(p) == self.frozen => FaceTag::ItzMortar(self.itz_particle?),
+            (p, q) if Some(q) == self.frozen => FaceTag::Interface(p),
             (OUTSIDE_LABEL, p) => outer?.tag_of(p),
             (MATRIX_LABEL, p) => FaceTag::Interface(p),
             (p, q) => FaceTag::Contact(p, q),
@@ -134,7 +138,9 @@ impl Work<'_> {
         for &r in &across {
             let shared = across.iter().filter(|&&x| x == r).count();
             let enough = shared >= 2 || (hard && shared == 1 && r != OUTSIDE_LABEL);
-            if r != own && Some(r) != self.frozen && enough && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
+            // A sliver may go into the ITZ (squeezed between it and the sample
+            // surface or another layer), never out of it: its tets are not worked on.
+            if r != own && enough && best.is_none_or(|(n, b)| shared > n || (shared == n && r < b))
             {
                 best = Some((shared, r));
             }
@@ -167,6 +173,14 @@ impl Work<'_> {
                 .reduce(OnSample::and)?
                 .sample_face()
         });
+        // The particle whose layer the sliver joins, from its faces on the layer.
+        self.itz_particle = faces.iter().find_map(|f| {
+            let (_, id) = self.faces.get(&face_key(*f))?;
+            match self.tags.face_tag(*id)? {
+                FaceTag::ItzMortar(l) => Some(l),
+                _ => None,
+            }
+        });
         let mut new_faces = Vec::new();
         for (face, &r) in faces.iter().zip(&across) {
             if r != to {
@@ -179,8 +193,12 @@ impl Work<'_> {
             self.points[tet[2] as usize],
             self.points[tet[3] as usize],
         );
+        // The ITZ takes what slivers it is given without a budget of its own: the
+        // layer is thin, and a sliver squeezed between two layers is layer.
         let within = |r: u32, change: f64| {
-            r == OUTSIDE_LABEL || (change.abs() <= max_change * self.region_volume[r as usize])
+            r == OUTSIDE_LABEL
+                || Some(r) == self.frozen
+                || (change.abs() <= max_change * self.region_volume[r as usize])
         };
         if !within(own, self.region_change[own as usize] - volume)
             || !within(to, self.region_change[to as usize] + volume)
@@ -205,6 +223,9 @@ impl Work<'_> {
             self.region_change[to as usize] += volume;
             self.region_tets[to as usize] += 1;
             self.region[t as usize] = to;
+            if Some(to) == self.frozen {
+                tet.iter().for_each(|&v| self.held[v as usize] = true);
+            }
             Some(false)
         }
     }

@@ -10,7 +10,7 @@ impl Work<'_> {
     /// length of where the mesher put it, and within every region's volume budget.
     pub(super) fn smooth(&mut self, v: u32) -> bool {
         let star = self.live_star(v);
-        if star.is_empty() || self.held[v as usize] {
+        if star.is_empty() {
             return false;
         }
         let surface_faces = self.tagged_faces_at(v, &star);
@@ -19,12 +19,22 @@ impl Work<'_> {
             return false;
         }
         let original = self.points[v as usize];
+        // The ITZ's tets, flat by design, only have to stay positive.
         let star_quality = |w: &Self, p: [f64; 3]| -> f64 {
             star.iter()
                 .map(|&t| {
                     let c =
                         w.tets[t as usize].map(|u| if u == v { p } else { w.points[u as usize] });
-                    quality(c)
+                    if w.is_frozen(t) {
+                        let positive = signed_volume(c[0], c[1], c[2], c[3]) > 0.0;
+                        if positive {
+                            f64::INFINITY
+                        } else {
+                            0.0
+                        }
+                    } else {
+                        quality(c)
+                    }
                 })
                 .fold(f64::INFINITY, f64::min)
         };

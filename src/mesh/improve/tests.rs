@@ -26,6 +26,7 @@ fn work<'a>(points: &'a mut Vec<[f64; 3]>, tets: Vec<[u32; 4]>, tags: &'a TagTab
         region_tets: vec![0, 10],
         frozen: None,
         held: vec![false; star.len()],
+        itz_particle: None,
     }
 }
 

@@ -27,8 +27,9 @@ pub(super) struct Cones {
 /// into cones: two faces on an edge that bound the same piece of matrix there are
 /// in the same cones at both its ends.
 pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
-    let bounds_matrix =
-        |t: usize| complex.triangles[t].inside == MATRIX_LABEL || complex.triangles[t].outside == MATRIX_LABEL;
+    let bounds_matrix = |t: usize| {
+        complex.triangles[t].inside == MATRIX_LABEL || complex.triangles[t].outside == MATRIX_LABEL
+    };
     let mut on_edge: HashMap<(u32, u32), Vec<(usize, usize)>> = HashMap::new();
     for (t, tri) in complex.triangles.iter().enumerate() {
         if !bounds_matrix(t) {
@@ -36,7 +37,10 @@ pub(super) fn matrix_cones(complex: &SurfaceComplex) -> Result<Cones> {
         }
         for k in 0..3 {
             let (a, b) = (tri.vertices[k], tri.vertices[(k + 1) % 3]);
-            on_edge.entry((a.min(b), a.max(b))).or_default().push((t, k));
+            on_edge
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push((t, k));
         }
     }
     let n = complex.triangles.len();

@@ -15,16 +15,13 @@
 //! between two particles thinner than two layers), the offsets there are halved
 //! until nothing does: the layer thins near contacts, and the report says where.
 
-
 use serde::Serialize;
 
 use super::backend::SurfaceBackend;
 use super::check::check_topology;
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, norm, signed_volume, sub};
-use crate::model::{
-    FaceTag, ItzShell, SampleShape, SurfaceComplex, SurfaceTriangle, MATRIX_LABEL,
-};
+use crate::model::{FaceTag, ItzShell, SampleShape, SurfaceComplex, SurfaceTriangle, MATRIX_LABEL};
 
 mod cones;
 mod offsets;
@@ -92,8 +89,6 @@ pub fn add_itz(
         report.rounds = round;
         let built = layer.assemble(&complex, &lengths);
         let bad = layer.crossing_offsets(&built, backend)?;
-        if std::env::var("ITZDEBUG").is_ok() && round == 3 { let tris: Vec<[u32; 3]> = built.complex.triangles.iter().map(|t| t.vertices).collect(); let r = crate::surface::cgal::check_triangle_soup(&built.complex.vertices, &tris, 6)?; for (a, b) in r.pairs { for t in [a, b] { let tr = &built.complex.triangles[t as usize]; eprintln!("DEBUGX {t} {:?} {} {} {:?} base {:?}", tr.tag, tr.inside, tr.outside, tr.vertices, tr.vertices.map(|v| if v >= built.base { layer.offsets[built.offset_of_vertex[(v - built.base) as usize] as usize] as i64 } else { -1 })); } eprintln!("--"); } }
-        if std::env::var("ITZDEBUG").is_ok() { eprintln!("DEBUG round {round} bad {}", bad.len()); }
         if bad.is_empty() {
             return finish(built, &layer, &lengths, report);
         }
@@ -163,7 +158,11 @@ impl Layer {
             interface.push((t, particle));
             let into_matrix = scaled(
                 triangle_normal(complex, tri.vertices),
-                if tri.outside == MATRIX_LABEL { 1.0 } else { -1.0 },
+                if tri.outside == MATRIX_LABEL {
+                    1.0
+                } else {
+                    -1.0
+                },
             );
             let area = norm(into_matrix);
             let unit = scaled(into_matrix, 1.0 / area.max(f64::MIN_POSITIVE));
@@ -171,7 +170,10 @@ impl Layer {
                 let c = cones.corner_cone[3 * t + k] as usize;
                 // Angle-weighted: irregular triangles around a vertex do not
                 // tilt it the way area weights do.
-                normal_sum[c] = add(normal_sum[c], scaled(unit, corner_angle(complex, tri.vertices, k)));
+                normal_sum[c] = add(
+                    normal_sum[c],
+                    scaled(unit, corner_angle(complex, tri.vertices, k)),
+                );
                 face_normals[c].push((unit, area));
                 cone_vertex[c] = v;
             }
@@ -193,7 +195,13 @@ impl Layer {
         let corner_offset: Vec<u32> = cones
             .corner_cone
             .iter()
-            .map(|&c| if c == NO_CONE { NO_CONE } else { cone_offset[c as usize] })
+            .map(|&c| {
+                if c == NO_CONE {
+                    NO_CONE
+                } else {
+                    cone_offset[c as usize]
+                }
+            })
             .collect();
         let walls = walls_at(complex, &corner_offset, offsets.len(), &is_particle, shape);
         let mut direction = Vec::with_capacity(offsets.len());
@@ -212,7 +220,9 @@ impl Layer {
             // Lengthened so that the faces around are `thickness` away on average.
             let (cosines, areas) = face_normals[c]
                 .iter()
-                .fold((0.0, 0.0), |(s, a), &(n, area)| (s + area * dot(d, n), a + area));
+                .fold((0.0, 0.0), |(s, a), &(n, area)| {
+                    (s + area * dot(d, n), a + area)
+                });
             direction.push(Some(d));
             stretch.push(1.0 / (cosines / areas).clamp(1.0 / MAX_STRETCH, 1.0));
             keep.push(kept);
@@ -281,7 +291,9 @@ impl Layer {
                 let [a, b, c] = tri.vertices;
                 let [d, e, f] = moved;
                 prisms.push([a, b, c, d, e, f]);
-            } else if !is_interface[t] && (tri.inside == MATRIX_LABEL || tri.outside == MATRIX_LABEL) {
+            } else if !is_interface[t]
+                && (tri.inside == MATRIX_LABEL || tri.outside == MATRIX_LABEL)
+            {
                 // A wall of the matrix: it follows the offsets, and each of its
                 // edges on an interface leaves a strip of the layer on the wall.
                 for k in 0..3 {
@@ -431,9 +443,7 @@ fn hole_points(points: &[[f64; 3]], prisms: &[[u32; 6]]) -> Vec<[f64; 3]> {
                     (signed_volume(a, b, c, d).abs(), corners)
                 })
                 .max_by(|x, y| x.0.total_cmp(&y.0))
-                .map(|(_, corners)| {
-                    scaled(corners.iter().fold([0.0; 3], |s, &p| add(s, p)), 0.25)
-                })
+                .map(|(_, corners)| scaled(corners.iter().fold([0.0; 3], |s, &p| add(s, p)), 0.25))
         })
         .collect()
 }
@@ -508,8 +518,5 @@ fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 
-#[cfg(test)]mod tests;
-
-
-
-
+#[cfg(test)]
+mod tests;

@@ -16,7 +16,6 @@ pub(super) struct Keep {
     radius: Option<(f64, [f64; 2])>,
 }
 
-
 /// Per offset: the matrix's walls (sample surface, pores) at its cone, each wall
 /// once, with the sums of its face normals and sector bisectors there.
 pub(super) fn walls_at(
@@ -205,7 +204,10 @@ pub(super) fn constrained(
     let start = unit_or_none(d)?;
     // The faces' normals within the walls, with the walls' own direction for
     // the matrix's side of the wall.
-    let mut points: Vec<[f64; 3]> = faces.iter().filter_map(|&n| unit_or_none(within(n)?)).collect();
+    let mut points: Vec<[f64; 3]> = faces
+        .iter()
+        .filter_map(|&n| unit_or_none(within(n)?))
+        .collect();
     if !walls.is_empty() {
         points.push(start);
     }
@@ -225,7 +227,10 @@ fn widest(start: [f64; 3], points: &[[f64; 3]]) -> Option<[f64; 3]> {
         else {
             break;
         };
-        centre = add(centre, scaled(sub(farthest, centre), 1.0 / (k as f64 + 1.0)));
+        centre = add(
+            centre,
+            scaled(sub(farthest, centre), 1.0 / (k as f64 + 1.0)),
+        );
     }
     unit_or_none(centre)
 }

@@ -4,15 +4,16 @@ use super::*;
 fn a_prism_and_its_neighbours_cut_their_shared_quads_alike() {
     // Two prisms sharing the side (1, 2) / (4, 5) in either numbering, and the
     // quad's triangles as a wall strip gets them: the same diagonal each time.
-    let diagonal = |tets: Vec<[u32; 4]>, a: u32, b: u32| {
-        tets.iter().any(|t| t.contains(&a) && t.contains(&b))
-    };
+    let diagonal =
+        |tets: Vec<[u32; 4]>, a: u32, b: u32| tets.iter().any(|t| t.contains(&a) && t.contains(&b));
     for (p, q) in [
         ([0, 1, 2, 10, 11, 12], [3, 2, 1, 13, 12, 11]),
         ([7, 1, 2, 3, 11, 5], [0, 2, 1, 6, 5, 11]),
     ] {
-        let (tp, tq): (Vec<_>, Vec<_>) =
-            (ItzShell::prism_tets(p).collect(), ItzShell::prism_tets(q).collect());
+        let (tp, tq): (Vec<_>, Vec<_>) = (
+            ItzShell::prism_tets(p).collect(),
+            ItzShell::prism_tets(q).collect(),
+        );
         assert_eq!(tp.len(), 3);
         let (b, c, e, f) = (p[1], p[2], p[4], p[5]);
         let one = diagonal(tp.clone(), b, f);
