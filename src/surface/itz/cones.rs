@@ -10,6 +10,9 @@ use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{SurfaceComplex, MATRIX_LABEL};
 use crate::shared::components::UnionFind;
 
+/// A face and one of its edges (or corners): `(t, k)`.
+type Slot = (usize, usize);
+
 /// No cone: a corner of a face that does not bound the matrix.
 pub(super) const NO_CONE: u32 = u32::MAX;
 
@@ -151,8 +154,8 @@ fn pairs_around(
     complex: &SurfaceComplex,
     a: u32,
     b: u32,
-    faces: &[(usize, usize)],
-) -> Result<Vec<((usize, usize), (usize, usize))>> {
+    faces: &[Slot],
+) -> Result<Vec<(Slot, Slot)>> {
     if faces.len() == 2 {
         return Ok(vec![(faces[0], faces[1])]);
     }

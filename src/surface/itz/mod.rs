@@ -135,7 +135,7 @@ struct Layer {
 impl Layer {
     fn new(complex: &SurfaceComplex, shape: Option<SampleShape>) -> Result<Layer> {
         let is_particle =
-            |l: u32| l > MATRIX_LABEL && complex.first_pore_label.map_or(true, |first| l < first);
+            |l: u32| l > MATRIX_LABEL && complex.first_pore_label.is_none_or(|first| l < first);
         let label = complex
             .triangles
             .iter()

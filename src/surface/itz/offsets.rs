@@ -144,9 +144,9 @@ impl Keep {
                 p[1] = centre[1] + dy * radius / r;
             }
         }
-        for k in 0..3 {
-            if let Some(c) = self.coordinate[k] {
-                p[k] = c;
+        for (x, kept) in p.iter_mut().zip(self.coordinate) {
+            if let Some(c) = kept {
+                *x = c;
             }
         }
         p
