@@ -146,6 +146,7 @@ fn bad_parameters_exit_2() {
             "1",
             "--no-remesh",
         ],
+        vec!["mesh", "x.tif", "-o", "y.msh", "--itz", "0"],
     ] {
         let o = tomomesh(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
