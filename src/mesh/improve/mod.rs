@@ -20,6 +20,12 @@
 //! the middle of one of its edges, moved within its freedom (see `split`), and as
 //! many rounds again. A mesh that meets the bound without it is not touched by it.
 //!
+//! The tets of an ITZ (`TagTable::itz`), flat where the layer is thinner than the
+//! elements around it, are not worked on: no flip, split or reassignment changes
+//! them, a vertex of theirs moves only where they all stay positive, and a sliver
+//! squeezed against the layer may join it (without a volume budget: the layer is
+//! thin, and a sliver between two layers is layer).
+//!
 //! Tets are visited in index order and one at a time: the result does not depend on
 //! the thread count.
 
@@ -171,10 +177,9 @@ struct Work<'a> {
     region_volume: Vec<f64>,
     region_change: Vec<f64>,
     region_tets: Vec<usize>,
-    /// The region nothing changes (the ITZ, flat by design), and the vertices of
-    /// its tets, which stay where they are.
+    /// The region whose tets nothing changes (the ITZ, flat by design); its
+    /// vertices move only where its tets stay positive.
     frozen: Option<u32>,
-    held: Vec<bool>,
     /// While a sliver is given to the ITZ: the particle of the layer it joins.
     itz_particle: Option<u32>,
 }
@@ -399,12 +404,6 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_tets[r as usize] += 1;
     }
     let frozen = mesh.tags.itz();
-    let mut held = vec![false; mesh.points.len()];
-    for (tet, &r) in mesh.tets.iter().zip(&mesh.tet_region) {
-        if Some(r) == frozen {
-            tet.iter().for_each(|&v| held[v as usize] = true);
-        }
-    }
     let tets = std::mem::take(&mut mesh.tets);
     let region = std::mem::take(&mut mesh.tet_region);
     let origin = mesh.points.clone();
@@ -426,7 +425,6 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         region_volume,
         region_tets,
         frozen,
-        held,
         itz_particle: None,
     };
     for pass in 0..options.passes + options.bound_passes {
@@ -467,13 +465,15 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         .filter(|(_, &alive)| alive)
         .map(|((&t, &r), _)| (t, r))
         .unzip();
+    // The ITZ, which takes slivers without a budget, is reported in its own summary.
     report.max_region_volume_change = w
         .region_change
         .iter()
         .zip(&w.region_volume)
+        .enumerate()
         .skip(1)
-        .filter(|(_, &v)| v > 0.0)
-        .map(|(c, v)| c.abs() / v)
+        .filter(|&(r, (_, &v))| v > 0.0 && Some(r as u32) != w.frozen)
+        .map(|(_, (c, v))| c.abs() / v)
         .fold(0.0, f64::max);
     let mut faces: Vec<([u32; 3], u32)> = w.faces.into_values().collect();
     faces.sort_unstable();

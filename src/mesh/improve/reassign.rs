@@ -223,9 +223,6 @@ impl Work<'_> {
             self.region_change[to as usize] += volume;
             self.region_tets[to as usize] += 1;
             self.region[t as usize] = to;
-            if Some(to) == self.frozen {
-                tet.iter().for_each(|&v| self.held[v as usize] = true);
-            }
             Some(false)
         }
     }

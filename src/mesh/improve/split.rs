@@ -95,7 +95,6 @@ impl Work<'_> {
         let m = self.points.len() as u32;
         self.points.push(middle);
         self.star.push(Vec::new());
-        self.held.push(false);
         self.origin.push(middle);
         // The new vertex's neighbours on the edge are half an edge away.
         self.slide_limit
@@ -155,7 +154,6 @@ impl Work<'_> {
         self.surface_moves = undo.surface_moves;
         self.points.pop();
         self.star.pop();
-        self.held.pop();
         self.origin.pop();
         self.slide_limit.pop();
     }

@@ -7,7 +7,6 @@ fn work<'a>(points: &'a mut Vec<[f64; 3]>, tets: Vec<[u32; 4]>, tags: &'a TagTab
             star[v as usize].push(t as u32);
         }
     }
-    let origin_len = points.len();
     Work {
         origin: points.clone(),
         slide_limit: vec![f64::NAN; points.len()],
@@ -26,7 +25,6 @@ fn work<'a>(points: &'a mut Vec<[f64; 3]>, tets: Vec<[u32; 4]>, tags: &'a TagTab
         region_change: vec![0.0; 2],
         region_tets: vec![0, 10],
         frozen: None,
-        held: vec![false; origin_len],
         itz_particle: None,
     }
 }
