@@ -194,6 +194,19 @@ impl Work<'_> {
         signed_volume(a, b, c, d)
     }
 
+    /// The largest change of a region's volume relative to its own; the ITZ's,
+    /// which takes slivers without a budget, is in its own summary.
+    fn largest_region_change(&self) -> f64 {
+        self.region_change
+            .iter()
+            .zip(&self.region_volume)
+            .enumerate()
+            .skip(1)
+            .filter(|&(r, (_, &v))| v > 0.0 && Some(r as u32) != self.frozen)
+            .map(|(_, (c, v))| c.abs() / v)
+            .fold(0.0, f64::max)
+    }
+
     fn is_frozen(&self, t: u32) -> bool {
         Some(self.region[t as usize]) == self.frozen
     }
@@ -465,16 +478,7 @@ pub fn improve(mesh: &mut TetMesh, options: &ImproveOptions) -> ImproveReport {
         .filter(|(_, &alive)| alive)
         .map(|((&t, &r), _)| (t, r))
         .unzip();
-    // The ITZ, which takes slivers without a budget, is reported in its own summary.
-    report.max_region_volume_change = w
-        .region_change
-        .iter()
-        .zip(&w.region_volume)
-        .enumerate()
-        .skip(1)
-        .filter(|&(r, (_, &v))| v > 0.0 && Some(r as u32) != w.frozen)
-        .map(|(_, (c, v))| c.abs() / v)
-        .fold(0.0, f64::max);
+    report.max_region_volume_change = w.largest_region_change();
     let mut faces: Vec<([u32; 3], u32)> = w.faces.into_values().collect();
     faces.sort_unstable();
     mesh.faces = faces.iter().map(|f| f.0).collect();
