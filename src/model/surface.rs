@@ -41,8 +41,8 @@ pub struct ItzShell {
     /// Per interface triangle: its three vertices on the particle, then their
     /// offsets into the matrix in the same order.
     pub prisms: Vec<[u32; 6]>,
-    /// One point inside each connected piece of the layer, for the volume mesher
-    /// to leave it empty (TetGen's holes).
+    /// A point inside every prism, for the volume mesher to leave the layer
+    /// empty (TetGen's holes).
     pub holes: Vec<[f64; 3]>,
 }
 

@@ -3,17 +3,19 @@
 //!
 //! Every particle/matrix triangle keeps its place (now particle/ITZ, same tag) and
 //! gets an offset twin into the matrix (`itz_<l>_mortar`); the two are the ends of
-//! one prism. A vertex's offset goes along the mean normal of its interface
-//! triangles, lengthened so that each of those triangles' planes is `thickness`
-//! away, and where the vertex is also on a wall of the matrix (the sample surface, a
-//! pore) it slides along that wall, staying on the analytic sample surface. The
-//! matrix's faces on a wall follow its offsets, and the strip between an interface
-//! edge on a wall and its offset becomes an ITZ face of that wall's tag. Around
-//! touching particles the layers of both meet along the offset of their junction.
+//! one prism. A vertex has one offset per piece of matrix around it (`cones`): along
+//! the direction widest over that piece's interface triangles, lengthened so that
+//! they are on average `thickness` away, and where the vertex is also on a wall of
+//! the matrix (the sample surface, a pore) along that wall, staying on the analytic
+//! sample surface (`offsets`). The matrix's faces on a wall follow its offsets, and
+//! the strip between an interface edge on a wall and its offset becomes an ITZ face
+//! of that wall's tag. Around touching particles the layers of both meet along the
+//! offset of their junction.
 //!
 //! Where the offset surfaces would cross each other or another surface (the matrix
 //! between two particles thinner than two layers), the offsets there are halved
-//! until nothing does: the layer thins near contacts, and the report says where.
+//! until nothing does, or given up where halving does not help: the layer thins
+//! near contacts, and the report says where.
 
 use serde::Serialize;
 
