@@ -1,6 +1,7 @@
 //! The ITZ's prisms put into the hole the volume mesher left for them (see
-//! `surface::add_itz`): three tets each (fewer where it thinned to nothing), cut as its faces on the walls are,
-//! so that the layer is conformal with the particles, the matrix and itself.
+//! `surface::add_itz`): three tets each (fewer where it thinned to nothing), cut
+//! as its faces on the walls are, so that the layer is conformal with the
+//! particles, the matrix and itself.
 
 use std::collections::HashSet;
 
