@@ -108,9 +108,11 @@ impl Work<'_> {
                 around.push(vec![tet[i], tet[j]]);
             }
         }
+        // The ITZ is a layer, not a body: it may touch itself where it thinned
+        // to nothing.
         [own, to]
             .into_iter()
-            .filter(|&r| r > MATRIX_LABEL)
+            .filter(|&r| r > MATRIX_LABEL && Some(r) != self.frozen)
             .any(|region| {
                 around.iter().any(|common| {
                     self.pieces_beyond_one(common, t, to, region)
@@ -173,18 +175,20 @@ impl Work<'_> {
                 .reduce(OnSample::and)?
                 .sample_face()
         });
-        // The particle whose layer the sliver joins, from its faces on the layer.
+        // The particle whose layer a face between the layer and the matrix is of,
+        // should one appear: from the sliver's faces on the layer, on either side.
         self.itz_particle = faces.iter().find_map(|f| {
             let (_, id) = self.faces.get(&face_key(*f))?;
             match self.tags.face_tag(*id)? {
-                FaceTag::ItzMortar(l) => Some(l),
+                FaceTag::ItzMortar(l) | FaceTag::Interface(l) => Some(l),
                 _ => None,
             }
         });
         let mut new_faces = Vec::new();
         for (face, &r) in faces.iter().zip(&across) {
             if r != to {
-                new_faces.push((*face, self.tag_between(to, r, outer)?));
+                let tag = self.tag_between(to, r, outer);
+                new_faces.push((*face, tag?));
             }
         }
         let volume = signed_volume(
