@@ -101,9 +101,17 @@ fn check_layer(out: &MeshOutput, volume_tolerance: f64) {
         }
     }
     common::assert_boundary_groups_cover_the_sample(mesh);
+    // Outside the layer: 99 % of tets at 20 degrees or more, and the 10..165
+    // bound missed by at most a tet or two at junctions where the layer thinned to
+    // nothing (the guide's The ITZ: not met yet).
     let q = &out.summary.quality;
     assert_eq!(q.non_positive_tets, 0);
     assert!(q.share_min_dihedral_at_least_20 >= 0.99, "{q:?}");
+    assert!(
+        q.tets_below_10_deg + q.tets_above_165_deg <= 2,
+        "{:?}",
+        q.bound_failures
+    );
 }
 
 #[test]
