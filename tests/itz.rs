@@ -11,7 +11,7 @@ mod common;
 use std::collections::BTreeSet;
 
 use tomomesh::export::{ExportOptions, MeshFormat};
-use tomomesh::model::{FaceTag, TetMesh, MATRIX_LABEL};
+use tomomesh::model::{FaceTag, MATRIX_LABEL};
 use tomomesh::phantom::{generate, PhantomOptions};
 use tomomesh::pipeline::{Job, JobConfig, MeshOutput};
 
@@ -27,11 +27,6 @@ fn mesh_with_itz(xray: bool, seed: u64, thickness_voxels: Option<f64>, mm: f64) 
     let voxel = p.scan.grid.spacing[0];
     config.surface.itz_thickness_mm = Some(thickness_voxels.map_or(mm, |t| t * voxel));
     common::run_mesh_job(&common::grey(&p), &config).expect("mesh job with an ITZ")
-}
-
-/// The region on each side of every face, from the tets.
-fn sides(mesh: &TetMesh) -> std::collections::HashMap<[u32; 3], Vec<u32>> {
-    common::tet_faces(mesh)
 }
 
 fn check_layer(out: &MeshOutput, volume_tolerance: f64) {
@@ -60,7 +55,7 @@ fn check_layer(out: &MeshOutput, volume_tolerance: f64) {
     // Conformal, with the tags' regions on both sides: the layer's faces with
     // the matrix have the layer and the matrix, a particle's faces its own tets
     // and the layer (or the matrix, where the layer thinned to nothing).
-    let sides = sides(mesh);
+    let sides = common::tet_faces(mesh);
     let mut particle_area = [0.0f64; 2];
     for (f, &id) in mesh.faces.iter().zip(&mesh.face_tag) {
         let mut key = *f;
@@ -88,14 +83,19 @@ fn check_layer(out: &MeshOutput, volume_tolerance: f64) {
         100.0 * bare
     );
     // No other region touches the layer through an untagged face.
+    let tagged: BTreeSet<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            k
+        })
+        .collect();
     for (face, regions) in &sides {
         if regions.len() == 2 && regions.contains(&itz) && !regions.iter().all(|&r| r == itz) {
             assert!(
-                mesh.faces.iter().any(|f| {
-                    let mut k = *f;
-                    k.sort_unstable();
-                    k == *face
-                }),
+                tagged.contains(face),
                 "an untagged face between the ITZ and region {regions:?}"
             );
         }

@@ -187,8 +187,7 @@ impl Work<'_> {
         let mut new_faces = Vec::new();
         for (face, &r) in faces.iter().zip(&across) {
             if r != to {
-                let tag = self.tag_between(to, r, outer);
-                new_faces.push((*face, tag?));
+                new_faces.push((*face, self.tag_between(to, r, outer)?));
             }
         }
         let volume = signed_volume(

@@ -5,6 +5,7 @@
 
 use std::collections::HashMap;
 
+use super::scaled;
 use crate::error::{Error, Result};
 use crate::model::mesh_math::{cross, dot, norm, sub};
 use crate::model::{SurfaceComplex, MATRIX_LABEL};
@@ -174,7 +175,7 @@ fn pairs_around(
         return Err(inconsistent());
     }
     let axis = sub(at(b), at(a));
-    let axis = scale(axis, 1.0 / norm(axis));
+    let axis = scaled(axis, 1.0 / norm(axis));
     let x = perpendicular(axis);
     let y = cross(axis, x);
     // Per face: its angle about the edge, and whether the matrix is on the side
@@ -185,7 +186,7 @@ fn pairs_around(
             let tri = &complex.triangles[t];
             let c = tri.vertices[(k + 2) % 3];
             let u = sub(at(c), at(a));
-            let u = sub(u, scale(axis, dot(u, axis)));
+            let u = sub(u, scaled(axis, dot(u, axis)));
             let angle = dot(u, y).atan2(dot(u, x));
             let [p, q, r] = tri.vertices.map(at);
             let normal = cross(sub(q, p), sub(r, p));
@@ -220,9 +221,5 @@ fn perpendicular(v: [f64; 3]) -> [f64; 3] {
         [0.0, 1.0, 0.0]
     };
     let p = cross(v, other);
-    scale(p, 1.0 / norm(p))
-}
-
-fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
-    [a[0] * s, a[1] * s, a[2] * s]
+    scaled(p, 1.0 / norm(p))
 }

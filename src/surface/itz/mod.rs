@@ -119,8 +119,8 @@ pub fn add_itz(
 struct Layer {
     /// Label of the layer.
     label: u32,
-    /// Interface triangles (indices into the complex) with their particle.
-    interface: Vec<(usize, u32)>,
+    /// Interface triangles (indices into the complex).
+    interface: Vec<usize>,
     /// The original vertex of each offset (one per cone of matrix with an
     /// interface face), and each face corner's offset (index into `offsets`).
     offsets: Vec<u32>,
@@ -154,10 +154,10 @@ impl Layer {
         let mut face_normals: Vec<Vec<([f64; 3], f64)>> = vec![Vec::new(); cones.count];
         let mut cone_vertex = vec![u32::MAX; cones.count];
         for (t, tri) in complex.triangles.iter().enumerate() {
-            let Some(particle) = interface_particle(tri, &is_particle) else {
+            if interface_particle(tri, &is_particle).is_none() {
                 continue;
-            };
-            interface.push((t, particle));
+            }
+            interface.push(t);
             let into_matrix = scaled(
                 triangle_normal(complex, tri.vertices),
                 if tri.outside == MATRIX_LABEL {
@@ -271,7 +271,7 @@ impl Layer {
         let mut triangles = Vec::with_capacity(complex.triangles.len() + 2 * self.interface.len());
         let mut prisms = Vec::with_capacity(self.interface.len());
         let mut is_interface = vec![false; complex.triangles.len()];
-        for &(t, _) in &self.interface {
+        for &t in &self.interface {
             is_interface[t] = true;
         }
         let into_layer = |l: u32| if l == MATRIX_LABEL { label } else { l };
