@@ -64,7 +64,10 @@ fn parse_header(path: &Path, head: &[u8], file_len: Option<u64>) -> Result<Dtype
             FIX,
         ));
     }
-    let bytes = dims.iter().product::<u64>() * [1, 2, 4][dtype as usize];
+    let bytes = dims
+        .iter()
+        .try_fold([1, 2, 4][dtype as usize], |n: u64, &d| n.checked_mul(d))
+        .unwrap_or(u64::MAX);
     if let Some(len) = file_len {
         if bytes > len {
             return Err(Error::input(path, format!("the header declares shape {shape} ({bytes} bytes of data) but the file has {len} bytes: it is truncated"), "copy the file again"));

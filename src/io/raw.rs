@@ -52,7 +52,17 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
                 "give `dims` Z,Y,X with positive sizes",
             )
         })?;
-    let expected = count * bytes_per_sample + spec.header_bytes;
+    let data_bytes = count.checked_mul(bytes_per_sample);
+    let Some(expected) = data_bytes.and_then(|n| n.checked_add(spec.header_bytes)) else {
+        return Err(Error::input(
+            path,
+            format!(
+                "dimensions {nz},{ny},{nx} of `dtype` {} with a header of {} bytes are larger than any file",
+                spec.dtype, spec.header_bytes
+            ),
+            "check `dims` (order Z,Y,X), `dtype` and `header_bytes`",
+        ));
+    };
     let actual = std::fs::metadata(path)
         .map_err(|e| {
             Error::input(

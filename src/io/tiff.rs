@@ -39,9 +39,22 @@ fn open_decoder(path: &Path) -> Result<Decoder<BufReader<File>>> {
             "check the path and its permissions",
         )
     })?;
+    let file_len = file.metadata().map(|m| m.len()).unwrap_or(0);
     Decoder::new(BufReader::new(file))
-        .map(|d| d.with_limits(Limits::unlimited()))
+        .map(|d| d.with_limits(limits(file_len)))
         .map_err(|e| tiff_error(path, e))
+}
+
+/// How much the decoder may allocate for a file of `file_len` bytes: no tag value
+/// or stored strip can be longer than the file, and no page can expand beyond what
+/// compression allows (LZW at most about 2 700 times; deflate about 1 000).
+fn limits(file_len: u64) -> Limits {
+    let file = usize::try_from(file_len).unwrap_or(usize::MAX);
+    let mut limits = Limits::default();
+    limits.ifd_value_size = file.max(1024);
+    limits.intermediate_buffer_size = file.max(1024);
+    limits.decoding_buffer_size = file.saturating_mul(4096);
+    limits
 }
 
 /// ImageJ metadata from the first page: `(images, spacing z, unit)`.

@@ -238,9 +238,13 @@ pub(super) fn read(path: &Path, data: &[u8]) -> Result<Soup> {
                         .map(|t| t.parse().map_err(|_| c.err("expected an integer")))
                         .collect::<Result<_>>()?;
                     let (kind, ntags) = match fields[..] {
-                        [_, kind, ntags, ..] => (kind, ntags as usize),
+                        [_, kind, ntags, ..] => (kind, ntags),
                         _ => return Err(c.err("an element line is too short")),
                     };
+                    let ntags = usize::try_from(ntags)
+                        .ok()
+                        .filter(|&n| n <= fields.len())
+                        .ok_or_else(|| c.err("an element's tag count is not that of its line"))?;
                     if !TET_TYPES.contains(&(kind as i32)) {
                         continue;
                     }
