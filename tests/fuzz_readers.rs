@@ -304,7 +304,17 @@ fn npy_and_npz_arrays() {
         w.add_array("volume", &v).unwrap();
         w.finish().unwrap();
     });
+    let npz_deflated = bytes_of(|p| {
+        use std::io::Write;
+        let mut w = zip::ZipWriter::new(std::fs::File::create(p).unwrap());
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated);
+        w.start_file("volume.npy", options).unwrap();
+        w.write_all(&npy).unwrap();
+        w.finish().unwrap();
+    });
     fuzz("u16.npy", &npy, &[], volume_reads);
+    fuzz("deflated.npz", &npz_deflated, &[], volume_reads);
     fuzz("f32.npy", &npy_f32, &[], volume_reads);
     fuzz("v.npz", &npz, &[], volume_reads);
 }
@@ -457,4 +467,73 @@ fn job_files() {
     fuzz("job.toml", seed.as_bytes(), &[], |p| {
         JobConfig::from_file(p).is_ok()
     });
+}
+
+/// Mutants that once got past a reader, kept as they were found: each is refused
+/// with an input error naming the file, without a large allocation.
+#[test]
+fn mutants_found_by_the_fuzzer_are_refused() {
+    use ndarray_npy::WriteNpyExt;
+    let dir = tempfile::tempdir().unwrap();
+    let v = volume();
+    let mut npy = Vec::new();
+    v.write_npy(&mut npy).unwrap();
+    // Format version 1 -> 3: the 16-bit header length and the first bytes of the
+    // header read as a 32-bit length of 662 MB.
+    let mut version3 = npy.clone();
+    version3[6] = 3;
+    // A Gmsh 2.2 element line with a negative tag count.
+    let mut msh = written(MeshFormat::Msh22, "m.msh").remove(0).1;
+    let text = String::from_utf8(msh.clone()).unwrap();
+    let at = text.find("$Elements\n").unwrap() + "$Elements\n".len();
+    let line = text[at..].lines().nth(1).unwrap().to_string();
+    let mut fields: Vec<&str> = line.split(' ').collect();
+    fields[2] = "-3";
+    msh = text.replacen(&line, &fields.join(" "), 1).into_bytes();
+    // A classic TIFF whose first directory claims four million values for a tag.
+    let mut tiff = bytes_of(|p| {
+        use tiff::encoder::{colortype::Gray16, TiffEncoder};
+        let mut enc = TiffEncoder::new(std::fs::File::create(p).unwrap()).unwrap();
+        enc.write_image::<Gray16>(3, 2, &[1, 2, 3, 4, 5, 6])
+            .unwrap();
+    });
+    let ifd = u32::from_le_bytes(tiff[4..8].try_into().unwrap()) as usize;
+    tiff[ifd + 2 + 4..ifd + 2 + 8].copy_from_slice(&0x0040_0001u32.to_le_bytes());
+    for (name, bytes) in [
+        ("v3.npy", version3),
+        ("negative_tags.msh", msh),
+        ("long_tag.tif", tiff),
+    ] {
+        let path = dir.path().join(name);
+        std::fs::write(&path, &bytes).unwrap();
+        reset_largest();
+        let error = if name.ends_with(".msh") {
+            read_mesh(&path).map(|_| ()).unwrap_err()
+        } else {
+            read_volume(&path, &ReadOptions::default())
+                .map(|_| ())
+                .unwrap_err()
+        };
+        assert_eq!(error.code(), 3, "{name}: {error}");
+        assert!(error.to_string().contains(name), "{error}");
+        assert!(
+            largest() <= allocation_bound(bytes.len()),
+            "{name}: {} bytes",
+            largest()
+        );
+    }
+    // Raw dimensions whose byte count overflows.
+    let raw = dir.path().join("v.raw");
+    std::fs::write(&raw, [0u8; 16]).unwrap();
+    let spec = RawSpec {
+        dims: [1 << 31, 1 << 31, 2],
+        dtype: "u16".into(),
+        endian: Endian::Little,
+        header_bytes: 0,
+    };
+    let error = read_volume(&raw, &ReadOptions { raw: Some(spec) }).unwrap_err();
+    assert!(
+        error.to_string().contains("larger than any file"),
+        "{error}"
+    );
 }

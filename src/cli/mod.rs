@@ -39,6 +39,8 @@ const FLAGS: &[(&str, &str)] = &[
     ("`export.cohesive`", "--cohesive"),
     ("`surface.itz_thickness_mm`", "--itz"),
     ("`imaging.sample_margin_mm`", "--sample-margin"),
+    ("`imaging.threshold`", "--threshold"),
+    ("`imaging.polarity`", "--polarity"),
     ("`labelling.neck_ratio`", "--neck-ratio"),
 ];
 

@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use super::boundary::{edge_blur_vox, BoundaryFit, ExtentSource};
 use super::classes::PhaseClasses;
+use super::contrast::{check_phase_contrast, check_sample_contrast};
 use super::filter::{gaussian_blur_within, median_filter};
 use super::flatten::{apply_flattening, measure_flattening, Flattening};
 use super::hysteresis::{aggregate_mask, remove_from, Seeding};
@@ -132,6 +133,12 @@ pub fn segment(
         (guide_sigma, diffusion_sigma),
         smallest_particle_vox,
     );
+    if let Some(c) = classes
+        .as_ref()
+        .filter(|_| options.threshold == Threshold::Auto)
+    {
+        check_phase_contrast(c, noise.as_ref())?;
+    }
     let values = denoised.as_ref().unwrap_or(&smooth);
     let solid = Zip::from(values)
         .and(&inner)
@@ -348,6 +355,7 @@ fn locate_sample(filtered: &Array3<f32>, grid: &Grid, options: &ImagingOptions) 
     let air_level = classes[0].0;
     let (found, sample_fit) = match (options.sample.fit_kind(), options.sample.given()) {
         (Some(kind), _) => {
+            check_sample_contrast(filtered, air_level, mortar_level)?;
             let fit = fit_sample(
                 filtered,
                 0.5 * (air_level + mortar_level),

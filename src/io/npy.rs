@@ -3,8 +3,8 @@
 use std::io::Read;
 use std::path::Path;
 
-use ndarray::{Array3, Ix3, OwnedRepr};
-use ndarray_npy::{NpzReader, ReadNpyError, ReadNpyExt, ReadNpzError};
+use ndarray::Array3;
+use ndarray_npy::{ReadNpyError, ReadNpyExt};
 
 use super::{check_allocation, Scan};
 use crate::error::{Error, Result};
@@ -20,14 +20,39 @@ enum Dtype {
     F32,
 }
 
-/// Reads the `.npy` header: the sample type and shape, checked before any data.
+/// Reads the `.npy` header: the sample type and shape, checked against the `len`
+/// bytes the file (or archive member) holds before any data is allocated.
 fn parse_header(path: &Path, head: &[u8], file_len: Option<u64>) -> Result<Dtype> {
-    if !head.starts_with(b"\x93NUMPY") {
+    if !head.starts_with(b"\x93NUMPY") || head.len() < 10 {
         return Err(Error::input(
             path,
             "not a NumPy .npy array (bad magic bytes)",
             FIX,
         ));
+    }
+    // Version 1 has a 16-bit header length at byte 8, versions 2 and 3 a 32-bit one.
+    let (header_len, header_start) = match head[6] {
+        1 => (u64::from(u16::from_le_bytes([head[8], head[9]])), 10),
+        2 | 3 if head.len() >= 12 => (
+            u64::from(u32::from_le_bytes([head[8], head[9], head[10], head[11]])),
+            12,
+        ),
+        v => {
+            return Err(Error::input(
+                path,
+                format!("unsupported .npy format version {v}"),
+                FIX,
+            ))
+        }
+    };
+    if let Some(len) = file_len {
+        if header_start + header_len > len {
+            return Err(Error::input(
+                path,
+                format!("the .npy header declares {header_len} bytes but the file has {len}: it is truncated or not an array"),
+                "copy the file again",
+            ));
+        }
     }
     let text = String::from_utf8_lossy(head);
     let field = |key: &str| -> Option<String> {
@@ -69,7 +94,7 @@ fn parse_header(path: &Path, head: &[u8], file_len: Option<u64>) -> Result<Dtype
         .try_fold([1, 2, 4][dtype as usize], |n: u64, &d| n.checked_mul(d))
         .unwrap_or(u64::MAX);
     if let Some(len) = file_len {
-        if bytes > len {
+        if bytes.saturating_add(header_start + header_len) > len {
             return Err(Error::input(path, format!("the header declares shape {shape} ({bytes} bytes of data) but the file has {len} bytes: it is truncated"), "copy the file again"));
         }
     }
@@ -123,11 +148,11 @@ pub(super) fn read_npz_file(path: &Path) -> Result<Scan> {
             "check the file's permissions",
         )
     })?;
-    let mut npz = NpzReader::new(file)
-        .map_err(|e| Error::input(path, format!("not a readable .npz archive: {e}"), FIX))?;
-    let names = npz
-        .names()
-        .map_err(|e| Error::input(path, format!("cannot list the archive: {e}"), FIX))?;
+    let not_npz = |e: zip::result::ZipError| {
+        Error::input(path, format!("not a readable .npz archive: {e}"), FIX)
+    };
+    let mut archive = zip::ZipArchive::new(file).map_err(not_npz)?;
+    let names: Vec<String> = archive.file_names().map(str::to_string).collect();
     let name = match names.as_slice() {
         [only] => only.clone(),
         _ => names
@@ -138,29 +163,22 @@ pub(super) fn read_npz_file(path: &Path) -> Result<Scan> {
                 Error::input(path, format!("the archive holds several arrays ({}) and none is named 'volume' or 'arr_0'", names.join(", ")), "save the volume as the only array, or name it 'volume'")
             })?,
     };
-    let problem = |e: ReadNpzError| match e {
-        ReadNpzError::Npy(n) => npy_problem(&n),
-        other => other.to_string(),
-    };
-    // The archive member's header says which type to read; try the three in turn.
-    let data = if let Ok(a) = npz.by_name::<OwnedRepr<u16>, Ix3>(&name) {
-        AnyVolume::U16(a)
-    } else if let Ok(a) = npz.by_name::<OwnedRepr<u8>, Ix3>(&name) {
-        AnyVolume::U8(a)
-    } else {
-        match npz.by_name::<OwnedRepr<f32>, Ix3>(&name) {
-            Ok(a) => AnyVolume::F32(a),
-            Err(e) => {
-                return Err(Error::input(
-                    path,
-                    format!(
-                        "array '{name}': {} (a 3D uint8, uint16 or float32 array is needed)",
-                        problem(e)
-                    ),
-                    FIX,
-                ))
-            }
-        }
+    let member_len = member_size(path, &mut archive, &name)?;
+    let mut head = Vec::new();
+    archive
+        .by_name(&name)
+        .map_err(not_npz)?
+        .take(4096)
+        .read_to_end(&mut head)
+        .map_err(|e| Error::input(path, format!("array '{name}': {e}"), FIX))?;
+    let dtype = parse_header(path, &head, Some(member_len))?;
+    let member = archive.by_name(&name).map_err(not_npz)?;
+    let bad =
+        |e: ReadNpyError| Error::input(path, format!("array '{name}': {}", npy_problem(&e)), FIX);
+    let data = match dtype {
+        Dtype::U8 => AnyVolume::U8(Array3::<u8>::read_npy(member).map_err(bad)?),
+        Dtype::U16 => AnyVolume::U16(Array3::<u16>::read_npy(member).map_err(bad)?),
+        Dtype::F32 => AnyVolume::F32(Array3::<f32>::read_npy(member).map_err(bad)?),
     };
     Ok(Scan {
         data,
@@ -168,4 +186,30 @@ pub(super) fn read_npz_file(path: &Path) -> Result<Scan> {
         path: path.to_path_buf(),
         format: "npz",
     })
+}
+
+/// The bytes an archive member declares it holds, refused where that is more than
+/// its compression could give (deflate expands at most about 1 032 times).
+fn member_size(
+    path: &Path,
+    archive: &mut zip::ZipArchive<std::fs::File>,
+    name: &str,
+) -> Result<u64> {
+    let member = archive
+        .by_name(name)
+        .map_err(|e| Error::input(path, format!("not a readable .npz archive: {e}"), FIX))?;
+    let stored = member.compressed_size();
+    let declared = member.size();
+    let most = match member.compression() {
+        zip::CompressionMethod::Stored => stored,
+        _ => stored.saturating_mul(1100).saturating_add(1024),
+    };
+    if declared > most {
+        return Err(Error::input(
+            path,
+            format!("array '{name}' declares {declared} bytes in {stored} stored: the archive is corrupted"),
+            "copy the file again",
+        ));
+    }
+    Ok(declared)
 }
