@@ -87,6 +87,25 @@ impl Error {
         }
     }
 
+    /// A parameter error unless `ok`: the option `key` (its job-file key) has
+    /// `value`, which is not `expected`.
+    pub fn check_option(
+        ok: bool,
+        key: &str,
+        value: impl std::fmt::Debug,
+        expected: &str,
+        fix: &str,
+    ) -> Result<()> {
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::parameter(
+                format!("`{key}` {value:?} is not {expected}"),
+                fix.to_string(),
+            ))
+        }
+    }
+
     pub fn internal(problem: impl Into<String>) -> Self {
         Error::Internal {
             problem: problem.into(),

@@ -371,7 +371,10 @@ unsafe fn grey_volume(volume: &TomomeshVolume) -> Result<Volume<f32>> {
             "point `data` at the samples",
         ));
     }
-    if volume.spacing.iter().any(|&s| !(s > 0.0 && s.is_finite()))
+    if volume
+        .spacing
+        .iter()
+        .any(|s| !crate::io::VOXEL_SIZES_MM.contains(s))
         || volume.origin.iter().any(|o| !o.is_finite())
     {
         return Err(bad(
@@ -379,7 +382,7 @@ unsafe fn grey_volume(volume: &TomomeshVolume) -> Result<Volume<f32>> {
                 "voxel spacing {:?} / origin {:?} mm is not usable",
                 volume.spacing, volume.origin
             ),
-            "give spacing (x, y, z) > 0 in mm and a finite origin",
+            "give spacing (x, y, z) in mm, from 1e-6 to 1000, and a finite origin",
         ));
     }
     let samples: Vec<f32> = match volume.dtype {

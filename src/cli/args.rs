@@ -15,6 +15,8 @@ pub struct Cli {
 #[derive(Subcommand)]
 pub enum Command {
     /// Shape, sample type, voxel size, statistics and a histogram of a volume.
+    // Values such as `--voxel-size -1` reach the checks that name them.
+    #[command(allow_negative_numbers = true)]
     Info {
         /// A .tif/.tiff stack, a folder of TIFF slices, .npy, .npz or raw file.
         file: PathBuf,
@@ -30,8 +32,10 @@ pub enum Command {
         preset: Option<String>,
     },
     /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
+    #[command(allow_negative_numbers = true)]
     Phantom(PhantomArgs),
     /// Phantom plus the whole pipeline with defaults; prints the summary.
+    #[command(allow_negative_numbers = true)]
     Demo {
         /// Output folder.
         #[arg(long, default_value = "tomomesh-demo")]
@@ -44,15 +48,18 @@ pub enum Command {
     },
     /// From a grey scan to a mesh: writes OUT.msh (Gmsh 2.2), OUT.vtu, OUT_faces.vtu
     /// and OUT.json (other formats with --format).
+    #[command(allow_negative_numbers = true)]
     Mesh(MeshArgs),
     /// From a label volume (0 outside, 1 matrix, particles from 2, as `label` writes
     /// it) to the smoothed surface complex: writes SURF.ply (label pair and tag per
     /// face), SURF.json (the report) and, with --stl-dir, one closed STL per particle.
+    #[command(allow_negative_numbers = true)]
     Surface(SurfaceArgs),
     /// From a grey scan to labelled particles: writes LABELS.tif (u16 or u32, on the
     /// scan's grid), LABELS.csv (measures per particle), LABELS.json (the report),
     /// LABELS_sieve.csv/.svg (size distribution before and after sieving) and
     /// LABELS_histogram.csv/.svg (grey values in the sample with the thresholds).
+    #[command(allow_negative_numbers = true)]
     Label {
         /// The grey scan: .tif/.tiff stack, folder of TIFF slices, .npy, .npz or raw.
         scan: PathBuf,
@@ -69,7 +76,13 @@ pub enum Command {
     /// aggregate fractions and quality side by side. Reads .msh (Gmsh 2.2 ASCII,
     /// 4.1 ASCII/binary), .vtu, .inp, .mesh (MEDIT) and .xdmf. Exits 0 whatever the
     /// differences; non-zero only for unreadable input.
+    #[command(allow_negative_numbers = true)]
     Compare(CompareArgs),
+    /// Random phantoms (48-160 voxels, both contrasts, containers, granular boxes,
+    /// cut and touching particles, pores, ITZ and cohesive options) through the
+    /// whole pipeline, each command in a child process with a time limit: prints a
+    /// row per case and exits 70 if any crashed, hung or lost a particle.
+    Sweep(SweepArgs),
 }
 
 // The arguments of `tomomesh phantom` (its help is the variant's).
@@ -521,4 +534,31 @@ pub enum ParticlesArg {
     Auto,
     Regions,
     Components,
+}
+
+// The arguments of `tomomesh sweep` (its help is the variant's).
+#[derive(clap::Args)]
+pub struct SweepArgs {
+    /// Number of random cases.
+    #[arg(long, default_value_t = 100)]
+    pub cases: usize,
+    /// Seed of the cases (the same seed gives the same cases).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Smallest phantom edge in voxels.
+    #[arg(long, default_value_t = 48)]
+    pub min_size: usize,
+    /// Largest phantom edge in voxels.
+    #[arg(long, default_value_t = 160)]
+    pub max_size: usize,
+    /// Seconds each command (phantom, mesh) may take before it counts as hung.
+    #[arg(long, default_value_t = 900)]
+    pub timeout: u64,
+    /// Folder for the cases' files [default: a temporary folder, removed when
+    /// every case meshed].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Keep every case's files, not only the failed ones'.
+    #[arg(long)]
+    pub keep: bool,
 }

@@ -146,12 +146,6 @@ impl ImagingArgs {
                 Separation::Components => (None, 0.0),
             };
             let neck_ratio = self.neck_ratio.unwrap_or(neck);
-            if !(0.0..1.0).contains(&neck_ratio) {
-                return Err(Error::parameter(
-                    format!("--neck-ratio {neck_ratio} is not in 0..1"),
-                    "give a fraction such as 0.6, or 0 to turn the neck rule off",
-                ));
-            }
             labelling.separation = Separation::Watershed {
                 h_mm: self.watershed_h.or(h),
                 neck_ratio,
@@ -279,6 +273,12 @@ impl RawArgs {
                 return Err(Error::parameter(
                     format!("--dims takes three sizes, got {}", d.len()),
                     "pass --dims Z,Y,X, e.g. --dims 512,512,512",
+                ))
+            }
+            (Some(_), Some(t)) if !["u8", "u16", "f32"].contains(&t.as_str()) => {
+                return Err(Error::parameter(
+                    format!("unsupported raw sample type --dtype {t}"),
+                    "give --dtype u8, u16 or f32 (convert other types first)",
                 ))
             }
             (Some(d), Some(t)) => Some(RawSpec {

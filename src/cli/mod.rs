@@ -5,6 +5,7 @@ mod args;
 mod commands;
 mod config;
 mod print;
+mod sweep;
 
 use clap::Parser;
 
@@ -40,6 +41,18 @@ const FLAGS: &[(&str, &str)] = &[
     ("`surface.itz_thickness_mm`", "--itz"),
     ("`imaging.sample_margin_mm`", "--sample-margin"),
     ("`imaging.threshold`", "--threshold"),
+    ("`imaging.denoise_sigma_vox`", "--denoise-sigma"),
+    ("`imaging.diffusion_sigma_vox`", "--diffusion-sigma"),
+    ("`imaging.refine_sigma_vox`", "--refine-sigma"),
+    ("`imaging.median_radius_vox`", "--median-radius"),
+    ("`labelling.sieve_radius_mm`", "--sieve-radius"),
+    ("`labelling.sieve_volume_mm3`", "--sieve-volume"),
+    ("`labelling.opening_radius_mm`", "--open-radius"),
+    ("`labelling.closing_radius_mm`", "--close-radius"),
+    ("`labelling.pore_min_radius_mm`", "--pore-min-radius"),
+    ("`labelling.despeckle_passes`", "--despeckle"),
+    ("`labelling.min_gap_vox`", "--min-gap"),
+    ("`labelling.separation.h_mm`", "--watershed-h"),
     ("`imaging.polarity`", "--polarity"),
     ("`labelling.neck_ratio`", "--neck-ratio"),
 ];
@@ -97,6 +110,7 @@ fn dispatch(command: Command) -> Result<()> {
         Command::Mesh(args) => commands::mesh(args),
         Command::Surface(args) => commands::surface(args),
         Command::Compare(args) => commands::compare(args),
+        Command::Sweep(args) => sweep::sweep(args),
         Command::Label {
             scan,
             output,

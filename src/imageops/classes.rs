@@ -104,6 +104,16 @@ impl PhaseClasses {
         0.5 * (lo + hi)
     }
 
+    /// Whether mortar and aggregates are two peaks: Ashman's D, the contrast over
+    /// the root mean square of their deviations, is 2 or more. A single peak split
+    /// in two by the fit has less, as the seed's real x-ray scan read with darker
+    /// aggregates has (0.85, against 2.4 read the right way).
+    pub fn is_bimodal(&self) -> bool {
+        let (m, a) = (self.mortar, self.aggregate);
+        let rms = (0.5 * (m.sigma * m.sigma + a.sigma * a.sigma)).sqrt();
+        (a.mean - m.mean).abs() >= 2.0 * rms
+    }
+
     /// Aggregate/mortar contrast in units of the mortar's deviation.
     pub fn separation(&self) -> f64 {
         (self.aggregate.mean - self.mortar.mean).abs() / self.mortar.sigma
@@ -117,6 +127,20 @@ impl PhaseClasses {
 /// it), or on both and the likelier fit kept. Returns None for a histogram with too
 /// few voxels or a single value, or no second solid phase on the side asked for.
 pub fn fit_phases(h: &Histogram, air_level: f64, brighter: Option<bool>) -> Option<PhaseClasses> {
+    fit_phases_from(h, air_level, brighter, None)
+}
+
+/// [`fit_phases`] with the aggregates' starting level given, e.g. a refit of the
+/// same scan after denoising: its phases are where the first fit found them, and
+/// its narrower mortar peak has a tail that the first fit's start rule (the
+/// fullest bin beyond three of the mortar's deviations) would take instead of a
+/// sparse aggregate phase.
+pub(super) fn fit_phases_from(
+    h: &Histogram,
+    air_level: f64,
+    brighter: Option<bool>,
+    aggregate_start: Option<f64>,
+) -> Option<PhaseClasses> {
     let n = h.counts.len();
     let total: f64 = h.counts.iter().map(|&c| c as f64).sum();
     let width = (h.hi - h.lo) / n as f64;
@@ -137,10 +161,15 @@ pub fn fit_phases(h: &Histogram, air_level: f64, brighter: Option<bool>) -> Opti
     let sigma0 = ((x[hi_edge] - x[lo_edge]) / 2.355).max(width);
     let floor = width.max(1e-9 * (h.hi - h.lo).abs());
     // Inside pores (their flat voxels) the value is the air's; the component stays
-    // narrow so that it cannot take a dark aggregate phase.
+    // narrow so that it cannot take a dark aggregate phase: a tenth of the step to
+    // the mortar, and no wider than a few of the mortar's own widths (pores' voxels
+    // spread with the noise, as the mortar's do: on a denoised scan a tenth of the
+    // step reaches a sparse dark phase).
     let pore_start = GreyClass {
         mean: air_level,
-        sigma: (0.1 * (mode_value - air_level).abs()).max(floor),
+        sigma: (0.1 * (mode_value - air_level).abs())
+            .min(3.0 * sigma0)
+            .max(floor),
         weight: 0.02,
     };
     let mortar_start = GreyClass {
@@ -171,7 +200,9 @@ pub fn fit_phases(h: &Histogram, air_level: f64, brighter: Option<bool>) -> Opti
             .max_by(|&a, &b| smoothed[a].total_cmp(&smoothed[b]).then(b.cmp(&a)))
             .filter(|&i| smoothed[i] > 0.0)
             .map(|i| x[i]);
-        let Some(start) = start else { continue };
+        let Some(start) = aggregate_start.or(start) else {
+            continue;
+        };
         let mut k = [
             pore_start,
             mortar_start,

@@ -12,6 +12,7 @@
 use ndarray::{Array3, Axis};
 use rayon::prelude::*;
 
+use super::container_floor::{concrete_mode, stands_apart};
 use crate::model::{Grid, SampleShape};
 
 /// Count, sum and sum of squares of the values in one bin.
@@ -498,8 +499,12 @@ fn homogeneous_wall(values: &Array3<f32>, grid: &Grid, outer: &SampleShape) -> [
     let (_, bottom, top) =
         depth_profiles(values, grid, outer, 0, axial_bins, lateral_wall + 2.0 * h);
     let max_wall = (0.6 * axial_bins as f64) as usize;
-    let axial =
-        |profile: &[Moments]| wall_depth(&profile[..max_wall], reference).map_or(0.0, |b| b * hz);
+    let mortar = concrete_mode(values, grid, outer, lateral_wall + 2.0 * h);
+    let axial = |profile: &[Moments]| {
+        wall_depth(&profile[..max_wall], reference)
+            .filter(|&depth| mortar.is_none_or(|m| stands_apart(&profile[..depth as usize], m)))
+            .map_or(0.0, |b| b * hz)
+    };
     [lateral_wall, axial(&bottom), axial(&top)]
 }
 

@@ -16,6 +16,11 @@ use crate::model::{Grid, SampleShape};
 const FLAT_ENOUGH: f64 = 0.98;
 /// The smallest gain applied: a voxel centre barely inside the sample.
 const MIN_GAIN: f64 = 0.2;
+/// The most cupping read from the mean levels, in percent (the seed's real scans
+/// have 8). The means move with the phases' shares too: beyond this, aggregates
+/// gathered at the axis or the surface (one large particle in the middle) are read,
+/// not beam hardening, and no cupping is corrected.
+const MAX_MEAN_CUPPING_PERCENT: f64 = 25.0;
 
 /// The gains measured on one scan; `apply` corrects a value at a position.
 #[derive(Debug, Clone, Serialize)]
@@ -193,7 +198,10 @@ fn mean_flattening(
     let Some(cupping) = cupping_fit(&levels) else {
         return (none, None);
     };
-    let levelled = none.with_cupping(cupping);
+    let mut levelled = none.with_cupping(cupping);
+    if levelled.cupping_percent.abs() > MAX_MEAN_CUPPING_PERCENT {
+        levelled = none.with_cupping([1.0, 0.0]);
+    }
     // Rim: levels after cupping per depth bin, relative to the deep level.
     let sums = binned(
         values,

@@ -5,6 +5,7 @@
 mod boundary;
 mod classes;
 mod container;
+mod container_floor;
 mod contrast;
 mod depth_bins;
 mod diffusion;

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Error, Result};
 use crate::model::{Cylinder, SampleBox, SampleShape};
 
 /// How the scan was made, which sets the polarity from physics.
@@ -226,5 +227,105 @@ impl Default for ImagingOptions {
             sample_margin_mm: 0.0,
             flatten: true,
         }
+    }
+}
+
+/// Largest smoothing sigma in voxels: beyond it every particle the sieve keeps
+/// would be smoothed away.
+const MAX_SIGMA_VOX: f64 = 10.0;
+/// Largest median radius in voxels: an 11^3 window, already minutes at 512^3.
+const MAX_MEDIAN_RADIUS_VOX: usize = 5;
+
+impl ImagingOptions {
+    /// Every imaging option's own check, before any work.
+    pub fn validate(&self) -> Result<()> {
+        let sigma = |v: f64| v.is_finite() && (0.0..=MAX_SIGMA_VOX).contains(&v);
+        let sigma_range = format!("a sigma in voxels from 0 to {MAX_SIGMA_VOX}");
+        if let Threshold::Value(v) = self.threshold {
+            Error::check_option(
+                v.is_finite(),
+                "imaging.threshold",
+                v,
+                "a grey value",
+                "give the aggregate threshold in the scan's grey units, or \"auto\"",
+            )?;
+        }
+        Error::check_option(
+            sigma(self.denoise_sigma_vox),
+            "imaging.denoise_sigma_vox",
+            self.denoise_sigma_vox,
+            &sigma_range,
+            "use the default 1, or 0 for no smoothing",
+        )?;
+        Error::check_option(
+            sigma(self.diffusion_sigma_vox),
+            "imaging.diffusion_sigma_vox",
+            self.diffusion_sigma_vox,
+            &sigma_range,
+            "use the default 1.5, more for noisier scans",
+        )?;
+        if let Some(v) = self.refine_sigma_vox {
+            Error::check_option(
+                sigma(v),
+                "imaging.refine_sigma_vox",
+                v,
+                &sigma_range,
+                "use 0 (the raw scan), a small sigma such as 0.5, or leave it unset",
+            )?;
+        }
+        Error::check_option(
+            (0.5..1.0).contains(&self.seed_confidence),
+            "imaging.seed_confidence",
+            self.seed_confidence,
+            "a probability from 0.5 to below 1",
+            "use the default 0.97, or 0.5 for no hysteresis",
+        )?;
+        Error::check_option(
+            self.min_cnr.is_finite() && self.min_cnr >= 0.0,
+            "imaging.min_cnr",
+            self.min_cnr,
+            "a ratio of 0 or more",
+            "use the default 3",
+        )?;
+        Error::check_option(
+            self.median_radius_vox <= MAX_MEDIAN_RADIUS_VOX,
+            "imaging.median_radius_vox",
+            self.median_radius_vox,
+            &format!("a radius in voxels up to {MAX_MEDIAN_RADIUS_VOX}"),
+            "use 0 (none), 1 or 2",
+        )?;
+        Error::check_option(
+            self.sample_margin_mm.is_finite() && self.sample_margin_mm >= 0.0,
+            "imaging.sample_margin_mm",
+            self.sample_margin_mm,
+            "a length of 0 or more in mm",
+            "give the margin left out inside the sample's surface, e.g. 0.5",
+        )?;
+        self.sample.validate()
+    }
+}
+
+impl SampleSpec {
+    /// A given cylinder or box must be a finite solid.
+    fn validate(&self) -> Result<()> {
+        let finite = |v: &[f64]| v.iter().all(|c| c.is_finite());
+        let ok = match self {
+            SampleSpec::Cylinder(c) => {
+                finite(&[c.centre[0], c.centre[1], c.radius, c.z_min, c.z_max])
+                    && c.radius > 0.0
+                    && c.z_min < c.z_max
+            }
+            SampleSpec::Box(b) => {
+                finite(&b.min) && finite(&b.max) && (0..3).all(|k| b.min[k] < b.max[k])
+            }
+            _ => true,
+        };
+        Error::check_option(
+            ok,
+            "imaging.sample",
+            self,
+            "a finite cylinder (radius above 0, z_min below z_max) or box (min below max)",
+            "give the sample in mm, or \"fit\" to fit it to the scan",
+        )
     }
 }

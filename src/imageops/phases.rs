@@ -5,7 +5,7 @@
 use ndarray::{Array3, Zip};
 use serde::Serialize;
 
-use super::classes::{fit_phases, PhaseClasses};
+use super::classes::{fit_phases_from, PhaseClasses};
 use super::diffusion::{
     anisotropic_diffusion, diffusion_steps, quantile_of, robust_sigma, robust_step_sigma,
 };
@@ -148,15 +148,18 @@ pub(super) fn fit_phases_and_denoise(
         zones,
         air_level,
     } = inputs;
-    let phase_fit = |values: &Array3<f32>, brighter: Option<bool>| {
+    let phase_fit_from = |values: &Array3<f32>, brighter: Option<bool>, start: Option<f64>| {
         flat_inner.and_then(|m| {
-            fit_phases(
+            fit_phases_from(
                 &histogram(values, Some(m), MIXTURE_BINS),
                 air_level,
                 brighter,
+                start,
             )
         })
     };
+    let phase_fit =
+        |values: &Array3<f32>, brighter: Option<bool>| phase_fit_from(values, brighter, None);
     // The noise is measured in the flattest mortar, away from boundaries.
     let mortar_where =
         |c: &PhaseClasses, values| surely_mortar(*c, values, flat_inner.unwrap_or(inner));
@@ -191,7 +194,16 @@ pub(super) fn fit_phases_and_denoise(
         }
     };
     let classes = match (&denoised, guide_classes) {
-        (Some(d), Some(g)) => phase_fit(d, Some(g.aggregate_brighter())).or(Some(g)),
+        // Refitted where the first fit's start rule finds them; where that splits
+        // the narrower mortar peak of the denoised values instead (a sparse
+        // aggregate phase is smaller than its tail), from the guide's aggregates.
+        (Some(d), Some(g)) => {
+            let brighter = Some(g.aggregate_brighter());
+            phase_fit(d, brighter)
+                .filter(|c| c.is_bimodal() || !g.is_bimodal())
+                .or_else(|| phase_fit_from(d, brighter, Some(g.aggregate.mean)))
+                .or(Some(g))
+        }
         (_, c) => c,
     };
     Phases {

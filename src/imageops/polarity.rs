@@ -76,7 +76,13 @@ pub(super) fn infer_polarity(
     };
     let dark_reading = dark.as_ref().map(bodies);
     let bright_reading = bright.as_ref().map(bodies);
+    let bimodal = |c: &Option<PhaseClasses>| c.as_ref().is_some_and(|c| c.is_bimodal());
     let (chosen, warning) = match (&dark_reading, &bright_reading) {
+        // One reading's phases are two peaks, the other's one peak split in two:
+        // the split peak's "aggregates" are the mortar's noise, however many bodies.
+        (Some(_), Some(_)) if bimodal(&dark) != bimodal(&bright) => {
+            (if bimodal(&dark) { dark } else { bright }, None)
+        }
         (Some(d), Some(b)) => {
             let chosen = if d.bodies >= b.bodies { dark } else { bright };
             let (more, fewer) = (d.bodies.max(b.bodies), d.bodies.min(b.bodies));

@@ -132,13 +132,7 @@ pub fn segment(
         given_polarity,
         (guide_sigma, diffusion_sigma),
         smallest_particle_vox,
-    );
-    if let Some(c) = classes
-        .as_ref()
-        .filter(|_| options.threshold == Threshold::Auto)
-    {
-        check_phase_contrast(c, noise.as_ref())?;
-    }
+    )?;
     let values = denoised.as_ref().unwrap_or(&smooth);
     let solid = Zip::from(values)
         .and(&inner)
@@ -221,7 +215,8 @@ pub fn segment(
 
 /// The phases fitted (and the scan denoised) on the flattest voxels inside them,
 /// the noise before and after denoising, and the smoothing the values had (the
-/// guide's sigma, or the diffusion's where it denoised).
+/// guide's sigma, or the diffusion's where it denoised). Fitted phases that are one
+/// within the noise are refused, unless the threshold is given.
 fn phases_and_noise(
     (flat, smooth, inner, zones): (&Array3<f32>, &Array3<f32>, &Array3<bool>, &Array3<u8>),
     air_level: f64,
@@ -229,7 +224,7 @@ fn phases_and_noise(
     given_polarity: Option<Polarity>,
     (guide_sigma, diffusion_sigma): (f64, f64),
     smallest_particle_vox: Option<f64>,
-) -> (Phases, Option<NoiseReport>, f64) {
+) -> Result<(Phases, Option<NoiseReport>, f64)> {
     // The phases are fitted to the voxels inside them: the flattest of the guide,
     // where no boundary blurs two phases together.
     let flat_inner =
@@ -262,7 +257,12 @@ fn phases_and_noise(
         let within = flat_inner.as_ref().unwrap_or(inner);
         noise_report(c, flat, values, within, options.min_cnr, diffusion_sigma)
     });
-    (phases, noise, smoothing_of_values)
+    if let Some(c) = phases.classes.as_ref() {
+        if options.threshold == Threshold::Auto {
+            check_phase_contrast(c, noise.as_ref())?;
+        }
+    }
+    Ok((phases, noise, smoothing_of_values))
 }
 
 /// The guide's and the diffusion's sigma in voxels, capped by the smallest

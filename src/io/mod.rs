@@ -32,15 +32,19 @@ impl Scan {
     pub fn grid(&self, voxel_size_mm: Option<f64>) -> Result<Grid> {
         let spacing = match (voxel_size_mm, self.voxel_size) {
             (Some(v), _) => {
-                if !(v > 0.0 && v.is_finite()) {
-                    return Err(Error::parameter(
-                        format!("voxel size {v} mm is not a positive number"),
-                        "give `voxel_size` as the scan's voxel edge in millimetres, e.g. 0.1",
-                    ));
-                }
+                check_voxel_size(v)?;
                 [v; 3]
             }
-            (None, Some(s)) => s,
+            (None, Some(s)) => {
+                if let Some(bad) = s.iter().find(|&&v| !VOXEL_SIZES_MM.contains(&v)) {
+                    return Err(Error::input(
+                        &self.path,
+                        format!("the file's metadata gives a voxel edge of {bad} mm"),
+                        "give `voxel_size` with the voxel edge in millimetres (from 1e-6 to 1000)",
+                    ));
+                }
+                s
+            }
             (None, None) => {
                 return Err(Error::input(
                     &self.path,
@@ -53,6 +57,21 @@ impl Scan {
     }
 }
 
+/// Voxel edges tomomesh takes, in mm: from a nanometre (nano-CT) to a metre; beyond
+/// either the number is a unit mistake.
+pub const VOXEL_SIZES_MM: std::ops::RangeInclusive<f64> = 1e-6..=1000.0;
+
+/// Refuses a voxel size that is not a positive length within [`VOXEL_SIZES_MM`].
+pub fn check_voxel_size(v: f64) -> Result<()> {
+    Error::check_option(
+        VOXEL_SIZES_MM.contains(&v),
+        "voxel_size",
+        v,
+        "a voxel edge from 1e-6 to 1000 mm",
+        "give `voxel_size` as the scan's voxel edge in millimetres, e.g. 0.1",
+    )
+}
+
 impl Scan {
     /// The scan as a label volume (0 outside, 1 matrix, particles from 2): any
     /// integer-valued sample type, with at least one matrix voxel.
@@ -60,6 +79,7 @@ impl Scan {
         let data = match self.data {
             AnyVolume::U8(a) => a.mapv(u32::from),
             AnyVolume::U16(a) => a.mapv(u32::from),
+            AnyVolume::U32(a) => a,
             AnyVolume::F32(a) => {
                 if let Some(v) = a
                     .iter()
@@ -139,6 +159,21 @@ pub(crate) fn decode_u16(bytes: &[u8], big_endian: bool) -> Vec<u16> {
                 u16::from_be_bytes([c[0], c[1]])
             } else {
                 u16::from_le_bytes([c[0], c[1]])
+            }
+        })
+        .collect()
+}
+
+/// 32-bit unsigned samples from raw bytes in the given byte order.
+pub(crate) fn decode_u32(bytes: &[u8], big_endian: bool) -> Vec<u32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| {
+            let b = [c[0], c[1], c[2], c[3]];
+            if big_endian {
+                u32::from_be_bytes(b)
+            } else {
+                u32::from_le_bytes(b)
             }
         })
         .collect()

@@ -20,6 +20,7 @@ const FIX_TYPE: &str = "convert the stack to 8-bit, 16-bit unsigned or 32-bit fl
 enum Page {
     U8(Vec<u8>),
     U16(Vec<u16>),
+    U32(Vec<u32>),
     F32(Vec<f32>),
 }
 
@@ -147,7 +148,7 @@ fn read_page(decoder: &mut Decoder<BufReader<File>>, path: &Path, index: usize) 
     match (color, format) {
         (tiff::ColorType::Gray(8), 1)
         | (tiff::ColorType::Gray(16), 1)
-        | (tiff::ColorType::Gray(32), 3) => {}
+        | (tiff::ColorType::Gray(32), 1 | 3) => {}
         (c, f) => {
             let kind = match f {
                 2 => "signed integer",
@@ -167,6 +168,7 @@ fn read_page(decoder: &mut Decoder<BufReader<File>>, path: &Path, index: usize) 
     {
         DecodingResult::U8(v) => Ok(Page::U8(v)),
         DecodingResult::U16(v) => Ok(Page::U16(v)),
+        DecodingResult::U32(v) => Ok(Page::U32(v)),
         DecodingResult::F32(v) => Ok(Page::F32(v)),
         _ => Err(Error::input(
             path,
@@ -194,6 +196,7 @@ fn stack_pages(path: &Path, pages: Vec<Page>, ny: usize, nx: usize) -> Result<An
     Ok(match pages.first() {
         Some(Page::U8(_)) => collect!(U8),
         Some(Page::U16(_)) => collect!(U16),
+        Some(Page::U32(_)) => collect!(U32),
         Some(Page::F32(_)) => collect!(F32),
         None => {
             return Err(Error::input(
@@ -214,7 +217,8 @@ pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
     let voxel = voxel_size(&mut decoder, &info);
     let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     if let Some(images) = info.images {
-        check_allocation(path, (images as u64) * (nx * ny) as u64 * 4, "the stack")?;
+        let bytes = (images as u64).saturating_mul((nx * ny) as u64 * 4);
+        check_allocation(path, bytes, "the stack")?;
     }
     let mut pages = Vec::new();
     loop {
@@ -278,10 +282,12 @@ fn read_imagej_contiguous(
     let bytes_per = match first {
         Page::U8(_) => 1,
         Page::U16(_) => 2,
-        Page::F32(_) => 4,
+        Page::U32(_) | Page::F32(_) => 4,
     };
-    let page_bytes = (nx * ny * bytes_per) as u64;
-    let needed = start + page_bytes * images as u64;
+    let page_bytes = (nx as u64)
+        .saturating_mul(ny as u64)
+        .saturating_mul(bytes_per);
+    let needed = start.saturating_add(page_bytes.saturating_mul(images as u64));
     if needed > file_len {
         return Err(Error::input(
             path,
@@ -304,6 +310,7 @@ fn read_imagej_contiguous(
         pages.push(match bytes_per {
             1 => Page::U8(buf.clone()),
             2 => Page::U16(super::decode_u16(&buf, big_endian)),
+            _ if matches!(first, Page::U32(_)) => Page::U32(super::decode_u32(&buf, big_endian)),
             _ => Page::F32(super::decode_f32(&buf, big_endian)),
         });
     }

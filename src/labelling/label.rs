@@ -18,7 +18,7 @@ use super::opening::{open_particles, OpeningReport};
 use super::pores::{label_pores, PoreMode, PoreReport};
 use super::sieve::{renumber_by_volume, sieve, SieveReport};
 use super::watershed::watershed;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::{zone, Grid, LabelVolume, PhaseMasks, MATRIX_LABEL, OUTSIDE_LABEL};
 use crate::shared::components::{connected_components, Connectivity};
 use crate::shared::edt::distance_transform;
@@ -78,7 +78,88 @@ impl LabelOptions {
     pub fn sieve_radius_on(&self, grid: &Grid) -> f64 {
         self.sieve_radius_mm.unwrap_or(3.0 * grid.spacing[0])
     }
+
+    /// Every labelling option's own check, before any work.
+    pub fn validate(&self) -> Result<()> {
+        let length = |v: f64| v.is_finite() && v >= 0.0;
+        let lengths = [
+            (
+                "labelling.sieve_radius_mm",
+                self.sieve_radius_mm,
+                "the default (three voxels) or the sieve's radius, e.g. 2.5",
+            ),
+            (
+                "labelling.sieve_volume_mm3",
+                Some(self.sieve_volume_mm3),
+                "0 (none) or a volume in mm^3",
+            ),
+            (
+                "labelling.opening_radius_mm",
+                Some(self.opening_radius_mm),
+                "0 (none) or a radius in mm",
+            ),
+            (
+                "labelling.closing_radius_mm",
+                Some(self.closing_radius_mm),
+                "0 (none) or a radius in mm",
+            ),
+            (
+                "labelling.pore_min_radius_mm",
+                self.pore_min_radius_mm,
+                "the default (three voxels) or a radius in mm",
+            ),
+        ];
+        for (key, value, fix) in lengths {
+            if let Some(v) = value {
+                Error::check_option(
+                    length(v),
+                    key,
+                    v,
+                    "a finite size of 0 or more",
+                    &format!("give {fix}"),
+                )?;
+            }
+        }
+        Error::check_option(
+            self.despeckle_passes <= MAX_PASSES,
+            "labelling.despeckle_passes",
+            self.despeckle_passes,
+            &format!("a count of passes up to {MAX_PASSES}"),
+            "use 0 (none) to 3: each pass changes less than the last",
+        )?;
+        Error::check_option(
+            self.min_gap_vox <= MAX_GAP_VOX,
+            "labelling.min_gap_vox",
+            self.min_gap_vox,
+            &format!("a gap in voxels up to {MAX_GAP_VOX}"),
+            "use 0 (none), 1 or 2",
+        )?;
+        if let Separation::Watershed { h_mm, neck_ratio } = self.separation {
+            if let Some(h) = h_mm {
+                Error::check_option(
+                    length(h),
+                    "labelling.separation.h_mm",
+                    h,
+                    "a height of 0 or more in mm",
+                    "leave it unset (half a voxel edge) or give e.g. 0.5",
+                )?;
+            }
+            Error::check_option(
+                (0.0..1.0).contains(&neck_ratio),
+                "labelling.neck_ratio",
+                neck_ratio,
+                "a fraction from 0 to below 1",
+                "give a fraction such as 0.6, or 0 to turn the neck rule off",
+            )?;
+        }
+        Ok(())
+    }
 }
+
+/// Most despeckle passes: the vote settles within a few.
+const MAX_PASSES: usize = 100;
+/// Widest gap between particles, in voxels: wider erases the particles it parts.
+const MAX_GAP_VOX: usize = 10;
 
 impl Default for LabelOptions {
     fn default() -> Self {

@@ -125,7 +125,77 @@ pub fn drop_unused_points(mesh: &mut TetMesh) {
     }
 }
 
+/// Largest minimum dihedral angle TetGen is asked for, in degrees: beyond about 20
+/// its refinement need not end.
+const MAX_TETGEN_DIHEDRAL_DEG: f64 = 25.0;
+/// Most rounds of the sliver removal: each round after the first few changes little.
+const MAX_IMPROVE_PASSES: usize = 100;
+
+impl MeshOptions {
+    /// Every mesh option's own check, before any work.
+    pub fn validate(&self) -> Result<()> {
+        Error::check_option(
+            self.max_radius_edge_ratio.is_finite() && self.max_radius_edge_ratio >= 1.0,
+            "mesh.max_radius_edge_ratio",
+            self.max_radius_edge_ratio,
+            "a ratio of 1 or more (TetGen cannot reach less)",
+            "use a ratio of 1.2 or more (default 1.5)",
+        )?;
+        Error::check_option(
+            (0.0..=MAX_TETGEN_DIHEDRAL_DEG).contains(&self.min_dihedral_deg),
+            "mesh.min_dihedral_deg",
+            self.min_dihedral_deg,
+            &format!("an angle from 0 to {MAX_TETGEN_DIHEDRAL_DEG} degrees"),
+            "use the default 10: the sliver removal raises the angles after TetGen",
+        )?;
+        Error::check_option(
+            self.optimization_level <= 10,
+            "mesh.optimization_level",
+            self.optimization_level,
+            "a TetGen optimisation level from 0 to 10",
+            "use a level from 0 (none) to 10 (default 2)",
+        )?;
+        if let Some(v) = self.max_tet_volume {
+            Error::check_option(
+                v.is_finite() && v > 0.0,
+                "mesh.max_tet_volume",
+                v,
+                "a positive volume in mm^3",
+                "give a positive volume in mm^3, or leave it unset (no bound)",
+            )?;
+        }
+        let improve = &self.improve;
+        Error::check_option(
+            improve.target_min_dihedral_deg > 0.0 && improve.target_min_dihedral_deg < 60.0,
+            "mesh.improve.target_min_dihedral_deg",
+            improve.target_min_dihedral_deg,
+            "an angle between 0 and 60 degrees",
+            "use the default 20",
+        )?;
+        for (key, passes) in [
+            ("mesh.improve.passes", improve.passes),
+            ("mesh.improve.bound_passes", improve.bound_passes),
+        ] {
+            Error::check_option(
+                passes <= MAX_IMPROVE_PASSES,
+                key,
+                passes,
+                &format!("a count of rounds up to {MAX_IMPROVE_PASSES}"),
+                "use the defaults (3 and 6)",
+            )?;
+        }
+        Error::check_option(
+            (0.0..1.0).contains(&improve.max_region_volume_change),
+            "mesh.improve.max_region_volume_change",
+            improve.max_region_volume_change,
+            "a fraction from 0 to below 1",
+            "use the default 0.005 (half a percent of a region's volume)",
+        )
+    }
+}
+
 fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
+    options.validate()?;
     // The surface stage guarantees these: a violation is a bug, not bad input.
     let invalid = |what: String| {
         Error::internal(format!(
@@ -186,32 +256,6 @@ fn validate_plc(complex: &SurfaceComplex, options: &MeshOptions) -> Result<()> {
             "an ITZ needs the surfaces kept as they are: its prisms are built on their triangles",
             "leave `mesh.preserve_surface` at true, or leave `surface.itz_thickness_mm` unset",
         ));
-    }
-    if options.max_radius_edge_ratio.is_nan() || options.max_radius_edge_ratio < 1.0 {
-        return Err(Error::parameter(
-            format!(
-                "radius-edge ratio {} is below 1, which TetGen cannot reach",
-                options.max_radius_edge_ratio
-            ),
-            "use a ratio of 1.2 or more (default 1.5)",
-        ));
-    }
-    if options.optimization_level > 10 {
-        return Err(Error::parameter(
-            format!(
-                "optimisation level {} is beyond TetGen's 10",
-                options.optimization_level
-            ),
-            "use a level from 0 (none) to 10 (default 2)",
-        ));
-    }
-    if let Some(v) = options.max_tet_volume {
-        if v.is_nan() || v <= 0.0 || v.is_infinite() {
-            return Err(Error::parameter(
-                format!("maximum tet volume {v} mm^3 is not positive"),
-                "give a positive volume in mm^3",
-            ));
-        }
     }
     Ok(())
 }

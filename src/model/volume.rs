@@ -85,6 +85,8 @@ pub type LabelVolume = Volume<u32>;
 pub enum AnyVolume {
     U8(Array3<u8>),
     U16(Array3<u16>),
+    /// 32-bit unsigned: label volumes with more particles than u16 holds.
+    U32(Array3<u32>),
     F32(Array3<f32>),
 }
 
@@ -93,6 +95,7 @@ impl AnyVolume {
         let s = match self {
             AnyVolume::U8(a) => a.dim(),
             AnyVolume::U16(a) => a.dim(),
+            AnyVolume::U32(a) => a.dim(),
             AnyVolume::F32(a) => a.dim(),
         };
         [s.0, s.1, s.2]
@@ -102,6 +105,7 @@ impl AnyVolume {
         match self {
             AnyVolume::U8(_) => "u8",
             AnyVolume::U16(_) => "u16",
+            AnyVolume::U32(_) => "u32",
             AnyVolume::F32(_) => "f32",
         }
     }
@@ -110,7 +114,7 @@ impl AnyVolume {
         match self {
             AnyVolume::U8(_) => 1,
             AnyVolume::U16(_) => 2,
-            AnyVolume::F32(_) => 4,
+            AnyVolume::U32(_) | AnyVolume::F32(_) => 4,
         }
     }
 
@@ -122,11 +126,12 @@ impl AnyVolume {
         }
     }
 
-    /// The values as f32 (exact for u8 and u16).
+    /// The values as f32 (exact for u8, u16, and u32 up to 2^24).
     pub fn to_f32(&self) -> Array3<f32> {
         match self {
             AnyVolume::U8(a) => a.mapv(f32::from),
             AnyVolume::U16(a) => a.mapv(f32::from),
+            AnyVolume::U32(a) => a.mapv(|v| v as f32),
             AnyVolume::F32(a) => a.clone(),
         }
     }

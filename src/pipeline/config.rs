@@ -9,7 +9,8 @@ use crate::export::ExportOptions;
 use crate::imageops::ImagingOptions;
 use crate::labelling::LabelOptions;
 use crate::mesh::MeshOptions;
-use crate::surface::SurfaceOptions;
+use crate::model::Grid;
+use crate::surface::{RemeshMode, SurfaceOptions};
 
 /// Every parameter of a job, one table per stage, with documented defaults. Read
 /// from TOML (unknown keys are refused); `tomomesh config` prints it.
@@ -43,6 +44,9 @@ impl Default for JobConfig {
         }
     }
 }
+
+/// The fewest voxels a downscaling may leave across the scan's smallest side.
+pub const MIN_VOXELS_ACROSS: usize = 8;
 
 impl JobConfig {
     /// Reads a TOML job file.
@@ -139,6 +143,78 @@ impl JobConfig {
         ))
     }
 
+    /// The checks that need the scan's grid, made before any work on it: no
+    /// downscaling (of the grey scan, then of the labels) that leaves fewer than
+    /// [`MIN_VOXELS_ACROSS`] voxels across, and no length larger than the scan.
+    /// `grey_downscaled`: whether the job downscales the grey scan (meshing does,
+    /// labelling alone does not).
+    pub fn check_for_scan(&self, grid: &Grid, grey_downscaled: bool) -> Result<()> {
+        let smallest = grid.shape.iter().copied().min().unwrap_or(0);
+        // The labels are downscaled after the grey scan.
+        let grey = if grey_downscaled {
+            self.grey_downscale.max(1)
+        } else {
+            1
+        };
+        for (key, factor) in [
+            ("grey_downscale", grey),
+            ("downscale", grey * self.downscale.max(1)),
+        ] {
+            Error::check_option(
+                smallest / factor >= MIN_VOXELS_ACROSS,
+                key,
+                factor,
+                &format!(
+                    "a factor that leaves {MIN_VOXELS_ACROSS} voxels across the scan's smallest side ({smallest} voxels)"
+                ),
+                "give a smaller factor, or 1 (none)",
+            )?;
+        }
+        let extent = (0..3)
+            .map(|k| grid.shape[2 - k] as f64 * grid.spacing[k])
+            .fold(0.0, f64::max);
+        let labelling = &self.labelling;
+        let mut lengths = vec![
+            ("labelling.sieve_radius_mm", labelling.sieve_radius_mm),
+            (
+                "labelling.opening_radius_mm",
+                Some(labelling.opening_radius_mm),
+            ),
+            (
+                "labelling.closing_radius_mm",
+                Some(labelling.closing_radius_mm),
+            ),
+            ("labelling.pore_min_radius_mm", labelling.pore_min_radius_mm),
+            (
+                "imaging.sample_margin_mm",
+                Some(self.imaging.sample_margin_mm),
+            ),
+            ("surface.itz_thickness_mm", self.surface.itz_thickness_mm),
+        ];
+        match &self.surface.remesh.mode {
+            RemeshMode::Uniform { edge_length_mm } => {
+                lengths.push(("surface.remesh.edge_length_mm", Some(*edge_length_mm)))
+            }
+            RemeshMode::Graded(sizing) => {
+                lengths.push(("surface.remesh.sizing.min_size_mm", sizing.min_size_mm));
+                lengths.push(("surface.remesh.sizing.max_size_mm", sizing.max_size_mm));
+            }
+            RemeshMode::Off => {}
+        }
+        for (key, value) in lengths {
+            if let Some(v) = value {
+                Error::check_option(
+                    v <= extent,
+                    key,
+                    v,
+                    &format!("a length within the scan ({extent:.3} mm across)"),
+                    "give the length in mm (not in voxels or micrometres), below the scan's size",
+                )?;
+            }
+        }
+        Ok(())
+    }
+
     /// The configuration as TOML, every key with its value.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("the job configuration serialises")
@@ -164,7 +240,10 @@ impl JobConfig {
                 "give `downscale` / `grey_downscale` 1 (none), 2, 3...",
             ));
         }
+        self.imaging.validate()?;
+        self.labelling.validate()?;
         crate::surface::validate(&self.surface)?;
+        self.mesh.validate()?;
         if self.surface.itz_thickness_mm.is_some() && !self.mesh.preserve_surface {
             return Err(Error::parameter(
                 "an ITZ needs the surfaces kept as they are: its prisms are built on their triangles",

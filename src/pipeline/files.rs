@@ -40,10 +40,25 @@ impl ScanSource {
         Ok((scan, grid))
     }
 
-    /// The grey scan as f32 on its grid.
+    /// The grey scan as f32 on its grid; NaN or infinite samples are refused (a
+    /// mask written as NaN, a broken reconstruction), as no grey level they stand for
+    /// can be guessed.
     fn grey(&self) -> Result<Volume<f32>> {
         let (scan, grid) = self.read()?;
-        Ok(Volume::new(grid, scan.data.into_f32()))
+        let data = scan.data.into_f32();
+        let mut bad = data.indexed_iter().filter(|(_, v)| !v.is_finite());
+        if let Some(((z, y, x), v)) = bad.next() {
+            return Err(Error::input(
+                &self.path,
+                format!(
+                    "{} samples are not finite numbers, the first {v} at z {z}, y {y}, x {x}",
+                    1 + bad.count()
+                ),
+                "replace NaN and infinite samples by a grey value before meshing, e.g. the \
+                 air's: numpy.nan_to_num(v, nan=a, posinf=a, neginf=a)",
+            ));
+        }
+        Ok(Volume::new(grid, data))
     }
 }
 

@@ -159,12 +159,14 @@ impl Job {
 
     /// Imaging and labelling of a grey scan (no grey downscaling).
     pub fn label(&self, scan: &Volume<f32>) -> Result<Labelled> {
+        self.config.check_for_scan(&scan.grid, false)?;
         self.label_cow(Cow::Borrowed(scan))
     }
 
     /// [`Job::label`] that takes the scan and frees it once the phase masks are
     /// made, before the distance map and the watershed (the peak of the stage).
     pub fn label_owned(&self, scan: Volume<f32>) -> Result<Labelled> {
+        self.config.check_for_scan(&scan.grid, false)?;
         self.label_cow(Cow::Owned(scan))
     }
 
@@ -227,6 +229,7 @@ impl Job {
     }
 
     fn run_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<MeshOutput> {
+        self.config.check_for_scan(&scan.grid, true)?;
         let start = Instant::now();
         let factor = self.config.grey_downscale;
         let scan = if factor > 1 {

@@ -60,7 +60,7 @@ pub fn percentile(volume: &crate::model::AnyVolume, fine: &Histogram, q: f64) ->
             a.iter().for_each(|&v| counts[v as usize] += 1);
             exact(&counts).to_string()
         }
-        AnyVolume::F32(_) => format!("{:.6}", fine.quantile(q)),
+        AnyVolume::U32(_) | AnyVolume::F32(_) => format!("{:.6}", fine.quantile(q)),
     }
 }
 

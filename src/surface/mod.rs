@@ -456,7 +456,7 @@ pub fn validate(options: &SurfaceOptions) -> Result<()> {
         if !(t.is_finite() && t > 0.0) {
             return Err(Error::parameter(
                 format!("ITZ thickness {t} mm is not a positive length"),
-                "give `surface.itz_thickness_mm` (`--itz`) in mm, e.g. 0.05, or leave it unset",
+                "give `surface.itz_thickness_mm` in mm, e.g. 0.05, or leave it unset",
             ));
         }
     }
@@ -470,7 +470,7 @@ pub fn validate(options: &SurfaceOptions) -> Result<()> {
         RemeshMode::Uniform { edge_length_mm: e } if !(e.is_finite() && *e > 0.0) => {
             return Err(Error::parameter(
                 format!("edge length {e} mm is not positive"),
-                "give `surface.remesh.edge_length_mm` (`--edge-length`) in mm, e.g. two voxel edges",
+                "give `surface.remesh.edge_length_mm` in mm, e.g. two voxel edges",
             ));
         }
         RemeshMode::Graded(sizing) => sizing.validate()?,

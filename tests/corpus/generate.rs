@@ -9,10 +9,11 @@ use ndarray::Array3;
 use ndarray_npy::WriteNpyExt;
 use tomomesh::phantom::{generate, PhantomOptions};
 
-/// Grey levels of the synthetic scans, neutron-like: aggregates darker than mortar.
+/// Grey levels of the synthetic scans, neutron-like: aggregates darker than mortar,
+/// a third of the way to the air as in the seed's real neutron scan.
 const AIR: f32 = 4_000.0;
 const MORTAR: f32 = 30_000.0;
-const AGGREGATE: f32 = 16_000.0;
+const AGGREGATE: f32 = 22_000.0;
 
 /// A small deterministic generator for the noise (xorshift).
 struct Noise(u64);
@@ -178,13 +179,15 @@ pub fn write_corpus(dir: &Path) -> PathBuf {
     dir.to_path_buf()
 }
 
-/// Over 70 000 particles (more than u16 labels hold): 2x2x2-voxel aggregates every
-/// 4 voxels filling a 168^3 block of mortar.
+/// Over 70 000 particles (more than u16 labels hold): 4x4x4-voxel aggregates every
+/// 6 voxels filling a mortar cylinder 278 voxels across, in air.
 fn many_particles() -> Array3<u16> {
-    let n = 168;
+    let n = 280;
     scan(n, |z, y, x| {
-        let inside = |v: f64| (v as usize) % 4 >= 1 && (v as usize) % 4 <= 2;
-        if inside(z) && inside(y) && inside(x) {
+        let inside = |v: f64| (v as usize) % 6 >= 1 && (v as usize) % 6 <= 4;
+        if !in_cylinder(n, 139.0, 0, z, y, x) {
+            AIR
+        } else if inside(z) && inside(y) && inside(x) {
             AGGREGATE
         } else {
             MORTAR

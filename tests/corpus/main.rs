@@ -21,7 +21,8 @@ fn corpus() -> &'static Path {
     .path()
 }
 
-/// One run of the binary on a corpus file.
+/// One run of the binary on a corpus file. A job file is an input file (exit 3
+/// when unreadable); a value in it that no stage takes is a parameter (exit 2).
 struct Case {
     /// The arguments; `{in}` is replaced by the corpus folder, `{out}` by a fresh
     /// output folder.
@@ -36,13 +37,17 @@ struct Case {
 
 /// What went wrong with one case, or nothing.
 fn run(case: &Case) -> Option<String> {
-    let out = tempfile::tempdir().unwrap();
+    run_in(case, tempfile::tempdir().unwrap().path())
+}
+
+/// [`run`] with its outputs in `out`.
+fn run_in(case: &Case, out: &Path) -> Option<String> {
     let args: Vec<String> = case
         .args
         .split_whitespace()
         .map(|a| {
             a.replace("{in}", corpus().to_str().unwrap())
-                .replace("{out}", out.path().to_str().unwrap())
+                .replace("{out}", out.to_str().unwrap())
         })
         .collect();
     let mut child = Command::new(env!("CARGO_BIN_EXE_tomomesh"))
@@ -80,11 +85,12 @@ fn run(case: &Case) -> Option<String> {
             problems.push(format!("no '{word}' in the message"));
         }
     }
-    if case.code != 0 && case.code != 2 {
-        if !stderr.contains("fix:") {
+    if case.code != 0 {
+        // Usage errors (clap's) say what is wrong without a fix line.
+        if case.code != 2 && !stderr.contains("fix:") {
             problems.push("no fix in the message".into());
         }
-        let left: Vec<PathBuf> = std::fs::read_dir(out.path())
+        let left: Vec<PathBuf> = std::fs::read_dir(out)
             .unwrap()
             .map(|e| e.unwrap().path())
             .collect();
@@ -171,89 +177,138 @@ fn damaged_files_exit_3_naming_the_file() {
     ]);
 }
 
+/// Scans with nothing to mesh: no sample in the air, or no second solid phase.
 #[test]
 fn degenerate_scans_exit_4_saying_what_is_missing() {
     check(&[
         Case {
-            args: "mesh {in}/constant.tif -o {out}/m.msh --voxel-size 1",
+            args: "mesh {in}/constant.tif -o {out}/m.msh",
             code: 4,
-            says: &["sample"],
+            says: &["sample mask", "no voxel is brighter"],
             seconds: 60,
         },
         Case {
-            args: "mesh {in}/empty_sample.tif -o {out}/m.msh --voxel-size 1",
+            args: "mesh {in}/empty_sample.tif -o {out}/m.msh",
             code: 4,
-            says: &["sample"],
+            says: &["no sample stands out of the air"],
             seconds: 60,
         },
         Case {
-            args: "mesh {in}/no_aggregates.tif -o {out}/m.msh --voxel-size 1",
+            args: "label {in}/no_aggregates.tif -o {out}/l.tif",
             code: 4,
-            says: &["aggregate"],
+            says: &["one solid phase", "--threshold"],
             seconds: 120,
         },
     ]);
 }
 
+/// Scans unlike the usual concrete, meshed with every particle: `(arguments,
+/// particles meshed, aggregate fraction range)`.
 #[test]
-fn hard_but_valid_scans_mesh() {
-    check(&[
-        Case {
-            args: "mesh {in}/one_giant_particle.tif -o {out}/m.msh --voxel-size 1 --sieve-radius 2",
+fn hard_but_valid_scans_mesh_every_particle() {
+    let cases: [(&'static str, u64, [f64; 2]); 4] = [
+        // One sphere of 11 voxels' radius: 21 % of the sample, at its axis.
+        (
+            "mesh {in}/one_giant_particle.tif -o {out}/m.msh --sieve-radius 2",
+            1,
+            [0.19, 0.23],
+        ),
+        // Overlapping spheres, three quarters of the sample: the polarity cannot be
+        // inferred from which phase is the larger, so the modality is given.
+        (
+            "mesh {in}/all_aggregate.tif -o {out}/m.msh --sieve-radius 2 --modality neutron",
+            90,
+            [0.65, 0.80],
+        ),
+        // The sample's surface on the volume's sides; two spheres, 1.5 % of it.
+        (
+            "mesh {in}/touching_the_border.tif -o {out}/m.msh --sieve-radius 2",
+            2,
+            [0.012, 0.018],
+        ),
+        // Voxels 0.5 x 0.5 x 1 mm: the two spheres of voxels are ellipsoids.
+        (
+            "mesh {in}/anisotropic.tif -o {out}/m.msh --sieve-radius 1",
+            2,
+            [0.02, 0.035],
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (args, particles, [lo, hi]) in cases {
+        let out = tempfile::tempdir().unwrap();
+        let case = Case {
+            args,
             code: 0,
             says: &[],
             seconds: 300,
-        },
-        Case {
-            args: "mesh {in}/all_aggregate.tif -o {out}/m.msh --voxel-size 1 --sieve-radius 2",
-            code: 0,
-            says: &[],
-            seconds: 300,
-        },
-        Case {
-            args:
-                "mesh {in}/touching_the_border.tif -o {out}/m.msh --voxel-size 1 --sieve-radius 2",
-            code: 0,
-            says: &[],
-            seconds: 300,
-        },
-        Case {
-            args: "mesh {in}/anisotropic.tif -o {out}/m.msh --sieve-radius 1",
-            code: 0,
-            says: &[],
-            seconds: 300,
-        },
-    ]);
+        };
+        if let Some(problem) = run_in(&case, out.path()) {
+            failures.push(problem);
+            continue;
+        }
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.path().join("m.json")).unwrap()).unwrap();
+        let meshed = summary["particles_meshed"].as_u64().unwrap();
+        let fraction = summary["aggregate_volume_fraction"].as_f64().unwrap();
+        let enough = if particles >= 90 {
+            meshed >= particles
+        } else {
+            meshed == particles
+        };
+        if !enough || !(lo..=hi).contains(&fraction) {
+            failures.push(format!(
+                "{args}: {meshed} particles (expected {particles}), aggregate fraction {fraction:.4} (expected {lo}..{hi})"
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// Labels beyond u16: written as u32, read back by `info` with every label.
 #[test]
 fn more_particles_than_u16_labels_hold() {
     check(&[Case {
-        args: "label {in}/many_particles.tif -o {out}/l.tif --voxel-size 1 --sieve-radius 0.5",
+        args:
+            "label {in}/many_particles.tif -o {in}/many_labels.tif --voxel-size 1 --sieve-radius 1",
         code: 0,
         says: &[],
         seconds: 300,
     }]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(corpus().join("many_labels.json")).unwrap()).unwrap();
+    let kept = report["particles"].as_u64().unwrap();
+    assert!(kept > 70_000, "{kept} particles");
+    let info = Command::new(env!("CARGO_BIN_EXE_tomomesh"))
+        .args(["info", corpus().join("many_labels.tif").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(text.contains(", u32"), "{text}");
+    // Labels 2.. are the particles: the largest is one above their count.
+    assert!(
+        text.contains(&format!("max {}", kept + 1)),
+        "{kept}: {text}"
+    );
 }
 
 #[test]
-fn bad_job_files_exit_2_naming_the_key() {
+fn bad_job_files_exit_3_and_bad_values_2_naming_the_key() {
     check(&[
         Case {
             args: "mesh {in}/scan.tif -o {out}/m.msh --voxel-size 1 --config {in}/bad_syntax.toml",
-            code: 2,
+            code: 3,
             says: &["bad_syntax.toml", "line"],
             seconds: 10,
         },
         Case {
             args: "mesh {in}/scan.tif -o {out}/m.msh --voxel-size 1 --config {in}/unknown_key.toml",
-            code: 2,
+            code: 3,
             says: &["max_tet_volum"],
             seconds: 10,
         },
         Case {
             args: "mesh {in}/scan.tif -o {out}/m.msh --voxel-size 1 --config {in}/wrong_type.toml",
-            code: 2,
+            code: 3,
             says: &["max_tet_volume"],
             seconds: 10,
         },
@@ -261,12 +316,13 @@ fn bad_job_files_exit_2_naming_the_key() {
             args:
                 "mesh {in}/scan.tif -o {out}/m.msh --voxel-size 1 --config {in}/absurd_value.toml",
             code: 2,
-            says: &["sieve_radius_mm"],
+            // The command line names the key by its flag.
+            says: &["--sieve-radius", "-4"],
             seconds: 10,
         },
         Case {
             args: "mesh {in}/scan.tif -o {out}/m.msh --voxel-size 1 --config {in}/missing.toml",
-            code: 2,
+            code: 3,
             says: &["missing.toml"],
             seconds: 10,
         },

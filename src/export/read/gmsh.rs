@@ -232,30 +232,10 @@ pub(super) fn read(path: &Path, data: &[u8]) -> Result<Soup> {
             ("Elements", "2") => {
                 let n = c.size()?;
                 for _ in 0..bounded(&c, n)? {
-                    let fields: Vec<i64> = c
-                        .line()
-                        .split_whitespace()
-                        .map(|t| t.parse().map_err(|_| c.err("expected an integer")))
-                        .collect::<Result<_>>()?;
-                    let (kind, ntags) = match fields[..] {
-                        [_, kind, ntags, ..] => (kind, ntags),
-                        _ => return Err(c.err("an element line is too short")),
-                    };
-                    let ntags = usize::try_from(ntags)
-                        .ok()
-                        .filter(|&n| n <= fields.len())
-                        .ok_or_else(|| c.err("an element's tag count is not that of its line"))?;
-                    if !TET_TYPES.contains(&(kind as i32)) {
-                        continue;
+                    if let Some((corners, region)) = element_22(&mut c)? {
+                        soup.tets.push(corner_indices(path, &nodes, &corners)?);
+                        soup.regions.push(region as u32);
                     }
-                    let tags = fields.get(3..3 + ntags).unwrap_or(&[]);
-                    let corners = fields
-                        .get(3 + ntags..3 + ntags + 4)
-                        .ok_or_else(|| c.err("a tet line has fewer than four nodes"))?;
-                    // Physical tag first; 0 (none) falls back to the elementary tag.
-                    let region = tags.iter().copied().find(|&t| t > 0).unwrap_or(0);
-                    soup.tets.push(corner_indices(path, &nodes, corners)?);
-                    soup.regions.push(region as u32);
                 }
             }
             ("Elements", _) => elements_41(&mut c, &mut soup, &nodes, &volume_physical)?,
@@ -306,6 +286,36 @@ fn entities(c: &mut Cursor) -> Result<HashMap<i64, i64>> {
         }
     }
     Ok(physical)
+}
+
+/// One Gmsh 2.2 element line: a tet's corner node ids and its region (the
+/// physical tag, or the elementary one where that is 0); None for other elements.
+fn element_22(c: &mut Cursor) -> Result<Option<([i64; 4], i64)>> {
+    let fields: Vec<i64> = c
+        .line()
+        .split_whitespace()
+        .map(|t| t.parse().map_err(|_| c.err("expected an integer")))
+        .collect::<Result<_>>()?;
+    let (kind, ntags) = match fields[..] {
+        [_, kind, ntags, ..] => (kind, ntags),
+        _ => return Err(c.err("an element line is too short")),
+    };
+    let ntags = usize::try_from(ntags)
+        .ok()
+        .filter(|&n| n <= fields.len())
+        .ok_or_else(|| c.err("an element's tag count is not that of its line"))?;
+    if !TET_TYPES.contains(&(kind as i32)) {
+        return Ok(None);
+    }
+    let tags = fields.get(3..3 + ntags).unwrap_or(&[]);
+    let corners = fields
+        .get(3 + ntags..3 + ntags + 4)
+        .ok_or_else(|| c.err("a tet line has fewer than four nodes"))?;
+    let region = tags.iter().copied().find(|&t| t > 0).unwrap_or(0);
+    Ok(Some((
+        [corners[0], corners[1], corners[2], corners[3]],
+        region,
+    )))
 }
 
 fn nodes_41(c: &mut Cursor, soup: &mut Soup, nodes: &mut NodeIds) -> Result<()> {
