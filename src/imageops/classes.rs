@@ -161,15 +161,10 @@ pub(super) fn fit_phases_from(
     let sigma0 = ((x[hi_edge] - x[lo_edge]) / 2.355).max(width);
     let floor = width.max(1e-9 * (h.hi - h.lo).abs());
     // Inside pores (their flat voxels) the value is the air's; the component stays
-    // narrow so that it cannot take a dark aggregate phase: a tenth of the step to
-    // the mortar, and no wider than a few of the mortar's own widths (pores' voxels
-    // spread with the noise, as the mortar's do: on a denoised scan a tenth of the
-    // step reaches a sparse dark phase).
+    // narrow so that it cannot take a dark aggregate phase.
     let pore_start = GreyClass {
         mean: air_level,
-        sigma: (0.1 * (mode_value - air_level).abs())
-            .min(3.0 * sigma0)
-            .max(floor),
+        sigma: (0.1 * (mode_value - air_level).abs()).max(floor),
         weight: 0.02,
     };
     let mortar_start = GreyClass {
