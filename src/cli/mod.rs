@@ -67,6 +67,8 @@ fn message(e: &Error) -> String {
 
 /// Runs the CLI and returns the process exit code.
 pub fn run() -> i32 {
+    // Ctrl-C, SIGTERM or a closed terminal stop the run with nothing left behind.
+    tomomesh::shared::stop_cleanly_on_signals();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

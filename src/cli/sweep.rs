@@ -131,6 +131,8 @@ fn run_self(args: &[String], limit: Duration) -> Result<Ran> {
         .stderr(Stdio::piped())
         .spawn()
         .map_err(|e| Error::internal(format!("cannot start a case: {e}")))?;
+    // A stopped sweep stops its case too.
+    let _watched = tomomesh::shared::watch_child(child.id() as i32);
     // The child's stderr is small (one message); read it once it ends.
     let mut hung = false;
     while child

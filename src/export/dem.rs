@@ -205,7 +205,7 @@ pub fn write_dem(path: &Path, mesh: &TetMesh) -> Result<()> {
 /// has four triangles). Returns the files written.
 pub fn write_region_stls(dir: &Path, mesh: &TetMesh) -> Result<Vec<PathBuf>> {
     use std::collections::HashMap;
-    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+    crate::shared::atomic::create_output_dir(dir)?;
     // Faces of each particle region: a face met twice inside a region is interior.
     let mut faces: HashMap<(u32, [u32; 3]), [u32; 3]> = HashMap::new();
     for (tet, &region) in mesh.tets.iter().zip(&mesh.tet_region) {

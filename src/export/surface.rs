@@ -121,7 +121,7 @@ pub fn mesh_surface(mesh: &TetMesh) -> Result<SurfaceComplex> {
 /// and oriented outward (its contact and cut faces included). Returns the files
 /// written.
 pub fn write_particle_stls(dir: &Path, complex: &SurfaceComplex) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::output(dir, e))?;
+    crate::shared::atomic::create_output_dir(dir)?;
     let max_label = complex
         .triangles
         .iter()

@@ -370,7 +370,7 @@ pub fn run_demo(dir: &Path, options: &crate::phantom::PhantomOptions) -> Result<
 
 /// Writes `scan.tif`, `truth_labels.tif` and `truth.json` of a phantom into `dir`.
 pub fn write_phantom(phantom: &Phantom, dir: &Path) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+    crate::shared::atomic::create_output_dir(dir)?;
     let spacing = phantom.scan.grid.spacing;
     let scan = dir.join("scan.tif");
     crate::io::write_tiff_stack(&scan, &phantom.scan.data, spacing)?;

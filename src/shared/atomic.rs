@@ -12,6 +12,7 @@ pub fn write_atomic(
 ) -> Result<()> {
     use std::io::Write;
     let tmp = temporary_path(path);
+    let _removed_if_stopped = super::isolate::remove_on_stop(&tmp);
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
         let mut writer = std::io::BufWriter::new(file);
@@ -24,6 +25,8 @@ pub fn write_atomic(
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::output(path, e));
     }
+    // A run stopped after this leaves none of its outputs.
+    std::mem::forget(super::isolate::remove_on_stop(path));
     Ok(())
 }
 
@@ -34,11 +37,24 @@ pub fn write_atomic_by_name(
     write: impl FnOnce(&Path) -> std::io::Result<()>,
 ) -> Result<()> {
     let tmp = temporary_path(path);
+    let _removed_if_stopped = super::isolate::remove_on_stop(&tmp);
     let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path));
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::output(path, e));
     }
+    std::mem::forget(super::isolate::remove_on_stop(path));
+    Ok(())
+}
+
+/// Creates the output folder `dir` (and its parents) if it is not there; a run
+/// stopped after this removes it again once its files are gone.
+pub fn create_output_dir(dir: &Path) -> Result<()> {
+    if dir.is_dir() {
+        return Ok(());
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+    std::mem::forget(super::isolate::remove_on_stop(dir));
     Ok(())
 }
 

@@ -17,3 +17,4 @@ pub mod topology;
 pub mod triangle_search;
 
 pub use atomic::write_atomic;
+pub use isolate::{remove_on_stop, stop_cleanly_on_signals, watch_child, Watched};
