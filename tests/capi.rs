@@ -555,3 +555,40 @@ fn the_progress_callback_cancels_a_run_between_stages() {
         job.error()
     );
 }
+
+extern "C" fn stop_tetgen(user: *mut c_void, stage: *const c_char, _fraction: f64) -> bool {
+    let calls = unsafe { &*(user as *const AtomicUsize) };
+    let stage = unsafe { CStr::from_ptr(stage) }.to_string_lossy();
+    if stage.contains("TetGen") {
+        calls.fetch_add(1, Ordering::SeqCst);
+        return false;
+    }
+    true
+}
+
+/// A callback that says stop while TetGen works stops it at once: TetGen's process
+/// is killed (here with a volume bound that would keep it busy for minutes).
+#[test]
+fn the_progress_callback_stops_tetgen_while_it_works() {
+    let phantom = Phantom::new(48, 2);
+    let job = small_job();
+    assert_eq!(job.set("mesh.max_tet_volume", "0.002"), TomomeshStatus::Ok);
+    let calls = AtomicUsize::new(0);
+    let user = &calls as *const AtomicUsize as *mut c_void;
+    assert_eq!(
+        unsafe { tomomesh_job_set_progress(job.0, Some(stop_tetgen), user) },
+        TomomeshStatus::Ok
+    );
+    let start = std::time::Instant::now();
+    assert_eq!(
+        job.mesh(&phantom.volume()).err(),
+        Some(TomomeshStatus::Cancelled)
+    );
+    assert_eq!(calls.load(Ordering::SeqCst), 1, "asked once, then stopped");
+    assert!(
+        job.error().contains("TetGen's process was stopped"),
+        "{}",
+        job.error()
+    );
+    assert!(start.elapsed().as_secs() < 120, "{:?}", start.elapsed());
+}

@@ -195,13 +195,26 @@ fn truncated_tiff_is_refused() {
 #[test]
 fn unsupported_sample_type_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("u32.tif");
-    write_tiff_stack(&path, &Array3::<u32>::zeros((2, 3, 4)), [0.1; 3]).unwrap();
+    let path = dir.path().join("i16.tif");
+    let mut enc = TiffEncoder::new(std::fs::File::create(&path).unwrap()).unwrap();
+    enc.write_image::<colortype::GrayI16>(4, 3, &[0i16; 12])
+        .unwrap();
     let msg = read_err(&path, &ReadOptions::default());
     assert!(
-        msg.contains("u32.tif") && msg.contains("unsupported"),
+        msg.contains("i16.tif") && msg.contains("unsupported"),
         "{msg}"
     );
+}
+
+/// Label volumes with more particles than u16 holds are written as u32 and read
+/// back exactly.
+#[test]
+fn u32_label_stacks_read_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("u32.tif");
+    let labels = ramp((2, 3, 4), |i| 70_000 + i as u32);
+    write_tiff_stack(&path, &labels, [0.1; 3]).unwrap();
+    assert!(matches!(read(&path).data, AnyVolume::U32(ref b) if *b == labels));
 }
 
 #[test]

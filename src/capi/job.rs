@@ -39,7 +39,9 @@ pub struct TomomeshVolume {
 /// Told as each stage of a run ends, on the thread that runs the job: `stage` is its
 /// name (valid during the call), `fraction` the share of the job done (0..1, from
 /// typical stage times). Return true to go on, false to cancel: the run then returns
-/// `TOMOMESH_STATUS_CANCELLED` before the next stage. It must not unwind (a C++
+/// `TOMOMESH_STATUS_CANCELLED` before the next stage. While TetGen works it is also
+/// called about every 0.2 s, with that stage's name and the fraction done before it;
+/// false then stops TetGen at once (its process is killed). It must not unwind (a C++
 /// callback catches its exceptions).
 pub type TomomeshProgressFn =
     Option<extern "C" fn(user_data: *mut c_void, stage: *const c_char, fraction: f64) -> bool>;
@@ -59,6 +61,10 @@ impl Progress for Callback {
     fn stage_done(&self, stage: &str, fraction: f64) -> bool {
         let stage = CString::new(stage).unwrap_or_default();
         (self.function)(self.user_data, stage.as_ptr(), fraction)
+    }
+
+    fn running(&self, stage: &str, fraction: f64) -> bool {
+        self.stage_done(stage, fraction)
     }
 }
 

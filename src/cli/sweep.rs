@@ -121,8 +121,12 @@ struct Ran {
 
 /// Runs this binary with `args`, killed after `limit`.
 fn run_self(args: &[String], limit: Duration) -> Result<Ran> {
-    let exe = std::env::current_exe()
-        .map_err(|e| Error::internal(format!("cannot find the tomomesh binary: {e}")))?;
+    // This very binary, even if a newer build replaced its file during the sweep.
+    let exe = match Path::new("/proc/self/exe") {
+        p if p.exists() => p.to_path_buf(),
+        _ => std::env::current_exe()
+            .map_err(|e| Error::internal(format!("cannot find the tomomesh binary: {e}")))?,
+    };
     let start = Instant::now();
     let mut child = Command::new(exe)
         .args(args)

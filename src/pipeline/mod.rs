@@ -106,6 +106,13 @@ impl std::fmt::Debug for Job {
 /// the job.
 pub trait Progress: Send + Sync {
     fn stage_done(&self, stage: &str, fraction: f64) -> bool;
+
+    /// Asked about every 0.2 s while TetGen's process works on `stage`, with the
+    /// fraction done before it: false stops it at once (the process is killed) and
+    /// the run returns [`Error::Cancelled`].
+    fn running(&self, _stage: &str, _fraction: f64) -> bool {
+        true
+    }
 }
 
 /// The fraction of a whole job done when each stage ends (see [`Progress`]).
@@ -294,7 +301,17 @@ impl Job {
         let crate::mesh::Meshed {
             mut mesh,
             pocket_tets_relabelled,
-        } = self.tetrahedralize(&complex)?;
+        } = match &self.progress {
+            Some(progress) => {
+                let progress = Arc::clone(progress);
+                let keep_going =
+                    move || progress.running(STAGE_TETGEN, job_fraction(STAGE_TOPOLOGY));
+                crate::shared::isolate::with_cancel_check(keep_going, || {
+                    self.tetrahedralize(&complex)
+                })?
+            }
+            None => self.tetrahedralize(&complex)?,
+        };
         timer.lap(STAGE_TETGEN)?;
         // The improvement slides outer vertices on the sample surface.
         mesh.sample = Some(sample);

@@ -115,6 +115,27 @@ pub(crate) struct Failure {
     pub reason: String,
     /// What the child printed on stdout and stderr.
     pub log: String,
+    /// The caller's check (see [`with_cancel_check`]) stopped the work: the child
+    /// was killed.
+    pub cancelled: bool,
+}
+
+/// How often a cancellable run asks its check, while its child works.
+const CANCEL_POLL_MS: i32 = 200;
+
+thread_local! {
+    static CANCEL_CHECK: std::cell::RefCell<Option<std::rc::Rc<dyn Fn() -> bool>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` with `keep_going` asked about every 0.2 s while isolated work started
+/// on this thread runs; when it returns false the child is killed and the work fails
+/// with [`Failure::cancelled`] set. Work started on other threads is not asked.
+pub fn with_cancel_check<R>(keep_going: impl Fn() -> bool + 'static, f: impl FnOnce() -> R) -> R {
+    let previous = CANCEL_CHECK.with(|c| c.replace(Some(std::rc::Rc::new(keep_going))));
+    let result = f();
+    CANCEL_CHECK.with(|c| *c.borrow_mut() = previous);
+    result
 }
 
 /// Set to a backend's name (`TetGen`, `CGAL`), its child process crashes with
@@ -137,6 +158,7 @@ pub(crate) fn run<T: Message>(
             std::io::Error::last_os_error()
         ),
         log: String::new(),
+        cancelled: false,
     };
     let mut fds = [0i32; 2];
     // SAFETY: pipe2 writes two descriptors into the array we own.
@@ -185,7 +207,14 @@ pub(crate) fn run<T: Message>(
     restore_signal_mask(&blocked);
     drop(write_end);
     let mut payload = Vec::new();
-    let read = std::fs::File::from(read_end).read_to_end(&mut payload);
+    let check = CANCEL_CHECK.with(|c| c.borrow().clone());
+    let (read, cancelled) = match check {
+        Some(keep_going) => read_while(read_end, &mut payload, pid, &*keep_going),
+        None => (
+            std::fs::File::from(read_end).read_to_end(&mut payload),
+            false,
+        ),
+    };
     let mut status = 0i32;
     let waited = loop {
         // SAFETY: waits for the child forked above; status is a valid out-pointer.
@@ -200,8 +229,12 @@ pub(crate) fn run<T: Message>(
         Err(Failure {
             reason,
             log: log.clone(),
+            cancelled,
         })
     };
+    if cancelled {
+        return fail(format!("{backend} was stopped by the caller"));
+    }
     if waited != pid {
         return fail(format!(
             "lost track of the {backend} process: {}",
@@ -244,6 +277,45 @@ fn quiet_panic_hook_in_children() {
             }
         }));
     });
+}
+
+/// Reads the child's result from `read_end` into `payload`, asking `keep_going`
+/// whenever nothing came for a while; kills the child when it says stop. Returns the
+/// read's outcome and whether the child was stopped.
+fn read_while(
+    read_end: OwnedFd,
+    payload: &mut Vec<u8>,
+    pid: libc::pid_t,
+    keep_going: &dyn Fn() -> bool,
+) -> (std::io::Result<usize>, bool) {
+    let mut file = std::fs::File::from(read_end);
+    let mut chunk = [0u8; 1 << 16];
+    loop {
+        let mut poll = libc::pollfd {
+            fd: file.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd for a descriptor we own.
+        let ready = unsafe { libc::poll(&mut poll, 1, CANCEL_POLL_MS) };
+        if ready == 0 {
+            if !keep_going() {
+                // SAFETY: kills the child forked by our caller, not yet reaped.
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+                return (Ok(payload.len()), true);
+            }
+            continue;
+        }
+        if ready < 0 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
+            continue;
+        }
+        match file.read(&mut chunk) {
+            Ok(0) => return (Ok(payload.len()), false),
+            Ok(n) => payload.extend_from_slice(&chunk[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return (Err(e), false),
+        }
+    }
 }
 
 /// Blocks the stop signals in this thread; returns the mask to restore.

@@ -72,7 +72,9 @@ typedef struct TomomeshPhantom TomomeshPhantom;
 // Told as each stage of a run ends, on the thread that runs the job: `stage` is its
 // name (valid during the call), `fraction` the share of the job done (0..1, from
 // typical stage times). Return true to go on, false to cancel: the run then returns
-// `TOMOMESH_STATUS_CANCELLED` before the next stage. It must not unwind (a C++
+// `TOMOMESH_STATUS_CANCELLED` before the next stage. While TetGen works it is also
+// called about every 0.2 s, with that stage's name and the fraction done before it;
+// false then stops TetGen at once (its process is killed). It must not unwind (a C++
 // callback catches its exceptions).
 typedef bool (*TomomeshProgressFn)(void *user_data, const char *stage, double fraction);
 

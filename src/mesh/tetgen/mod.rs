@@ -57,17 +57,22 @@ impl TetMesher for Tetgen {
             regions: &regions,
             holes: &holes,
         })
-        .map_err(|failure| Error::Backend {
-            backend: "TetGen",
-            reason: format!("{}{}", failure.reason, last_step(&failure.log)),
-            details: diagnose(
-                &points,
-                &facet_offsets,
-                &facet_vertices,
-                &facet_markers,
-                &tags,
-            ),
-            fix: TETGEN_FIX.into(),
+        .map_err(|failure| match failure.cancelled {
+            true => Error::Cancelled {
+                after: "part of the tetrahedralization: TetGen's process was stopped".into(),
+            },
+            false => Error::Backend {
+                backend: "TetGen",
+                reason: format!("{}{}", failure.reason, last_step(&failure.log)),
+                details: diagnose(
+                    &points,
+                    &facet_offsets,
+                    &facet_vertices,
+                    &facet_markers,
+                    &tags,
+                ),
+                fix: TETGEN_FIX.into(),
+            },
         })?;
         into_mesh(raw, tags)
     }
