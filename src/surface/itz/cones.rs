@@ -150,7 +150,10 @@ fn corner_of(complex: &SurfaceComplex, t: usize, v: u32) -> usize {
 /// The matrix faces on edge `(a, b)` paired across each piece of matrix around the
 /// edge: two faces pair at once; more (the matrix pinched along the edge) are
 /// sorted by angle about the edge and each is paired with its neighbour on its
-/// matrix side.
+/// matrix side. Where the sides do not alternate around the edge (faces almost on
+/// top of each other, in a thin wedge of matrix between touching grains), the
+/// matrix around the edge is taken as one piece: its vertices' offsets then see all
+/// those faces, and are thinned or given up where they cross something.
 fn pairs_around(
     complex: &SurfaceComplex,
     a: u32,
@@ -207,7 +210,7 @@ fn pairs_around(
         match (around[i].2, around[next].2) {
             (true, false) => pairs.push((around[i].1, around[next].1)),
             (false, true) => {}
-            _ => return Err(inconsistent()),
+            _ => return Ok(faces.windows(2).map(|w| (w[0], w[1])).collect()),
         }
     }
     Ok(pairs)
