@@ -150,48 +150,39 @@ pub fn read_volume(path: &Path, options: &ReadOptions) -> Result<Scan> {
     }
 }
 
-/// 16-bit samples from raw bytes in the given byte order.
-pub(crate) fn decode_u16(bytes: &[u8], big_endian: bool) -> Vec<u16> {
+/// Samples of `N` bytes each from raw bytes in the given byte order.
+fn decode<const N: usize, T>(
+    bytes: &[u8],
+    big_endian: bool,
+    little: fn([u8; N]) -> T,
+    big: fn([u8; N]) -> T,
+) -> Vec<T> {
     bytes
-        .chunks_exact(2)
+        .chunks_exact(N)
         .map(|c| {
+            let b: [u8; N] = c.try_into().expect("chunks of N bytes");
             if big_endian {
-                u16::from_be_bytes([c[0], c[1]])
+                big(b)
             } else {
-                u16::from_le_bytes([c[0], c[1]])
+                little(b)
             }
         })
         .collect()
+}
+
+/// 16-bit samples from raw bytes in the given byte order.
+pub(crate) fn decode_u16(bytes: &[u8], big_endian: bool) -> Vec<u16> {
+    decode(bytes, big_endian, u16::from_le_bytes, u16::from_be_bytes)
 }
 
 /// 32-bit unsigned samples from raw bytes in the given byte order.
 pub(crate) fn decode_u32(bytes: &[u8], big_endian: bool) -> Vec<u32> {
-    bytes
-        .chunks_exact(4)
-        .map(|c| {
-            let b = [c[0], c[1], c[2], c[3]];
-            if big_endian {
-                u32::from_be_bytes(b)
-            } else {
-                u32::from_le_bytes(b)
-            }
-        })
-        .collect()
+    decode(bytes, big_endian, u32::from_le_bytes, u32::from_be_bytes)
 }
 
 /// 32-bit float samples from raw bytes in the given byte order.
 pub(crate) fn decode_f32(bytes: &[u8], big_endian: bool) -> Vec<f32> {
-    bytes
-        .chunks_exact(4)
-        .map(|c| {
-            let b = [c[0], c[1], c[2], c[3]];
-            if big_endian {
-                f32::from_be_bytes(b)
-            } else {
-                f32::from_le_bytes(b)
-            }
-        })
-        .collect()
+    decode(bytes, big_endian, f32::from_le_bytes, f32::from_be_bytes)
 }
 
 /// Refuses allocations that cannot fit in the memory available now.

@@ -156,12 +156,12 @@ impl JobConfig {
         } else {
             1
         };
-        for (key, factor) in [
-            ("grey_downscale", grey),
-            ("downscale", grey * self.downscale.max(1)),
+        for (key, factor, overall) in [
+            ("grey_downscale", grey, grey),
+            ("downscale", self.downscale, grey * self.downscale.max(1)),
         ] {
             Error::check_option(
-                smallest / factor >= MIN_VOXELS_ACROSS,
+                smallest / overall >= MIN_VOXELS_ACROSS,
                 key,
                 factor,
                 &format!(

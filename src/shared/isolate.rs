@@ -132,10 +132,16 @@ thread_local! {
 /// on this thread runs; when it returns false the child is killed and the work fails
 /// with [`Failure::cancelled`] set. Work started on other threads is not asked.
 pub fn with_cancel_check<R>(keep_going: impl Fn() -> bool + 'static, f: impl FnOnce() -> R) -> R {
-    let previous = CANCEL_CHECK.with(|c| c.replace(Some(std::rc::Rc::new(keep_going))));
-    let result = f();
-    CANCEL_CHECK.with(|c| *c.borrow_mut() = previous);
-    result
+    /// Puts the previous check back, also when `f` unwinds.
+    struct Restore(Option<std::rc::Rc<dyn Fn() -> bool>>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            let previous = self.0.take();
+            CANCEL_CHECK.with(|c| *c.borrow_mut() = previous);
+        }
+    }
+    let _restore = Restore(CANCEL_CHECK.with(|c| c.replace(Some(std::rc::Rc::new(keep_going)))));
+    f()
 }
 
 /// Set to a backend's name (`TetGen`, `CGAL`), its child process crashes with
@@ -195,10 +201,13 @@ pub(crate) fn run<T: Message>(
     }
     if pid == 0 {
         drop(read_end);
-        // The parent's handler is not the child's: a stopped child just dies.
-        for signal in STOP_SIGNALS {
-            // SAFETY: resets a signal to its default action.
-            unsafe { libc::signal(signal, libc::SIG_DFL) };
+        // Our handler is not the child's: a stopped child just dies. (A host's own
+        // handlers stay: they are the host's business.)
+        if STOP_HANDLER.load(Ordering::SeqCst) {
+            for signal in STOP_SIGNALS {
+                // SAFETY: resets a signal to its default action.
+                unsafe { libc::signal(signal, libc::SIG_DFL) };
+            }
         }
         restore_signal_mask(&blocked);
         run_child(backend, work, write_end, &log, inject_crash);
