@@ -4,8 +4,9 @@
 //! must be read or refused with an error; none may panic or allocate more than its
 //! declared sizes allow.
 //!
-//! A few hundred cases per format run in CI; a longer run:
-//! `PROPTEST_CASES=20000 cargo test --release --test fuzz_readers`.
+//! A few hundred cases per format run in CI, the same ones each time; a longer run
+//! on new mutants (debug build: overflow checks on):
+//! `TOMOMESH_FUZZ_RANDOM=1 PROPTEST_CASES=20000 cargo test --test fuzz_readers`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -15,7 +16,7 @@ use std::sync::OnceLock;
 use ndarray::Array3;
 use proptest::prelude::*;
 use proptest::sample::Index;
-use proptest::test_runner::{Config, TestRunner};
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use tomomesh::export::{read_mesh, write_format, MeshFormat};
 use tomomesh::io::{read_volume, Endian, RawSpec, ReadOptions};
 use tomomesh::model::{FaceTag, SampleFace, TagTable, TetMesh};
@@ -181,6 +182,21 @@ fn cases() -> u32 {
         .unwrap_or(300)
 }
 
+/// The same mutants on every run (CI), unless `TOMOMESH_FUZZ_RANDOM` is set (the
+/// longer runs, which should look where no run looked before).
+fn runner() -> TestRunner {
+    let config = Config {
+        cases: cases(),
+        failure_persistence: None,
+        ..Config::default()
+    };
+    if std::env::var_os("TOMOMESH_FUZZ_RANDOM").is_some() {
+        TestRunner::new(config)
+    } else {
+        TestRunner::new_with_rng(config, TestRng::deterministic_rng(RngAlgorithm::ChaCha))
+    }
+}
+
 /// Mutates `seed` (written as `name` in a folder of its own) and calls `read` on
 /// every mutant; `companions` are written beside it unchanged (an XDMF's `.h5`).
 fn fuzz(name: &str, seed: &[u8], companions: &[(String, Vec<u8>)], read: impl Fn(&Path) -> bool) {
@@ -196,11 +212,7 @@ fn fuzz(name: &str, seed: &[u8], companions: &[(String, Vec<u8>)], read: impl Fn
         },
         "the unmutated {name} must read"
     );
-    let mut runner = TestRunner::new(Config {
-        cases: cases(),
-        failure_persistence: None,
-        ..Config::default()
-    });
+    let mut runner = runner();
     let result = runner.run(&prop::collection::vec(mutation(), 1..6), |mutations| {
         let mut bytes = seed.to_vec();
         for m in &mutations {
@@ -324,11 +336,7 @@ fn npy_and_npz_arrays() {
 fn raw_volumes_with_any_spec() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("v.raw");
-    let mut runner = TestRunner::new(Config {
-        cases: cases(),
-        failure_persistence: None,
-        ..Config::default()
-    });
+    let mut runner = runner();
     let dim = prop_oneof![Just(0usize), 1usize..20, Just(usize::MAX), Just(1 << 40)];
     let spec = (
         [dim.clone(), dim.clone(), dim],
