@@ -172,7 +172,7 @@ fn unsafe_code_stays_in_the_bridges_and_the_isolation_module() {
     let (src, files) = sources();
     let allowed = |rel: &Path| {
         rel.file_name().is_some_and(|n| n == "ffi.rs")
-            || rel == Path::new("shared/isolate.rs")
+            || rel.starts_with("shared/isolate")
             || rel.starts_with("capi")
     };
     let mut offenders = Vec::new();
