@@ -371,6 +371,22 @@ fn bad_input_returns_a_status_and_a_message_and_the_job_stays_usable() {
     );
     assert!(job.error().contains("not a TOML value"), "{}", job.error());
     assert_eq!(job.set("downscale", "0"), TomomeshStatus::Parameter);
+    // Every stage's values are checked as they are set, with the key named.
+    for (key, value) in [
+        ("imaging.seed_confidence", "1.5"),
+        ("imaging.sample_margin_mm", "-1.0"),
+        ("labelling.opening_radius_mm", "nan"),
+        ("mesh.optimization_level", "11"),
+        ("mesh.improve.passes", "1000"),
+        ("mesh.max_radius_edge_ratio", "0.5"),
+    ] {
+        assert_eq!(
+            job.set(key, value),
+            TomomeshStatus::Parameter,
+            "{key} = {value}"
+        );
+        assert!(job.error().contains(key), "{key}: {}", job.error());
+    }
     // The remeshing is one table: a mode with what it needs; an earlier version's
     // keys are refused with the key that replaced them.
     assert_eq!(
