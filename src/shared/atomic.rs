@@ -14,6 +14,7 @@ pub fn write_atomic(
     let tmp = temporary_path(path);
     let _removed_if_stopped = super::isolate::remove_on_stop(&tmp);
     let result = (|| {
+        refuse_if_stopping()?;
         let file = std::fs::File::create(&tmp)?;
         let mut writer = std::io::BufWriter::new(file);
         write(&mut writer)?;
@@ -38,12 +39,22 @@ pub fn write_atomic_by_name(
 ) -> Result<()> {
     let tmp = temporary_path(path);
     let _removed_if_stopped = super::isolate::remove_on_stop(&tmp);
-    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path));
+    let result = refuse_if_stopping()
+        .and_then(|()| write(&tmp))
+        .and_then(|()| std::fs::rename(&tmp, path));
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::output(path, e));
     }
     std::mem::forget(super::isolate::remove_on_stop(path));
+    Ok(())
+}
+
+/// No new file once the process is being stopped (see `isolate::stop`).
+fn refuse_if_stopping() -> std::io::Result<()> {
+    if super::isolate::stopping() {
+        return Err(std::io::Error::other("the run is being stopped"));
+    }
     Ok(())
 }
 
@@ -53,8 +64,10 @@ pub fn create_output_dir(dir: &Path) -> Result<()> {
     if dir.is_dir() {
         return Ok(());
     }
-    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
+    // Registered before it exists: a stop in between must not leave it.
     std::mem::forget(super::isolate::remove_on_stop(dir));
+    refuse_if_stopping().map_err(|e| Error::output(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::output(dir, e))?;
     Ok(())
 }
 

@@ -21,7 +21,7 @@ use std::sync::Once;
 mod stop;
 
 use stop::{block_stop_signals, restore_signal_mask, STOP_HANDLER, STOP_SIGNALS};
-pub use stop::{remove_on_stop, stop_cleanly_on_signals, watch_child, Watched};
+pub use stop::{remove_on_stop, stop_cleanly_on_signals, stopping, watch_child, Watched};
 
 /// A value the child sends back: a flat, length-prefixed little-endian encoding.
 pub(crate) trait Message: Sized {

@@ -24,7 +24,21 @@ static PATHS: [AtomicPtr<libc::c_char>; PATH_SLOTS] =
 
 pub(super) const STOP_SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
 
+/// Set by the handler: no new output may start (other threads run on while it
+/// works).
+static STOPPING: AtomicBool = AtomicBool::new(false);
+
+/// Whether the process is being stopped: writers start no new file.
+pub fn stopping() -> bool {
+    STOPPING.load(Ordering::SeqCst)
+}
+
+/// Rounds of removal, a short pause apart: a writer on another thread that was past
+/// its [`stopping`] check may still create the file it had registered.
+const REMOVAL_ROUNDS: usize = 3;
+
 extern "C" fn stop(signal: libc::c_int) {
+    STOPPING.store(true, Ordering::SeqCst);
     for slot in &CHILDREN {
         let pid = slot.load(Ordering::SeqCst);
         if pid > 0 {
@@ -34,15 +48,23 @@ extern "C" fn stop(signal: libc::c_int) {
     }
     // Files first, then the folders they were in (rmdir of a file, or of a folder
     // still holding something, fails and changes nothing).
-    for remove in [libc::unlink, libc::rmdir] {
-        for slot in &PATHS {
-            let path = slot.load(Ordering::SeqCst);
-            if !path.is_null() {
-                // SAFETY: unlink and rmdir are async-signal-safe; the path is a
-                // leaked C string.
-                unsafe { remove(path) };
+    let pause = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 20_000_000,
+    };
+    for _ in 0..REMOVAL_ROUNDS {
+        for remove in [libc::unlink, libc::rmdir] {
+            for slot in &PATHS {
+                let path = slot.load(Ordering::SeqCst);
+                if !path.is_null() {
+                    // SAFETY: unlink and rmdir are async-signal-safe; the path is a
+                    // leaked C string.
+                    unsafe { remove(path) };
+                }
             }
         }
+        // SAFETY: nanosleep is async-signal-safe; `pause` is a valid timespec.
+        unsafe { libc::nanosleep(&pause, std::ptr::null_mut()) };
     }
     // SAFETY: back to the default action, then the signal again: the process ends
     // as the sender expects (status 128 + signal for a shell).
