@@ -278,3 +278,38 @@ fn both_real_scans_mesh_within_the_quality_bound() {
         assert!(s.particle_volume_errors.p90 < 0.01, "{name}");
     }
 }
+
+/// A region of interest cropped inside the sample (50 x 50 x 80 mm about the axis)
+/// shows no air: the sample is then the whole view, no class is taken for air, the
+/// polarity is still inferred right, and the particle voxels are those of the whole
+/// scan's labelling there (cut particles at the crop's faces aside).
+#[test]
+fn a_crop_inside_the_sample_is_read_as_the_whole_scan_reads_it() {
+    for (name, polarity, least_agreement) in [
+        (NEUTRON, Polarity::Dark, 0.93),
+        (XRAY, Polarity::Bright, 0.90),
+    ] {
+        let Some(whole) = scan(name) else { return };
+        let whole_labels = label(&whole, None).labels.data;
+        let region = ndarray::s![10..90, 25..75, 25..75];
+        let crop_grid = tomomesh::model::Grid::new([80, 50, 50], [1.0; 3]);
+        let crop = Volume::new(crop_grid, whole.data.slice(region).to_owned());
+        let l = label(&crop, None);
+        let s = summary(&l);
+        println!("{name}: {s}");
+        let i = &l.report.imaging;
+        assert_eq!(i.air_threshold, None, "{name}: no air in view: {s}");
+        assert_eq!(i.polarity, polarity, "{name}: {s}");
+        let full = whole_labels.slice(region);
+        let agree = full
+            .iter()
+            .zip(&l.labels.data)
+            .filter(|(&a, &b)| (a >= 2) == (b >= 2))
+            .count() as f64
+            / full.len() as f64;
+        assert!(
+            agree >= least_agreement,
+            "{name}: {agree:.3} of the crop's voxels agree with the whole scan's: {s}"
+        );
+    }
+}

@@ -127,17 +127,18 @@ impl PhaseClasses {
 /// it), or on both and the likelier fit kept. Returns None for a histogram with too
 /// few voxels or a single value, or no second solid phase on the side asked for.
 pub fn fit_phases(h: &Histogram, air_level: f64, brighter: Option<bool>) -> Option<PhaseClasses> {
-    fit_phases_from(h, air_level, brighter, None)
+    fit_phases_from(h, Some(air_level), brighter, None)
 }
 
 /// [`fit_phases`] with the aggregates' starting level given, e.g. a refit of the
 /// same scan after denoising: its phases are where the first fit found them, and
 /// its narrower mortar peak has a tail that the first fit's start rule (the
 /// fullest bin beyond three of the mortar's deviations) would take instead of a
-/// sparse aggregate phase.
+/// sparse aggregate phase. Without `air_level` (no air in view) no pore phase is
+/// fitted: its weight is 0.
 pub(super) fn fit_phases_from(
     h: &Histogram,
-    air_level: f64,
+    air_level: Option<f64>,
     brighter: Option<bool>,
     aggregate_start: Option<f64>,
 ) -> Option<PhaseClasses> {
@@ -162,10 +163,17 @@ pub(super) fn fit_phases_from(
     let floor = width.max(1e-9 * (h.hi - h.lo).abs());
     // Inside pores (their flat voxels) the value is the air's; the component stays
     // narrow so that it cannot take a dark aggregate phase.
-    let pore_start = GreyClass {
-        mean: air_level,
-        sigma: (0.1 * (mode_value - air_level).abs()).max(floor),
-        weight: 0.02,
+    let pore_start = match air_level {
+        Some(air) => GreyClass {
+            mean: air,
+            sigma: (0.1 * (mode_value - air).abs()).max(floor),
+            weight: 0.02,
+        },
+        None => GreyClass {
+            mean: h.lo,
+            sigma: floor,
+            weight: 0.0,
+        },
     };
     let mortar_start = GreyClass {
         mean: mode_value,
@@ -173,7 +181,7 @@ pub(super) fn fit_phases_from(
         weight: 0.6,
     };
     let mut best: Option<(f64, [GreyClass; 3])> = None;
-    let pore_side = air_level < mode_value;
+    let pore_side = pore_start.mean < mode_value;
     let sides: &[bool] = match brighter {
         Some(true) => &[true],
         Some(false) => &[false],
@@ -183,13 +191,14 @@ pub(super) fn fit_phases_from(
         // The aggregate starts at the highest bin more than three deviations of the
         // mode away on its side (a second peak, or the shoulder of the first), and
         // when darker, above the midpoint to the pores.
-        let mid = 0.5 * (air_level + mode_value);
+        let mid = 0.5 * (pore_start.mean + mode_value);
         let start = (0..n)
             .filter(|&i| {
                 if brighter {
                     x[i] > mode_value + 3.0 * sigma0
                 } else {
-                    x[i] < mode_value - 3.0 * sigma0 && (x[i] > mid) == pore_side
+                    x[i] < mode_value - 3.0 * sigma0
+                        && (air_level.is_none() || (x[i] > mid) == pore_side)
                 }
             })
             .max_by(|&a, &b| smoothed[a].total_cmp(&smoothed[b]).then(b.cmp(&a)))
@@ -231,7 +240,8 @@ pub(super) fn fit_phases_from(
 
 /// EM on binned values; the first component (the pores) keeps its mean and its
 /// deviation stays below `pore_sigma_cap`, so that it cannot widen to take a solid
-/// phase. Returns the final log likelihood per voxel.
+/// phase; started with weight 0, it stays out. Returns the final log likelihood
+/// per voxel.
 fn expectation_maximisation(
     x: &[f64],
     c: &[f64],
@@ -240,6 +250,7 @@ fn expectation_maximisation(
     sigma_floor: f64,
     pore_sigma_cap: f64,
 ) -> f64 {
+    let first = usize::from(k[0].weight == 0.0);
     let mut previous = f64::NEG_INFINITY;
     let mut ll = previous;
     for _ in 0..500 {
@@ -263,7 +274,7 @@ fn expectation_maximisation(
             }
         }
         ll /= total;
-        for j in 0..3 {
+        for j in first..3 {
             let [w, m1, m2] = sums[j];
             if w <= 1e-9 * total {
                 k[j].weight = 1e-9;

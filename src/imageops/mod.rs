@@ -12,6 +12,7 @@ mod diffusion;
 mod filter;
 mod flatten;
 mod hysteresis;
+mod locate;
 mod options;
 mod phase_gain;
 mod phases;

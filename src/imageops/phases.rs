@@ -118,7 +118,8 @@ pub(super) struct PhaseInputs<'a> {
     /// Of those, the flattest voxels (None: no mixture model).
     pub flat_inner: Option<&'a Array3<bool>>,
     pub zones: &'a Array3<u8>,
-    pub air_level: f64,
+    /// None: no air in view, so no pore phase is fitted.
+    pub air_level: Option<f64>,
 }
 
 /// What the phase fit gives.

@@ -1,6 +1,7 @@
 //! The imaging stage: from a grey scan to the phase masks the labelling needs.
 //!
-//! Air is found first (three-class Otsu on the whole volume), then the sample (a
+//! Air is found first (three-class Otsu on the whole volume; none where the sample
+//! fills the view, see [`super::locate`]), then the sample (a
 //! fitted cylinder or box, or the one given, less any container wall), then the
 //! grey values are flattened (cupping and the blurred rim) and denoised inside the
 //! sample (guided diffusion, its edge scale from the noise in the mortar), and the
@@ -16,19 +17,19 @@ use serde::Serialize;
 
 use super::boundary::{edge_blur_vox, BoundaryFit, ExtentSource};
 use super::classes::PhaseClasses;
-use super::contrast::{check_phase_contrast, check_sample_contrast};
+use super::contrast::check_phase_contrast;
 use super::filter::{gaussian_blur_within, median_filter};
 use super::flatten::{apply_flattening, measure_flattening, Flattening};
 use super::hysteresis::{aggregate_mask, remove_from, Seeding};
+use super::locate::{locate_sample, Located};
 use super::options::{ImagingOptions, Modality, PhaseModel, Polarity, Threshold};
 use super::phases::{
     fit_phases_and_denoise, flattest, noise_report, NoiseReport, PhaseInputs, Phases, FLAT_FRACTION,
 };
 use super::polarity::{polarity_of, PolarityEvidence};
 use super::pores::{near, pore_mask, PORE_GROWTH_VOX};
-use super::sample::{fit_sample, SampleFit};
-use super::sample_surface::refined_to_subvoxel;
-use super::threshold::{class_stats, multi_otsu3, otsu};
+use super::sample::SampleFit;
+use super::threshold::otsu;
 use crate::error::{Error, Result};
 use crate::model::{zone, Grid, PhaseMasks, SampleShape, Volume};
 use crate::shared::gaussian::blur_in_place;
@@ -37,7 +38,8 @@ use crate::shared::histogram::{histogram, Histogram};
 /// What the imaging stage decided, for the reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct ImagingReport {
-    pub air_threshold: f64,
+    /// None: no air in view (the sample fills it), every voxel is the sample's.
+    pub air_threshold: Option<f64>,
     pub aggregate_threshold: f64,
     pub polarity: Polarity,
     pub polarity_inferred: bool,
@@ -107,15 +109,12 @@ pub fn segment(
     let median = (options.median_radius_vox > 0)
         .then(|| median_filter(&scan.data, options.median_radius_vox));
     let filtered = median.as_ref().unwrap_or(&scan.data);
-    let Located {
-        air_threshold,
-        air_level,
-        sample,
-        sample_fit,
-    } = locate_sample(filtered, &grid, options)?;
+    let located = locate_sample(filtered, &grid, options, find_pores)?;
+    let allowed = located.options_for(options);
+    let options: &ImagingOptions = &allowed;
     let (flattening, flat, smooth) =
-        flatten_and_guide(scan, median, &sample, air_level, options, guide_sigma);
-    let zones = sample_zones(&smooth, &grid, &sample, &flattening, options.flatten)?;
+        flatten_and_guide(scan, median, &located, options, guide_sigma);
+    let zones = sample_zones(&smooth, &grid, &located, &flattening, options.flatten)?;
     let inner = zones.mapv(|z| z == zone::INNER);
     let (
         Phases {
@@ -127,7 +126,7 @@ pub fn segment(
         smoothing_of_values,
     ) = phases_and_noise(
         (&flat, &smooth, &inner, &zones),
-        air_level,
+        located.pore_anchor(),
         options,
         given_polarity,
         (guide_sigma, diffusion_sigma),
@@ -136,7 +135,7 @@ pub fn segment(
     let values = denoised.as_ref().unwrap_or(&smooth);
     let solid = Zip::from(values)
         .and(&inner)
-        .par_map_collect(|&v, &i| i && f64::from(v) > air_threshold);
+        .par_map_collect(|&v, &i| i && f64::from(v) > located.air_threshold);
     drop(inner);
     let hist = histogram(values, Some(&solid), 256);
     // The mixture decides unless the threshold is given.
@@ -161,7 +160,7 @@ pub fn segment(
             guide: &smooth,
             solid: &solid,
             zones: &zones,
-            air_level,
+            air_level: located.air_level,
         },
         find_pores.then_some(classes.as_ref()),
         (aggregate_threshold, polarity),
@@ -172,8 +171,8 @@ pub fn segment(
         denoised: denoised.as_ref(),
         guide: &smooth,
         solid: &solid,
-        sample: &sample,
-        air_level,
+        sample: &located.sample,
+        air_level: located.air_level,
         flatten: options.flatten,
     };
     let (fine, on_denoised, boundary) = particle_extent(
@@ -194,13 +193,13 @@ pub fn segment(
             pores,
         },
         report: ImagingReport {
-            air_threshold,
+            air_threshold: located.reported_air_threshold(),
             aggregate_threshold,
             polarity,
             polarity_inferred,
             polarity_evidence: polarity_evidence.filter(|_| polarity_inferred),
-            sample,
-            sample_fit,
+            sample: located.sample,
+            sample_fit: located.sample_fit,
             flattening,
             classes,
             noise,
@@ -219,7 +218,7 @@ pub fn segment(
 /// within the noise are refused, unless the threshold is given.
 fn phases_and_noise(
     (flat, smooth, inner, zones): (&Array3<f32>, &Array3<f32>, &Array3<bool>, &Array3<u8>),
-    air_level: f64,
+    air_level: Option<f64>,
     options: &ImagingOptions,
     given_polarity: Option<Polarity>,
     (guide_sigma, diffusion_sigma): (f64, f64),
@@ -328,93 +327,20 @@ fn particle_extent(
 /// scan gives unbiased volumes, at low contrast (4-5) its noise roughens them.
 const RAW_BOUNDARY_MIN_CNR: f64 = 6.0;
 
-/// Air, and the sample inside it.
-struct Located {
-    air_threshold: f64,
-    /// Mean grey value of the air.
-    air_level: f64,
-    sample: SampleShape,
-    sample_fit: Option<SampleFit>,
-}
-
-/// Air (three-class Otsu on the whole volume) and the sample: fitted where the
-/// grey value crosses halfway from air to mortar, or given; less the margin.
-fn locate_sample(filtered: &Array3<f32>, grid: &Grid, options: &ImagingOptions) -> Result<Located> {
-    // Air is the lowest of three classes in the whole volume, for either contrast;
-    // the mortar is the more populous of the other two. The sample surface is where
-    // the value crosses halfway from air to mortar, which is unbiased for a blurred
-    // edge (the air/solid Otsu threshold is not: it sits near the air).
-    let whole = histogram(filtered, None, 256);
-    let (air_threshold, t2) = multi_otsu3(&whole);
-    let classes = class_stats(&whole, &[air_threshold, t2]);
-    let mortar_level = if classes[1].1 >= classes[2].1 {
-        classes[1].0
-    } else {
-        classes[2].0
-    };
-    let air_level = classes[0].0;
-    let (found, sample_fit) = match (options.sample.fit_kind(), options.sample.given()) {
-        (Some(kind), _) => {
-            check_sample_contrast(filtered, air_level, mortar_level)?;
-            let fit = fit_sample(
-                filtered,
-                0.5 * (air_level + mortar_level),
-                grid,
-                kind,
-                options.find_container_wall,
-            )
-            .ok_or_else(|| {
-                Error::stage(
-                    "sample mask",
-                    "no voxel is brighter than the air threshold",
-                    "check that the scan contains a sample",
-                )
-            })?;
-            let fit = SampleFit {
-                shape: refined_to_subvoxel(filtered, grid, &fit),
-                ..fit
-            };
-            (fit.shape, Some(fit))
-        }
-        (None, Some(given)) => (given, None),
-        (None, None) => unreachable!("a sample spec is fitted or given"),
-    };
-    let sample = (options.sample_margin_mm >= 0.0)
-        .then(|| found.shrunk(options.sample_margin_mm, 0.0))
-        .flatten()
-        .ok_or_else(|| {
-            Error::parameter(
-                format!(
-                    "sample margin {} mm does not fit the sample ({})",
-                    options.sample_margin_mm,
-                    found.describe()
-                ),
-                "give a margin of 0 or more and below half the sample's width",
-            )
-        })?;
-    Ok(Located {
-        air_threshold,
-        air_level,
-        sample,
-        sample_fit,
-    })
-}
-
 /// One byte per voxel for where it is: outside, rim, or inside the rim. The rim's
 /// voxels (the outermost, mixed with air, where the flat-field gain is below
-/// [`RIM_GAIN`]; [`RIM_VOXELS`] deep without flattening) say little and take the
-/// labels of their inner neighbours.
+/// [`RIM_GAIN`]; [`RIM_VOXELS`] deep without flattening, none where the sample fills
+/// the view) say little and take the labels of their inner neighbours.
 fn sample_zones(
     smooth: &Array3<f32>,
     grid: &Grid,
-    sample: &SampleShape,
+    located: &Located,
     flattening: &Flattening,
     flatten: bool,
 ) -> Result<Array3<u8>> {
-    // The rim: voxels whose grey value says little (the outermost, mixed with air,
-    // where the flat-field gain is below 0.3; two voxels deep without flattening)
-    // take the labels of their inner neighbours.
-    let geometric_inner = sample.shrunk(RIM_VOXELS * grid.spacing[0], RIM_VOXELS * grid.spacing[2]);
+    let sample = &located.sample;
+    let rim_vox = located.rim_vox(RIM_VOXELS);
+    let geometric_inner = sample.shrunk(rim_vox * grid.spacing[0], rim_vox * grid.spacing[2]);
     let Some(geometric_inner) = geometric_inner else {
         return Err(Error::stage(
             "sample mask",
@@ -485,11 +411,11 @@ fn decide_threshold(
 fn flatten_and_guide(
     scan: Cow<'_, Volume<f32>>,
     median: Option<Array3<f32>>,
-    sample: &SampleShape,
-    air_level: f64,
+    located: &Located,
     options: &ImagingOptions,
     guide_sigma: f64,
 ) -> (Flattening, Array3<f32>, Array3<f32>) {
+    let (sample, air_level) = (&located.sample, located.air_level);
     let grid = scan.grid;
     let filtered = median.as_ref().unwrap_or(&scan.data);
     let flattening = if options.flatten {

@@ -20,6 +20,9 @@ pub(super) fn fit_note(r: &LabellingReport) -> String {
             note += &format!(", container wall {mm:.2} mm at the {place} left out");
         }
     }
+    if r.imaging.air_threshold.is_none() {
+        note += ", no air in view (the sample fills it): no flattening, no air class";
+    }
     if r.imaging.flattening.cupping_percent != 0.0 {
         note += &format!(
             ", cupping {:+.1} % corrected",

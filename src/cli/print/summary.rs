@@ -34,12 +34,14 @@ fn labelling_lines(s: &MeshSummary) -> String {
     let l = &s.labelling;
     outln!(
         out,
-        "sample: {}{}; polarity {:?}{}; thresholds air {:.1}, aggregate {:.1}",
+        "sample: {}{}; polarity {:?}{}; thresholds air {}, aggregate {:.1}",
         l.imaging.sample.describe(),
         fit_note(l),
         l.imaging.polarity,
         inferred(l),
-        l.imaging.air_threshold,
+        l.imaging
+            .air_threshold
+            .map_or("none".to_string(), |t| format!("{t:.1}")),
         l.imaging.aggregate_threshold
     );
     out += &imaging_lines(l);
