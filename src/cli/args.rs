@@ -30,6 +30,17 @@ pub enum Command {
         /// seed-workflow1 or seed-workflow2.
         #[arg(long)]
         preset: Option<String>,
+        /// A job file for `tomomesh run` with every key at its default: `[input]`
+        /// and `[output]`, then the stage tables.
+        #[arg(long, conflicts_with = "preset")]
+        job: bool,
+    },
+    /// Runs a job file (`tomomesh config --job` prints one): its scan, or each scan
+    /// of a batch into a folder of its own with batch.csv and batch.html beside
+    /// them. Exits with the first failed scan's code; a batch goes on past it.
+    Run {
+        /// The job file (TOML); its paths are relative to its folder.
+        job: PathBuf,
     },
     /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
     #[command(allow_negative_numbers = true)]

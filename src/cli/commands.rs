@@ -14,7 +14,11 @@ use super::args::{
 use super::{config, print};
 
 /// `tomomesh config`: the defaults as a job file, or a preset's file.
-pub(super) fn print_config(preset: Option<String>) -> Result<()> {
+pub(super) fn print_config(preset: Option<String>, job: bool) -> Result<()> {
+    if job {
+        print::print_out(&pipeline::JobFile::template());
+        return Ok(());
+    }
     if let Some(name) = preset {
         JobConfig::preset(&name)?;
         let (_, text) = pipeline::PRESETS
@@ -41,6 +45,32 @@ pub(super) fn print_config(preset: Option<String>) -> Result<()> {
             JobConfig::default().to_toml()
         ));
     Ok(())
+}
+
+/// `tomomesh run JOB.toml`: the exit code of its first failed scan, 0 if none.
+pub(super) fn run_job(path: &std::path::Path) -> Result<i32> {
+    let file = pipeline::JobFile::read(path)?;
+    let job = file.job()?;
+    let count = file.scans.len();
+    let summary = file.run(&job, |event| match event {
+        pipeline::RunEvent::Starting { index, scan } if file.batch => print::print_out(&format!(
+            "== scan {} of {count}: {}\n",
+            index + 1,
+            scan.scan.display()
+        )),
+        pipeline::RunEvent::Starting { .. } => {}
+        pipeline::RunEvent::Finished { run: Ok(run), .. } => print::mesh(run),
+        pipeline::RunEvent::Finished { run: Err(e), .. } => {
+            // A single scan's error is the run's, printed once by the caller.
+            if file.batch {
+                eprintln!("error: {e}");
+            }
+        }
+    })?;
+    if file.batch {
+        print::batch(&summary);
+    }
+    Ok(summary.exit_code())
 }
 
 /// `tomomesh phantom`.

@@ -80,6 +80,13 @@ pub fn run() -> i32 {
             };
         }
     };
+    if let Command::Run { job } = &cli.command {
+        // A job file's errors name its keys, not the flags.
+        return commands::run_job(job).unwrap_or_else(|e| {
+            eprintln!("error: {e}");
+            e.code()
+        });
+    }
     match dispatch(cli.command) {
         Ok(()) => 0,
         Err(e) => {
@@ -108,7 +115,8 @@ fn dispatch(command: Command) -> Result<()> {
             print::demo(&run, size);
             Ok(())
         }
-        Command::Config { preset } => commands::print_config(preset),
+        Command::Config { preset, job } => commands::print_config(preset, job),
+        Command::Run { .. } => unreachable!("run returns its own exit code"),
         Command::Mesh(args) => commands::mesh(args),
         Command::Surface(args) => commands::surface(args),
         Command::Compare(args) => commands::compare(args),

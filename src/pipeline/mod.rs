@@ -7,8 +7,10 @@
 //!   --surface::build--> SurfaceComplex --mesh::mesh--> TetMesh --export::write--> files
 //! ```
 
+mod batch;
 mod config;
 mod files;
+mod jobfile;
 mod summary;
 
 use std::borrow::Cow;
@@ -27,11 +29,13 @@ use crate::shared::histogram::Histogram;
 use crate::surface::cgal::Cgal;
 use crate::surface::SurfaceReport;
 
+pub use batch::{RunEvent, RunSummary, ScanOutcome};
 pub use config::{JobConfig, PRESETS};
 pub use files::{
     compare_files, describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo,
     ScanSource, SurfaceRun,
 };
+pub use jobfile::{InputSpec, JobFile, JobScan, OutputSpec, RawInput};
 pub use summary::{ItzSummary, MeshSummary, PoreSummary, RegionVolume, StageTime, VolumeErrors};
 
 /// What imaging and labelling decided and changed, for the JSON reports.

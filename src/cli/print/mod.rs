@@ -117,3 +117,19 @@ pub fn info(i: &ScanInfo) {
     }
     print_out(&out);
 }
+
+/// A batch's closing lines: its counts and the summary's files.
+pub fn batch(run: &tomomesh::pipeline::RunSummary) {
+    let failed = run.scans.iter().filter(|s| s.error.is_some()).count();
+    let outside = run
+        .scans
+        .iter()
+        .filter(|s| s.error.is_none() && !s.quality_bound_met)
+        .count();
+    print_out(&format!(
+        "batch: {} scans, {} meshed ({outside} outside the quality bound), {failed} failed\nwrote {}\n",
+        run.scans.len(),
+        run.scans.len() - failed,
+        paths(&run.written)
+    ));
+}
