@@ -6,6 +6,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+use tomomesh::pipeline::MESH_STAGES;
+
 fn tomomesh(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_tomomesh"))
         .args(args)
@@ -72,6 +74,20 @@ fn the_printed_job_file_runs_from_anywhere_with_its_own_paths() {
     assert_eq!(summary["particles_in"], summary["particles_meshed"]);
     assert!(summary["quality"]["bound_met"].as_bool().unwrap());
     assert!(!out.join("batch.csv").exists(), "one scan is not a batch");
+    // Not on a terminal, the progress is a line per stage on stderr, in order.
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), MESH_STAGES.len(), "{stderr}");
+    for (line, stage) in lines.iter().zip(MESH_STAGES) {
+        assert!(
+            line.starts_with(&format!("{stage}: ")) && line.ends_with(" s"),
+            "{stderr}"
+        );
+    }
+    let o = tomomesh(&["run", "--quiet", job.to_str().unwrap()], dir.path());
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(o.stderr.is_empty(), "--quiet: {}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("quality bound met"));
 }
 
 #[test]

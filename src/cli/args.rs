@@ -41,6 +41,9 @@ pub enum Command {
     Run {
         /// The job file (TOML); its paths are relative to its folder.
         job: PathBuf,
+        /// No progress on stderr (on a terminal a bar, else a line per stage).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Writes a synthetic concrete scan with ground truth: scan.tif, truth_labels.tif, truth.json.
     #[command(allow_negative_numbers = true)]
@@ -227,6 +230,9 @@ pub struct MeshArgs {
     pub remesh: RemeshArgs,
     #[command(flatten)]
     pub raw: RawArgs,
+    /// No progress on stderr (on a terminal a bar, else a line per stage).
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 // The arguments of `tomomesh surface` (its help is the variant's).

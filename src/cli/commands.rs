@@ -1,5 +1,6 @@
 //! What the long subcommands do with their arguments.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use tomomesh::error::{Error, Result};
@@ -11,6 +12,7 @@ use tomomesh::surface::Smoothing;
 use super::args::{
     CompareArgs, MeshArgs, ParticlesArg, PhantomArgs, SampleArg, SmoothArg, SurfaceArgs,
 };
+use super::progress::StageProgress;
 use super::{config, print};
 
 /// `tomomesh config`: the defaults as a job file, or a preset's file.
@@ -48,22 +50,35 @@ pub(super) fn print_config(preset: Option<String>, job: bool) -> Result<()> {
 }
 
 /// `tomomesh run JOB.toml`: the exit code of its first failed scan, 0 if none.
-pub(super) fn run_job(path: &std::path::Path) -> Result<i32> {
+pub(super) fn run_job(path: &std::path::Path, quiet: bool) -> Result<i32> {
     let file = pipeline::JobFile::read(path)?;
-    let job = file.job()?;
+    let (job, progress) = with_progress(file.job()?, quiet);
     let count = file.scans.len();
     let summary = file.run(&job, |event| match event {
-        pipeline::RunEvent::Starting { index, scan } if file.batch => print::print_out(&format!(
-            "== scan {} of {count}: {}\n",
-            index + 1,
-            scan.scan.display()
-        )),
-        pipeline::RunEvent::Starting { .. } => {}
-        pipeline::RunEvent::Finished { run: Ok(run), .. } => print::mesh(run),
-        pipeline::RunEvent::Finished { run: Err(e), .. } => {
-            // A single scan's error is the run's, printed once by the caller.
+        pipeline::RunEvent::Starting { index, scan } => {
             if file.batch {
-                eprintln!("error: {e}");
+                print::print_out(&format!(
+                    "== scan {} of {count}: {}\n",
+                    index + 1,
+                    scan.scan.display()
+                ));
+            }
+            if let Some(p) = &progress {
+                p.start();
+            }
+        }
+        pipeline::RunEvent::Finished { run, .. } => {
+            if let Some(p) = &progress {
+                p.finish();
+            }
+            match run {
+                Ok(run) => print::mesh(run),
+                Err(e) => {
+                    // A single scan's error is the run's, printed once by the caller.
+                    if file.batch {
+                        eprintln!("error: {e}");
+                    }
+                }
             }
         }
     })?;
@@ -71,6 +86,14 @@ pub(super) fn run_job(path: &std::path::Path) -> Result<i32> {
         print::batch(&summary);
     }
     Ok(summary.exit_code())
+}
+
+/// `job` telling a [`StageProgress`] (none with `quiet`), and that progress.
+fn with_progress(job: Job, quiet: bool) -> (Job, Option<Arc<StageProgress>>) {
+    match StageProgress::new(quiet).map(Arc::new) {
+        Some(p) => (job.with_progress(p.clone()), Some(p)),
+        None => (job, None),
+    }
 }
 
 /// `tomomesh phantom`.
@@ -153,6 +176,7 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
         grey_downscale,
         remesh,
         raw,
+        quiet,
     } = args;
     let mut config = imaging.config()?;
     if !format.is_empty() {
@@ -199,7 +223,12 @@ pub(super) fn mesh(args: MeshArgs) -> Result<()> {
         read: raw.read_options()?,
         voxel_size: imaging.voxel_size,
     };
-    print::mesh(&Job::new(config)?.mesh_file(&source, &output)?);
+    let (job, progress) = with_progress(Job::new(config)?, quiet);
+    let run = job.mesh_file(&source, &output);
+    if let Some(p) = &progress {
+        p.finish();
+    }
+    print::mesh(&run?);
     Ok(())
 }
 

@@ -5,6 +5,7 @@ mod args;
 mod commands;
 mod config;
 mod print;
+mod progress;
 mod sweep;
 
 use clap::Parser;
@@ -80,9 +81,9 @@ pub fn run() -> i32 {
             };
         }
     };
-    if let Command::Run { job } = &cli.command {
+    if let Command::Run { job, quiet } = &cli.command {
         // A job file's errors name its keys, not the flags.
-        return commands::run_job(job).unwrap_or_else(|e| {
+        return commands::run_job(job, *quiet).unwrap_or_else(|e| {
             eprintln!("error: {e}");
             e.code()
         });

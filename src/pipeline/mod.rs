@@ -131,6 +131,17 @@ fn job_fraction(stage: &str) -> f64 {
     }
 }
 
+/// The stages of a mesh job in order, as [`Progress`] names them (the export, on
+/// files, comes last and is not told).
+pub const MESH_STAGES: [&str; 6] = [
+    STAGE_LABELLING,
+    STAGE_DOWNSCALE,
+    STAGE_SURFACE,
+    STAGE_TOPOLOGY,
+    STAGE_TETGEN,
+    STAGE_SLIVERS,
+];
+
 const STAGE_LABELLING: &str = "imaging and labelling";
 const STAGE_DOWNSCALE: &str = "downscale";
 const STAGE_SURFACE: &str = "surface (extraction, smoothing, CGAL checks)";
