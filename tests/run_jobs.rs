@@ -217,3 +217,56 @@ mod csv {
         rows
     }
 }
+
+#[test]
+fn run_overrides_and_gather_refuse_what_they_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    phantom_scan(d, "a", 1);
+    let job = job_file(d, "scan = \"a.tif\"");
+    let o = tomomesh(&["run", job.to_str().unwrap(), "--out", "elsewhere"], d);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--scan"), "{}", text(&o));
+    let o = tomomesh(
+        &[
+            "run",
+            job.to_str().unwrap(),
+            "--scan",
+            "b.tif",
+            "--out",
+            "o",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(text(&o).contains("b.tif does not exist"), "{}", text(&o));
+    assert!(!d.join("o").exists() && !d.join("out").exists());
+    // A JSON file that is not a run's summary.
+    std::fs::write(d.join("other.json"), "{\"tets\": []}").unwrap();
+    let o = tomomesh(&["gather", "--out", "sum", "other.json"], d);
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(text(&o).contains("other.json") && text(&o).contains("not a mesh summary"));
+    assert!(!d.join("sum").exists(), "nothing written");
+    // The scan given is meshed into the folder given, relative to where run is called.
+    let o = tomomesh(
+        &[
+            "run",
+            job.to_str().unwrap(),
+            "--scan",
+            "a.tif",
+            "--out",
+            "o",
+            "-q",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let o = tomomesh(&["gather", "--out", "sum", "o/mesh.json"], d);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let csv = std::fs::read_to_string(d.join("sum/batch.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+    assert!(
+        csv.lines().nth(1).unwrap().contains("a.tif,meshed,0,"),
+        "{csv}"
+    );
+}

@@ -35,12 +35,29 @@ pub enum Command {
         #[arg(long, conflicts_with = "preset")]
         job: bool,
     },
+    /// The batch summary (batch.csv, batch.html) of runs made apart, e.g. a
+    /// workflow engine's `run --scan` jobs: a row per JSON summary.
+    Gather {
+        /// The runs' JSON summaries (DIR/mesh.json).
+        #[arg(required = true)]
+        summaries: Vec<PathBuf>,
+        /// The folder for batch.csv and batch.html.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Runs a job file (`tomomesh config --job` prints one): its scan, or each scan
     /// of a batch into a folder of its own with batch.csv and batch.html beside
     /// them. Exits with the first failed scan's code; a batch goes on past it.
     Run {
         /// The job file (TOML); its paths are relative to its folder.
         job: PathBuf,
+        /// Mesh this scan instead of the job file's `[input]` (one job of a
+        /// workflow engine's batch); as given, not relative to the job file.
+        #[arg(long)]
+        scan: Option<PathBuf>,
+        /// Write into this folder instead of `output.dir`; as given.
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// No progress on stderr (on a terminal a bar, else a line per stage).
         #[arg(long, short)]
         quiet: bool,

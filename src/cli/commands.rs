@@ -50,8 +50,19 @@ pub(super) fn print_config(preset: Option<String>, job: bool) -> Result<()> {
 }
 
 /// `tomomesh run JOB.toml`: the exit code of its first failed scan, 0 if none.
-pub(super) fn run_job(path: &std::path::Path, quiet: bool) -> Result<i32> {
-    let file = pipeline::JobFile::read(path)?;
+pub(super) fn run_job(
+    path: &std::path::Path,
+    scan: Option<std::path::PathBuf>,
+    out: Option<std::path::PathBuf>,
+    quiet: bool,
+) -> Result<i32> {
+    if let (None, Some(dir)) = (&scan, &out) {
+        return Err(tomomesh::error::Error::parameter(
+            format!("--out {} without --scan", dir.display()),
+            "give --scan with --out (one scan into that folder), or set `output.dir` in the job file",
+        ));
+    }
+    let file = pipeline::JobFile::read_for_scan(path, scan, out)?;
     let (job, progress) = with_progress(file.job()?, quiet);
     let count = file.scans.len();
     let summary = file.run(&job, |event| match event {

@@ -81,9 +81,15 @@ pub fn run() -> i32 {
             };
         }
     };
-    if let Command::Run { job, quiet } = &cli.command {
+    if let Command::Run {
+        job,
+        scan,
+        out,
+        quiet,
+    } = cli.command
+    {
         // A job file's errors name its keys, not the flags.
-        return commands::run_job(job, *quiet).unwrap_or_else(|e| {
+        return commands::run_job(&job, scan, out, quiet).unwrap_or_else(|e| {
             eprintln!("error: {e}");
             e.code()
         });
@@ -118,6 +124,10 @@ fn dispatch(command: Command) -> Result<()> {
         }
         Command::Config { preset, job } => commands::print_config(preset, job),
         Command::Run { .. } => unreachable!("run returns its own exit code"),
+        Command::Gather { summaries, out } => {
+            print::batch(&pipeline::gather(&summaries, &out)?);
+            Ok(())
+        }
         Command::Mesh(args) => commands::mesh(args),
         Command::Surface(args) => commands::surface(args),
         Command::Compare(args) => commands::compare(args),

@@ -128,17 +128,12 @@ impl JobFile {
                 run => rows.push(ScanOutcome::of(scan, &run)),
             }
         }
-        let mut written = Vec::new();
-        if self.batch {
-            let csv = self.dir.join("batch.csv");
-            write_atomic(&csv, |w| {
-                std::io::Write::write_all(w, batch_csv(&rows).as_bytes())
-            })?;
-            let html = self.dir.join("batch.html");
-            let page = batch_html(&rows, &self.path, &self.dir);
-            write_atomic(&html, |w| std::io::Write::write_all(w, page.as_bytes()))?;
-            written = vec![csv, html];
-        }
+        let written = if self.batch {
+            let title = format!("job file {}", self.path.display());
+            write_summary(&rows, &title, &self.dir)?
+        } else {
+            Vec::new()
+        };
         Ok(RunSummary {
             scans: rows,
             written,
@@ -162,6 +157,85 @@ impl JobFile {
         }
         run
     }
+}
+
+/// The batch summary of meshes made apart (a workflow engine's jobs, each a
+/// `tomomesh run` or `mesh`): a row per JSON summary, `batch.csv` and `batch.html`
+/// written in `dir`.
+pub fn gather(summaries: &[PathBuf], dir: &Path) -> Result<RunSummary> {
+    if summaries.is_empty() {
+        return Err(Error::parameter(
+            "no summary to gather",
+            "give the mesh.json files of the scans' runs",
+        ));
+    }
+    let rows = summaries
+        .iter()
+        .map(|path| outcome_of_json(path))
+        .collect::<Result<Vec<_>>>()?;
+    create_output_dir(dir)?;
+    let written = write_summary(&rows, &format!("{} summaries", rows.len()), dir)?;
+    Ok(RunSummary {
+        scans: rows,
+        written,
+    })
+}
+
+/// A row from a run's JSON summary (`mesh.json`).
+fn outcome_of_json(path: &Path) -> Result<ScanOutcome> {
+    let refuse = |problem: String| {
+        Error::input(
+            path,
+            problem,
+            "give the JSON summaries `tomomesh run` or `tomomesh mesh` wrote (mesh.json)",
+        )
+    };
+    let text = std::fs::read(path).map_err(|e| refuse(format!("cannot read it: {e}")))?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&text).map_err(|e| refuse(format!("not JSON: {e}")))?;
+    let count = |key: &str| v[key].as_u64().map(|n| n as usize);
+    let number = |value: &serde_json::Value| value.as_f64().unwrap_or(f64::NAN);
+    let (Some(particles_in), Some(particles_meshed), Some(tets)) = (
+        count("particles_in"),
+        count("particles_meshed"),
+        count("tets"),
+    ) else {
+        return Err(refuse(
+            "not a mesh summary: no particle and tet counts".into(),
+        ));
+    };
+    let q = &v["quality"];
+    Ok(ScanOutcome {
+        scan: v["scan"]
+            .as_str()
+            .map_or_else(|| path.to_path_buf(), PathBuf::from),
+        output: path.with_extension("msh"),
+        error: None,
+        exit_code: 0,
+        particles_in,
+        particles_meshed,
+        tets,
+        min_dihedral_deg: number(&q["min_dihedral_deg"]),
+        max_dihedral_deg: number(&q["max_dihedral_deg"]),
+        share_at_least_20_deg: number(&q["share_min_dihedral_at_least_20"]),
+        quality_bound_met: q["bound_met"].as_bool().unwrap_or(false),
+        aggregate_volume_fraction: number(&v["aggregate_volume_fraction"]),
+        seconds: v["timings"]
+            .as_array()
+            .map_or(0.0, |t| t.iter().map(|s| number(&s["seconds"])).sum()),
+    })
+}
+
+/// `batch.csv` and `batch.html` in `dir`.
+fn write_summary(rows: &[ScanOutcome], title: &str, dir: &Path) -> Result<Vec<PathBuf>> {
+    let csv = dir.join("batch.csv");
+    write_atomic(&csv, |w| {
+        std::io::Write::write_all(w, batch_csv(rows).as_bytes())
+    })?;
+    let html = dir.join("batch.html");
+    let page = batch_html(rows, title, dir);
+    write_atomic(&html, |w| std::io::Write::write_all(w, page.as_bytes()))?;
+    Ok(vec![csv, html])
 }
 
 const COLUMNS: [&str; 12] = [
@@ -209,7 +283,7 @@ fn cells(r: &ScanOutcome) -> [String; 12] {
 }
 
 /// CSV (RFC 4180 quoting): a header, then a row per scan.
-pub(super) fn batch_csv(rows: &[ScanOutcome]) -> String {
+fn batch_csv(rows: &[ScanOutcome]) -> String {
     let quote = |cell: &str| {
         if cell.contains([',', '"', '\n']) {
             format!("\"{}\"", cell.replace('"', "\"\""))
@@ -235,7 +309,7 @@ fn escape(text: &str) -> String {
 
 /// One page, no script, nothing fetched: the batch's table, failed scans marked,
 /// each scan's JSON summary linked relative to the page.
-pub(super) fn batch_html(rows: &[ScanOutcome], job_file: &Path, dir: &Path) -> String {
+fn batch_html(rows: &[ScanOutcome], title: &str, dir: &Path) -> String {
     let failed = rows.iter().filter(|r| r.error.is_some()).count();
     let missed = rows
         .iter()
@@ -243,16 +317,16 @@ pub(super) fn batch_html(rows: &[ScanOutcome], job_file: &Path, dir: &Path) -> S
         .count();
     let mut page = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <title>tomomesh batch: {job}</title>\n<style>\
+         <title>tomomesh batch: {title}</title>\n<style>\
          body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}\
          td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}\
          td:first-child,td:nth-child(2){{text-align:left}}.failed{{background:#fdd}}\
          .missed{{background:#ffd}}</style></head><body>\n\
-         <h1>tomomesh batch</h1>\n<p>Job file {job}: {} scans, {} meshed, {failed} failed, \
+         <h1>tomomesh batch</h1>\n<p>{title}: {} scans, {} meshed, {failed} failed, \
          {missed} meshed outside the quality bound.</p>\n<table>\n<tr>",
         rows.len(),
         rows.len() - failed,
-        job = escape(&job_file.display().to_string()),
+        title = escape(title),
     );
     for c in COLUMNS {
         let _ = write!(page, "<th>{}</th>", escape(c));

@@ -143,6 +143,7 @@ impl Job {
         let start = Instant::now();
         let out = self.mesh_scan(scan)?;
         let mut summary = out.summary;
+        summary.scan = Some(scan.path.clone());
         let write_start = Instant::now();
         let mut written = self.export(&out.mesh, output)?;
         let names: Vec<&str> = self

@@ -94,6 +94,17 @@ impl JobFile {
     /// Reads and checks a job file: unknown keys, bad values and missing scans
     /// are refused with the file and the key named.
     pub fn read(path: &Path) -> Result<JobFile> {
+        Self::read_for_scan(path, None, None)
+    }
+
+    /// [`JobFile::read`], with `scan` meshed instead of `[input]`'s scans and
+    /// written into `dir` instead of `output.dir` where given (a workflow engine's
+    /// job per scan). Both are taken as given, not relative to the job file.
+    pub fn read_for_scan(
+        path: &Path,
+        scan: Option<PathBuf>,
+        dir: Option<PathBuf>,
+    ) -> Result<JobFile> {
         let text = std::fs::read_to_string(path).map_err(|e| {
             Error::input(
                 path,
@@ -101,12 +112,23 @@ impl JobFile {
                 "check the path",
             )
         })?;
-        Self::parse(&text, path).map_err(|e| in_file(path, e))
+        let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
+        Self::parse_for_scan(&text, path, scan.map(absolute), dir.map(absolute))
+            .map_err(|e| in_file(path, e))
     }
 
     /// A job from TOML text, read from `path`: its paths are relative to the
     /// folder of `path`.
     pub fn parse(text: &str, path: &Path) -> Result<JobFile> {
+        Self::parse_for_scan(text, path, None, None)
+    }
+
+    fn parse_for_scan(
+        text: &str,
+        path: &Path,
+        scan: Option<PathBuf>,
+        dir: Option<PathBuf>,
+    ) -> Result<JobFile> {
         let base = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
@@ -117,8 +139,15 @@ impl JobFile {
                 "run `tomomesh config --job` for a job file with every key",
             )
         })?;
-        let input: InputSpec = take_table(&mut table, "input")?;
-        let output: OutputSpec = take_table(&mut table, "output")?;
+        let mut input: InputSpec = take_table(&mut table, "input")?;
+        let mut output: OutputSpec = take_table(&mut table, "output")?;
+        if let Some(scan) = scan {
+            input.scan = Some(scan);
+            input.scans.clear();
+        }
+        if let Some(dir) = dir {
+            output.dir = dir;
+        }
         if table
             .get("export")
             .and_then(|e| e.as_table())

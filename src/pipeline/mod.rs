@@ -29,7 +29,7 @@ use crate::shared::histogram::Histogram;
 use crate::surface::cgal::Cgal;
 use crate::surface::SurfaceReport;
 
-pub use batch::{RunEvent, RunSummary, ScanOutcome};
+pub use batch::{gather, RunEvent, RunSummary, ScanOutcome};
 pub use config::{JobConfig, PRESETS};
 pub use files::{
     compare_files, describe_scan, run_demo, write_phantom, DemoRun, LabelRun, MeshRun, ScanInfo,

@@ -84,6 +84,8 @@ pub struct PoreSummary {
 /// Everything the job measured, written as the JSON summary.
 #[derive(Debug, Clone, Serialize)]
 pub struct MeshSummary {
+    /// The scan file meshed (None: a scan given in memory).
+    pub scan: Option<std::path::PathBuf>,
     pub grid: Grid,
     #[serde(flatten)]
     pub labelling: LabellingReport,
@@ -229,6 +231,7 @@ pub(super) fn summarize(
         volumes: pore_volumes,
     });
     MeshSummary {
+        scan: None,
         grid: labelled.labels.grid,
         labelling: labelled.report.clone(),
         particles_in: labelled.measures.particles.len(),
