@@ -150,24 +150,23 @@ pub fn read_volume(path: &Path, options: &ReadOptions) -> Result<Scan> {
     }
 }
 
-/// Samples of `N` bytes each from raw bytes in the given byte order.
+/// Samples of `N` bytes each from raw bytes in the given byte order. The
+/// conversions are generic, not function pointers, and the order is decided once:
+/// the loop then compiles to a copy or a byte swap.
 fn decode<const N: usize, T>(
     bytes: &[u8],
     big_endian: bool,
-    little: fn([u8; N]) -> T,
-    big: fn([u8; N]) -> T,
+    little: impl Fn([u8; N]) -> T,
+    big: impl Fn([u8; N]) -> T,
 ) -> Vec<T> {
-    bytes
+    let words = bytes
         .chunks_exact(N)
-        .map(|c| {
-            let b: [u8; N] = c.try_into().expect("chunks of N bytes");
-            if big_endian {
-                big(b)
-            } else {
-                little(b)
-            }
-        })
-        .collect()
+        .map(|c| <[u8; N]>::try_from(c).expect("chunks of N bytes"));
+    if big_endian {
+        words.map(big).collect()
+    } else {
+        words.map(little).collect()
+    }
 }
 
 /// 16-bit samples from raw bytes in the given byte order.

@@ -27,6 +27,28 @@ pub struct RawSpec {
     pub header_bytes: u64,
 }
 
+/// Bytes read and decoded at a time: the file's bytes are never all in memory
+/// beside its samples.
+const CHUNK_BYTES: usize = 8 << 20;
+
+/// `count` samples of `size` bytes each, read a chunk at a time and decoded by
+/// `decode` into one buffer.
+fn read_samples<T>(
+    reader: &mut impl Read,
+    count: usize,
+    size: usize,
+    decode: impl Fn(&[u8]) -> Vec<T>,
+) -> std::io::Result<Vec<T>> {
+    let mut samples = Vec::with_capacity(count);
+    let mut chunk = vec![0u8; CHUNK_BYTES];
+    while samples.len() < count {
+        let bytes = (count - samples.len()).min(CHUNK_BYTES / size) * size;
+        reader.read_exact(&mut chunk[..bytes])?;
+        samples.extend(decode(&chunk[..bytes]));
+    }
+    Ok(samples)
+}
+
 pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
     let bytes_per_sample = match spec.dtype.as_str() {
         "u8" => 1,
@@ -98,24 +120,33 @@ pub(super) fn read_raw(path: &Path, spec: &RawSpec) -> Result<Scan> {
             "check the header size",
         )
     })?;
-    let mut buf = vec![0u8; (count * bytes_per_sample) as usize];
-    file.read_exact(&mut buf).map_err(|e| {
+    let big = spec.endian == Endian::Big;
+    let count = count as usize;
+    let incomplete = |e: std::io::Error| {
         Error::input(
             path,
             format!("cannot read the data: {e}"),
             "check that the file is complete",
         )
-    })?;
-    let big = spec.endian == Endian::Big;
+    };
     let shape = (nz, ny, nx);
+    let mut reader = std::io::BufReader::with_capacity(CHUNK_BYTES, file);
     let data = match bytes_per_sample {
-        1 => AnyVolume::U8(Array3::from_shape_vec(shape, buf).expect("size checked")),
-        2 => AnyVolume::U16(
-            Array3::from_shape_vec(shape, super::decode_u16(&buf, big)).expect("size checked"),
-        ),
-        _ => AnyVolume::F32(
-            Array3::from_shape_vec(shape, super::decode_f32(&buf, big)).expect("size checked"),
-        ),
+        1 => {
+            let mut buf = vec![0u8; count];
+            reader.read_exact(&mut buf).map_err(incomplete)?;
+            AnyVolume::U8(Array3::from_shape_vec(shape, buf).expect("size checked"))
+        }
+        2 => {
+            let samples = read_samples(&mut reader, count, 2, |b| super::decode_u16(b, big))
+                .map_err(incomplete)?;
+            AnyVolume::U16(Array3::from_shape_vec(shape, samples).expect("size checked"))
+        }
+        _ => {
+            let samples = read_samples(&mut reader, count, 4, |b| super::decode_f32(b, big))
+                .map_err(incomplete)?;
+            AnyVolume::F32(Array3::from_shape_vec(shape, samples).expect("size checked"))
+        }
     };
     Ok(Scan {
         data,

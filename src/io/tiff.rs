@@ -41,10 +41,13 @@ fn open_decoder(path: &Path) -> Result<Decoder<BufReader<File>>> {
         )
     })?;
     let file_len = file.metadata().map(|m| m.len()).unwrap_or(0);
-    Decoder::new(BufReader::new(file))
+    // Large reads: the strips of a page are contiguous in most stacks.
+    Decoder::new(BufReader::with_capacity(READ_BUFFER_BYTES, file))
         .map(|d| d.with_limits(limits(file_len)))
         .map_err(|e| tiff_error(path, e))
 }
+
+const READ_BUFFER_BYTES: usize = 1 << 20;
 
 /// How much the decoder may allocate for a file of `file_len` bytes: no tag value
 /// or stored strip can be longer than the file, and no page can expand beyond what
@@ -138,7 +141,14 @@ fn voxel_size(decoder: &mut Decoder<BufReader<File>>, info: &ImageJInfo) -> Opti
     Some([sx, sy, sz])
 }
 
-fn read_page(decoder: &mut Decoder<BufReader<File>>, path: &Path, index: usize) -> Result<Page> {
+/// Decodes the decoder's current page into `buffer` (reused from page to page, so
+/// that a stack costs one page's allocation beyond itself).
+fn read_page(
+    decoder: &mut Decoder<BufReader<File>>,
+    path: &Path,
+    index: usize,
+    buffer: &mut DecodingResult,
+) -> Result<()> {
     let color = decoder.colortype().map_err(|e| tiff_error(path, e))?;
     let format = decoder
         .find_tag_unsigned::<u16>(Tag::SampleFormat)
@@ -162,50 +172,76 @@ fn read_page(decoder: &mut Decoder<BufReader<File>>, path: &Path, index: usize) 
             ));
         }
     }
-    match decoder
-        .read_image()
-        .map_err(|e| tiff_error(path, format!("page {index}: {e}")))?
-    {
-        DecodingResult::U8(v) => Ok(Page::U8(v)),
-        DecodingResult::U16(v) => Ok(Page::U16(v)),
-        DecodingResult::U32(v) => Ok(Page::U32(v)),
-        DecodingResult::F32(v) => Ok(Page::F32(v)),
-        _ => Err(Error::input(
-            path,
-            format!("page {index} decoded to an unsupported sample type"),
-            FIX_TYPE,
-        )),
-    }
+    decoder
+        .read_image_to_buffer(buffer)
+        .map_err(|e| tiff_error(path, format!("page {index}: {e}")))?;
+    Ok(())
 }
 
-fn stack_pages(path: &Path, pages: Vec<Page>, ny: usize, nx: usize) -> Result<AnyVolume> {
-    let nz = pages.len();
-    let mixed = || Error::input(path, "pages have different sample types", FIX_TYPE);
-    macro_rules! collect {
-        ($variant:ident) => {{
-            let mut all = Vec::with_capacity(nz * ny * nx);
-            for p in pages {
-                match p {
-                    Page::$variant(v) => all.extend_from_slice(&v),
+/// The pages read so far, one after the other in one buffer of their type.
+#[derive(Default)]
+struct Stack {
+    samples: Option<Page>,
+    pages: usize,
+}
+
+impl Stack {
+    /// Appends a decoded page; `expected_pages` sizes the buffer at the first one.
+    fn push(&mut self, path: &Path, page: &DecodingResult, expected_pages: usize) -> Result<()> {
+        let mixed = || Error::input(path, "pages have different sample types", FIX_TYPE);
+        macro_rules! append {
+            ($variant:ident, $page:expr) => {{
+                let samples = self.samples.get_or_insert_with(|| {
+                    Page::$variant(Vec::with_capacity(expected_pages.max(1) * $page.len()))
+                });
+                match samples {
+                    Page::$variant(all) => all.extend_from_slice($page),
                     _ => return Err(mixed()),
                 }
-            }
-            AnyVolume::$variant(Array3::from_shape_vec((nz, ny, nx), all).map_err(|_| mixed())?)
-        }};
-    }
-    Ok(match pages.first() {
-        Some(Page::U8(_)) => collect!(U8),
-        Some(Page::U16(_)) => collect!(U16),
-        Some(Page::U32(_)) => collect!(U32),
-        Some(Page::F32(_)) => collect!(F32),
-        None => {
-            return Err(Error::input(
-                path,
-                "the file holds no image",
-                "give a TIFF with at least one page",
-            ))
+            }};
         }
-    })
+        match page {
+            DecodingResult::U8(v) => append!(U8, v),
+            DecodingResult::U16(v) => append!(U16, v),
+            DecodingResult::U32(v) => append!(U32, v),
+            DecodingResult::F32(v) => append!(F32, v),
+            _ => {
+                return Err(Error::input(
+                    path,
+                    format!("page {} decoded to an unsupported sample type", self.pages),
+                    FIX_TYPE,
+                ))
+            }
+        }
+        self.pages += 1;
+        Ok(())
+    }
+
+    fn into_volume(self, path: &Path, ny: usize, nx: usize) -> Result<AnyVolume> {
+        let shape = (self.pages, ny, nx);
+        let wrong = || Error::input(path, "the pages do not hold whole images", FIX_TYPE);
+        Ok(match self.samples {
+            Some(Page::U8(v)) => {
+                AnyVolume::U8(Array3::from_shape_vec(shape, v).map_err(|_| wrong())?)
+            }
+            Some(Page::U16(v)) => {
+                AnyVolume::U16(Array3::from_shape_vec(shape, v).map_err(|_| wrong())?)
+            }
+            Some(Page::U32(v)) => {
+                AnyVolume::U32(Array3::from_shape_vec(shape, v).map_err(|_| wrong())?)
+            }
+            Some(Page::F32(v)) => {
+                AnyVolume::F32(Array3::from_shape_vec(shape, v).map_err(|_| wrong())?)
+            }
+            None => {
+                return Err(Error::input(
+                    path,
+                    "the file holds no image",
+                    "give a TIFF with at least one page",
+                ))
+            }
+        })
+    }
 }
 
 pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
@@ -220,9 +256,11 @@ pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
         let bytes = (images as u64).saturating_mul((nx * ny) as u64 * 4);
         check_allocation(path, bytes, "the stack")?;
     }
-    let mut pages = Vec::new();
+    let mut expected_pages = 1;
+    let mut stack = Stack::default();
+    let mut buffer = DecodingResult::U8(Vec::new());
     loop {
-        let index = pages.len();
+        let index = stack.pages;
         let (pw, ph) = decoder.dimensions().map_err(|e| tiff_error(path, e))?;
         if (pw, ph) != (w, h) {
             return Err(Error::input(
@@ -231,7 +269,17 @@ pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
                 "all pages of a stack must have the same size",
             ));
         }
-        pages.push(read_page(&mut decoder, path, index)?);
+        read_page(&mut decoder, path, index, &mut buffer)?;
+        if index == 0 {
+            // Uncompressed pages fill the file: its length says how many to make
+            // room for (ImageJ's header says it exactly).
+            let page_bytes = buffer.as_buffer(0).as_bytes().len().max(1) as u64;
+            expected_pages = info
+                .images
+                .unwrap_or(usize::MAX)
+                .min((file_len / page_bytes) as usize + 1);
+        }
+        stack.push(path, &buffer, expected_pages)?;
         if !decoder.more_images() {
             break;
         }
@@ -241,11 +289,11 @@ pub(super) fn read_tiff_stack(path: &Path) -> Result<Scan> {
     }
     // ImageJ writes stacks over 4 GB with one page header: the other pages follow the
     // first contiguously, uncompressed.
-    if let Some(images) = info.images.filter(|&n| n > 1 && pages.len() == 1) {
-        pages = read_imagej_contiguous(path, images, nx, ny, &pages[0], file_len)?;
+    if let Some(images) = info.images.filter(|&n| n > 1 && stack.pages == 1) {
+        stack = read_imagej_contiguous(path, images, nx, ny, stack, file_len)?;
     }
     Ok(Scan {
-        data: stack_pages(path, pages, ny, nx)?,
+        data: stack.into_volume(path, ny, nx)?,
         voxel_size: voxel,
         path: path.to_path_buf(),
         format: "multi-page TIFF",
@@ -257,9 +305,12 @@ fn read_imagej_contiguous(
     images: usize,
     nx: usize,
     ny: usize,
-    first: &Page,
+    first: Stack,
     file_len: u64,
-) -> Result<Vec<Page>> {
+) -> Result<Stack> {
+    let first = first
+        .samples
+        .ok_or_else(|| tiff_error(path, "no first page"))?;
     let mut decoder = open_decoder(path)?;
     let compression = decoder
         .find_tag_unsigned::<u16>(Tag::Compression)
@@ -279,7 +330,7 @@ fn read_imagej_contiguous(
     let start = *offsets
         .first()
         .ok_or_else(|| tiff_error(path, "no strip offsets"))?;
-    let bytes_per = match first {
+    let bytes_per = match &first {
         Page::U8(_) => 1,
         Page::U16(_) => 2,
         Page::U32(_) | Page::F32(_) => 4,
@@ -302,19 +353,22 @@ fn read_imagej_contiguous(
         .map_err(|e| tiff_error(path, e))?;
     let mut reader = BufReader::new(file);
     let mut buf = vec![0u8; page_bytes as usize];
-    let mut pages = Vec::with_capacity(images);
+    let mut stack = Stack::default();
     for _ in 0..images {
         reader
             .read_exact(&mut buf)
             .map_err(|e| tiff_error(path, e))?;
-        pages.push(match bytes_per {
-            1 => Page::U8(buf.clone()),
-            2 => Page::U16(super::decode_u16(&buf, big_endian)),
-            _ if matches!(first, Page::U32(_)) => Page::U32(super::decode_u32(&buf, big_endian)),
-            _ => Page::F32(super::decode_f32(&buf, big_endian)),
-        });
+        let page = match bytes_per {
+            1 => DecodingResult::U8(buf.clone()),
+            2 => DecodingResult::U16(super::decode_u16(&buf, big_endian)),
+            _ if matches!(first, Page::U32(_)) => {
+                DecodingResult::U32(super::decode_u32(&buf, big_endian))
+            }
+            _ => DecodingResult::F32(super::decode_f32(&buf, big_endian)),
+        };
+        stack.push(path, &page, images)?;
     }
-    Ok(pages)
+    Ok(stack)
 }
 
 /// Splits a file name into text and number runs, for natural ordering.
@@ -371,7 +425,8 @@ pub(super) fn read_slice_folder(dir: &Path) -> Result<Scan> {
         ));
     }
     files.sort_by_cached_key(|p| natural_key(&p.file_name().unwrap_or_default().to_string_lossy()));
-    let mut pages = Vec::with_capacity(files.len());
+    let mut stack = Stack::default();
+    let mut buffer = DecodingResult::U8(Vec::new());
     let mut first_dims = None;
     let mut voxel = None;
     for (i, file) in files.iter().enumerate() {
@@ -404,10 +459,11 @@ pub(super) fn read_slice_folder(dir: &Path) -> Result<Scan> {
             }
             _ => {}
         }
-        pages.push(read_page(&mut decoder, file, 0)?);
+        read_page(&mut decoder, file, 0, &mut buffer)?;
+        stack.push(file, &buffer, files.len())?;
     }
     let (w, h) = first_dims.expect("at least one slice");
-    let data = stack_pages(dir, pages, h as usize, w as usize)?;
+    let data = stack.into_volume(dir, h as usize, w as usize)?;
     Ok(Scan {
         data,
         voxel_size: voxel,

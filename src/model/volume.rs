@@ -126,12 +126,14 @@ impl AnyVolume {
         }
     }
 
-    /// The values as f32 (exact for u8, u16, and u32 up to 2^24).
+    /// The values as f32 (exact for u8, u16, and u32 up to 2^24), converted on
+    /// every thread: at 1024^3 one thread takes seconds.
     pub fn to_f32(&self) -> Array3<f32> {
+        use ndarray::Zip;
         match self {
-            AnyVolume::U8(a) => a.mapv(f32::from),
-            AnyVolume::U16(a) => a.mapv(f32::from),
-            AnyVolume::U32(a) => a.mapv(|v| v as f32),
+            AnyVolume::U8(a) => Zip::from(a).par_map_collect(|&v| f32::from(v)),
+            AnyVolume::U16(a) => Zip::from(a).par_map_collect(|&v| f32::from(v)),
+            AnyVolume::U32(a) => Zip::from(a).par_map_collect(|&v| v as f32),
             AnyVolume::F32(a) => a.clone(),
         }
     }

@@ -112,6 +112,21 @@ fn sample_of_labels(spec: SampleSpec, labels: &Volume<u32>) -> Option<SampleShap
     }
 }
 
+/// The bytes of a file, or of the files in a folder (a stack of slices).
+fn file_bytes(path: &Path) -> u64 {
+    if path.is_dir() {
+        std::fs::read_dir(path).map_or(0, |entries| {
+            entries
+                .filter_map(|e| e.ok()?.metadata().ok())
+                .filter(|m| m.is_file())
+                .map(|m| m.len())
+                .sum()
+        })
+    } else {
+        std::fs::metadata(path).map_or(0, |m| m.len())
+    }
+}
+
 /// `base` with its extension replaced by `suffix` (which may carry one).
 fn sibling(base: &Path, suffix: &str) -> PathBuf {
     let stem = base
@@ -130,9 +145,18 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
 impl Job {
     /// The whole job on a scan file, in memory: nothing is written.
     pub fn mesh_scan(&self, scan: &ScanSource) -> Result<super::MeshOutput> {
+        let start = Instant::now();
         let volume = scan.grey()?;
+        let seconds = start.elapsed().as_secs_f64();
+        let megabytes = file_bytes(&scan.path) as f64 / 1e6;
         // The scan is handed over: the labelling frees it before its peak.
-        self.run_owned(volume)
+        let mut out = self.run_owned(volume)?;
+        out.summary.read = Some(super::summary::ReadTime {
+            megabytes,
+            seconds,
+            megabytes_per_second: megabytes / seconds.max(1e-9),
+        });
+        Ok(out)
     }
 
     /// The whole job on a scan file: writes the mesh in every format of
@@ -405,24 +429,27 @@ pub struct ScanInfo {
     pub histogram: Histogram,
     /// NaN or infinite voxels of a float volume.
     pub non_finite: usize,
+    /// How long reading the file took (seconds), for its rate.
+    pub read_seconds: f64,
 }
 
 /// Shape, type, voxel size, statistics and a histogram of a volume file.
 pub fn describe_scan(path: &Path, read: &ReadOptions) -> Result<ScanInfo> {
+    let start = Instant::now();
     let scan = read_volume(path, read)?;
+    let read_seconds = start.elapsed().as_secs_f64();
     let shape = scan.data.shape();
     let values = scan.data.to_f32();
     // 65536 bins: exact percentiles for 8- and 16-bit data.
     let fine = histogram(&values, None, 65536);
     let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / values.len() as f64;
-    let percentiles = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99]
+    let quantiles = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99];
+    let percentiles = quantiles
         .iter()
-        .map(|&q| {
-            (
-                (q * 100.0) as u32,
-                crate::shared::histogram::percentile(&scan.data, &fine, q),
-            )
-        })
+        .zip(crate::shared::histogram::percentiles(
+            &scan.data, &fine, &quantiles,
+        ))
+        .map(|(&q, value)| ((q * 100.0) as u32, value))
         .collect();
     let non_finite = match &scan.data {
         AnyVolume::F32(a) => a.iter().filter(|v| !v.is_finite()).count(),
@@ -441,6 +468,7 @@ pub fn describe_scan(path: &Path, read: &ReadOptions) -> Result<ScanInfo> {
         percentiles,
         histogram: histogram(&values, None, 32),
         non_finite,
+        read_seconds,
     })
 }
 

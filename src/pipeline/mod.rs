@@ -36,7 +36,9 @@ pub use files::{
     ScanSource, SurfaceRun,
 };
 pub use jobfile::{InputSpec, JobFile, JobScan, OutputSpec, RawInput};
-pub use summary::{ItzSummary, MeshSummary, PoreSummary, RegionVolume, StageTime, VolumeErrors};
+pub use summary::{
+    ItzSummary, MeshSummary, PoreSummary, ReadTime, RegionVolume, StageTime, VolumeErrors,
+};
 
 /// What imaging and labelling decided and changed, for the JSON reports.
 #[derive(Debug, Clone, Serialize)]

@@ -18,6 +18,14 @@ pub struct StageTime {
     pub seconds: f64,
 }
 
+/// Reading the scan's file: its size and how long it took.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ReadTime {
+    pub megabytes: f64,
+    pub seconds: f64,
+    pub megabytes_per_second: f64,
+}
+
 /// Per region: volume in the label image and in the mesh.
 #[derive(Debug, Clone, Serialize)]
 pub struct RegionVolume {
@@ -86,6 +94,8 @@ pub struct PoreSummary {
 pub struct MeshSummary {
     /// The scan file meshed (None: a scan given in memory).
     pub scan: Option<std::path::PathBuf>,
+    /// Reading it, to f32 values (None: a scan given in memory).
+    pub read: Option<ReadTime>,
     pub grid: Grid,
     #[serde(flatten)]
     pub labelling: LabellingReport,
@@ -232,6 +242,7 @@ pub(super) fn summarize(
     });
     MeshSummary {
         scan: None,
+        read: None,
         grid: labelled.labels.grid,
         labelling: labelled.report.clone(),
         particles_in: labelled.measures.particles.len(),

@@ -33,34 +33,48 @@ impl Histogram {
     }
 }
 
-/// The `q` quantile of a volume: exact for 8- and 16-bit data (counted per value),
-/// at the resolution of `fine` (a histogram of the same values) for floats.
-pub fn percentile(volume: &crate::model::AnyVolume, fine: &Histogram, q: f64) -> String {
+/// The `quantiles` of a volume: exact for 8- and 16-bit data (counted per value,
+/// in one pass), at the resolution of `fine` (a histogram of the same values) for
+/// floats.
+pub fn percentiles(
+    volume: &crate::model::AnyVolume,
+    fine: &Histogram,
+    quantiles: &[f64],
+) -> Vec<String> {
     use crate::model::AnyVolume;
-    let exact = |counts: &[u64]| {
+    let exact = |counts: &[u64]| -> Vec<String> {
         let total: u64 = counts.iter().sum();
-        let target = ((q * total as f64).ceil() as u64).max(1);
-        let mut acc = 0;
-        counts
+        quantiles
             .iter()
-            .position(|&c| {
-                acc += c;
-                acc >= target
+            .map(|&q| {
+                let target = ((q * total as f64).ceil() as u64).max(1);
+                let mut acc = 0;
+                counts
+                    .iter()
+                    .position(|&c| {
+                        acc += c;
+                        acc >= target
+                    })
+                    .unwrap_or(0)
+                    .to_string()
             })
-            .unwrap_or(0)
+            .collect()
     };
     match volume {
         AnyVolume::U8(a) => {
             let mut counts = vec![0u64; 256];
             a.iter().for_each(|&v| counts[v as usize] += 1);
-            exact(&counts).to_string()
+            exact(&counts)
         }
         AnyVolume::U16(a) => {
             let mut counts = vec![0u64; 65536];
             a.iter().for_each(|&v| counts[v as usize] += 1);
-            exact(&counts).to_string()
+            exact(&counts)
         }
-        AnyVolume::U32(_) | AnyVolume::F32(_) => format!("{:.6}", fine.quantile(q)),
+        AnyVolume::U32(_) | AnyVolume::F32(_) => quantiles
+            .iter()
+            .map(|&q| format!("{:.6}", fine.quantile(q)))
+            .collect(),
     }
 }
 

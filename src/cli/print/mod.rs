@@ -94,9 +94,11 @@ pub fn info(i: &ScanInfo) {
     }
     outln!(
         out,
-        "memory: {:.1} MB as stored, {:.1} MB as f32",
+        "memory: {:.1} MB as stored, {:.1} MB as f32; read in {:.2} s ({:.0} MB/s)",
         i.bytes_stored as f64 / 1e6,
-        (nz * ny * nx * 4) as f64 / 1e6
+        (nz * ny * nx * 4) as f64 / 1e6,
+        i.read_seconds,
+        i.bytes_stored as f64 / 1e6 / i.read_seconds.max(1e-9)
     );
     outln!(out, "min {}, max {}, mean {:.4}", i.min, i.max, i.mean);
     let pct: Vec<String> = i

@@ -333,10 +333,19 @@ fn volume_lines(s: &MeshSummary, seconds: f64) -> String {
             s.region_volumes.len() - 6
         );
     }
-    let times: Vec<String> = s
-        .timings
-        .iter()
-        .map(|t| format!("{} {:.2} s", t.stage, t.seconds))
+    let read = s.read.map(|r| {
+        format!(
+            "read {:.2} s ({:.0} MB at {:.0} MB/s)",
+            r.seconds, r.megabytes, r.megabytes_per_second
+        )
+    });
+    let times: Vec<String> = read
+        .into_iter()
+        .chain(
+            s.timings
+                .iter()
+                .map(|t| format!("{} {:.2} s", t.stage, t.seconds)),
+        )
         .collect();
     outln!(out, "time: {} (total {:.1} s)", times.join(", "), seconds);
     out
