@@ -634,3 +634,40 @@ fn presets_remake_the_published_workflows_and_refuse_unknown_names() {
     ]);
     assert_eq!(o.status.code(), Some(2), "--preset and --config conflict");
 }
+
+/// A job that does not fit in the memory left is refused before the stage that
+/// would run out, with the estimate and the fix, and writes nothing.
+#[test]
+fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("p");
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "40",
+        "--seed",
+        "1",
+        "--out",
+        work.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scan = work.join("scan.tif");
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    // 64 000 voxels need 1.3 MB for the imaging, 3 877 surface triangles 5.8 MB for TetGen.
+    for (mb, stage) in [("1", "imaging and labelling"), ("5", "tetrahedralization")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_tomomesh"))
+            .args(["mesh", scan.to_str().unwrap(), "-o"])
+            .arg(out.join("m.msh"))
+            .env("TOMOMESH_MEMORY_MB", mb)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(4), "{mb} MB: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(
+            e.contains(stage) && e.contains("more memory, but") && e.contains("fix:"),
+            "{mb} MB: {e}"
+        );
+        assert!(files_in(&out).is_empty(), "{mb} MB: nothing written");
+    }
+}

@@ -36,6 +36,8 @@ const FLAGS: &[(&str, &str)] = &[
     ("`surface.iterations`", "--iterations"),
     ("`surface.strength`", "--strength"),
     ("`surface.remesh.edge_length_mm`", "--edge-length"),
+    ("`surface.remesh.sizing.min_size_mm`", "--min-size"),
+    ("`surface.remesh.sizing.max_size_mm`", "--max-size"),
     ("`mesh.max_tet_volume`", "--max-tet-volume"),
     ("`export.order`", "--order"),
     ("`export.cohesive`", "--cohesive"),

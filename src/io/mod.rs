@@ -186,7 +186,7 @@ pub(crate) fn decode_f32(bytes: &[u8], big_endian: bool) -> Vec<f32> {
 
 /// Refuses allocations that cannot fit in the memory available now.
 pub(crate) fn check_allocation(path: &Path, bytes: u64, what: &str) -> Result<()> {
-    if let Some(available) = available_memory() {
+    if let Some(available) = crate::shared::memory::available_bytes() {
         if bytes > available {
             return Err(Error::input(
                 path,
@@ -200,11 +200,4 @@ pub(crate) fn check_allocation(path: &Path, bytes: u64, what: &str) -> Result<()
         }
     }
     Ok(())
-}
-
-fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }

@@ -144,6 +144,14 @@ pub const MESH_STAGES: [&str; 6] = [
     STAGE_SLIVERS,
 ];
 
+/// Memory the imaging and labelling take beyond the f32 scan, per voxel: their
+/// peak is 25 B per voxel with the scan (measured at 200^3 and 300^3).
+const IMAGING_BYTES_PER_VOXEL: u64 = 21;
+/// TetGen's process per surface triangle, on the low side (about 3.6 tets per
+/// triangle with graded surfaces, 0.4-1 kB per tet counting the sliver removal):
+/// what surely does not fit is refused, not what might.
+const TETGEN_BYTES_PER_TRIANGLE: u64 = 1500;
+
 const STAGE_LABELLING: &str = "imaging and labelling";
 const STAGE_DOWNSCALE: &str = "downscale";
 const STAGE_SURFACE: &str = "surface (extraction, smoothing, CGAL checks)";
@@ -216,6 +224,14 @@ impl Job {
     }
 
     fn label_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<Labelled> {
+        let voxels = scan.grid.len() as u64;
+        crate::shared::memory::check_fits(
+            STAGE_LABELLING,
+            voxels.saturating_mul(IMAGING_BYTES_PER_VOXEL),
+            &format!("the imaging and labelling of {voxels} voxels"),
+            "downscale the grey scan by 2 (`grey_downscale`: an eighth of the memory), crop it, \
+             or use a machine with more memory",
+        )?;
         let smallest = self.smallest_particle_vox(&scan.grid);
         let segmented =
             crate::imageops::segment(scan, &self.config.imaging, self.pores_apart(), smallest)?;
@@ -315,6 +331,15 @@ impl Job {
             )));
         }
         timer.lap(STAGE_TOPOLOGY)?;
+        let triangles = complex.triangles.len() as u64;
+        crate::shared::memory::check_fits(
+            STAGE_TETGEN,
+            triangles.saturating_mul(TETGEN_BYTES_PER_TRIANGLE),
+            &format!("meshing a surface of {triangles} triangles"),
+            "coarsen the surfaces (larger `surface.remesh.sizing.min_size_mm` and \
+             `surface.remesh.sizing.max_size_mm`), downscale the labels (`downscale`) or the \
+             grey scan (`grey_downscale`), or use a machine with more memory",
+        )?;
         let crate::mesh::Meshed {
             mut mesh,
             pocket_tets_relabelled,

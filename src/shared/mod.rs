@@ -1,6 +1,6 @@
 //! Helpers that several stages use and that are not stages themselves: atomic file
 //! output, connected components, Gaussian convolution, histograms, per-particle
-//! measures, bucket grids and the closest-triangle search, a boundary's topology, and the child-process isolation every TetGen and CGAL call runs in.
+//! measures, the memory left, bucket grids and the closest-triangle search, a boundary's topology, and the child-process isolation every TetGen and CGAL call runs in.
 //! Stages may import these (and `model`, `error`); a helper imports no stage.
 
 pub mod atomic;
@@ -11,6 +11,7 @@ pub mod gaussian;
 pub mod histogram;
 pub(crate) mod isolate;
 pub mod measures;
+pub mod memory;
 pub mod raster;
 pub mod tet_shape;
 pub mod topology;
