@@ -8,29 +8,26 @@ pub fn dihedral_range(p: [[f64; 3]; 4]) -> (f64, f64) {
     // Outward face normals; the dihedral angle at the edge shared by faces i and j
     // is pi minus the angle between their normals.
     let faces = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
-    let normals: Vec<[f64; 3]> = faces
-        .iter()
-        .map(|f| {
-            let n = cross(sub(p[f[1]], p[f[0]]), sub(p[f[2]], p[f[0]]));
-            let len = dot(n, n).sqrt();
-            if len > 0.0 {
-                [n[0] / len, n[1] / len, n[2] / len]
-            } else {
-                [0.0; 3]
-            }
-        })
-        .collect();
-    let mut lo = f64::INFINITY;
-    let mut hi: f64 = 0.0;
+    let normals: [[f64; 3]; 4] = faces.map(|f| {
+        let n = cross(sub(p[f[1]], p[f[0]]), sub(p[f[2]], p[f[0]]));
+        let len = dot(n, n).sqrt();
+        if len > 0.0 {
+            [n[0] / len, n[1] / len, n[2] / len]
+        } else {
+            [0.0; 3]
+        }
+    });
+    // The angle falls as its cosine rises: two arccosines for the six edges (the
+    // sliver removal asks this for every candidate move), the same angles as six.
+    let (mut c_lo, mut c_hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for i in 0..4 {
         for j in i + 1..4 {
             let c = (-dot(normals[i], normals[j])).clamp(-1.0, 1.0);
-            let angle = c.acos().to_degrees();
-            lo = lo.min(angle);
-            hi = hi.max(angle);
+            c_lo = c_lo.min(c);
+            c_hi = c_hi.max(c);
         }
     }
-    (lo, hi)
+    (c_hi.acos().to_degrees(), c_lo.acos().to_degrees())
 }
 
 /// 3 * inradius / circumradius.
