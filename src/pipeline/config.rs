@@ -48,16 +48,21 @@ impl Default for JobConfig {
 /// The fewest voxels a downscaling may leave across the scan's smallest side.
 pub const MIN_VOXELS_ACROSS: usize = 8;
 
+/// A job file's text, or the error that names it.
+pub(super) fn read_job_text(path: &std::path::Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| {
+        Error::input(
+            path,
+            format!("cannot read the job file: {e}"),
+            "check the path",
+        )
+    })
+}
+
 impl JobConfig {
     /// Reads a TOML job file.
     pub fn from_file(path: &std::path::Path) -> Result<JobConfig> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            Error::input(
-                path,
-                format!("cannot read the job file: {e}"),
-                "check the path",
-            )
-        })?;
+        let text = read_job_text(path)?;
         if let Some(old) = toml::from_str::<toml::Table>(&text)
             .ok()
             .and_then(|t| renamed_key(&t))

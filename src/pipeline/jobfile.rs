@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::config::JobConfig;
+use super::config::{read_job_text, JobConfig};
 use crate::error::{Error, Result};
 use crate::export::MeshFormat;
 use crate::io::{check_voxel_size, Endian, RawSpec, ReadOptions};
@@ -105,13 +105,7 @@ impl JobFile {
         scan: Option<PathBuf>,
         dir: Option<PathBuf>,
     ) -> Result<JobFile> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            Error::input(
-                path,
-                format!("cannot read the job file: {e}"),
-                "check the path",
-            )
-        })?;
+        let text = read_job_text(path)?;
         let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
         Self::parse_for_scan(&text, path, scan.map(absolute), dir.map(absolute))
             .map_err(|e| in_file(path, e))
