@@ -241,6 +241,25 @@ fn run_overrides_and_gather_refuse_what_they_cannot_use() {
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     assert!(text(&o).contains("b.tif does not exist"), "{}", text(&o));
     assert!(!d.join("o").exists() && !d.join("out").exists());
+    // A scan that fails leaves no folder behind.
+    ndarray_npy::write_npy(
+        d.join("blank.npy"),
+        &ndarray::Array3::<u16>::zeros((20, 20, 20)),
+    )
+    .unwrap();
+    let o = tomomesh(
+        &[
+            "run",
+            job.to_str().unwrap(),
+            "--scan",
+            "blank.npy",
+            "--out",
+            "o",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(4), "{}", text(&o));
+    assert!(!d.join("o").exists(), "no empty folder left");
     // A JSON file that is not a run's summary.
     std::fs::write(d.join("other.json"), "{\"tets\": []}").unwrap();
     let o = tomomesh(&["gather", "--out", "sum", "other.json"], d);

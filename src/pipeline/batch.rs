@@ -112,8 +112,16 @@ impl JobFile {
     /// failed scan (a stop ends it) and writes `batch.csv` and `batch.html` in the
     /// output folder. The output folder is made and checked writable first.
     pub fn run(&self, job: &Job, mut tell: impl FnMut(RunEvent)) -> Result<RunSummary> {
+        let made_dir = !self.dir.exists();
         create_output_dir(&self.dir)?;
-        check_writable(&self.dir.join("batch.csv"))?;
+        // A run that ends in an error leaves no folder it made (empty by then).
+        let failed = |e: Error| {
+            if made_dir {
+                let _ = std::fs::remove_dir(&self.dir);
+            }
+            e
+        };
+        check_writable(&self.dir.join("batch.csv")).map_err(failed)?;
         let mut rows = Vec::new();
         for (index, scan) in self.scans.iter().enumerate() {
             tell(RunEvent::Starting { index, scan });
@@ -124,7 +132,9 @@ impl JobFile {
                 run: &run,
             });
             match run {
-                Err(e) if !self.batch || matches!(e, Error::Cancelled { .. }) => return Err(e),
+                Err(e) if !self.batch || matches!(e, Error::Cancelled { .. }) => {
+                    return Err(failed(e))
+                }
                 run => rows.push(ScanOutcome::of(scan, &run)),
             }
         }
