@@ -258,7 +258,12 @@ fn run_overrides_and_gather_refuse_what_they_cannot_use() {
         ],
         d,
     );
-    assert_eq!(o.status.code(), Some(4), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    assert!(
+        text(&o).contains("give `voxel_size`"),
+        "the key: {}",
+        text(&o)
+    );
     assert!(!d.join("o").exists(), "no empty folder left");
     // A JSON file that is not a run's summary.
     std::fs::write(d.join("other.json"), "{\"tets\": []}").unwrap();
