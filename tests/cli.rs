@@ -671,3 +671,35 @@ fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
         assert!(files_in(&out).is_empty(), "{mb} MB: nothing written");
     }
 }
+
+/// `tomomesh surface` holds its lengths against the labels' extent before any work.
+#[test]
+fn surface_refuses_a_length_beyond_the_labels_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("p");
+    let o = tomomesh(&[
+        "phantom",
+        "--size",
+        "40",
+        "--seed",
+        "1",
+        "--out",
+        work.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let labels = work.join("truth_labels.tif");
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let ply = out.join("s.ply");
+    let o = tomomesh(&[
+        "surface",
+        labels.to_str().unwrap(),
+        "-o",
+        ply.to_str().unwrap(),
+        "--edge-length",
+        "5000",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--edge-length") && stderr(&o).contains("fix:"));
+    assert!(files_in(&out).is_empty());
+}

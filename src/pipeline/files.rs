@@ -315,6 +315,8 @@ impl Job {
     ) -> Result<SurfaceRun> {
         check_writable(output)?;
         let (scan, grid) = labels.read()?;
+        // Lengths beyond the labels' extent (micrometres for mm) before any work.
+        self.config.check_for_scan(&grid, false)?;
         let path = scan.path.clone();
         let labels = scan.into_labels(grid)?;
         let no_sample = || {
