@@ -635,12 +635,9 @@ fn presets_remake_the_published_workflows_and_refuse_unknown_names() {
     assert_eq!(o.status.code(), Some(2), "--preset and --config conflict");
 }
 
-/// A job that does not fit in the memory left is refused before the stage that
-/// would run out, with the estimate and the fix, and writes nothing.
-#[test]
-fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
-    let dir = tempfile::tempdir().unwrap();
-    let work = dir.path().join("p");
+/// A 40^3 phantom's folder (scan.tif, truth_labels.tif) in `dir`.
+fn small_phantom(dir: &Path) -> std::path::PathBuf {
+    let work = dir.join("p");
     let o = tomomesh(&[
         "phantom",
         "--size",
@@ -651,6 +648,15 @@ fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
         work.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    work
+}
+
+/// A job that does not fit in the memory left is refused before the stage that
+/// would run out, with the estimate and the fix, and writes nothing.
+#[test]
+fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let work = small_phantom(dir.path());
     let scan = work.join("scan.tif");
     let out = dir.path().join("out");
     std::fs::create_dir(&out).unwrap();
@@ -676,17 +682,7 @@ fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
 #[test]
 fn surface_refuses_a_length_beyond_the_labels_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
-    let work = dir.path().join("p");
-    let o = tomomesh(&[
-        "phantom",
-        "--size",
-        "40",
-        "--seed",
-        "1",
-        "--out",
-        work.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let work = small_phantom(dir.path());
     let labels = work.join("truth_labels.tif");
     let out = dir.path().join("out");
     std::fs::create_dir(&out).unwrap();

@@ -147,9 +147,10 @@ pub const MESH_STAGES: [&str; 6] = [
 /// Memory the imaging and labelling take beyond the f32 scan, per voxel: their
 /// peak is 25 B per voxel with the scan (measured at 200^3 and 300^3).
 const IMAGING_BYTES_PER_VOXEL: u64 = 21;
-/// TetGen's process per surface triangle, on the low side (about 3.6 tets per
-/// triangle with graded surfaces, 0.4-1 kB per tet counting the sliver removal):
-/// what surely does not fit is refused, not what might.
+/// TetGen's process per surface triangle, on the low side: the whole run's peak
+/// was 4.3 kB per triangle at 200^3 (732 MB; 171 k triangles, 622 k tets), of
+/// which a third is taken, so that what surely does not fit is refused, not what
+/// might.
 const TETGEN_BYTES_PER_TRIANGLE: u64 = 1500;
 
 const STAGE_LABELLING: &str = "imaging and labelling";
