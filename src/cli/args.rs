@@ -45,6 +45,15 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Writes the HTML report of a finished mesh run again from its JSON summary
+    /// (OUT.json): one self-contained page, nothing fetched when it is opened.
+    Report {
+        /// The run's JSON summary.
+        summary: PathBuf,
+        /// The page to write (default: the summary with `.html`).
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+    },
     /// Runs a job file (`tomomesh config --job` prints one): its scan, or each scan
     /// of a batch into a folder of its own with batch.csv and batch.html beside
     /// them. Exits with the first failed scan's code; a batch goes on past it.

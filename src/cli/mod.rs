@@ -130,6 +130,12 @@ fn dispatch(command: Command) -> Result<()> {
             print::batch(&pipeline::gather(&summaries, &out)?);
             Ok(())
         }
+        Command::Report { summary, output } => {
+            let html = output.unwrap_or_else(|| summary.with_extension("html"));
+            pipeline::report_file(&summary, &html)?;
+            println!("wrote {}", html.display());
+            Ok(())
+        }
         Command::Mesh(args) => commands::mesh(args),
         Command::Surface(args) => commands::surface(args),
         Command::Compare(args) => commands::compare(args),

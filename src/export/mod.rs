@@ -164,6 +164,9 @@ pub struct ExportOptions {
     /// id alone, whatever their dimension (Akantu). Default false: the ids of the
     /// tag table, as in every other format.
     pub gmsh_unique_ids: bool,
+    /// With a mesh written to files: the HTML report beside it (default true;
+    /// `OUT.html`, or `REPORT.html` in each scan's folder of a job file).
+    pub report: bool,
 }
 
 impl Default for ExportOptions {
@@ -175,6 +178,7 @@ impl Default for ExportOptions {
             clump_coverage: 0.9,
             cohesive: CohesiveFaces::None,
             gmsh_unique_ids: false,
+            report: true,
         }
     }
 }

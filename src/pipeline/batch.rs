@@ -19,6 +19,8 @@ pub struct ScanOutcome {
     pub scan: PathBuf,
     /// The Gmsh file written (the other files beside it).
     pub output: PathBuf,
+    /// The HTML report, when one was written.
+    pub report: Option<PathBuf>,
     /// None when it meshed; else the error, and its exit code.
     pub error: Option<String>,
     pub exit_code: i32,
@@ -38,6 +40,7 @@ impl ScanOutcome {
         let mut row = ScanOutcome {
             scan: scan.scan.clone(),
             output: scan.output.clone(),
+            report: None,
             error: None,
             exit_code: 0,
             particles_in: 0,
@@ -62,6 +65,11 @@ impl ScanOutcome {
                 row.quality_bound_met = s.quality.bound_met;
                 row.aggregate_volume_fraction = s.aggregate_volume_fraction;
                 row.seconds = r.seconds;
+                row.report = r
+                    .written
+                    .iter()
+                    .find(|p| p.extension().is_some_and(|e| e == "html"))
+                    .cloned();
             }
             Err(e) => {
                 row.error = Some(e.to_string());
@@ -71,6 +79,9 @@ impl ScanOutcome {
         row
     }
 }
+
+/// The HTML report's name in a job's output folder (or each scan's of a batch).
+pub const REPORT_NAME: &str = "REPORT.html";
 
 /// What [`JobFile::run`] tells its caller as it goes.
 pub enum RunEvent<'a> {
@@ -159,7 +170,9 @@ impl JobFile {
             read: self.read.clone(),
             voxel_size: self.voxel_size,
         };
-        let run = job.mesh_file(&source, &scan.output);
+        // Each scan's folder is its own: the report has the name a reader looks for.
+        let report = scan.output.with_file_name(REPORT_NAME);
+        let run = job.mesh_file_reported(&source, &scan.output, &report);
         if run.is_err() && new_folder {
             // Nothing half-written: the files are written whole or not at all,
             // and the folder made for them goes too.
@@ -220,6 +233,12 @@ fn outcome_of_json(path: &Path) -> Result<ScanOutcome> {
             .as_str()
             .map_or_else(|| path.to_path_buf(), PathBuf::from),
         output: path.with_extension("msh"),
+        report: [
+            path.with_extension("html"),
+            path.with_file_name(REPORT_NAME),
+        ]
+        .into_iter()
+        .find(|p| p.is_file()),
         error: None,
         exit_code: 0,
         particles_in,
@@ -318,7 +337,7 @@ fn escape(text: &str) -> String {
 }
 
 /// One page, no script, nothing fetched: the batch's table, failed scans marked,
-/// each scan's JSON summary linked relative to the page.
+/// each scan's report (or without one its JSON summary) linked relative to the page.
 fn batch_html(rows: &[ScanOutcome], title: &str, dir: &Path) -> String {
     let failed = rows.iter().filter(|r| r.error.is_some()).count();
     let missed = rows
@@ -350,8 +369,11 @@ fn batch_html(rows: &[ScanOutcome], title: &str, dir: &Path) -> String {
         };
         let _ = write!(page, "<tr{class}>");
         for (k, cell) in cells(r).iter().enumerate() {
-            let json = r.output.with_extension("json");
-            let link = json
+            let target = r
+                .report
+                .clone()
+                .unwrap_or_else(|| r.output.with_extension("json"));
+            let link = target
                 .strip_prefix(dir)
                 .ok()
                 .filter(|_| k == 0 && r.error.is_none());

@@ -160,10 +160,23 @@ impl Job {
     }
 
     /// The whole job on a scan file: writes the mesh in every format of
-    /// `export.formats` (the Gmsh file at `output`) and `output` with `.json`, the
-    /// summary.
+    /// `export.formats` (the Gmsh file at `output`), `output` with `.json`, the
+    /// summary, and with `export.report` the HTML report, `output` with `.html`.
     pub fn mesh_file(&self, scan: &ScanSource, output: &Path) -> Result<MeshRun> {
+        self.mesh_file_reported(scan, output, &output.with_extension("html"))
+    }
+
+    /// [`Job::mesh_file`] with the HTML report at `report`.
+    pub fn mesh_file_reported(
+        &self,
+        scan: &ScanSource,
+        output: &Path,
+        report: &Path,
+    ) -> Result<MeshRun> {
         check_writable(output)?;
+        if self.config.export.report {
+            check_writable(report)?;
+        }
         let start = Instant::now();
         let out = self.mesh_scan(scan)?;
         let mut summary = out.summary;
@@ -184,6 +197,12 @@ impl Job {
         let json = output.with_extension("json");
         write_json(&json, &summary)?;
         written.push(json);
+        if self.config.export.report {
+            let value = serde_json::to_value(&summary)
+                .map_err(|e| Error::internal(format!("the report does not serialise: {e}")))?;
+            super::report::write_report(report, &value)?;
+            written.push(report.to_path_buf());
+        }
         Ok(MeshRun {
             summary,
             written,
@@ -224,32 +243,13 @@ impl Job {
             sibling(output, "_histogram.csv"),
             sibling(output, "_histogram.svg"),
         );
-        let imaging = &l.report.imaging;
+        let (thresholds, phases) = super::report::histogram_marks(&l.report.imaging);
         crate::report::write_histogram(
             &hist_csv,
             &hist_svg,
             &l.sample_histogram,
-            &[(
-                imaging.aggregate_threshold,
-                format!(
-                    "aggregate {:.1} ({:?})",
-                    imaging.aggregate_threshold, imaging.polarity
-                ),
-            )],
-            &imaging.classes.map_or_else(Vec::new, |c| {
-                [
-                    ("pores", c.pores),
-                    ("mortar", c.mortar),
-                    ("aggregate", c.aggregate),
-                ]
-                .map(|(name, g)| crate::report::FittedPhase {
-                    name,
-                    mean: g.mean,
-                    sigma: g.sigma,
-                    share: g.weight,
-                })
-                .to_vec()
-            }),
+            &thresholds,
+            &phases,
         )?;
         written.extend([sieve_csv, sieve_svg, hist_csv, hist_svg]);
         if let Some(pores) = &l.report.labels.pores {

@@ -11,6 +11,7 @@ mod batch;
 mod config;
 mod files;
 mod jobfile;
+mod report;
 mod summary;
 
 use std::borrow::Cow;
@@ -36,6 +37,7 @@ pub use files::{
     ScanSource, SurfaceRun,
 };
 pub use jobfile::{InputSpec, JobFile, JobScan, OutputSpec, RawInput};
+pub use report::report_file;
 pub use summary::{
     ItzSummary, MeshSummary, PoreSummary, ReadTime, RegionVolume, StageTime, VolumeErrors,
 };
@@ -56,6 +58,8 @@ pub struct Labelled {
     pub measures: Measures,
     /// Denoised values inside the sample, where the aggregate threshold was chosen.
     pub sample_histogram: Histogram,
+    /// The grey scan's mid-slices, for the report (when `export.report`).
+    pub grey_slices: Option<crate::report::GreySlices>,
 }
 
 impl Labelled {
@@ -234,6 +238,11 @@ impl Job {
              or use a machine with more memory",
         )?;
         let smallest = self.smallest_particle_vox(&scan.grid);
+        let grey_slices = self
+            .config
+            .export
+            .report
+            .then(|| crate::report::GreySlices::of(&scan));
         let segmented =
             crate::imageops::segment(scan, &self.config.imaging, self.pores_apart(), smallest)?;
         let labels = crate::labelling::label(segmented.masks, &self.config.labelling)?;
@@ -245,6 +254,7 @@ impl Job {
             },
             measures: labels.measures,
             sample_histogram: segmented.sample_histogram,
+            grey_slices,
         })
     }
 
@@ -363,7 +373,7 @@ impl Job {
             .then(|| crate::mesh::remove_pores(&mut mesh));
         crate::mesh::check_closed(&mesh)?;
         timer.lap(STAGE_SLIVERS)?;
-        let summary = summary::summarize(
+        let mut summary = summary::summarize(
             &labelled,
             &meshed_labels,
             &mesh,
@@ -378,6 +388,10 @@ impl Job {
             config.downscale,
             timer.times,
         );
+        summary.parameters = config.to_toml();
+        if config.export.report {
+            report::add_figures(&mut summary, &labelled, &mesh)?;
+        }
         if summary.particles_meshed != particles_in {
             return Err(Error::internal(format!(
                 "{} particles went in but {} are regions of the mesh",

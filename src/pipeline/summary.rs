@@ -135,6 +135,11 @@ pub struct MeshSummary {
     /// None: no ITZ was asked for.
     pub itz: Option<ItzSummary>,
     pub timings: Vec<StageTime>,
+    /// The job's parameters as a job file (TOML).
+    pub parameters: String,
+    /// What the HTML report draws beyond this summary (None: `export.report` off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub figures: Option<crate::report::Figures>,
 }
 
 /// The reports of the stages after labelling.
@@ -268,6 +273,8 @@ pub(super) fn summarize(
         face_tags: mesh.tags.faces.clone(),
         itz: stages.itz.map(|layer| ItzSummary::of(mesh, layer)),
         timings,
+        parameters: String::new(),
+        figures: None,
     }
 }
 

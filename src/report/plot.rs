@@ -1,11 +1,35 @@
-//! Small, dependency-free SVG line plots for histograms and sieve curves.
+//! Small, dependency-free SVG plots: lines (histograms, sieve curves), points
+//! (one per particle) and bars (binned counts).
 
 use std::fmt::Write;
 
-/// One named polyline.
+/// One named series of points, drawn in its style.
 pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
+    pub style: Style,
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Style {
+    /// A polyline through the points.
+    #[default]
+    Line,
+    /// A dot at each point.
+    Points,
+    /// A bar from 0 at each point, as wide as the spacing of the points.
+    Bars,
+}
+
+impl Series {
+    pub fn line(name: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
+        Series {
+            name: name.into(),
+            points,
+            style: Style::Line,
+        }
+    }
 }
 
 /// A plot with axes, ticks, a legend and optional vertical marker lines.
@@ -56,6 +80,7 @@ struct Frame {
     bottom: f64,
     x0: f64,
     x1: f64,
+    y0: f64,
     y1: f64,
     log_x: bool,
 }
@@ -71,7 +96,9 @@ impl Frame {
     }
 
     fn fy(&self, y: f64) -> f64 {
-        self.h - self.bottom - y / self.y1 * (self.h - self.top - self.bottom)
+        self.h
+            - self.bottom
+            - (y - self.y0) / (self.y1 - self.y0) * (self.h - self.top - self.bottom)
     }
 }
 
@@ -81,8 +108,9 @@ impl Plot<'_> {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" font-family="sans-serif" font-size="12">"#,
-            f.w, f.h
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#,
+            w = f.w,
+            h = f.h
         );
         let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
         let _ = writeln!(
@@ -98,7 +126,7 @@ impl Plot<'_> {
     }
 
     /// The page, with the ranges of the series and markers (x) and of the series
-    /// from 0 (y).
+    /// with 0 (y).
     fn frame(&self) -> Frame {
         let (w, h, left, right, top, bottom) = (720.0, 450.0, 70.0, 20.0, 58.0, 55.0);
         let all: Vec<(f64, f64)> = self
@@ -122,6 +150,7 @@ impl Plot<'_> {
             .fold(0.0f64, f64::max)
             .max(f64::MIN_POSITIVE)
             * 1.05;
+        let y0 = all.iter().map(|p| p.1).fold(0.0f64, f64::min) * 1.05;
         if x0.is_nan() || x1.is_nan() || x0 >= x1 {
             x0 = if x0.is_finite() { x0 - 1.0 } else { 0.0 };
             x1 = x0 + 2.0;
@@ -138,6 +167,7 @@ impl Plot<'_> {
             bottom,
             x0,
             x1,
+            y0,
             y1,
             log_x: self.log_x,
         }
@@ -169,7 +199,7 @@ impl Plot<'_> {
                 fmt_tick(t)
             );
         }
-        for t in ticks(0.0, f.y1, false) {
+        for t in ticks(f.y0, f.y1, false) {
             let y = f.fy(t);
             let _ = writeln!(
                 s,
@@ -199,23 +229,28 @@ impl Plot<'_> {
     fn write_series(&self, f: &Frame, s: &mut String) {
         for (i, series) in self.series.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
-            let pts: Vec<String> = series
-                .points
-                .iter()
-                .filter(|p| !self.log_x || p.0 > 0.0)
-                .map(|&(x, y)| format!("{:.2},{:.2}", f.fx(x), f.fy(y)))
-                .collect();
-            let _ = writeln!(
-                s,
-                r#"<polyline fill="none" stroke="{colour}" stroke-width="1.5" points="{}"/>"#,
-                pts.join(" ")
-            );
+            write_points(f, series, colour, self.log_x, s);
             // Legend in a row between the title and the plot.
             let lx = f.left + 170.0 * i as f64;
+            let mark = match series.style {
+                Style::Line => format!(
+                    r#"<line x1="{lx}" y1="40" x2="{}" y2="40" stroke="{colour}" stroke-width="2"/>"#,
+                    lx + 20.0
+                ),
+                Style::Points => {
+                    format!(
+                        r#"<circle cx="{}" cy="40" r="3" fill="{colour}"/>"#,
+                        lx + 10.0
+                    )
+                }
+                Style::Bars => format!(
+                    r#"<rect x="{}" y="35" width="10" height="10" fill="{colour}"/>"#,
+                    lx + 5.0
+                ),
+            };
             let _ = writeln!(
                 s,
-                r#"<line x1="{lx}" y1="40" x2="{}" y2="40" stroke="{colour}" stroke-width="2"/><text x="{}" y="44">{}</text>"#,
-                lx + 20.0,
+                r#"{mark}<text x="{}" y="44">{}</text>"#,
                 lx + 25.0,
                 escape(&series.name)
             );
@@ -251,4 +286,55 @@ fn escape(text: &str) -> String {
     text.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
+}
+
+/// One series' marks in the plot's frame.
+fn write_points(f: &Frame, series: &Series, colour: &str, log_x: bool, s: &mut String) {
+    let shown: Vec<(f64, f64)> = series
+        .points
+        .iter()
+        .copied()
+        .filter(|p| !log_x || p.0 > 0.0)
+        .collect();
+    match series.style {
+        Style::Line => {
+            let pts: Vec<String> = shown
+                .iter()
+                .map(|&(x, y)| format!("{:.2},{:.2}", f.fx(x), f.fy(y)))
+                .collect();
+            let _ = writeln!(
+                s,
+                r#"<polyline fill="none" stroke="{colour}" stroke-width="1.5" points="{}"/>"#,
+                pts.join(" ")
+            );
+        }
+        Style::Points => {
+            for &(x, y) in &shown {
+                let _ = writeln!(
+                    s,
+                    r#"<circle cx="{:.2}" cy="{:.2}" r="2.5" fill="{colour}" fill-opacity="0.6"/>"#,
+                    f.fx(x),
+                    f.fy(y)
+                );
+            }
+        }
+        Style::Bars => {
+            let gap = shown
+                .windows(2)
+                .map(|w| (f.fx(w[1].0) - f.fx(w[0].0)).abs())
+                .fold(f64::INFINITY, f64::min);
+            let width = if gap.is_finite() { gap * 0.9 } else { 10.0 };
+            let base = f.fy(0.0);
+            for &(x, y) in &shown {
+                let top = f.fy(y);
+                let _ = writeln!(
+                    s,
+                    r#"<rect x="{:.2}" y="{:.2}" width="{width:.2}" height="{:.2}" fill="{colour}"/>"#,
+                    f.fx(x) - width / 2.0,
+                    top.min(base),
+                    (base - top).abs()
+                );
+            }
+        }
+    }
 }

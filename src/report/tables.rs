@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use serde::{Deserialize, Serialize};
+
 use super::plot::{Plot, Series};
 use crate::error::Result;
 use crate::shared::histogram::Histogram;
@@ -47,32 +49,38 @@ pub fn write_sieve_curve(
         }
     }
     write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
-    let plot = Plot {
+    let plot = sieve_plot(title, curves.to_vec(), cutoff_radius_mm);
+    write_atomic(svg, |w| {
+        std::io::Write::write_all(w, plot.to_svg().as_bytes())
+    })
+}
+
+/// Size distributions (name, (diameter, fraction passing)) with the sieve marked.
+pub fn sieve_plot<'a>(
+    title: &'a str,
+    curves: Vec<(&str, Vec<(f64, f64)>)>,
+    cutoff_radius_mm: f64,
+) -> Plot<'a> {
+    Plot {
         title,
         x_label: "equivalent-sphere diameter (mm)",
         y_label: "fraction passing by volume",
         log_x: true,
         series: curves
             .into_iter()
-            .map(|(name, points)| Series {
-                name: name.into(),
-                points,
-            })
+            .map(|(name, points)| Series::line(name, points))
             .collect(),
         markers: vec![(
             2.0 * cutoff_radius_mm,
             format!("sieve {:.2} mm", 2.0 * cutoff_radius_mm),
         )],
-    };
-    write_atomic(svg, |w| {
-        std::io::Write::write_all(w, plot.to_svg().as_bytes())
-    })
+    }
 }
 
 /// A phase fitted to the grey values (a normal distribution), for the histogram plot.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FittedPhase {
-    pub name: &'static str,
+    pub name: String,
     pub mean: f64,
     pub sigma: f64,
     /// Its share of the voxels it was fitted to.
@@ -90,26 +98,40 @@ pub fn write_histogram(
 ) -> Result<()> {
     let width = (hist.hi - hist.lo) / hist.counts.len() as f64;
     let mut text = String::from("bin_low,bin_high,count\n");
-    let mut points = Vec::with_capacity(hist.counts.len());
     for (i, &c) in hist.counts.iter().enumerate() {
         let lo = hist.lo + i as f64 * width;
         text.push_str(&format!("{lo},{},{c}\n", lo + width));
-        points.push((lo + 0.5 * width, c as f64));
     }
     for (t, name) in thresholds {
         text.push_str(&format!("# threshold {name}: {t}\n"));
     }
-    let mut series = vec![Series {
-        name: "histogram".into(),
-        points,
-    }];
-    // The phases were fitted to the flattest voxels; each is drawn with the peak
-    // height of the histogram near its mean, so that its place and width show.
     for g in phases {
         text.push_str(&format!(
             "# phase {}: mean {}, sigma {}, share of the voxels fitted {}\n",
             g.name, g.mean, g.sigma, g.share
         ));
+    }
+    write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    let plot = histogram_plot(hist, thresholds, phases);
+    write_atomic(svg, |w| {
+        std::io::Write::write_all(w, plot.to_svg().as_bytes())
+    })
+}
+
+/// The histogram, the fitted phases over it and the thresholds as markers.
+pub fn histogram_plot(
+    hist: &Histogram,
+    thresholds: &[(f64, String)],
+    phases: &[FittedPhase],
+) -> Plot<'static> {
+    let width = (hist.hi - hist.lo) / hist.counts.len().max(1) as f64;
+    let points = (0..hist.counts.len())
+        .map(|i| (hist.lo + (i as f64 + 0.5) * width, hist.counts[i] as f64))
+        .collect();
+    let mut series = vec![Series::line("histogram", points)];
+    // The phases were fitted to the flattest voxels; each is drawn with the peak
+    // height of the histogram near its mean, so that its place and width show.
+    for g in phases {
         let bin = ((g.mean - hist.lo) / width).floor();
         if !(0.0..hist.counts.len() as f64).contains(&bin) {
             continue;
@@ -123,21 +145,14 @@ pub fn write_histogram(
                 (x, peak * (-0.5 * ((x - g.mean) / g.sigma).powi(2)).exp())
             })
             .collect();
-        series.push(Series {
-            name: format!("{} (fitted)", g.name),
-            points: curve,
-        });
+        series.push(Series::line(format!("{} (fitted)", g.name), curve));
     }
-    write_atomic(csv, |w| std::io::Write::write_all(w, text.as_bytes()))?;
-    let plot = Plot {
+    Plot {
         title: "Grey values inside the sample",
         x_label: "grey value",
         y_label: "voxels",
         log_x: false,
         series,
         markers: thresholds.to_vec(),
-    };
-    write_atomic(svg, |w| {
-        std::io::Write::write_all(w, plot.to_svg().as_bytes())
-    })
+    }
 }

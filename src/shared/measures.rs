@@ -206,10 +206,17 @@ pub fn measure_array(data: &Array3<u32>, grid: &Grid) -> Vec<LabelMeasure> {
 /// Cumulative fraction passing by volume against equivalent-sphere diameter: the
 /// sieve curve, one point per particle in increasing diameter.
 pub fn size_distribution(measures: &[LabelMeasure]) -> Vec<(f64, f64)> {
-    let mut sized: Vec<(f64, f64)> = measures
-        .iter()
-        .map(|m| (2.0 * m.equivalent_radius_mm, m.volume_mm3))
-        .collect();
+    passing_by_volume(
+        measures
+            .iter()
+            .map(|m| (2.0 * m.equivalent_radius_mm, m.volume_mm3))
+            .collect(),
+    )
+}
+
+/// (diameter, volume) pairs as the cumulative share of the volume at or below
+/// each diameter, smallest first.
+pub fn passing_by_volume(mut sized: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     sized.sort_by(|a, b| a.0.total_cmp(&b.0));
     let total: f64 = sized.iter().map(|s| s.1).sum();
     let mut passing = 0.0;
