@@ -66,7 +66,13 @@ fn the_printed_job_file_runs_from_anywhere_with_its_own_paths() {
     let o = tomomesh(&["run", job.to_str().unwrap()], dir.path());
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let out = jobs.join("out");
-    for name in ["mesh.msh", "mesh.vtu", "mesh_faces.vtu", "mesh.json"] {
+    for name in [
+        "mesh.msh",
+        "mesh.vtu",
+        "mesh_faces.vtu",
+        "mesh.json",
+        "REPORT.html",
+    ] {
         assert!(out.join(name).is_file(), "{name}: {}", text(&o));
     }
     let summary: serde_json::Value =
@@ -128,6 +134,10 @@ fn a_batch_meshes_each_scan_into_its_folder_and_goes_on_past_a_failed_one() {
         )
         .unwrap();
         assert_eq!(row[col("tets")], json["tets"].to_string(), "{name}");
+        assert!(
+            out.join(name).join("REPORT.html").is_file(),
+            "{name}'s report"
+        );
         assert_eq!(
             row[col("particles_meshed")],
             json["particles_in"].to_string()
@@ -140,7 +150,10 @@ fn a_batch_meshes_each_scan_into_its_folder_and_goes_on_past_a_failed_one() {
         5,
         "a header and a row per scan"
     );
-    assert!(html.contains("class=\"failed\"") && html.contains("href=\"s2/mesh.json\""));
+    assert!(
+        html.contains("class=\"failed\"") && html.contains("href=\"s2/REPORT.html\""),
+        "each scan links its report: {html}"
+    );
     assert!(!html.contains("http"), "nothing fetched");
 }
 

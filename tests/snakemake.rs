@@ -119,7 +119,13 @@ fn the_snakemake_workflow_meshes_each_scan_once_and_gathers_the_batch() {
         assert_eq!(row[col("particles_in")], row[col("particles_meshed")]);
         assert_eq!(row[col("quality_bound_met")], "true");
         let folder = d.join(format!("out/s{seed}"));
-        for name in ["mesh.msh", "mesh.vtu", "mesh.inp", "mesh.json"] {
+        for name in [
+            "mesh.msh",
+            "mesh.vtu",
+            "mesh.inp",
+            "mesh.json",
+            "REPORT.html",
+        ] {
             assert!(folder.join(name).is_file(), "{name} of s{seed}");
         }
     }
