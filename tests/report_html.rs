@@ -78,8 +78,14 @@ fn attributes<'a>(html: &'a str, attribute: &str) -> Vec<&'a str> {
         .collect()
 }
 
-/// Each `<img>`: its width and height attributes and its PNG's decoded size and pixels.
-fn images(html: &str) -> Vec<((usize, usize), (usize, usize), Vec<u8>)> {
+/// An `<img>` of the page: the size it states and its PNG's, decoded.
+struct Image {
+    stated: (usize, usize),
+    decoded: (usize, usize),
+    rgb: Vec<u8>,
+}
+
+fn images(html: &str) -> Vec<Image> {
     html.split("<img ")
         .skip(1)
         .map(|tag| {
@@ -98,11 +104,11 @@ fn images(html: &str) -> Vec<((usize, usize), (usize, usize), Vec<u8>)> {
             let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
             let info = reader.next_frame(&mut pixels).unwrap();
             pixels.truncate(info.buffer_size());
-            (
-                (number("width"), number("height")),
-                (info.width as usize, info.height as usize),
-                pixels,
-            )
+            Image {
+                stated: (number("width"), number("height")),
+                decoded: (info.width as usize, info.height as usize),
+                rgb: pixels,
+            }
         })
         .collect()
 }
@@ -145,16 +151,17 @@ fn the_report_shows_every_figure_of_the_run_on_one_page() {
     // Three slices (scan and labels) and the mesh view, each decoding at its size.
     let pictures = images(&html);
     assert_eq!(pictures.len(), 7);
-    for (stated, decoded, _) in &pictures {
-        assert_eq!(stated, decoded);
+    for picture in &pictures {
+        assert_eq!(picture.stated, picture.decoded);
     }
     // The label pictures carry the particles' colours, the scan pictures do not.
-    for slice in pictures[..6].chunks(2) {
-        assert!(coloured_share(&slice[0].2) < 0.05, "the scan is grey");
-        assert!(coloured_share(&slice[1].2) > 0.1, "the labels are coloured");
+    // The three scan slices in a row, the three label slices under them.
+    for (scan, labels) in pictures[..3].iter().zip(&pictures[3..6]) {
+        assert!(coloured_share(&scan.rgb) < 0.05, "the scan is grey");
+        assert!(coloured_share(&labels.rgb) > 0.1, "the labels are coloured");
     }
     assert!(
-        coloured_share(&pictures[6].2) > 0.05,
+        coloured_share(&pictures[6].rgb) > 0.05,
         "the cut shows the particles"
     );
     // Histogram, sieve curves, volume errors, dihedral angles.

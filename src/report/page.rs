@@ -20,7 +20,8 @@ table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding
 th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}\
 .cards{display:flex;flex-wrap:wrap;gap:.6em}.card{border:1px solid #ccc;border-radius:6px;padding:.4em .8em}\
 .card b{display:block;font-size:1.3em}.bad{color:#b00}.good{color:#070}\
-.pair{display:flex;flex-wrap:wrap;gap:8px}.pair img{image-rendering:pixelated;max-width:100%}\
+.slices{display:grid;grid-template-columns:repeat(3,1fr);gap:6px;align-items:start}\
+.slices img{image-rendering:pixelated;width:100%;height:auto}\
 svg{max-width:100%;height:auto}pre{background:#f6f6f6;padding:.6em;overflow:auto}\
 figcaption{color:#555;margin:.2em 0 1em}";
 
@@ -179,23 +180,32 @@ fn slices(page: &mut String, figures: &Figures) {
         return;
     }
     page.push_str(
-        "<p>The scan's mid-slices: left the grey values with the fitted sample's outline \
-         (yellow), right the labels over them (each particle its colour, the matrix tinted, \
+        "<p>The scan's mid-slices: above, the grey values with the fitted sample's outline \
+         (yellow), below, the labels over them (each particle its colour, the matrix tinted, \
          outside the sample darkened).</p>\n",
     );
-    for slice in &figures.slices {
-        let _ = writeln!(
-            page,
-            "<figure><div class=\"pair\"><img alt=\"scan, {t}\" width=\"{w}\" height=\"{h}\" \
-             src=\"data:image/png;base64,{}\"><img alt=\"labels, {t}\" width=\"{w}\" height=\"{h}\" \
-             src=\"data:image/png;base64,{}\"></div><figcaption>{t}</figcaption></figure>",
-            slice.scan_png,
-            slice.labels_png,
-            t = esc(&slice.title),
-            w = slice.width,
-            h = slice.height
-        );
+    // The scans in a row, the labels under them: one slice per column.
+    page.push_str("<div class=\"slices\">");
+    for (kind, picture) in [("scan", 0), ("labels", 1)] {
+        for slice in &figures.slices {
+            let png = if picture == 0 {
+                &slice.scan_png
+            } else {
+                &slice.labels_png
+            };
+            let _ = write!(
+                page,
+                "<img alt=\"{kind}, {}\" width=\"{}\" height=\"{}\" src=\"data:image/png;base64,{png}\">",
+                esc(&slice.title),
+                slice.width,
+                slice.height
+            );
+        }
     }
+    for slice in &figures.slices {
+        let _ = write!(page, "<figcaption>{}</figcaption>", esc(&slice.title));
+    }
+    page.push_str("</div>\n");
 }
 
 fn histogram(page: &mut String, s: &Value, figures: &Figures) {
