@@ -2,7 +2,9 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
+
+pub use super::arg_values::*;
 
 /// Tomography scan to conformal multi-region tetrahedral mesh.
 #[derive(Parser)]
@@ -453,80 +455,6 @@ pub struct ImagingArgs {
     pub no_flatten: bool,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum CohesiveArg {
-    None,
-    Interfaces,
-    Contacts,
-    All,
-}
-
-impl CohesiveArg {
-    pub fn faces(self) -> tomomesh::export::CohesiveFaces {
-        use tomomesh::export::CohesiveFaces;
-        match self {
-            CohesiveArg::None => CohesiveFaces::None,
-            CohesiveArg::Interfaces => CohesiveFaces::Interfaces,
-            CohesiveArg::Contacts => CohesiveFaces::Contacts,
-            CohesiveArg::All => CohesiveFaces::All,
-        }
-    }
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ShapeArg {
-    Auto,
-    Cylinder,
-    Box,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum SmoothArg {
-    Taubin,
-    Hc,
-    Laplace,
-    None,
-}
-
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-pub enum SampleArg {
-    Cylinder,
-    Box,
-    None,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum DenoiseArg {
-    Diffusion,
-    Gaussian,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum PoresArg {
-    Matrix,
-    Void,
-    Region,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum PhasesArg {
-    Mixture,
-    Otsu,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum PolarityArg {
-    Dark,
-    Bright,
-    Auto,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-pub enum ModalityArg {
-    Neutron,
-    Xray,
-}
-
 /// How the surface is remeshed (`[surface.remesh]`): graded (the default) with
 /// these sizes, uniformly to one edge length, or not at all.
 #[derive(clap::Args)]
@@ -572,14 +500,6 @@ pub struct RawArgs {
     pub header_bytes: u64,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-pub enum ParticlesArg {
-    Auto,
-    Regions,
-    Components,
-}
-
-// The arguments of `tomomesh sweep` (its help is the variant's).
 #[derive(clap::Args)]
 pub struct SweepArgs {
     /// Number of random cases.

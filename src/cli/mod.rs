@@ -1,6 +1,7 @@
 //! The `tomomesh` command line: parses, makes one library call per command, prints,
 //! and maps errors to the documented exit codes.
 
+mod arg_values;
 mod args;
 mod commands;
 mod config;

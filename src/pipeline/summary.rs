@@ -193,24 +193,7 @@ pub(super) fn summarize(
         .iter()
         .filter(|r| r.id > MATRIX_LABEL && !is_pore(r.id) && r.mesh_volume_mm3 > 0.0)
         .count();
-    let pore_volumes: Vec<RegionVolume> = labelled
-        .measures
-        .pores
-        .iter()
-        .map(|m| {
-            let in_mesh = match &stages.pore_holes {
-                Some(holes) => holes.get(&m.label).copied().unwrap_or(0.0),
-                None => mesh_volume.get(m.label as usize).copied().unwrap_or(0.0),
-            };
-            RegionVolume {
-                id: m.label,
-                name: format!("pore_{}", m.label),
-                voxel_volume_mm3: voxel_count.get(m.label as usize).copied().unwrap_or(0) as f64
-                    * vv,
-                mesh_volume_mm3: in_mesh,
-            }
-        })
-        .collect();
+    let pore_volumes = pore_volumes(labelled, &stages, &mesh_volume, &voxel_count, vv);
     let hole_volume: f64 = stages.pore_holes.iter().flat_map(|h| h.values()).sum();
     let mesh_volume_total: f64 = mesh_volume.iter().sum();
     let sample_volume_meshed = mesh_volume_total + hole_volume;
@@ -276,6 +259,35 @@ pub(super) fn summarize(
         parameters: String::new(),
         figures: None,
     }
+}
+
+/// Each pore's voxel volume and its volume in the mesh: its region's, or with
+/// pores as holes the hole it leaves.
+fn pore_volumes(
+    labelled: &Labelled,
+    stages: &MeshStages,
+    mesh_volume: &[f64],
+    voxel_count: &[u64],
+    vv: f64,
+) -> Vec<RegionVolume> {
+    labelled
+        .measures
+        .pores
+        .iter()
+        .map(|m| {
+            let in_mesh = match &stages.pore_holes {
+                Some(holes) => holes.get(&m.label).copied().unwrap_or(0.0),
+                None => mesh_volume.get(m.label as usize).copied().unwrap_or(0.0),
+            };
+            RegionVolume {
+                id: m.label,
+                name: format!("pore_{}", m.label),
+                voxel_volume_mm3: voxel_count.get(m.label as usize).copied().unwrap_or(0) as f64
+                    * vv,
+                mesh_volume_mm3: in_mesh,
+            }
+        })
+        .collect()
 }
 
 /// The ITZ: the layer the surface stage built, and its tets in the mesh, which are
