@@ -557,6 +557,7 @@ fn format_lists_every_mesh_format_and_a_bad_name_exits_2_before_any_work() {
     assert_eq!(
         files_in(&d.join("mesh")),
         [
+            "m.html",
             "m.inp",
             "m.json",
             "m.mesh",
