@@ -313,3 +313,42 @@ fn a_crop_inside_the_sample_is_read_as_the_whole_scan_reads_it() {
         );
     }
 }
+
+/// A TetGen that runs out of the memory it was given (capped here by
+/// `TOMOMESH_BACKEND_MEMORY_MB`: the real neutron scan's 206 000 surface triangles
+/// take TetGen a few hundred MB) is reported as that, with the memory and the fix,
+/// exit code 4 as for a job refused before it: not rerun to find fault with the
+/// input, nothing written. CGAL's processes, not capped, work as before.
+#[test]
+fn a_tetgen_out_of_memory_is_reported_as_that() {
+    let Some(scan) = fixture(NEUTRON) else {
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_tomomesh"))
+        .arg("mesh")
+        .arg(&scan)
+        .args(["--voxel-size", "1", "--sieve-radius", "2.5", "-q", "-o"])
+        .arg(out.path().join("m.msh"))
+        .env("TOMOMESH_BACKEND_MEMORY_MB", "TetGen=40")
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{e}");
+    assert!(
+        e.contains("tetrahedralization (TetGen): TetGen ran out of memory")
+            && e.contains("41.9 MB beyond")
+            && e.contains("TOMOMESH_BACKEND_MEMORY_MB")
+            && e.contains("fix: coarsen the surfaces"),
+        "{e}"
+    );
+    assert!(
+        !e.contains("TetGen -d") && !e.contains("detection (-d)"),
+        "TetGen is not rerun to blame the input: {e}"
+    );
+    assert_eq!(
+        std::fs::read_dir(out.path()).unwrap().count(),
+        0,
+        "nothing written"
+    );
+}

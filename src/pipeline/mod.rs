@@ -161,7 +161,7 @@ const STAGE_LABELLING: &str = "imaging and labelling";
 const STAGE_DOWNSCALE: &str = "downscale";
 const STAGE_SURFACE: &str = "surface (extraction, smoothing, CGAL checks)";
 const STAGE_TOPOLOGY: &str = "surface topology check";
-const STAGE_TETGEN: &str = "tetrahedralization (TetGen)";
+const STAGE_TETGEN: &str = crate::mesh::tetgen::STAGE;
 const STAGE_SLIVERS: &str = "sliver removal";
 
 impl Job {
@@ -347,9 +347,7 @@ impl Job {
             STAGE_TETGEN,
             triangles.saturating_mul(TETGEN_BYTES_PER_TRIANGLE),
             &format!("meshing a surface of {triangles} triangles"),
-            "coarsen the surfaces (larger `surface.remesh.sizing.min_size_mm` and \
-             `surface.remesh.sizing.max_size_mm`), downscale the labels (`downscale`) or the \
-             grey scan (`grey_downscale`), or use a machine with more memory",
+            crate::shared::memory::MESHING_MEMORY_FIX,
         )?;
         let crate::mesh::Meshed {
             mut mesh,

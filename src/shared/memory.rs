@@ -11,6 +11,65 @@ use crate::error::{Error, Result};
 /// The environment variable that caps the memory tomomesh counts on, in MB.
 pub const MEMORY_LIMIT_ENV: &str = "TOMOMESH_MEMORY_MB";
 
+/// What to do when the surfaces or their tets would take more memory than there is.
+pub const MESHING_MEMORY_FIX: &str = "coarsen the surfaces (larger \
+    `surface.remesh.sizing.min_size_mm` and `surface.remesh.sizing.max_size_mm`), downscale the \
+    labels (`downscale`) or the grey scan (`grey_downscale`), or use a machine with more memory";
+
+/// Caps the memory of backend processes, in MB: `NAME=MB` for one backend
+/// (`TetGen=200`, `CGAL=500`), or `MB` for all. For a host that knows its limits
+/// better, and for the tests of what running out of memory says.
+pub const BACKEND_MEMORY_VARIABLE: &str = "TOMOMESH_BACKEND_MEMORY_MB";
+
+/// Address space a backend's child may map beyond its parent's at the fork and
+/// the memory left, for what both take while it starts.
+const CHILD_ADDRESS_MARGIN: u64 = 64 << 20;
+
+/// The memory a backend's child process gets.
+#[derive(Debug, Clone, Copy)]
+pub struct ChildMemory {
+    /// Bytes it may take beyond its parent's (None: nothing says).
+    pub room: Option<u64>,
+    /// The cap on its address space, bytes.
+    pub address_limit: Option<u64>,
+    /// The parent's resident memory now, which the child shares at the fork.
+    pub resident: u64,
+}
+
+/// What `backend`'s child, forked now, may take: the memory left (and a margin for
+/// its start), or [`BACKEND_MEMORY_VARIABLE`]'s cap to the byte.
+pub fn for_child(backend: &str) -> ChildMemory {
+    let cap = backend_memory_cap(backend);
+    let system = available_bytes();
+    let extra = system
+        .map(|s| s + CHILD_ADDRESS_MARGIN)
+        .into_iter()
+        .chain(cap)
+        .min();
+    ChildMemory {
+        room: system.into_iter().chain(cap).min(),
+        address_limit: extra
+            .zip(address_space_bytes())
+            .map(|(extra, mapped)| mapped + extra),
+        resident: resident_bytes().unwrap_or(0),
+    }
+}
+
+/// `backend`'s cap from [`BACKEND_MEMORY_VARIABLE`], in bytes.
+fn backend_memory_cap(backend: &str) -> Option<u64> {
+    parse_cap(&std::env::var(BACKEND_MEMORY_VARIABLE).ok()?, backend)
+}
+
+/// `value` (`NAME=MB` or `MB`) as `backend`'s cap in bytes.
+fn parse_cap(value: &str, backend: &str) -> Option<u64> {
+    let megabytes = match value.split_once('=') {
+        Some((name, mb)) if name.trim().eq_ignore_ascii_case(backend) => mb,
+        Some(_) => return None,
+        None => value,
+    };
+    megabytes.trim().parse::<u64>().ok().map(|mb| mb << 20)
+}
+
 /// Bytes the process may still allocate, None where nothing says.
 pub fn available_bytes() -> Option<u64> {
     let limits = [
@@ -22,6 +81,24 @@ pub fn available_bytes() -> Option<u64> {
             .map(|mb| mb.saturating_mul(1 << 20)),
     ];
     limits.into_iter().flatten().min()
+}
+
+/// The address space this process has mapped (VmSize), which an address-space
+/// limit counts.
+pub fn address_space_bytes() -> Option<u64> {
+    status_kb("VmSize:").map(|kb| kb * 1024)
+}
+
+/// This process's resident memory (VmRSS).
+pub fn resident_bytes() -> Option<u64> {
+    status_kb("VmRSS:").map(|kb| kb * 1024)
+}
+
+/// A `/proc/self/status` field in kB.
+fn status_kb(field: &str) -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with(field))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 fn mem_available() -> Option<u64> {
@@ -43,12 +120,27 @@ fn cgroup_room() -> Option<u64> {
 }
 
 /// Bytes as MB below a GB, else GB.
-fn size(bytes: u64) -> String {
+pub fn size(bytes: u64) -> String {
     if bytes < 1_000_000_000 {
         format!("{:.1} MB", bytes as f64 / 1e6)
     } else {
         format!("{:.2} GB", bytes as f64 / 1e9)
     }
+}
+
+/// The error of `stage` whose `backend` process ran out of memory with `room`
+/// bytes given beyond what this process held: said as that, and `fix`, not blamed
+/// on the input.
+pub fn exhausted(stage: &'static str, backend: &str, room: Option<u64>, fix: &str) -> Error {
+    let room = room.map_or_else(String::new, |r| {
+        format!(
+            ": it could take about {} beyond this process's (the least of MemAvailable, the \
+             cgroup's limit, {MEMORY_LIMIT_ENV} and {})",
+            size(r),
+            BACKEND_MEMORY_VARIABLE
+        )
+    });
+    Error::stage(stage, format!("{backend} ran out of memory{room}"), fix)
 }
 
 /// Refuses `stage` when its estimated extra memory `need` does not fit in what is
@@ -66,5 +158,19 @@ pub fn check_fits(stage: &'static str, need: u64, what: &str, fix: &str) -> Resu
             fix,
         )),
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_backend_cap_names_its_backend_or_all() {
+        assert_eq!(parse_cap("TetGen=20", "TetGen"), Some(20 << 20));
+        assert_eq!(parse_cap("tetgen = 20", "TetGen"), Some(20 << 20));
+        assert_eq!(parse_cap("TetGen=20", "CGAL"), None);
+        assert_eq!(parse_cap("300", "CGAL"), Some(300 << 20));
+        assert_eq!(parse_cap("lots", "CGAL"), None);
     }
 }

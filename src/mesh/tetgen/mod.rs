@@ -6,6 +6,7 @@ mod ffi;
 use super::{orient_positive, MeshOptions, TetMesher};
 use crate::error::{Error, Result};
 use crate::model::{SurfaceComplex, TagTable, TetMesh};
+use crate::shared::memory::MESHING_MEMORY_FIX;
 
 /// Conforming constrained Delaunay tetrahedralization with TetGen 1.5.
 #[derive(Debug, Clone, Default)]
@@ -57,11 +58,15 @@ impl TetMesher for Tetgen {
             regions: &regions,
             holes: &holes,
         })
-        .map_err(|failure| match failure.cancelled {
-            true => Error::Cancelled {
+        .map_err(|failure| match failure {
+            f if f.cancelled => Error::Cancelled {
                 after: "part of the tetrahedralization: TetGen's process was stopped".into(),
             },
-            false => Error::Backend {
+            // Not rerun to find fault with the input: memory was what it lacked.
+            f if f.out_of_memory => {
+                crate::shared::memory::exhausted(STAGE, "TetGen", f.room_bytes, MESHING_MEMORY_FIX)
+            }
+            failure => Error::Backend {
                 backend: "TetGen",
                 reason: format!("{}{}", failure.reason, last_step(&failure.log)),
                 details: diagnose(
@@ -77,6 +82,9 @@ impl TetMesher for Tetgen {
         into_mesh(raw, tags)
     }
 }
+
+/// The stage's name in messages.
+pub const STAGE: &str = "tetrahedralization (TetGen)";
 
 /// What to do when TetGen fails on a surface that passed tomomesh's own checks.
 const TETGEN_FIX: &str = "report it with the input and parameters; meanwhile another \

@@ -121,7 +121,20 @@ pub(crate) struct Failure {
     /// The caller's check (see [`with_cancel_check`]) stopped the work: the child
     /// was killed.
     pub cancelled: bool,
+    /// The child ran out of the memory it was given: an allocation failed (its
+    /// message, or the C++ allocation marker in its log), the kernel's
+    /// out-of-memory killer took it, or it crashed at a peak near its room.
+    pub out_of_memory: bool,
+    /// The child's peak resident memory beyond what it shared with its parent at
+    /// the fork, bytes (0 when unknown).
+    pub peak_bytes: u64,
+    /// The memory the child was given beyond the parent's (None: no limit known).
+    pub room_bytes: Option<u64>,
 }
+
+/// What the C++ bridges write to the log when an allocation fails (`guard.h`),
+/// before unwinding, which Debian's TetGen may not survive.
+const OUT_OF_MEMORY_MARKER: &str = "tomomesh: out of memory";
 
 /// How often a cancellable run asks its check, while its child works.
 const CANCEL_POLL_MS: i32 = 200;
@@ -168,7 +181,13 @@ pub(crate) fn run<T: Message>(
         ),
         log: String::new(),
         cancelled: false,
+        out_of_memory: false,
+        peak_bytes: 0,
+        room_bytes: None,
     };
+    // The child's allocations fail, and it reports that, before the kernel's
+    // out-of-memory killer picks a victim (perhaps this process).
+    let memory = crate::shared::memory::for_child(backend);
     let mut fds = [0i32; 2];
     // SAFETY: pipe2 writes two descriptors into the array we own.
     if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
@@ -213,6 +232,9 @@ pub(crate) fn run<T: Message>(
             }
         }
         restore_signal_mask(&blocked);
+        if let Some(limit) = memory.address_limit {
+            limit_address_space(limit);
+        }
         run_child(backend, work, write_end, &log, inject_crash);
     }
     let _watched = watch_child(pid);
@@ -227,23 +249,17 @@ pub(crate) fn run<T: Message>(
             false,
         ),
     };
-    let mut status = 0i32;
-    let waited = loop {
-        // SAFETY: waits for the child forked above; status is a valid out-pointer.
-        let r = unsafe { libc::waitpid(pid, &mut status, 0) };
-        if r == -1 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
-            continue;
-        }
-        break r;
+    let (waited, status, peak) = reap(pid);
+    let signal = libc::WIFSIGNALED(status).then(|| libc::WTERMSIG(status));
+    let ending = Ending {
+        log: read_log(&log),
+        cancelled,
+        signal,
+        // ru_maxrss counts the pages shared with the parent.
+        peak_bytes: peak.saturating_sub(memory.resident),
+        room_bytes: memory.room,
     };
-    let log = read_log(&log);
-    let fail = |reason: String| {
-        Err(Failure {
-            reason,
-            log: log.clone(),
-            cancelled,
-        })
-    };
+    let fail = |reason: String| Err(ending.failure(reason));
     if cancelled {
         return fail(format!("{backend} was stopped by the caller"));
     }
@@ -253,8 +269,8 @@ pub(crate) fn run<T: Message>(
             std::io::Error::last_os_error()
         ));
     }
-    if libc::WIFSIGNALED(status) {
-        return fail(crash_reason(backend, libc::WTERMSIG(status)));
+    if let Some(signal) = signal {
+        return fail(crash_reason(backend, signal));
     }
     match (read, payload.split_first()) {
         (Ok(_), Some((&STATUS_OK, body))) => {
@@ -269,6 +285,74 @@ pub(crate) fn run<T: Message>(
             "the {backend} process ended (exit status {}) without a result",
             libc::WEXITSTATUS(status)
         )),
+    }
+}
+
+/// Waits for child `pid`: what `wait4` returned, the status and the child's peak
+/// resident memory in bytes.
+fn reap(pid: libc::pid_t) -> (libc::pid_t, i32, u64) {
+    let mut status = 0i32;
+    // SAFETY: rusage is plain data, zero a valid value.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let waited = loop {
+        // SAFETY: waits for the child forked by our caller; status and usage are
+        // valid out-pointers.
+        let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+        if r == -1 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
+            continue;
+        }
+        break r;
+    };
+    // ru_maxrss is in KiB on Linux.
+    (waited, status, (usage.ru_maxrss.max(0) as u64) << 10)
+}
+
+/// How a child ended, for its [`Failure`].
+struct Ending {
+    log: String,
+    cancelled: bool,
+    signal: Option<i32>,
+    peak_bytes: u64,
+    room_bytes: Option<u64>,
+}
+
+impl Ending {
+    fn failure(&self, reason: String) -> Failure {
+        let out_of_memory = !self.cancelled
+            && (reason.contains("out of memory")
+                || self.log.contains(OUT_OF_MEMORY_MARKER)
+                || self.signal == Some(libc::SIGKILL)
+                || crashed_near_room(self.signal, self.peak_bytes, self.room_bytes));
+        Failure {
+            reason,
+            log: self.log.clone(),
+            cancelled: self.cancelled,
+            out_of_memory,
+            peak_bytes: self.peak_bytes,
+            room_bytes: self.room_bytes,
+        }
+    }
+}
+
+/// Whether a child that died of `signal` at a resident peak of `peak` most likely
+/// ran out of its `room`: a memory fault or an abort (Debian's TetGen frees its
+/// memory twice when an allocation fails) at three quarters of it or more.
+fn crashed_near_room(signal: Option<i32>, peak: u64, room: Option<u64>) -> bool {
+    matches!(signal, Some(libc::SIGSEGV | libc::SIGABRT | libc::SIGBUS))
+        && room.is_some_and(|room| peak.saturating_mul(4) >= room.saturating_mul(3))
+}
+
+/// Caps this (child) process's address space at `limit` bytes, the soft limit
+/// only.
+fn limit_address_space(limit: u64) {
+    // SAFETY: getrlimit and setrlimit take a valid rlimit pointer; this process's
+    // own limit only.
+    unsafe {
+        let mut current: libc::rlimit = std::mem::zeroed();
+        if libc::getrlimit(libc::RLIMIT_AS, &mut current) == 0 {
+            current.rlim_cur = current.rlim_cur.min(limit as libc::rlim_t);
+            libc::setrlimit(libc::RLIMIT_AS, &current);
+        }
     }
 }
 

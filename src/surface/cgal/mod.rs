@@ -5,14 +5,24 @@
 mod ffi;
 
 use crate::error::{Error, Result};
+use crate::shared::isolate::Failure;
 use crate::surface::{PatchInput, RemeshedPatch, SurfaceBackend};
 
-/// A CGAL failure as the library's error; `log` is what CGAL printed.
-fn backend_error(reason: String, log: &str) -> Error {
+/// A CGAL failure in `what` as the library's error: out of memory as that, else
+/// the reason with what CGAL printed.
+fn backend_error(what: &str, failure: Failure) -> Error {
+    if failure.out_of_memory {
+        return crate::shared::memory::exhausted(
+            "surface (CGAL)",
+            "CGAL",
+            failure.room_bytes,
+            crate::shared::memory::MESHING_MEMORY_FIX,
+        );
+    }
     Error::Backend {
         backend: "CGAL",
-        reason,
-        details: log.trim().to_string(),
+        reason: format!("{what} failed: {}", failure.reason),
+        details: failure.log.trim().to_string(),
         fix:
             "this is most likely a CGAL bug on this input: report it with the input and \
               parameters; another `surface.smoothing` or `surface.remesh.edge_length_mm` usually avoids it"
@@ -88,12 +98,8 @@ pub fn check_triangle_soup(
         .par_iter()
         .map(|ids| {
             let flat_tris: Vec<u32> = ids.iter().flat_map(|&t| triangles[t as usize]).collect();
-            let out = ffi::check_soup(&flat_points, &flat_tris).map_err(|f| {
-                backend_error(
-                    format!("the intersection check failed: {}", f.reason),
-                    &f.log,
-                )
-            })?;
+            let out = ffi::check_soup(&flat_points, &flat_tris)
+                .map_err(|f| backend_error("the intersection check", f))?;
             let global = |local: u32| ids[local as usize];
             let pairs = out
                 .pairs
@@ -169,9 +175,8 @@ pub fn remesh_patches(
                             constrained: &patches[i].fixed,
                         })
                         .collect();
-                    ffi::remesh_patches(&refs, target_edge_length, iterations).map_err(|f| {
-                        backend_error(format!("isotropic remeshing failed: {}", f.reason), &f.log)
-                    })
+                    ffi::remesh_patches(&refs, target_edge_length, iterations)
+                        .map_err(|f| backend_error("isotropic remeshing", f))
                 })
             })
             .collect();
