@@ -661,8 +661,14 @@ fn a_job_too_large_for_the_memory_is_refused_before_the_stage() {
     let scan = work.join("scan.tif");
     let out = dir.path().join("out");
     std::fs::create_dir(&out).unwrap();
-    // 64 000 voxels need 1.3 MB for the imaging, 3 877 surface triangles 5.8 MB for TetGen.
-    for (mb, stage) in [("1", "imaging and labelling"), ("5", "tetrahedralization")] {
+    // 64 000 voxels need 1.3 MB for the imaging, 11 248 voxel faces 5.6 MB for the
+    // surface stage, 3 877 surface triangles 5.8 MB for TetGen (MB of 2^20 bytes
+    // in the variable).
+    for (mb, stage) in [
+        ("1", "imaging and labelling"),
+        ("5", "surface (extraction"),
+        ("5.45", "tetrahedralization"),
+    ] {
         let o = Command::new(env!("CARGO_BIN_EXE_tomomesh"))
             .args(["mesh", scan.to_str().unwrap(), "-o"])
             .arg(out.join("m.msh"))

@@ -190,10 +190,10 @@ impl Job {
             .iter()
             .map(|f| f.name())
             .collect();
-        summary.timings.push(StageTime {
-            stage: format!("export ({})", names.join(", ")),
-            seconds: write_start.elapsed().as_secs_f64(),
-        });
+        summary.timings.push(StageTime::ended(
+            format!("export ({})", names.join(", ")),
+            write_start.elapsed().as_secs_f64(),
+        ));
         let json = output.with_extension("json");
         write_json(&json, &summary)?;
         written.push(json);

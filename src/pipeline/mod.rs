@@ -156,6 +156,10 @@ const IMAGING_BYTES_PER_VOXEL: u64 = 21;
 /// which a third is taken, so that what surely does not fit is refused, not what
 /// might.
 const TETGEN_BYTES_PER_TRIANGLE: u64 = 1500;
+/// The surface stage's peak per voxel face between labels, on the low side:
+/// 640 B on the real neutron scan (327 k faces, 209 MB), 540 B on a 160^3 phantom
+/// (461 k faces, 250 MB), beyond what the labels take.
+const SURFACE_BYTES_PER_FACE: u64 = 500;
 
 const STAGE_LABELLING: &str = "imaging and labelling";
 const STAGE_DOWNSCALE: &str = "downscale";
@@ -265,6 +269,13 @@ impl Job {
         labels: &LabelVolume,
         sample: Option<SampleShape>,
     ) -> Result<(SurfaceComplex, SurfaceReport)> {
+        let faces = crate::shared::measures::interface_faces(&labels.data);
+        crate::shared::memory::check_fits(
+            STAGE_SURFACE,
+            faces.saturating_mul(SURFACE_BYTES_PER_FACE),
+            &format!("the surfaces of {faces} voxel faces between labels"),
+            crate::shared::memory::MESHING_MEMORY_FIX,
+        )?;
         // Job::new validated the options.
         crate::surface::build_validated(labels, sample, &self.config.surface, &Cgal)
     }
@@ -289,10 +300,10 @@ impl Job {
             scan
         };
         let labelled = self.label_cow(scan)?;
-        let laps = vec![StageTime {
-            stage: STAGE_LABELLING.into(),
-            seconds: start.elapsed().as_secs_f64(),
-        }];
+        let laps = vec![StageTime::ended(
+            STAGE_LABELLING,
+            start.elapsed().as_secs_f64(),
+        )];
         self.stage_done(STAGE_LABELLING)?;
         self.mesh_labelled(labelled, laps)
     }
@@ -432,10 +443,8 @@ impl Timer<'_> {
     /// Records the time of `stage`, which just ended, and tells the job's progress.
     fn lap(&mut self, stage: &'static str) -> Result<()> {
         let now = Instant::now();
-        self.times.push(StageTime {
-            stage: stage.into(),
-            seconds: (now - self.start).as_secs_f64(),
-        });
+        self.times
+            .push(StageTime::ended(stage, (now - self.start).as_secs_f64()));
         self.start = now;
         self.job.stage_done(stage)
     }

@@ -72,10 +72,10 @@ pub(super) fn add_figures(
         cutoff_radius_mm: labelled.report.labels.sieve.cutoff_radius_mm,
         mesh,
     })?);
-    summary.timings.push(StageTime {
-        stage: STAGE_FIGURES.into(),
-        seconds: start.elapsed().as_secs_f64(),
-    });
+    summary.timings.push(StageTime::ended(
+        STAGE_FIGURES,
+        start.elapsed().as_secs_f64(),
+    ));
     Ok(())
 }
 

@@ -16,6 +16,21 @@ use crate::surface::{ItzReport, SurfaceReport};
 pub struct StageTime {
     pub stage: String,
     pub seconds: f64,
+    /// The largest resident memory of the process, or of a TetGen or CGAL child,
+    /// from its start to the stage's end, MB (None where the system does not say):
+    /// a stage's own peak where it is the largest so far.
+    pub peak_mb: Option<f64>,
+}
+
+impl StageTime {
+    /// `stage`, which took `seconds` and has just ended.
+    pub fn ended(stage: impl Into<String>, seconds: f64) -> StageTime {
+        StageTime {
+            stage: stage.into(),
+            seconds,
+            peak_mb: crate::shared::memory::peak_resident_bytes().map(|b| b as f64 / 1e6),
+        }
+    }
 }
 
 /// Reading the scan's file: its size and how long it took.

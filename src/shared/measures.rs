@@ -203,6 +203,30 @@ pub fn measure_array(data: &Array3<u32>, grid: &Grid) -> Vec<LabelMeasure> {
         .collect()
 }
 
+/// Voxel faces between two different labels (the outside included), counted once:
+/// the size of the surface the surface stage extracts.
+pub fn interface_faces(data: &Array3<u32>) -> u64 {
+    use ndarray::{s, Axis, Zip};
+    (0..3)
+        .map(|axis| {
+            let n = data.len_of(Axis(axis));
+            if n < 2 {
+                return 0;
+            }
+            let (lower, upper) = match axis {
+                0 => (data.slice(s![..n - 1, .., ..]), data.slice(s![1.., .., ..])),
+                1 => (data.slice(s![.., ..n - 1, ..]), data.slice(s![.., 1.., ..])),
+                _ => (data.slice(s![.., .., ..n - 1]), data.slice(s![.., .., 1..])),
+            };
+            Zip::from(&lower).and(&upper).par_fold(
+                || 0u64,
+                |c, a, b| c + u64::from(a != b),
+                |a, b| a + b,
+            )
+        })
+        .sum()
+}
+
 /// Cumulative fraction passing by volume against equivalent-sphere diameter: the
 /// sieve curve, one point per particle in increasing diameter.
 pub fn size_distribution(measures: &[LabelMeasure]) -> Vec<(f64, f64)> {

@@ -77,8 +77,9 @@ pub fn available_bytes() -> Option<u64> {
         cgroup_room(),
         std::env::var(MEMORY_LIMIT_ENV)
             .ok()
-            .and_then(|v| v.trim().parse::<u64>().ok())
-            .map(|mb| mb.saturating_mul(1 << 20)),
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .filter(|mb| *mb >= 0.0)
+            .map(|mb| (mb * (1u64 << 20) as f64) as u64),
     ];
     limits.into_iter().flatten().min()
 }
@@ -87,6 +88,23 @@ pub fn available_bytes() -> Option<u64> {
 /// limit counts.
 pub fn address_space_bytes() -> Option<u64> {
     status_kb("VmSize:").map(|kb| kb * 1024)
+}
+
+/// The largest resident memory of this process so far (VmHWM) and of any backend
+/// child it ran, whichever is larger.
+pub fn peak_resident_bytes() -> Option<u64> {
+    let own = status_kb("VmHWM:").map(|kb| kb * 1024);
+    let children = CHILD_PEAK.load(std::sync::atomic::Ordering::Relaxed);
+    own.map(|own| own.max(children))
+}
+
+/// The largest resident memory of a backend child so far, bytes.
+static CHILD_PEAK: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Records a backend child's resident peak (bytes, the pages it shared with this
+/// process included).
+pub fn record_child_peak(bytes: u64) {
+    CHILD_PEAK.fetch_max(bytes, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// This process's resident memory (VmRSS).

@@ -250,6 +250,7 @@ pub(crate) fn run<T: Message>(
         ),
     };
     let (waited, status, peak) = reap(pid);
+    crate::shared::memory::record_child_peak(peak);
     let signal = libc::WIFSIGNALED(status).then(|| libc::WTERMSIG(status));
     let ending = Ending {
         log: read_log(&log),
