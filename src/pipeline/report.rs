@@ -71,6 +71,12 @@ pub(super) fn add_figures(
         after_sieve: &labelled.measures.particles,
         cutoff_radius_mm: labelled.report.labels.sieve.cutoff_radius_mm,
         mesh,
+        worst_tets: summary
+            .quality
+            .worst
+            .iter()
+            .map(|w| w.centroid_mm)
+            .collect(),
     })?);
     summary.timings.push(StageTime::ended(
         STAGE_FIGURES,

@@ -154,8 +154,9 @@ impl Camera {
     }
 }
 
-/// The mesh cut open, `size` pixels along the longer side.
-pub fn cut_view(mesh: &TetMesh, palette: &Palette, size: usize) -> Picture {
+/// The mesh cut open, `size` pixels along the longer side, with a red ring at
+/// each of `marks` (world points, drawn over whatever hides them).
+pub fn cut_view(mesh: &TetMesh, palette: &Palette, size: usize, marks: &[[f64; 3]]) -> Picture {
     let (lo, hi) = bounding_box(&mesh.points);
     if mesh.tets.is_empty() || !lo[0].is_finite() {
         return Picture::new(size, size, BACKGROUND);
@@ -212,7 +213,32 @@ pub fn cut_view(mesh: &TetMesh, palette: &Palette, size: usize) -> Picture {
     for (polygon, region, normal) in sections(mesh, centre) {
         draw(&polygon, region, normal);
     }
+    for &mark in marks {
+        let [x, y, _] = to_pixel(mark);
+        ring(&mut canvas.picture, x, y, MARK_RADIUS_PX);
+    }
     canvas.picture
+}
+
+/// Rings around the worst tets, pixels.
+const MARK_RADIUS_PX: f64 = 6.0;
+const MARK: [u8; 3] = [220, 0, 0];
+
+/// A ring of `radius` pixels (2 wide) centred at (x, y).
+fn ring(picture: &mut Picture, x: f64, y: f64, radius: f64) {
+    let reach = (radius + 2.0).ceil() as i64;
+    for dy in -reach..=reach {
+        for dx in -reach..=reach {
+            let (px, py) = (x.floor() as i64 + dx, y.floor() as i64 + dy);
+            if px < 0 || py < 0 || px as usize >= picture.width || py as usize >= picture.height {
+                continue;
+            }
+            let d = (px as f64 + 0.5 - x).hypot(py as f64 + 0.5 - y);
+            if (d - radius).abs() <= 1.0 {
+                picture.set(px as usize, py as usize, MARK);
+            }
+        }
+    }
 }
 
 /// A picture with its depth buffer (towards the viewer: larger is nearer).
@@ -368,7 +394,7 @@ mod tests {
     fn the_view_shows_the_inner_region_through_the_cut() {
         let mesh = cube();
         let palette = Palette::default();
-        let picture = cut_view(&mesh, &palette, 200);
+        let picture = cut_view(&mesh, &palette, 200, &[]);
         let mut colours = std::collections::HashMap::new();
         for y in 0..picture.height {
             for x in 0..picture.width {

@@ -76,6 +76,8 @@ pub struct FigureInputs<'a> {
     pub after_sieve: &'a [LabelMeasure],
     pub cutoff_radius_mm: f64,
     pub mesh: &'a TetMesh,
+    /// Where the worst tets are (centroids), ringed in the mesh picture.
+    pub worst_tets: Vec<[f64; 3]>,
 }
 
 impl Figures {
@@ -85,7 +87,7 @@ impl Figures {
             Some(grey) => slice_figures(grey, inputs.labels, inputs.sample.as_ref(), &palette)?,
             None => Vec::new(),
         };
-        let picture = cut_view(inputs.mesh, &palette, CUT_VIEW_PIXELS);
+        let picture = cut_view(inputs.mesh, &palette, CUT_VIEW_PIXELS, &inputs.worst_tets);
         Ok(Figures {
             slices,
             histogram: inputs.histogram,

@@ -62,8 +62,9 @@ pub fn render(summary: &Value) -> Result<String> {
         page,
         "<h2>The mesh cut open</h2>\n<figure><img alt=\"the mesh cut open\" width=\"{}\" height=\"{}\" \
          src=\"data:image/png;base64,{}\"><figcaption>The quarter of the sample towards the viewer \
-         taken away along whole tets; each region in its colour (the matrix grey, pores dark blue, \
-         the ITZ orange), as in the label slices.</figcaption></figure>",
+         taken away by two planes through its centre; each region in its colour (the matrix grey, \
+         pores dark blue, the ITZ orange), as in the label slices; red rings where the worst tets \
+         are (seen through what hides them).</figcaption></figure>",
         figures.cut_view.width, figures.cut_view.height, figures.cut_view.png
     );
     times(&mut page, summary);
