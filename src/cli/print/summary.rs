@@ -347,7 +347,20 @@ fn volume_lines(s: &MeshSummary, seconds: f64) -> String {
                 .map(|t| format!("{} {:.2} s", t.stage, t.seconds)),
         )
         .collect();
-    outln!(out, "time: {} (total {:.1} s)", times.join(", "), seconds);
+    let peak = s
+        .timings
+        .iter()
+        .filter_map(|t| t.peak_mb)
+        .fold(None, |m: Option<f64>, p| Some(m.map_or(p, |m| m.max(p))));
+    match peak {
+        Some(mb) => outln!(
+            out,
+            "time: {} (total {:.1} s); peak memory {mb:.0} MB",
+            times.join(", "),
+            seconds
+        ),
+        None => outln!(out, "time: {} (total {:.1} s)", times.join(", "), seconds),
+    }
     out
 }
 
