@@ -18,7 +18,8 @@ pub struct PolarityEvidence {
     /// The darker reading (None: no darker second phase was fitted).
     pub dark: Option<PolarityReading>,
     pub bright: Option<PolarityReading>,
-    /// Set when the evidence is weak: the two readings' body counts are close.
+    /// Set when the evidence is weak: the two readings' body counts are close, or
+    /// the chosen reading's aggregates are most of the solid.
     pub warning: Option<String>,
 }
 
@@ -101,10 +102,60 @@ pub(super) fn infer_polarity(
         (None, Some(_)) => (bright, None),
         (None, None) => (None, None),
     };
-    let evidence = chosen.map(|_| PolarityEvidence {
+    let evidence = chosen.map(|c| PolarityEvidence {
         dark: dark_reading,
         bright: bright_reading,
-        warning,
+        warning: [warning, majority_warning(&c)]
+            .into_iter()
+            .flatten()
+            .reduce(|a, b| format!("{a}; {b}")),
     });
     (chosen, evidence)
+}
+
+/// Above this share of the solid phases' voxels, a phase read as the aggregates
+/// is more than concrete's aggregates take in a scan (a third to two fifths).
+const AGGREGATE_MAJORITY: f64 = 0.5;
+
+/// A warning when the phase read as the aggregates holds most of the solid: the
+/// reading may have swapped them with the matrix, or the matrix (air in a packing)
+/// is the minority.
+fn majority_warning(c: &PhaseClasses) -> Option<String> {
+    let solid = c.aggregate.weight + c.mortar.weight;
+    let share = c.aggregate.weight / solid.max(f64::MIN_POSITIVE);
+    (share > AGGREGATE_MAJORITY).then(|| {
+        format!(
+            "the phase read as the aggregates holds {:.0} % of the solid voxels, more than \
+             the matrix: if that is not so, the polarity is wrong; give --modality \
+             neutron|xray (imaging.modality) or --polarity dark|bright",
+            100.0 * share
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::imageops::classes::GreyClass;
+
+    fn classes(aggregate: f64) -> PhaseClasses {
+        let class = |mean, weight| GreyClass {
+            mean,
+            sigma: 1.0,
+            weight,
+        };
+        PhaseClasses {
+            pores: class(0.0, 0.0),
+            mortar: class(50.0, 1.0 - aggregate),
+            aggregate: class(30.0, aggregate),
+        }
+    }
+
+    #[test]
+    fn aggregates_read_as_most_of_the_solid_are_warned_about() {
+        // The real neutron scan's reading: a quarter aggregates, no warning.
+        assert_eq!(majority_warning(&classes(0.25)), None);
+        let warning = majority_warning(&classes(0.6)).expect("a warning");
+        assert!(warning.contains("60 %") && warning.contains("--modality"), "{warning}");
+    }
 }
