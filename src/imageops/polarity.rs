@@ -156,6 +156,9 @@ mod tests {
         // The real neutron scan's reading: a quarter aggregates, no warning.
         assert_eq!(majority_warning(&classes(0.25)), None);
         let warning = majority_warning(&classes(0.6)).expect("a warning");
-        assert!(warning.contains("60 %") && warning.contains("--modality"), "{warning}");
+        assert!(
+            warning.contains("60 %") && warning.contains("--modality"),
+            "{warning}"
+        );
     }
 }
