@@ -322,3 +322,25 @@ window.addEventListener('load', () => {
     assert_eq!(report["fetched"].as_array().unwrap().len(), 0, "{report}");
     assert_eq!(report["blocked"].as_array().unwrap().len(), 0, "{report}");
 }
+
+/// A run in memory (the library's `run`, the C API) writes no page, so its
+/// summary carries no figures: they would be megabytes of pictures nobody draws.
+#[test]
+fn a_run_in_memory_keeps_no_figures() {
+    let p = tomomesh::phantom::generate(&tomomesh::phantom::PhantomOptions {
+        size: 40,
+        seed: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    let scan = tomomesh::model::Volume::new(p.scan.grid, p.scan.data.mapv(f32::from));
+    let job = tomomesh::pipeline::Job::new(tomomesh::pipeline::JobConfig::default()).unwrap();
+    let out = job.run(&scan).unwrap();
+    assert!(out.summary.figures.is_none());
+    assert!(out.summary.parameters.contains("[export]"));
+    assert!(out
+        .summary
+        .timings
+        .iter()
+        .all(|t| t.stage != "report figures"));
+}

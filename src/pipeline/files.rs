@@ -145,12 +145,17 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
 impl Job {
     /// The whole job on a scan file, in memory: nothing is written.
     pub fn mesh_scan(&self, scan: &ScanSource) -> Result<super::MeshOutput> {
+        self.mesh_scan_with(scan, false)
+    }
+
+    /// [`Job::mesh_scan`]; with `figures`, the summary keeps the report's.
+    fn mesh_scan_with(&self, scan: &ScanSource, figures: bool) -> Result<super::MeshOutput> {
         let start = Instant::now();
         let volume = scan.grey()?;
         let seconds = start.elapsed().as_secs_f64();
         let megabytes = file_bytes(&scan.path) as f64 / 1e6;
         // The scan is handed over: the labelling frees it before its peak.
-        let mut out = self.run_owned(volume)?;
+        let mut out = self.run_cow(std::borrow::Cow::Owned(volume), figures)?;
         out.summary.read = Some(super::summary::ReadTime {
             megabytes,
             seconds,
@@ -178,7 +183,7 @@ impl Job {
             check_writable(report)?;
         }
         let start = Instant::now();
-        let out = self.mesh_scan(scan)?;
+        let out = self.mesh_scan_with(scan, self.config.export.report)?;
         let mut summary = out.summary;
         summary.scan = Some(scan.path.clone());
         let write_start = Instant::now();
@@ -194,12 +199,13 @@ impl Job {
             format!("export ({})", names.join(", ")),
             write_start.elapsed().as_secs_f64(),
         ));
+        // One serialisation for the summary's file and the page drawn from it.
+        let value = serde_json::to_value(&summary)
+            .map_err(|e| Error::internal(format!("the report does not serialise: {e}")))?;
         let json = output.with_extension("json");
-        write_json(&json, &summary)?;
+        write_json(&json, &value)?;
         written.push(json);
         if self.config.export.report {
-            let value = serde_json::to_value(&summary)
-                .map_err(|e| Error::internal(format!("the report does not serialise: {e}")))?;
             super::report::write_report(report, &value)?;
             written.push(report.to_path_buf());
         }

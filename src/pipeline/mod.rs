@@ -58,7 +58,7 @@ pub struct Labelled {
     pub measures: Measures,
     /// Denoised values inside the sample, where the aggregate threshold was chosen.
     pub sample_histogram: Histogram,
-    /// The grey scan's mid-slices, for the report (when `export.report`).
+    /// The grey scan's mid-slices, for the report (a run that writes one).
     pub grey_slices: Option<crate::report::GreySlices>,
 }
 
@@ -201,14 +201,14 @@ impl Job {
     /// Imaging and labelling of a grey scan (no grey downscaling).
     pub fn label(&self, scan: &Volume<f32>) -> Result<Labelled> {
         self.config.check_for_scan(&scan.grid, false)?;
-        self.label_cow(Cow::Borrowed(scan))
+        self.label_cow(Cow::Borrowed(scan), false)
     }
 
     /// [`Job::label`] that takes the scan and frees it once the phase masks are
     /// made, before the distance map and the watershed (the peak of the stage).
     pub fn label_owned(&self, scan: Volume<f32>) -> Result<Labelled> {
         self.config.check_for_scan(&scan.grid, false)?;
-        self.label_cow(Cow::Owned(scan))
+        self.label_cow(Cow::Owned(scan), false)
     }
 
     /// The imaging stage alone: sample, thresholds and phase masks of a grey scan.
@@ -232,7 +232,9 @@ impl Job {
         self.config.labelling.pores != PoreMode::Matrix
     }
 
-    fn label_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<Labelled> {
+    /// Imaging and labelling; with `figures`, the grey mid-slices the report draws
+    /// are kept.
+    fn label_cow(&self, scan: Cow<'_, Volume<f32>>, figures: bool) -> Result<Labelled> {
         let voxels = scan.grid.len() as u64;
         crate::shared::memory::check_fits(
             STAGE_LABELLING,
@@ -242,11 +244,7 @@ impl Job {
              or use a machine with more memory",
         )?;
         let smallest = self.smallest_particle_vox(&scan.grid);
-        let grey_slices = self
-            .config
-            .export
-            .report
-            .then(|| crate::report::GreySlices::of(&scan));
+        let grey_slices = figures.then(|| crate::report::GreySlices::of(&scan));
         let segmented =
             crate::imageops::segment(scan, &self.config.imaging, self.pores_apart(), smallest)?;
         let labels = crate::labelling::label(segmented.masks, &self.config.labelling)?;
@@ -282,15 +280,17 @@ impl Job {
 
     /// The whole job on a grey scan.
     pub fn run(&self, scan: &Volume<f32>) -> Result<MeshOutput> {
-        self.run_cow(Cow::Borrowed(scan))
+        self.run_cow(Cow::Borrowed(scan), false)
     }
 
     /// [`Job::run`] that takes the scan, to free it within the labelling.
     pub fn run_owned(&self, scan: Volume<f32>) -> Result<MeshOutput> {
-        self.run_cow(Cow::Owned(scan))
+        self.run_cow(Cow::Owned(scan), false)
     }
 
-    fn run_cow(&self, scan: Cow<'_, Volume<f32>>) -> Result<MeshOutput> {
+    /// The whole job; with `figures`, the summary keeps what the HTML report draws
+    /// (only a run that writes the report needs them).
+    pub(super) fn run_cow(&self, scan: Cow<'_, Volume<f32>>, figures: bool) -> Result<MeshOutput> {
         self.config.check_for_scan(&scan.grid, true)?;
         let start = Instant::now();
         let factor = self.config.grey_downscale;
@@ -299,18 +299,28 @@ impl Job {
         } else {
             scan
         };
-        let labelled = self.label_cow(scan)?;
+        let labelled = self.label_cow(scan, figures)?;
         let laps = vec![StageTime::ended(
             STAGE_LABELLING,
             start.elapsed().as_secs_f64(),
         )];
         self.stage_done(STAGE_LABELLING)?;
-        self.mesh_labelled(labelled, laps)
+        self.mesh_labelled_with(labelled, laps, figures)
     }
 
     /// From labels to a checked surface complex and a tet mesh, with the summary;
     /// `laps` are the timings of what came before.
     pub fn mesh_labelled(&self, labelled: Labelled, laps: Vec<StageTime>) -> Result<MeshOutput> {
+        self.mesh_labelled_with(labelled, laps, false)
+    }
+
+    /// [`Job::mesh_labelled`]; with `figures`, the summary keeps the report's.
+    fn mesh_labelled_with(
+        &self,
+        labelled: Labelled,
+        laps: Vec<StageTime>,
+        figures: bool,
+    ) -> Result<MeshOutput> {
         let config = &self.config;
         let mut timer = Timer {
             job: self,
@@ -398,7 +408,7 @@ impl Job {
             timer.times,
         );
         summary.parameters = config.to_toml();
-        if config.export.report {
+        if figures {
             report::add_figures(&mut summary, &labelled, &mesh)?;
         }
         if summary.particles_meshed != particles_in {

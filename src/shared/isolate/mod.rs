@@ -125,9 +125,6 @@ pub(crate) struct Failure {
     /// message, or the C++ allocation marker in its log), the kernel's
     /// out-of-memory killer took it, or it crashed at a peak near its room.
     pub out_of_memory: bool,
-    /// The child's peak resident memory beyond what it shared with its parent at
-    /// the fork, bytes (0 when unknown).
-    pub peak_bytes: u64,
     /// The memory the child was given beyond the parent's (None: no limit known).
     pub room_bytes: Option<u64>,
 }
@@ -182,7 +179,6 @@ pub(crate) fn run<T: Message>(
         log: String::new(),
         cancelled: false,
         out_of_memory: false,
-        peak_bytes: 0,
         room_bytes: None,
     };
     // The child's allocations fail, and it reports that, before the kernel's
@@ -313,6 +309,8 @@ struct Ending {
     log: String,
     cancelled: bool,
     signal: Option<i32>,
+    /// The child's resident peak beyond what it shared with this process at the
+    /// fork.
     peak_bytes: u64,
     room_bytes: Option<u64>,
 }
@@ -329,7 +327,6 @@ impl Ending {
             log: self.log.clone(),
             cancelled: self.cancelled,
             out_of_memory,
-            peak_bytes: self.peak_bytes,
             room_bytes: self.room_bytes,
         }
     }
